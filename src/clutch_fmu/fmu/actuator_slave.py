@@ -1,0 +1,135 @@
+"""The ClutchActuator FMU: `ActuatorPlant` behind FMI 2.0 co-simulation.
+
+Inputs u [1] (clipped to [-1, 1]) and load_force [N]; outputs position [m], velocity [m/s],
+current [A], spring_force [N], friction_force [N]; parameters: every entry of models/actuator.toml,
+the initial state, the friction model (0 regularized, 1 exact stick/slip) and solver tolerances.
+`do_step` integrates over any communication step with the variable-step Rodas3 solver.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..actuator import EXACT, REGULARIZED, ActuatorPlant, SolverTolerances
+from ..errors import ClutchFmuError
+from ..parameters import PLANT_SCHEMA, ActuatorParameters, check_value, from_values, load_actuator, models_dir
+from ..rodas import IntegrationError
+from .slave_base import SlaveBase
+from .variables import Variable
+
+FRICTION_MODEL_CODES = {0: REGULARIZED, 1: EXACT}
+DEFAULT_TOLERANCES = SolverTolerances(rtol=1e-5, atol_position=1e-8, atol_velocity=1e-5, atol_current=1e-3)
+
+
+def actuator_variables(params: ActuatorParameters) -> list[Variable]:
+    """The FMU interface; parameter start values come from the parameter file."""
+    tol = DEFAULT_TOLERANCES
+    values = params.values()
+    spring_keys = ("spring_c0", "spring_c1", "spring_c2", "spring_c3")
+    out = [
+        Variable("u", "input", "PWM duty ratio, clipped to [-1, 1]; positive drives towards release",
+                 "1", start=0.0, min=-1.0, max=1.0),
+        Variable("load_force", "input", "external axial load on the release bearing; positive pushes "
+                 "towards smaller positions, like the spring", "N", start=0.0),
+        Variable("position", "output", "clutch actuator position x1 (0 = engaged end, grows when releasing)",
+                 "m", display_unit="mm", depends=(), initial_depends=("position_start",)),
+        Variable("velocity", "output", "actuator speed x2", "m/s", depends=(),
+                 initial_depends=("velocity_start",)),
+        Variable("current", "output", "armature current x3", "A", depends=(),
+                 initial_depends=("current_start",)),
+        Variable("spring_force", "output", "diaphragm spring load Fs(x1), pushing towards smaller positions",
+                 "N", depends=(), initial_depends=("position_start", *spring_keys)),
+        Variable("friction_force", "output", "friction force Ff, positive opposing positive speed; while "
+                 "sticking (exact model) the force that holds", "N", depends=("load_force",),
+                 initial_depends=None),
+    ]
+    for spec in PLANT_SCHEMA:
+        out.append(Variable(spec.key, "parameter", f"{spec.description} ({spec.symbol})", spec.unit,
+                            start=values[spec.key], min=0.0 if spec.rule != "any" else None))
+    out += [
+        Variable("position_start", "parameter", "initial position x1(0)", "m", start=0.0, display_unit="mm"),
+        Variable("velocity_start", "parameter", "initial speed x2(0)", "m/s", start=0.0),
+        Variable("current_start", "parameter", "initial current x3(0)", "A", start=0.0),
+        Variable("friction_model", "parameter", "0 = regularized tanh friction (default, fast), "
+                 "1 = exact stick/slip with events (reference)", None, type="Integer", start=0, min=0, max=1),
+        Variable("rtol", "parameter", "relative tolerance of the variable-step solver", "1",
+                 start=tol.rtol, min=0.0),
+        Variable("atol_position", "parameter", "absolute tolerance on position", "m",
+                 start=tol.atol_position, min=0.0),
+        Variable("atol_velocity", "parameter", "absolute tolerance on speed", "m/s",
+                 start=tol.atol_velocity, min=0.0),
+        Variable("atol_current", "parameter", "absolute tolerance on current", "A",
+                 start=tol.atol_current, min=0.0),
+        Variable("solver_steps", "local", "accepted solver steps since initialization", None, type="Integer"),
+        Variable("rhs_evaluations", "local", "right-hand-side evaluations since initialization", None,
+                 type="Integer"),
+    ]
+    return out
+
+
+class ActuatorSlave(SlaveBase):
+    """pythonfmu slave of the clutch actuator plant."""
+
+    author = "clutch-fmu"
+    description = "Electric clutch actuator (DC motor, ball screw, diaphragm spring), Gao et al. 2014"
+
+    def __init__(self, **kwargs):
+        resources = kwargs.get("resources")
+        data_dir = Path(resources) / "models" if resources and (Path(resources) / "models").is_dir() \
+            else models_dir()
+        self.nominal = load_actuator(data_dir / "actuator.toml")
+        self.plant: ActuatorPlant | None = None
+        super().__init__(**kwargs)
+
+    def variables(self) -> list[Variable]:
+        return actuator_variables(self.nominal)
+
+    def check_parameter(self, name, value):
+        if name in self.nominal.values():
+            return check_value(name, value, "parameter")
+        if name == "friction_model" and value not in FRICTION_MODEL_CODES:
+            raise ClutchFmuError(f"friction_model must be 0 or 1, got {value}")
+        if name.startswith(("rtol", "atol")) and not value > 0.0:
+            raise ClutchFmuError(f"{name} must be > 0, got {value}")
+        return value
+
+    def configure(self) -> None:
+        try:
+            params = from_values({k: getattr(self, k) for k in self.nominal.values()},
+                                 self.nominal.voltage_map, self.instance_name)
+        except ClutchFmuError as exc:
+            raise ClutchFmuError(str(exc)) from None
+        tol = SolverTolerances(self.rtol, self.atol_position, self.atol_velocity, self.atol_current)
+        self.plant = ActuatorPlant(params, FRICTION_MODEL_CODES[self.friction_model], tol)
+        self.plant.load = self.load_force
+        self.plant.reset(self.position_start, self.velocity_start, self.current_start, self.start_time)
+
+    def refresh_outputs(self) -> None:
+        plant = self.plant
+        self.position, self.velocity, self.current = plant.y
+        self.spring_force = plant.spring_force
+        self.friction_force = plant.friction_force
+        self.solver_steps = plant.stats.steps
+        self.rhs_evaluations = plant.stats.rhs_evaluations
+
+    def on_input(self, name: str) -> None:
+        if name == "load_force" and self.plant is not None:
+            self.plant.load = self.load_force
+            self.friction_force = self.plant.friction_force  # direct feedthrough while sticking
+
+    def snapshot(self) -> dict:
+        return self.plant.snapshot()
+
+    def restore(self, snap: dict) -> None:
+        self.plant.restore(snap)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        plant = self.plant
+        self.check_step(current_time, step_size, plant.time if plant else 0.0)
+        plant.time = current_time
+        try:
+            plant.advance(self.u, self.load_force, step_size)
+        except (IntegrationError, ClutchFmuError) as exc:
+            raise self.fail(f"step from t = {current_time:.9g} s failed: {exc}") from None
+        self.refresh_outputs()
+        return True

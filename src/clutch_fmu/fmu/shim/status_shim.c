@@ -1,0 +1,192 @@
+/*
+ * status_shim.c - the FMU's binary: forwards every FMI 2.0 call to pythonfmu's wrapper library
+ * (pythonfmu-export.so beside this file) and corrects one status.
+ *
+ * pythonfmu turns every Python exception into fmi2Fatal. FMI 2.0 reserves fmi2Fatal for a corrupted
+ * model; bad input (a NaN, a negative mass, a step the FMU cannot take) is fmi2Error: the instance
+ * can still be terminated, freed or reset. The Python slaves raise ClutchFmuError for exactly those
+ * cases; this shim sees the exception's name in the message pythonfmu logs just before returning
+ * fmi2Fatal, forwards the message with fmi2Error, and returns fmi2Error. Every other exception stays
+ * fatal. Nothing else is changed; the cost is one indirect call.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#define MARKER "ClutchFmuError("
+#define INNER_LIBRARY "pythonfmu-export.so"
+
+typedef struct {
+    fmi2Component inner;
+    fmi2CallbackFunctions host;
+    fmi2CallbackFunctions mine;
+    int user_error;
+} Shim;
+
+static struct {
+    void *handle;
+#define SLOT(name) fmi2##name##TYPE *name;
+    SLOT(GetTypesPlatform) SLOT(GetVersion) SLOT(SetDebugLogging) SLOT(Instantiate) SLOT(FreeInstance)
+    SLOT(SetupExperiment) SLOT(EnterInitializationMode) SLOT(ExitInitializationMode) SLOT(Terminate)
+    SLOT(Reset) SLOT(GetReal) SLOT(GetInteger) SLOT(GetBoolean) SLOT(GetString) SLOT(SetReal)
+    SLOT(SetInteger) SLOT(SetBoolean) SLOT(SetString) SLOT(GetFMUstate) SLOT(SetFMUstate)
+    SLOT(FreeFMUstate) SLOT(SerializedFMUstateSize) SLOT(SerializeFMUstate) SLOT(DeSerializeFMUstate)
+    SLOT(GetDirectionalDerivative) SLOT(SetRealInputDerivatives) SLOT(GetRealOutputDerivatives)
+    SLOT(DoStep) SLOT(CancelStep) SLOT(GetStatus) SLOT(GetRealStatus) SLOT(GetIntegerStatus)
+    SLOT(GetBooleanStatus) SLOT(GetStringStatus)
+#undef SLOT
+} lib;
+
+static const char *load_inner(void)
+{
+    static char error[8192];
+    Dl_info info;
+    char path[4096];
+    if (lib.handle) return NULL;
+    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) return "cannot locate the FMU binary";
+    strncpy(path, info.dli_fname, sizeof path - 64);
+    path[sizeof path - 64] = '\0';
+    char *slash = strrchr(path, '/');
+    strcpy(slash ? slash + 1 : path, INNER_LIBRARY);
+    void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!h) {
+        snprintf(error, sizeof error, "cannot load %s: %s", path, dlerror());
+        return error;
+    }
+#define LOAD(name) lib.name = (fmi2##name##TYPE *)dlsym(h, "fmi2" #name); \
+    if (!lib.name) { snprintf(error, sizeof error, "%s lacks fmi2" #name, path); return error; }
+    LOAD(GetTypesPlatform) LOAD(GetVersion) LOAD(SetDebugLogging) LOAD(Instantiate) LOAD(FreeInstance)
+    LOAD(SetupExperiment) LOAD(EnterInitializationMode) LOAD(ExitInitializationMode) LOAD(Terminate)
+    LOAD(Reset) LOAD(GetReal) LOAD(GetInteger) LOAD(GetBoolean) LOAD(GetString) LOAD(SetReal)
+    LOAD(SetInteger) LOAD(SetBoolean) LOAD(SetString) LOAD(GetFMUstate) LOAD(SetFMUstate)
+    LOAD(FreeFMUstate) LOAD(SerializedFMUstateSize) LOAD(SerializeFMUstate) LOAD(DeSerializeFMUstate)
+    LOAD(GetDirectionalDerivative) LOAD(SetRealInputDerivatives) LOAD(GetRealOutputDerivatives)
+    LOAD(DoStep) LOAD(CancelStep) LOAD(GetStatus) LOAD(GetRealStatus) LOAD(GetIntegerStatus)
+    LOAD(GetBooleanStatus) LOAD(GetStringStatus)
+#undef LOAD
+    lib.handle = h;
+    return NULL;
+}
+
+/* The logger given to pythonfmu: formats, marks ClutchFmuError, forwards with '%' escaped. */
+static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
+                        fmi2String category, fmi2String message, ...)
+{
+    Shim *s = (Shim *)env;
+    char text[8192], escaped[16384];
+    va_list args;
+    va_start(args, message);
+    vsnprintf(text, sizeof text, message ? message : "", args);
+    va_end(args);
+    char *marked = status == fmi2Fatal ? strstr(text, MARKER) : NULL;
+    if (marked) {
+        /* "Fatal py exception encountered: [doStep] ...\nClutchFmuError('reason')" -> "reason" */
+        s->user_error = 1;
+        status = fmi2Error;
+        category = "logStatusError";
+        char *start = marked + strlen(MARKER);
+        char quote = *start;
+        char *end = strrchr(start + 1, quote);
+        if ((quote == '\'' || quote == '"') && end) {
+            *end = '\0';
+            memmove(text, start + 1, strlen(start + 1) + 1);
+        }
+    }
+    size_t j = 0;
+    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
+        if (text[i] == '%') escaped[j++] = '%';
+        escaped[j++] = text[i];
+    }
+    escaped[j] = '\0';
+    if (s->host.logger) s->host.logger(s->host.componentEnvironment, instance, status, category, escaped);
+}
+
+static fmi2Status mapped(Shim *s, fmi2Status status)
+{
+    if (status == fmi2Fatal && s->user_error) status = fmi2Error;
+    s->user_error = 0;
+    return status;
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    const char *problem = load_inner();
+    if (problem) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError", "%s", problem);
+        return NULL;
+    }
+    Shim *s = (Shim *)calloc(1, sizeof(Shim));
+    if (!s) return NULL;
+    if (functions) s->host = *functions;
+    s->mine = s->host;
+    s->mine.logger = shim_logger;
+    s->mine.componentEnvironment = s;
+    s->inner = lib.Instantiate(name, type, guid, resources, &s->mine, visible, loggingOn);
+    if (!s->inner) {
+        free(s);
+        return NULL;
+    }
+    return s;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    Shim *s = (Shim *)c;
+    if (!s) return;
+    lib.FreeInstance(s->inner);
+    free(s);
+}
+
+#define S ((Shim *)c)
+#define FORWARD(name, params, args) \
+    fmi2Status fmi2##name params { if (!c) return fmi2Error; return mapped(S, lib.name args); }
+
+FORWARD(SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]), (S->inner, on, n, cats))
+FORWARD(SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1),
+        (S->inner, td, tol, t0, sd, t1))
+FORWARD(EnterInitializationMode, (fmi2Component c), (S->inner))
+FORWARD(ExitInitializationMode, (fmi2Component c), (S->inner))
+FORWARD(Terminate, (fmi2Component c), (S->inner))
+FORWARD(Reset, (fmi2Component c), (S->inner))
+FORWARD(GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (S->inner, vr, n, v))
+FORWARD(GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (S->inner, vr, n, v))
+FORWARD(GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (S->inner, vr, n, v))
+FORWARD(GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), (S->inner, vr, n, v))
+FORWARD(SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]), (S->inner, vr, n, v))
+FORWARD(SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]),
+        (S->inner, vr, n, v))
+FORWARD(SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]),
+        (S->inner, vr, n, v))
+FORWARD(SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]),
+        (S->inner, vr, n, v))
+FORWARD(GetFMUstate, (fmi2Component c, fmi2FMUstate *st), (S->inner, st))
+FORWARD(SetFMUstate, (fmi2Component c, fmi2FMUstate st), (S->inner, st))
+FORWARD(FreeFMUstate, (fmi2Component c, fmi2FMUstate *st), (S->inner, st))
+FORWARD(SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate st, size_t *size), (S->inner, st, size))
+FORWARD(SerializeFMUstate, (fmi2Component c, fmi2FMUstate st, fmi2Byte b[], size_t size), (S->inner, st, b, size))
+FORWARD(DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t size, fmi2FMUstate *st),
+        (S->inner, b, size, st))
+FORWARD(GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu,
+        const fmi2ValueReference z[], size_t nz, const fmi2Real du[], fmi2Real dz[]), (S->inner, u, nu, z, nz, du, dz))
+FORWARD(SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
+        const fmi2Integer order[], const fmi2Real v[]), (S->inner, vr, n, order, v))
+FORWARD(GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
+        const fmi2Integer order[], fmi2Real v[]), (S->inner, vr, n, order, v))
+FORWARD(DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior), (S->inner, t, h, noSetPrior))
+FORWARD(CancelStep, (fmi2Component c), (S->inner))
+FORWARD(GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (S->inner, k, v))
+FORWARD(GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (S->inner, k, v))
+FORWARD(GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (S->inner, k, v))
+FORWARD(GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (S->inner, k, v))
+FORWARD(GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (S->inner, k, v))

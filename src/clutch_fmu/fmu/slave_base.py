@@ -1,0 +1,153 @@
+"""What every clutch-fmu slave shares: variables from a `Variable` list, checked setters, the FMI
+phase, and an honest FMU state (every value plus the domain object's snapshot).
+
+Errors: a `ClutchFmuError` raised here leaves pythonfmu as a fatal Python exception; the FMU's
+status shim (`shim/status_shim.c`) recognizes its name in the message and returns fmi2Error instead,
+so a host sees a recoverable error with the message, as FMI intends for bad input.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real
+
+from ..errors import ClutchFmuError
+from .variables import Variable
+
+_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+INSTANTIATED, INITIALIZING, STEPPING, TERMINATED = "instantiated", "initialization", "stepping", "terminated"
+
+
+class SlaveBase(Fmi2Slave):
+    """Base of the project's slaves. Subclasses provide `variables()`, `configure()`, `snapshot()`,
+    `restore()`, `refresh_outputs()` and `do_step()`; attribute names equal variable names."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.phase = INSTANTIATED
+        self.start_time = 0.0
+        self.interface: tuple[Variable, ...] = tuple(self.variables())
+        self.by_name = {v.name: v for v in self.interface}
+        for v in self.interface:
+            setattr(self, v.name, v.start if v.start is not None else (0.0 if v.type == "Real" else 0))
+            if v.causality in ("input", "parameter"):
+                setter = self._setter(v)
+            else:
+                setter = self._refuse_setter(v)
+            self.register_variable(_TYPES[v.type](
+                v.name, causality=Fmi2Causality[v.causality],
+                variability=Fmi2Variability[v.resolved_variability], setter=setter), nested=False)
+
+    # -- to be provided by subclasses ---------------------------------------------------------
+    def variables(self) -> list[Variable]:
+        raise NotImplementedError
+
+    def configure(self) -> None:
+        """Build the domain objects from the current parameter values; raise ClutchFmuError if invalid."""
+        raise NotImplementedError
+
+    def refresh_outputs(self) -> None:
+        raise NotImplementedError
+
+    def snapshot(self) -> dict:
+        raise NotImplementedError
+
+    def restore(self, snap: dict) -> None:
+        raise NotImplementedError
+
+    def check_parameter(self, name: str, value: Any) -> Any:
+        """Check one parameter value as it is set (finite by default); return the value to store."""
+        return value
+
+    # -- errors -------------------------------------------------------------------------------
+    def fail(self, message: str) -> ClutchFmuError:
+        """An error naming this instance; `raise self.fail(...)`."""
+        return ClutchFmuError(f"{self.instance_name}: {message}")
+
+    # -- setters ------------------------------------------------------------------------------
+    def _setter(self, v: Variable):
+        name, is_parameter, is_real = v.name, v.causality == "parameter", v.type == "Real"
+
+        def set_value(value):
+            if is_real and not math.isfinite(value):
+                raise self.fail(f"{name} = {value} is not a finite number")
+            if is_parameter:
+                if self.phase not in (INSTANTIATED, INITIALIZING):
+                    raise self.fail(f"{name} is a fixed parameter: set it before or during initialization")
+                try:
+                    value = self.check_parameter(name, value)
+                except ClutchFmuError as exc:
+                    raise self.fail(str(exc)) from None
+                setattr(self, name, value)
+                if self.phase == INITIALIZING:
+                    self._try_configure()
+                return
+            setattr(self, name, value)
+            self.on_input(name)
+
+        return set_value
+
+    def _refuse_setter(self, v: Variable):
+        def refuse(_value):
+            raise self.fail(f"{v.name} is an {v.causality} and cannot be set")
+        return refuse
+
+    def on_input(self, name: str) -> None:
+        """Hook after an input was set (for outputs that depend on it directly)."""
+
+    # -- FMI phases ---------------------------------------------------------------------------
+    def setup_experiment(self, start_time: float = 0.0, *args) -> None:
+        self.start_time = float(start_time)
+
+    def enter_initialization_mode(self, *args) -> None:
+        self.phase = INITIALIZING
+        self._try_configure()
+
+    def exit_initialization_mode(self) -> None:
+        self.configure()  # raises with the reason if the parameters are invalid
+        self.refresh_outputs()
+        self.phase = STEPPING
+
+    def terminate(self) -> None:
+        self.phase = TERMINATED
+
+    def _try_configure(self) -> None:
+        """Reconfigure during initialization so outputs follow parameters; errors wait for exit."""
+        try:
+            self.configure()
+            self.refresh_outputs()
+        except ClutchFmuError:
+            pass
+
+    def check_step(self, current_time: float, step_size: float, model_time: float) -> None:
+        """Refuse a step out of phase, of non-positive size, or from a time the model is not at."""
+        if self.phase != STEPPING:
+            raise self.fail(f"doStep called in phase '{self.phase}' (exit initialization mode first)")
+        if not step_size > 0.0:
+            raise self.fail(f"communication step size must be > 0 s, got {step_size}")
+        if abs(current_time - model_time) > 1e-9 * max(1.0, abs(model_time)):
+            raise self.fail(f"doStep from t = {current_time!r} s, but the model is at t = {model_time!r} s")
+
+    # -- FMU state ----------------------------------------------------------------------------
+    def _get_fmu_state(self) -> dict:
+        return {
+            "phase": self.phase,
+            "start_time": self.start_time,
+            "values": {v.name: getattr(self, v.name) for v in self.interface},
+            "model": self.snapshot() if self.phase in (INITIALIZING, STEPPING) else None,
+        }
+
+    def _set_fmu_state(self, state: dict) -> None:
+        for name, value in state["values"].items():
+            setattr(self, name, value)
+        self.phase = state["phase"]
+        self.start_time = state["start_time"]
+        if state["model"] is not None:
+            self.configure()
+            self.restore(state["model"])
+        for name, value in state["values"].items():  # outputs exactly as saved
+            setattr(self, name, value)

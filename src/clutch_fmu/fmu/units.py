@@ -1,0 +1,35 @@
+"""SI units used by the FMUs, as FMI 2.0 BaseUnit exponents (kg, m, s, A, K, mol, cd, rad).
+
+Names follow the FMI/Modelica convention ("N.m", "kg.m2"). Display units (mm for positions) are
+for people; values cross the FMI boundary in the base unit.
+"""
+
+from __future__ import annotations
+
+BASE_UNITS: dict[str, dict[str, int]] = {
+    "1": {},
+    "s": {"s": 1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "A": {"A": 1},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
+    "H": {"kg": 1, "m": 2, "s": -2, "A": -2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
+    "V.s/rad": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1},
+    "N.s/m": {"kg": 1, "s": -1},
+    "N/m": {"kg": 1, "s": -2},
+    "N/m2": {"kg": 1, "m": -1, "s": -2},
+    "N/m3": {"kg": 1, "m": -2, "s": -2},
+}
+
+DISPLAY_UNITS: dict[str, tuple[tuple[str, float], ...]] = {
+    "m": (("mm", 1000.0),),
+    "m/s": (("mm/s", 1000.0),),
+}
+"""Per unit: (display unit name, factor) with display value = factor * value."""

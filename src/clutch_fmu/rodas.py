@@ -1,0 +1,127 @@
+"""Rodas3: a stiffly accurate, L-stable Rosenbrock method of order 3 with an embedded order-2
+error estimate (Sandu et al., Atmos. Environ. 31, 1997; the KPP coefficient set), with step control.
+
+Written here, not taken from scipy, because scipy has no Rosenbrock method and its solvers cost
+0.1-0.2 ms of overhead per call, which the FMU pays at every 1 ms communication step; this one is
+scalar pure Python and takes about one step per millisecond on the actuator (NOTES finding 7).
+
+As in scipy's OdeSolver, the solver's state (`RodasState`: the step size to try next) is separate
+from the stepping (`Rodas3.integrate`), so a caller can save and restore it exactly. The problem is
+autonomous over one call (inputs held constant) and supplies:
+    f(y) -> dy/dt,
+    linear_solver(y, inv_hg) -> (r -> (I*inv_hg - J(y))^-1 r)   or None if singular.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+Vector = tuple[float, ...]
+
+# Rodas3 coefficients in the form (I/(h g) - J) k_i = f(y + sum a_ij k_j) + sum (c_ij/h) k_j
+GAMMA = 0.5
+A31, A41, A43 = 2.0, 2.0, 1.0          # a21 = a32 = a42 = 0
+C21, C31, C32 = 4.0, 1.0, -1.0
+C41, C42, C43 = 1.0, -1.0, -8.0 / 3.0
+# y_new = y + 2 k1 + k3 + k4 (= stage 4 point + k4: stiffly accurate); error estimate = k4
+
+
+class IntegrationError(RuntimeError):
+    """The solver could not meet the tolerance (step size underflow or non-finite state)."""
+
+
+@dataclass
+class RodasStats:
+    """Work counters, cumulative: accepted and rejected steps, f and Jacobian evaluations."""
+
+    steps: int = 0
+    rejected: int = 0
+    rhs_evaluations: int = 0
+    jacobian_evaluations: int = 0
+
+
+@dataclass
+class RodasState:
+    """Everything of the solver that carries over from one call to the next."""
+
+    next_step: float = 0.0  # step size to try first [s]; 0 means: choose one
+    stats: RodasStats = field(default_factory=RodasStats)
+
+
+@dataclass(frozen=True)
+class Rodas3:
+    """Error-controlled Rodas3 with tolerances `rtol` and per-component `atol` (units of y)."""
+
+    rtol: float
+    atol: Sequence[float]
+    max_step: float = float("inf")
+    safety: float = 0.9
+    min_factor: float = 0.2
+    max_factor: float = 5.0
+
+    def integrate(
+        self,
+        f: Callable[[Vector], Vector],
+        linear_solver: Callable[[Vector, float], Callable[[Vector], Vector] | None],
+        y: Vector,
+        span: float,
+        state: RodasState,
+    ) -> Vector:
+        """Advance y over `span` seconds; update `state` (next step size, counters) in place."""
+        if span <= 0.0:
+            return y
+        stats = state.stats
+        atol, rtol = self.atol, self.rtol
+        n = len(y)
+        h = state.next_step if state.next_step > 0.0 else min(1e-4, span)
+        h = min(h, self.max_step)
+        t = 0.0
+        min_step = 1e-14 * span + 1e-15
+        f0 = f(y)
+        stats.rhs_evaluations += 1
+        while True:
+            remaining = span - t
+            last = h >= remaining * (1.0 - 1e-12)
+            step = remaining if last else h
+            solve = linear_solver(y, 1.0 / (GAMMA * step))
+            stats.jacobian_evaluations += 1
+            if solve is None:
+                err = float("inf")
+            else:
+                ih = 1.0 / step
+                k1 = solve(f0)
+                k2 = solve(tuple(f0[i] + C21 * ih * k1[i] for i in range(n)))
+                f3 = f(tuple(y[i] + A31 * k1[i] for i in range(n)))
+                k3 = solve(tuple(f3[i] + ih * (C31 * k1[i] + C32 * k2[i]) for i in range(n)))
+                y4 = tuple(y[i] + A41 * k1[i] + A43 * k3[i] for i in range(n))
+                f4 = f(y4)
+                k4 = solve(tuple(f4[i] + ih * (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]) for i in range(n)))
+                stats.rhs_evaluations += 2
+                y_new = tuple(y4[i] + k4[i] for i in range(n))
+                err = 0.0
+                for i in range(n):
+                    scale = atol[i] + rtol * max(abs(y[i]), abs(y_new[i]))
+                    err = max(err, abs(k4[i]) / scale)
+                if err != err:  # NaN
+                    err = float("inf")
+            if err <= 1.0:
+                stats.steps += 1
+                t = span if last else t + step
+                y = y_new
+                factor = self.max_factor if err == 0.0 else min(
+                    self.max_factor, max(self.min_factor, self.safety * err ** (-1.0 / 3.0)))
+                if not last or step >= h * (1.0 - 1e-12):
+                    h = min(step * factor, self.max_step)
+                if last:
+                    state.next_step = h
+                    return y
+                f0 = f(y)
+                stats.rhs_evaluations += 1
+            else:
+                stats.rejected += 1
+                factor = self.min_factor if err == float("inf") else max(
+                    self.min_factor, self.safety * err ** (-1.0 / 3.0))
+                h = step * factor
+                if h < min_step:
+                    raise IntegrationError(f"step size {h:.3g} s below the minimum at t+{t:.6g} s")

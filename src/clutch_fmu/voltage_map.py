@@ -1,0 +1,109 @@
+"""Resistive voltage of the winding va(x3) [V] against armature current x3 [A] (paper Fig. 6).
+
+A table of measured or assumed points, interpolated by a monotone cubic (PCHIP: C1, no overshoot
+between points) and extrapolated linearly with the end slopes. The slopes at the knots come from
+scipy's PchipInterpolator once at load; evaluation is scalar pure Python because it runs inside the
+plant's right-hand side tens of thousands of times per simulated second.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from bisect import bisect_right
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+from .errors import ParameterError
+
+CURRENT_HEADER = "current [A]"
+VOLTAGE_HEADER = "voltage [V]"
+
+
+@dataclass(frozen=True)
+class VoltageMap:
+    """va(i): knots `current` [A] strictly increasing, `voltage` [V], PCHIP `slope` [V/A] at each knot."""
+
+    current: tuple[float, ...]
+    voltage: tuple[float, ...]
+    slope: tuple[float, ...]
+
+    @classmethod
+    def from_points(cls, current, voltage, origin: str = "voltage map") -> VoltageMap:
+        """Build from points; raise ParameterError if they are too few, not increasing or not finite."""
+        i = np.asarray(current, dtype=float)
+        v = np.asarray(voltage, dtype=float)
+        if i.ndim != 1 or i.shape != v.shape or i.size < 2:
+            raise ParameterError(f"{origin}: needs at least two (current, voltage) points")
+        if not (np.all(np.isfinite(i)) and np.all(np.isfinite(v))):
+            raise ParameterError(f"{origin}: values must be finite")
+        if np.any(np.diff(i) <= 0):
+            raise ParameterError(f"{origin}: current must be strictly increasing")
+        if np.any(np.diff(v) < 0):
+            raise ParameterError(f"{origin}: voltage must not decrease with current (a resistive map)")
+        slope = PchipInterpolator(i, v).derivative()(i)
+        return cls(tuple(i.tolist()), tuple(v.tolist()), tuple(float(s) for s in slope))
+
+    def __call__(self, i: float) -> tuple[float, float]:
+        """Return (va [V], dva/di [V/A]) at current i [A]."""
+        x = self.current
+        k = bisect_right(x, i) - 1
+        if k < 0:
+            return self.voltage[0] + self.slope[0] * (i - x[0]), self.slope[0]
+        if k >= len(x) - 1:
+            return self.voltage[-1] + self.slope[-1] * (i - x[-1]), self.slope[-1]
+        # cubic Hermite on [x_k, x_k+1]
+        h = x[k + 1] - x[k]
+        t = (i - x[k]) / h
+        y0, y1 = self.voltage[k], self.voltage[k + 1]
+        m0, m1 = self.slope[k] * h, self.slope[k + 1] * h
+        t2 = t * t
+        t3 = t2 * t
+        value = (2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * m0 + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * m1
+        deriv = ((6 * t2 - 6 * t) * y0 + (3 * t2 - 4 * t + 1) * m0 + (-6 * t2 + 6 * t) * y1
+                 + (3 * t2 - 2 * t) * m1) / h
+        return value, deriv
+
+    def inverse(self, v: float) -> float:
+        """Current i [A] with va(i) = v (bisection on the monotone map; for tests and initialization)."""
+        lo, hi = -1.0, 1.0
+        while self(lo)[0] > v:
+            lo *= 2.0
+        while self(hi)[0] < v:
+            hi *= 2.0
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if self(mid)[0] < v:
+                lo = mid
+            else:
+                hi = mid
+            if hi - lo <= 1e-15 * max(1.0, abs(mid)):
+                break
+        return 0.5 * (lo + hi)
+
+
+def load_voltage_map(path: str | Path) -> VoltageMap:
+    """Read a CSV with header `current [A],voltage [V]` ('#' lines are comments)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ParameterError(f"{path}: voltage map file not found") from None
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
+    rows = list(csv.reader(lines))
+    if not rows or [c.strip() for c in rows[0]] != [CURRENT_HEADER, VOLTAGE_HEADER]:
+        raise ParameterError(f"{path}: header must be '{CURRENT_HEADER},{VOLTAGE_HEADER}'")
+    current, voltage = [], []
+    for n, row in enumerate(rows[1:], start=2):
+        try:
+            a, b = (float(c) for c in row)
+        except ValueError:
+            raise ParameterError(f"{path}: data row {n}: expected two numbers, got {row}") from None
+        if not (math.isfinite(a) and math.isfinite(b)):
+            raise ParameterError(f"{path}: data row {n}: values must be finite")
+        current.append(a)
+        voltage.append(b)
+    return VoltageMap.from_points(current, voltage, str(path))
