@@ -13,7 +13,6 @@ from __future__ import annotations
 import hashlib
 import shutil
 import subprocess
-import sys
 import tempfile
 import zipfile
 from collections.abc import Callable
@@ -93,19 +92,21 @@ def _requirements() -> str:
             f"numpy>={numpy.__version__.split('.')[0]}.0\nscipy>={'.'.join(scipy.__version__.split('.')[:2])}\n")
 
 
-def compile_shim(dest: Path) -> bool:
-    """Compile the status shim to `dest` with gcc; False (and a warning) if no compiler is there."""
+def compile_shim(dest: Path) -> None:
+    """Compile the status shim to `dest` with the system's C compiler (gcc or cc).
+
+    Without the shim a pythonfmu FMU cannot report bad input as fmi2Error, so there is no fallback:
+    the build stops. Only linux64 is built: the shim is not compiled for other platforms.
+    """
     gcc = shutil.which("gcc") or shutil.which("cc")
     if gcc is None:
-        print("warning: no C compiler: the linux64 binary is pythonfmu's own, so bad input gives "
-              "fmi2Fatal instead of fmi2Error", file=sys.stderr)
-        return False
+        raise BuildError("no C compiler (gcc or cc) on PATH: it is needed for the FMU's status shim; "
+                         "install one (Debian: apt-get install gcc)")
     include = Path(fmpy.__file__).resolve().parent / "c-code"
     cmd = [gcc, "-shared", "-fPIC", "-O2", "-Wall", f"-I{include}", "-o", str(dest), str(SHIM_SOURCE), "-ldl"]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
-        raise BuildError(f"{SHIM_SOURCE}: compiling the status shim failed:\n{result.stderr.strip()}")
-    return True
+        raise BuildError(f"{SHIM_SOURCE}: compiling the status shim failed: {result.stderr.strip()}")
 
 
 def _files(spec: FmuSpec, workdir: Path) -> dict[str, bytes]:
@@ -125,17 +126,11 @@ def _files(spec: FmuSpec, workdir: Path) -> dict[str, bytes]:
         if not source.is_file():
             raise BuildError(f"{source}: data file of {spec.name} not found")
         files[f"resources/models/{name}"] = source.read_bytes()
-    binaries = PYTHONFMU_DIR / "resources" / "binaries"
-    wrapper = (binaries / "linux64" / "libpythonfmu-export.so").read_bytes()
+    wrapper = PYTHONFMU_DIR / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
     shim = workdir / f"{spec.name}.so"
-    if compile_shim(shim):
-        files[f"binaries/linux64/{spec.name}.so"] = shim.read_bytes()
-        files["binaries/linux64/pythonfmu-export.so"] = wrapper
-    else:
-        files[f"binaries/linux64/{spec.name}.so"] = wrapper
-    dll = binaries / "win64" / "pythonfmu-export.dll"
-    if dll.is_file():  # no shim on Windows: bad input is fmi2Fatal there
-        files[f"binaries/win64/{spec.name}.dll"] = dll.read_bytes()
+    compile_shim(shim)
+    files[f"binaries/linux64/{spec.name}.so"] = shim.read_bytes()
+    files["binaries/linux64/pythonfmu-export.so"] = wrapper.read_bytes()
     return files
 
 

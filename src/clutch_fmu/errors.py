@@ -2,7 +2,7 @@
 
 
 class ClutchFmuError(Exception):
-    """Base class. Raised inside an FMU it becomes fmi2Error (see `clutch_fmu.fmu.shim`), not fatal."""
+    """Base class. Inside an FMU the slave turns it into a logged fmi2Error (`fmu/slave_base.py`)."""
 
 
 class ParameterError(ClutchFmuError, ValueError):

@@ -86,19 +86,16 @@ class ActuatorSlave(SlaveBase):
 
     def check_parameter(self, name, value):
         if name in self.nominal.values():
-            return check_value(name, value, "parameter")
+            return check_value(name, value, self.instance_name)
         if name == "friction_model" and value not in FRICTION_MODEL_CODES:
-            raise ClutchFmuError(f"friction_model must be 0 or 1, got {value}")
+            raise self.fail(f"friction_model must be 0 or 1, got {value}")
         if name.startswith(("rtol", "atol")) and not value > 0.0:
-            raise ClutchFmuError(f"{name} must be > 0, got {value}")
+            raise self.fail(f"{name} must be > 0, got {value}")
         return value
 
     def configure(self) -> None:
-        try:
-            params = from_values({k: getattr(self, k) for k in self.nominal.values()},
-                                 self.nominal.voltage_map, self.instance_name)
-        except ClutchFmuError as exc:
-            raise ClutchFmuError(str(exc)) from None
+        params = from_values({k: getattr(self, k) for k in self.nominal.values()},
+                             self.nominal.voltage_map, self.instance_name)
         tol = SolverTolerances(self.rtol, self.atol_position, self.atol_velocity, self.atol_current)
         self.plant = ActuatorPlant(params, FRICTION_MODEL_CODES[self.friction_model], tol)
         self.plant.load = self.load_force
@@ -123,13 +120,13 @@ class ActuatorSlave(SlaveBase):
     def restore(self, snap: dict) -> None:
         self.plant.restore(snap)
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
+    def advance(self, current_time: float, step_size: float) -> None:
         plant = self.plant
         self.check_step(current_time, step_size, plant.time if plant else 0.0)
         plant.time = current_time
         try:
             plant.advance(self.u, self.load_force, step_size)
         except (IntegrationError, ClutchFmuError) as exc:
+            plant.time = current_time
             raise self.fail(f"step from t = {current_time:.9g} s failed: {exc}") from None
         self.refresh_outputs()
-        return True

@@ -1,9 +1,10 @@
 """What every clutch-fmu slave shares: variables from a `Variable` list, checked setters, the FMI
 phase, and an honest FMU state (every value plus the domain object's snapshot).
 
-Errors: a `ClutchFmuError` raised here leaves pythonfmu as a fatal Python exception; the FMU's
-status shim (`shim/status_shim.c`) recognizes its name in the message and returns fmi2Error instead,
-so a host sees a recoverable error with the message, as FMI intends for bad input.
+Errors: bad input raises `ClutchFmuError` inside the slave; the FMI entry points here catch it, log
+its message with status fmi2Error and return normally (a rejected value is not stored, a failed
+step returns False). The FMU's status shim (`shim/status_shim.c`) turns that call's status into
+fmi2Error. Any other exception is a bug and stays fmi2Fatal: pythonfmu then discards the instance.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import math
 from typing import Any
 
 from pythonfmu import Fmi2Slave
-from pythonfmu.enums import Fmi2Causality, Fmi2Variability
+from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
 from ..errors import ClutchFmuError
@@ -24,7 +25,7 @@ INSTANTIATED, INITIALIZING, STEPPING, TERMINATED = "instantiated", "initializati
 
 class SlaveBase(Fmi2Slave):
     """Base of the project's slaves. Subclasses provide `variables()`, `configure()`, `snapshot()`,
-    `restore()`, `refresh_outputs()` and `do_step()`; attribute names equal variable names."""
+    `restore()`, `refresh_outputs()` and `advance()`; attribute names equal variable names."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -59,8 +60,13 @@ class SlaveBase(Fmi2Slave):
     def restore(self, snap: dict) -> None:
         raise NotImplementedError
 
+    def advance(self, current_time: float, step_size: float) -> None:
+        """Integrate one communication step; raise ClutchFmuError if it cannot be taken."""
+        raise NotImplementedError
+
     def check_parameter(self, name: str, value: Any) -> Any:
-        """Check one parameter value as it is set (finite by default); return the value to store."""
+        """Check one parameter value as it is set; return the value to store. Raise a
+        ClutchFmuError that names this instance (`self.fail`) if it is invalid."""
         return value
 
     # -- errors -------------------------------------------------------------------------------
@@ -68,32 +74,39 @@ class SlaveBase(Fmi2Slave):
         """An error naming this instance; `raise self.fail(...)`."""
         return ClutchFmuError(f"{self.instance_name}: {message}")
 
+    def report(self, exc: ClutchFmuError) -> None:
+        """Log the error with status fmi2Error (the shim then returns fmi2Error for this call)."""
+        message = str(exc)
+        if not message.startswith(f"{self.instance_name}:"):
+            message = f"{self.instance_name}: {message}"
+        self.log(message, Fmi2Status.error)
+
     # -- setters ------------------------------------------------------------------------------
     def _setter(self, v: Variable):
         name, is_parameter, is_real = v.name, v.causality == "parameter", v.type == "Real"
 
         def set_value(value):
-            if is_real and not math.isfinite(value):
-                raise self.fail(f"{name} = {value} is not a finite number")
-            if is_parameter:
-                if self.phase not in (INSTANTIATED, INITIALIZING):
-                    raise self.fail(f"{name} is a fixed parameter: set it before or during initialization")
-                try:
+            try:
+                if is_real and not math.isfinite(value):
+                    raise self.fail(f"{name} = {value} is not a finite number")
+                if is_parameter:
+                    if self.phase not in (INSTANTIATED, INITIALIZING):
+                        raise self.fail(f"{name} is a fixed parameter: set it before or in initialization")
                     value = self.check_parameter(name, value)
-                except ClutchFmuError as exc:
-                    raise self.fail(str(exc)) from None
+                    setattr(self, name, value)
+                    if self.phase == INITIALIZING:
+                        self._try_configure()
+                    return
                 setattr(self, name, value)
-                if self.phase == INITIALIZING:
-                    self._try_configure()
-                return
-            setattr(self, name, value)
-            self.on_input(name)
+                self.on_input(name)
+            except ClutchFmuError as exc:
+                self.report(exc)
 
         return set_value
 
     def _refuse_setter(self, v: Variable):
         def refuse(_value):
-            raise self.fail(f"{v.name} is an {v.causality} and cannot be set")
+            self.report(self.fail(f"{v.name} is an {v.causality} and cannot be set"))
         return refuse
 
     def on_input(self, name: str) -> None:
@@ -108,9 +121,21 @@ class SlaveBase(Fmi2Slave):
         self._try_configure()
 
     def exit_initialization_mode(self) -> None:
-        self.configure()  # raises with the reason if the parameters are invalid
+        try:
+            self.configure()  # raises with the reason if the parameters are invalid
+        except ClutchFmuError as exc:
+            self.report(exc)
+            return
         self.refresh_outputs()
         self.phase = STEPPING
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            self.advance(current_time, step_size)
+        except ClutchFmuError as exc:
+            self.report(exc)
+            return False
+        return True
 
     def terminate(self) -> None:
         self.phase = TERMINATED
@@ -142,6 +167,12 @@ class SlaveBase(Fmi2Slave):
         }
 
     def _set_fmu_state(self, state: dict) -> None:
+        try:
+            self._restore_state(state)
+        except (ClutchFmuError, KeyError, TypeError, ValueError) as exc:
+            self.report(self.fail(f"invalid FMU state: {exc}"))
+
+    def _restore_state(self, state: dict) -> None:
         for name, value in state["values"].items():
             setattr(self, name, value)
         self.phase = state["phase"]

@@ -1,13 +1,14 @@
 /*
  * status_shim.c - the FMU's binary: forwards every FMI 2.0 call to pythonfmu's wrapper library
- * (pythonfmu-export.so beside this file) and corrects one status.
+ * (pythonfmu-export.so beside this file) and gives bad input the status FMI asks for.
  *
- * pythonfmu turns every Python exception into fmi2Fatal. FMI 2.0 reserves fmi2Fatal for a corrupted
- * model; bad input (a NaN, a negative mass, a step the FMU cannot take) is fmi2Error: the instance
- * can still be terminated, freed or reset. The Python slaves raise ClutchFmuError for exactly those
- * cases; this shim sees the exception's name in the message pythonfmu logs just before returning
- * fmi2Fatal, forwards the message with fmi2Error, and returns fmi2Error. Every other exception stays
- * fatal. Nothing else is changed; the cost is one indirect call.
+ * pythonfmu 0.7.0 has no way for Python code to return fmi2Error: an exception becomes fmi2Fatal
+ * and also releases the Python instance (handle_py_exception -> cleanPyObject), so the next call
+ * on it crashes. The project's slaves therefore never raise for bad input: they log the reason
+ * with status fmi2Error through pythonfmu's log queue and return normally. This shim keeps
+ * pythonfmu's logging always on, sees such a message during a call, and returns fmi2Error for that
+ * call. Messages of status warning and worse always reach the host's logger; fmi2OK messages only
+ * when the host turned logging on. Nothing else is changed; the cost is one indirect call.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -18,14 +19,14 @@
 
 #include "fmi2Functions.h"
 
-#define MARKER "ClutchFmuError("
 #define INNER_LIBRARY "pythonfmu-export.so"
 
 typedef struct {
     fmi2Component inner;
     fmi2CallbackFunctions host;
     fmi2CallbackFunctions mine;
-    int user_error;
+    int host_logging;
+    int call_error;
 } Shim;
 
 static struct {
@@ -73,7 +74,7 @@ static const char *load_inner(void)
     return NULL;
 }
 
-/* The logger given to pythonfmu: formats, marks ClutchFmuError, forwards with '%' escaped. */
+/* The logger given to pythonfmu: notes an fmi2Error message, forwards with '%' escaped. */
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                         fmi2String category, fmi2String message, ...)
 {
@@ -83,33 +84,21 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     va_start(args, message);
     vsnprintf(text, sizeof text, message ? message : "", args);
     va_end(args);
-    char *marked = status == fmi2Fatal ? strstr(text, MARKER) : NULL;
-    if (marked) {
-        /* "Fatal py exception encountered: [doStep] ...\nClutchFmuError('reason')" -> "reason" */
-        s->user_error = 1;
-        status = fmi2Error;
-        category = "logStatusError";
-        char *start = marked + strlen(MARKER);
-        char quote = *start;
-        char *end = strrchr(start + 1, quote);
-        if ((quote == '\'' || quote == '"') && end) {
-            *end = '\0';
-            memmove(text, start + 1, strlen(start + 1) + 1);
-        }
-    }
+    if (status == fmi2Error) s->call_error = 1;
+    if (!s->host.logger || (status == fmi2OK && !s->host_logging)) return;
     size_t j = 0;
     for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
         if (text[i] == '%') escaped[j++] = '%';
         escaped[j++] = text[i];
     }
     escaped[j] = '\0';
-    if (s->host.logger) s->host.logger(s->host.componentEnvironment, instance, status, category, escaped);
+    s->host.logger(s->host.componentEnvironment, instance, status, category, escaped);
 }
 
 static fmi2Status mapped(Shim *s, fmi2Status status)
 {
-    if (status == fmi2Fatal && s->user_error) status = fmi2Error;
-    s->user_error = 0;
+    if (s->call_error && status < fmi2Error) status = fmi2Error;
+    s->call_error = 0;
     return status;
 }
 
@@ -132,11 +121,14 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     s->mine = s->host;
     s->mine.logger = shim_logger;
     s->mine.componentEnvironment = s;
-    s->inner = lib.Instantiate(name, type, guid, resources, &s->mine, visible, loggingOn);
+    s->host_logging = loggingOn;
+    s->inner = lib.Instantiate(name, type, guid, resources, &s->mine, visible, fmi2True);
     if (!s->inner) {
         free(s);
         return NULL;
     }
+    lib.SetDebugLogging(s->inner, fmi2True, 0, NULL); /* the shim must see every error message */
+    s->call_error = 0;
     return s;
 }
 
@@ -152,7 +144,14 @@ void fmi2FreeInstance(fmi2Component c)
 #define FORWARD(name, params, args) \
     fmi2Status fmi2##name params { if (!c) return fmi2Error; return mapped(S, lib.name args); }
 
-FORWARD(SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]), (S->inner, on, n, cats))
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[])
+{
+    (void)n;
+    (void)cats;
+    if (!c) return fmi2Error;
+    S->host_logging = on; /* pythonfmu's own logging stays on: errors must reach the shim */
+    return fmi2OK;
+}
 FORWARD(SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1),
         (S->inner, td, tol, t0, sd, t1))
 FORWARD(EnterInitializationMode, (fmi2Component c), (S->inner))

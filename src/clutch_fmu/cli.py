@@ -1,0 +1,47 @@
+"""The `clutch-fmu` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import ClutchFmuError
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="clutch-fmu", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    build = sub.add_parser("build", help="build the FMUs")
+    build.add_argument("--out", default="fmus", help="output folder (default: fmus/)")
+    build.add_argument("names", nargs="*", help="FMUs to build (default: all)")
+
+    demo = sub.add_parser("demo", help="open-loop duty step on the ClutchActuator FMU (builds it if missing)")
+    demo.add_argument("--fmus", default="fmus", help="folder of the built FMUs (default: fmus/)")
+    demo.add_argument("--out", default="out/demo", help="folder for demo.csv and demo.png")
+    demo.add_argument("--duty", type=float, default=0.15, help="duty after the step (default 0.15)")
+    demo.add_argument("--stop-time", type=float, default=1.5, help="simulated time [s]")
+
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "build":
+            from .build import build_all
+            for path in build_all(args.out, args.names or None):
+                print(f"built {path}")
+        elif args.command == "demo":
+            from .build import build_all
+            from .demo import run_demo
+            fmu = Path(args.fmus) / "ClutchActuator.fmu"
+            if not fmu.is_file():
+                build_all(args.fmus, ["ClutchActuator"])
+            run_demo(fmu, Path(args.out), duty=args.duty, stop_time=args.stop_time)
+            print(f"wrote {Path(args.out) / 'demo.csv'} and {Path(args.out) / 'demo.png'}")
+    except (ClutchFmuError, RuntimeError, OSError) as exc:
+        print(f"clutch-fmu: error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
