@@ -33,15 +33,40 @@ class SlaveBase(Fmi2Slave):
         self.start_time = 0.0
         self.interface: tuple[Variable, ...] = tuple(self.variables())
         self.by_name = {v.name: v for v in self.interface}
+        self._real_names: dict[int, str] = {}
+        self._real_setters: dict[int, Any] = {}
         for v in self.interface:
             setattr(self, v.name, v.start if v.start is not None else (0.0 if v.type == "Real" else 0))
             if v.causality in ("input", "parameter"):
                 setter = self._setter(v)
             else:
                 setter = self._refuse_setter(v)
-            self.register_variable(_TYPES[v.type](
+            variable = _TYPES[v.type](
                 v.name, causality=Fmi2Causality[v.causality],
-                variability=Fmi2Variability[v.resolved_variability], setter=setter), nested=False)
+                variability=Fmi2Variability[v.resolved_variability], setter=setter)
+            self.register_variable(variable, nested=False)
+            if v.type == "Real":
+                self._real_names[variable.value_reference] = v.name
+                self._real_setters[variable.value_reference] = setter
+
+    # -- the hot path: pythonfmu calls these at every communication step -----------------------
+    def get_real(self, vrs: list[int]) -> list[float]:
+        """Values by value reference; pythonfmu's version type-checks each one (3x slower)."""
+        names = self._real_names
+        try:
+            return [getattr(self, names[vr]) for vr in vrs]
+        except KeyError as exc:
+            self.report(self.fail(f"getReal: value reference {exc.args[0]} is not a Real variable"))
+            return [0.0] * len(vrs)
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        setters = self._real_setters
+        for vr, value in zip(vrs, values, strict=True):
+            setter = setters.get(vr)
+            if setter is None:
+                self.report(self.fail(f"setReal: value reference {vr} is not a Real variable"))
+            else:
+                setter(value)
 
     # -- to be provided by subclasses ---------------------------------------------------------
     def variables(self) -> list[Variable]:
