@@ -29,17 +29,21 @@ typedef struct {
     int call_error;
 } Shim;
 
+/* Every FMI 2.0 co-simulation function, once (X-macro). */
+#define FMI2_FUNCTIONS(X) \
+    X(GetTypesPlatform) X(GetVersion) X(SetDebugLogging) X(Instantiate) X(FreeInstance) \
+    X(SetupExperiment) X(EnterInitializationMode) X(ExitInitializationMode) X(Terminate) \
+    X(Reset) X(GetReal) X(GetInteger) X(GetBoolean) X(GetString) X(SetReal) \
+    X(SetInteger) X(SetBoolean) X(SetString) X(GetFMUstate) X(SetFMUstate) \
+    X(FreeFMUstate) X(SerializedFMUstateSize) X(SerializeFMUstate) X(DeSerializeFMUstate) \
+    X(GetDirectionalDerivative) X(SetRealInputDerivatives) X(GetRealOutputDerivatives) \
+    X(DoStep) X(CancelStep) X(GetStatus) X(GetRealStatus) X(GetIntegerStatus) \
+    X(GetBooleanStatus) X(GetStringStatus)
+
 static struct {
     void *handle;
 #define SLOT(name) fmi2##name##TYPE *name;
-    SLOT(GetTypesPlatform) SLOT(GetVersion) SLOT(SetDebugLogging) SLOT(Instantiate) SLOT(FreeInstance)
-    SLOT(SetupExperiment) SLOT(EnterInitializationMode) SLOT(ExitInitializationMode) SLOT(Terminate)
-    SLOT(Reset) SLOT(GetReal) SLOT(GetInteger) SLOT(GetBoolean) SLOT(GetString) SLOT(SetReal)
-    SLOT(SetInteger) SLOT(SetBoolean) SLOT(SetString) SLOT(GetFMUstate) SLOT(SetFMUstate)
-    SLOT(FreeFMUstate) SLOT(SerializedFMUstateSize) SLOT(SerializeFMUstate) SLOT(DeSerializeFMUstate)
-    SLOT(GetDirectionalDerivative) SLOT(SetRealInputDerivatives) SLOT(GetRealOutputDerivatives)
-    SLOT(DoStep) SLOT(CancelStep) SLOT(GetStatus) SLOT(GetRealStatus) SLOT(GetIntegerStatus)
-    SLOT(GetBooleanStatus) SLOT(GetStringStatus)
+    FMI2_FUNCTIONS(SLOT)
 #undef SLOT
 } lib;
 
@@ -61,14 +65,7 @@ static const char *load_inner(void)
     }
 #define LOAD(name) lib.name = (fmi2##name##TYPE *)dlsym(h, "fmi2" #name); \
     if (!lib.name) { snprintf(error, sizeof error, "%s lacks fmi2" #name, path); return error; }
-    LOAD(GetTypesPlatform) LOAD(GetVersion) LOAD(SetDebugLogging) LOAD(Instantiate) LOAD(FreeInstance)
-    LOAD(SetupExperiment) LOAD(EnterInitializationMode) LOAD(ExitInitializationMode) LOAD(Terminate)
-    LOAD(Reset) LOAD(GetReal) LOAD(GetInteger) LOAD(GetBoolean) LOAD(GetString) LOAD(SetReal)
-    LOAD(SetInteger) LOAD(SetBoolean) LOAD(SetString) LOAD(GetFMUstate) LOAD(SetFMUstate)
-    LOAD(FreeFMUstate) LOAD(SerializedFMUstateSize) LOAD(SerializeFMUstate) LOAD(DeSerializeFMUstate)
-    LOAD(GetDirectionalDerivative) LOAD(SetRealInputDerivatives) LOAD(GetRealOutputDerivatives)
-    LOAD(DoStep) LOAD(CancelStep) LOAD(GetStatus) LOAD(GetRealStatus) LOAD(GetIntegerStatus)
-    LOAD(GetBooleanStatus) LOAD(GetStringStatus)
+    FMI2_FUNCTIONS(LOAD)
 #undef LOAD
     lib.handle = h;
     return NULL;
