@@ -3,7 +3,8 @@ error estimate (Sandu et al., Atmos. Environ. 31, 1997; the KPP coefficient set)
 
 Written here, not taken from scipy, because scipy has no Rosenbrock method and its solvers cost
 0.1-0.2 ms of overhead per call, which the FMU pays at every 1 ms communication step; this one is
-scalar pure Python and takes about one step per millisecond on the actuator (NOTES finding 7).
+scalar pure Python, L-stable (the stiff current and friction modes do not limit its step) and
+takes about two steps per millisecond on the actuator (benchmarks/plant_fmu.py).
 
 As in scipy's OdeSolver, the solver's state (`RodasState`: the step size to try next) is separate
 from the stepping (`Rodas3.integrate`), so a caller can save and restore it exactly. The problem is
