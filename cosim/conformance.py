@@ -38,7 +38,8 @@ option   cross-check-reference        --reference DIR: each output of a run on D
                                       and _ref.opt within fmpy's cross-check band of _ref.csv (crosscheck.py)
 
 `run_check(args)` is the command line (`add_check_arguments` declares it): one line per finding
-`FILE: element: rule: ok|FAILED: message`, a summary table, exit status 1 on any failure.
+`FILE: element: rule: ok|WAIVED|FAILED: message`, a summary table, exit status 1 on any failure.
+`--waivers FILE` accepts the known failures a file lists, each within its bound (conformance_waivers).
 """
 
 from __future__ import annotations
@@ -58,15 +59,22 @@ RULES = (*STATIC_RULES, *DYNAMIC_RULES)
 
 @dataclass(frozen=True)
 class Finding:
+    """One rule's verdict on one element of one FMU. `values`: what a measuring rule measured (by
+    quantity); `waiver`: the reason a known failure is accepted (then `passed` is True)."""
+
     fmu: Path
     element: str
     rule: str
     message: str
     passed: bool
+    values: tuple[tuple[str, float], ...] = ()
+    waiver: str = ""
 
     def line(self) -> str:
-        verdict = "ok" if self.passed else "FAILED"
+        verdict = "WAIVED" if self.waiver else "ok" if self.passed else "FAILED"
         message = " ".join(self.message.split())
+        if self.waiver:
+            message += f" (waived: {' '.join(self.waiver.split())})"
         return f"{self.fmu}: {self.element}: {self.rule}: {verdict}" + (f": {message}" if message else "")
 
 
@@ -82,8 +90,10 @@ def check_fmu(
     path = Path(path)
     findings: list[Finding] = []
 
-    def emit(element: str, rule: str, message: str, passed: bool) -> None:
-        findings.append(Finding(path, element, rule, message, passed))
+    def emit(
+        element: str, rule: str, message: str, passed: bool, values: dict[str, float] | None = None
+    ) -> None:
+        findings.append(Finding(path, element, rule, message, passed, tuple((values or {}).items())))
 
     md = check_static(path, emit)
     if dynamic:
@@ -120,11 +130,18 @@ def junit_xml(findings: Iterable[Finding]) -> bytes:
     root = Element("testsuites", name="fmi2-conformance")
     for fmu, items in by_fmu.items():
         suite = SubElement(
-            root, "testsuite", name=str(fmu), tests=str(len(items)), failures=str(len(failures(items)))
+            root,
+            "testsuite",
+            name=str(fmu),
+            tests=str(len(items)),
+            failures=str(len(failures(items))),
+            skipped=str(sum(1 for f in items if f.waiver)),
         )
         for f in items:
             case = SubElement(suite, "testcase", classname=fmu.stem, name=f"{f.rule} [{f.element}]")
-            if f.passed:
+            if f.waiver:
+                SubElement(case, "skipped", message=f"waived: {f.waiver}").text = f.line()
+            elif f.passed:
                 if f.message:
                     SubElement(case, "system-out").text = f.message
             else:
@@ -133,16 +150,18 @@ def junit_xml(findings: Iterable[Finding]) -> bytes:
 
 
 def summary_table(findings: list[Finding], paths: list[Path]) -> str:
-    rows = [("FMU", "rules", "passed", "failed", "result")]
+    rows = [("FMU", "rules", "passed", "waived", "failed", "result")]
     for path in paths:
         items = [f for f in findings if f.fmu == path]
         failed = {f.rule for f in failures(items)}
+        waived = {f.rule for f in items if f.waiver} - failed
         rules = {f.rule for f in items}
         rows.append(
             (
                 str(path),
                 str(len(rules)),
-                str(len(rules - failed)),
+                str(len(rules - failed - waived)),
+                str(len(waived)),
                 str(len(failed)),
                 "FAIL" if failed else "pass",
             )
@@ -159,7 +178,8 @@ def summary_table(findings: list[Finding], paths: list[Path]) -> str:
     return "\n".join(lines)
 
 
-def add_check_arguments(parser: argparse.ArgumentParser) -> None:
+def add_check_arguments(parser: argparse.ArgumentParser, default_waivers: Path | None = None) -> None:
+    """The command's options; `default_waivers`: the waiver file used unless --waivers or --no-waivers."""
     parser.add_argument("fmus", nargs="*", type=Path, help="FMU files (default: every *.fmu in ./fmus/)")
     parser.add_argument("--static-only", action="store_true", help="only the rules on the archive and XML")
     parser.add_argument("--failures-only", action="store_true", help="print failed findings only")
@@ -170,6 +190,17 @@ def add_check_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=CHILD_TIMEOUT,
         help=f"seconds a child process may run an FMU (default {CHILD_TIMEOUT:g})",
+    )
+    parser.add_argument(
+        "--waivers",
+        type=Path,
+        metavar="FILE",
+        default=default_waivers,
+        help="accept the known failures this TOML file lists, each within its bound, printed as WAIVED "
+        + (f"(default {default_waivers})" if default_waivers else "(conformance_waivers.py)"),
+    )
+    parser.add_argument(
+        "--no-waivers", action="store_true", help="waive nothing: every failure fails"
     )
     parser.add_argument(
         "--reference",
@@ -191,6 +222,16 @@ def run_check(args: argparse.Namespace) -> int:
     if missing:
         print(f"check: not found: {', '.join(map(str, missing))}")
         return 2
+    waivers = []
+    waiver_file = None if getattr(args, "no_waivers", False) else getattr(args, "waivers", None)
+    if waiver_file is not None:
+        from .conformance_waivers import WaiverError, load_waivers
+
+        try:
+            waivers = load_waivers(waiver_file)
+        except WaiverError as exc:
+            print(f"check: {exc}")
+            return 2
     compared = []
     if getattr(args, "reference", None) is not None:
         from .crosscheck import CrossCheckError, reference_findings
@@ -208,6 +249,10 @@ def run_check(args: argparse.Namespace) -> int:
         timeout=getattr(args, "timeout", CHILD_TIMEOUT),
     )
     findings += compared
+    if waivers:
+        from .conformance_waivers import apply_waivers
+
+        findings = apply_waivers(findings, waivers)
     for f in findings:
         if not (f.passed and getattr(args, "failures_only", False)):
             print(f.line())

@@ -53,9 +53,20 @@ from .fmilog import release, routed_callbacks
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 STEPS_PER_RUN = 10
 CYCLES, WARM_UP = 100, 10
-RSS_TOLERANCE = 256 * 1024
-OBJECT_TOLERANCE = 100
-FD_TOLERANCE = 0
+# no-leak: what an instantiate/free cycle may leave behind, on average over CYCLES cycles (a
+# waiver, conformance_waivers.py, may raise a limit for a known finding of a third-party part)
+LEAK_LIMITS: dict[str, float] = {
+    "resident_kib_per_instance": 2.56,  # 256 KiB over the 100 cycles: allocator noise
+    "python_objects_per_instance": 0.5,  # gc-tracked objects: one per instance is a leak
+    "sys_path_entries": 0.0,
+    "open_file_descriptors": 0.0,
+}
+LEAK_LABELS = {  # quantity -> (what it is, its unit as printed)
+    "resident_kib_per_instance": ("resident memory", " KiB per instance"),
+    "python_objects_per_instance": ("Python objects", " per instance"),
+    "sys_path_entries": ("sys.path entries", ""),
+    "open_file_descriptors": ("open file descriptors", ""),
+}
 CHILD_TIMEOUT = 300.0
 
 # Every function an FMI 2.0 co-simulation binary exports (also those it does not support: they return
@@ -125,7 +136,8 @@ ELEMENTS = {  # the element a finding of the rule names when no single call is t
     "fmu-state-serialize": "fmi2SerializeFMUstate/fmi2DeSerializeFMUstate",
 }
 
-Emit = Callable[[str, str, str, bool], None]  # (element, rule, message, passed)
+# (element, rule, message, passed[, values]): values, for a rule that measures, by quantity name
+Emit = Callable[..., None]
 
 
 def status_name(status: int) -> str:
@@ -426,28 +438,24 @@ def step_instantiate_free(t: Target, emit: Emit) -> None:
         emit(CYCLE, "repeated-instantiate", f"cycle {done + 1} of {WARM_UP + CYCLES}: {exc}", False)
         return
     emit(CYCLE, "repeated-instantiate", f"{WARM_UP + CYCLES} instantiate/free cycles succeeded", True)
-    grew = {
-        "resident memory": (rss, RSS_TOLERANCE, "KiB"),
-        "Python objects": (objects, OBJECT_TOLERANCE, ""),
-        "sys.path entries": (paths, 0, ""),
-        "open file descriptors": (files, FD_TOLERANCE, ""),
+    values = {
+        "resident_kib_per_instance": round(rss / 1024 / CYCLES, 2),
+        "python_objects_per_instance": round(objects / CYCLES, 2),
+        "sys_path_entries": float(paths),
+        "open_file_descriptors": float(files),
     }
+    passed, message = leak_verdict(values, LEAK_LIMITS)
+    emit(CYCLE, "no-leak", f"{CYCLES} cycles after {WARM_UP} warm-up: {message}", passed, values)
 
-    def show(value: int, unit: str) -> str:
-        return f"{value / 1024:+.0f} KiB" if unit else f"{value:+d}"
 
+def leak_verdict(values: dict[str, float], limits: dict[str, float]) -> tuple[bool, str]:
+    """Whether the measured growth `values` is within `limits`, and the message that says so."""
     text = ", ".join(
-        f"{name} {show(value, unit)} (tolerance {show(limit, unit)})"
-        for name, (value, limit, unit) in grew.items()
+        f"{LEAK_LABELS[name][0]} {value:+g}{LEAK_LABELS[name][1]} (limit {limits[name]:g})"
+        for name, value in values.items()
     )
-    bad = [name for name, (value, limit, _unit) in grew.items() if value > limit]
-    emit(
-        CYCLE,
-        "no-leak",
-        f"{CYCLES} cycles after {WARM_UP} warm-up: {text}"
-        + (f": {', '.join(bad)} grew beyond the tolerance" if bad else ""),
-        not bad,
-    )
+    bad = [LEAK_LABELS[name][0] for name, value in values.items() if value > limits[name]]
+    return not bad, text + (f": {', '.join(bad)} beyond the limit" if bad else "")
 
 
 def _probe(
@@ -796,7 +804,7 @@ def check_dynamic(fmu: Path, emit: Emit, timeout: float = CHILD_TIMEOUT, isolate
             for line in results.read_text().splitlines() if results.is_file() else []:
                 record = json.loads(line)
                 if "finding" in record:
-                    emit(*record["finding"])
+                    emit(*record["finding"], record.get("values"))
                     reported.add(record["finding"][1])
                 elif record.get("event") == "start":
                     current = record["step"]
@@ -870,8 +878,10 @@ def _child(argv: list[str] | None = None) -> int:
             out.write(json.dumps(record) + "\n")
             out.flush()
 
-        def emit(element: str, rule: str, message: str, passed: bool) -> None:
-            write({"finding": [element, rule, message, bool(passed)]})
+        def emit(
+            element: str, rule: str, message: str, passed: bool, values: dict | None = None
+        ) -> None:
+            write({"finding": [element, rule, message, bool(passed)], "values": values})
 
         outcome = run_steps(
             args.fmu,

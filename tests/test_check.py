@@ -24,9 +24,11 @@ from cosim.conformance import (
     junit_xml,
     run_check,
 )
+from cosim.conformance_waivers import WaiverError, apply_waivers, load_waivers
 
 OUR_FMUS = ("ClutchActuator", "TripleStepController", "PIDController")
 PYTHONFMU_LEAK = "no-leak"  # the known finding on our FMUs (see test_our_fmus_do_not_leak)
+OUR_WAIVERS = Path(__file__).resolve().parents[1] / "models" / "conformance-waivers.toml"
 
 
 def patched_c_fmu(out: Path, identifier: str, replacements: list[tuple[str, str]]) -> Path:
@@ -116,8 +118,9 @@ def test_our_fmus_pass_every_rule_but_the_known_leak(checked, name):
 @pytest.mark.xfail(
     strict=True,
     reason="pythonfmu 0.7.0's C++ loader keeps 1 list per instance (the MRO of the class it inspects) and "
-    "~6 KiB per instance after fmi2FreeInstance; the sys.path growth and the class per instance are "
-    "fixed in the generated entry module (test_entry_module_does_not_grow_sys_path)",
+    "5-10 KiB per instance after fmi2FreeInstance (waived within that bound: "
+    "test_the_waiver_covers_exactly_pythonfmus_leak); the sys.path growth and the class per instance "
+    "are fixed in the generated entry module (test_entry_module_does_not_grow_sys_path)",
 )
 @pytest.mark.parametrize("name", OUR_FMUS)
 def test_our_fmus_do_not_leak(checked, name):
@@ -157,8 +160,9 @@ def test_a_leaking_instance_is_measured(checked):
     assert failed(findings) == {"no-leak": ["fmi2Instantiate/fmi2FreeInstance"]}
     message = by_rule(findings, "no-leak")[0].message
     assert "open file descriptors +100 " in message
-    resident = int(re.search(r"resident memory \+(\d+) KiB", message).group(1))
-    assert resident >= 100 * 64 * 0.9  # 64 KiB per instance
+    resident = float(re.search(r"resident memory \+([\d.]+) KiB per instance", message).group(1))
+    assert resident >= 64 * 0.9  # 64 KiB per instance
+    assert dict(by_rule(findings, "no-leak")[0].values)["open_file_descriptors"] == 100
 
 
 # -- model descriptions broken on purpose ---------------------------------------------------------------
@@ -275,8 +279,8 @@ def test_the_command_prints_findings_and_a_table_and_fails_on_a_finding(
     assert f'{broken}: ScalarVariable "load_force": unit-defined: FAILED: unit "kN" is not defined' in out
     assert f"{c_fmus['ActuatorMM']}: UnitDefinitions: unit-defined: ok" in out
     table = out.split("\n\n")[-1]
-    assert re.search(rf"{re.escape(str(broken))}\s+15\s+13\s+2\s+FAIL", table)
-    assert re.search(rf"{re.escape(str(c_fmus['ActuatorMM']))}\s+15\s+15\s+0\s+pass", table)
+    assert re.search(rf"{re.escape(str(broken))}\s+15\s+13\s+0\s+2\s+FAIL", table)
+    assert re.search(rf"{re.escape(str(c_fmus['ActuatorMM']))}\s+15\s+15\s+0\s+0\s+pass", table)
     suites = ElementTree.parse(report).getroot().findall("testsuite")
     assert [(s.get("tests"), s.get("failures")) for s in suites] == [("15", "0"), ("15", "2")]
 
@@ -301,8 +305,9 @@ def test_entry_module_does_not_grow_sys_path(checked):
 
 
 def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys):
-    """What CI runs: `clutch-fmu check` on the built FMUs with JUnit. Every rule passes but pythonfmu's
-    own per-instance leak (the strict xfail above): the exit status and the JUnit file say exactly that."""
+    """What CI runs: `clutch-fmu check` on the built FMUs with JUnit. Every rule passes; pythonfmu's own
+    per-instance leak is WAIVED by models/conformance-waivers.toml (printed, a skipped JUnit case);
+    with --no-waivers it fails, and only it."""
     from xml.etree import ElementTree as ET
 
     from clutch_fmu import cli
@@ -311,9 +316,92 @@ def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys):
     junit = tmp_path / "check.xml"
     status = cli.main(["check", *fmus, "--junit", str(junit)])
     out = capsys.readouterr().out
-    failed = [line for line in out.splitlines() if ": FAILED:" in line]
-    assert status == 1 and len(failed) == len(OUR_FMUS)
-    assert all(": no-leak: FAILED:" in line for line in failed), failed
-    cases = ET.parse(junit).getroot().iter("testcase")
-    failures = [case.get("name") for case in cases if case.find("failure") is not None]
-    assert len(failures) == len(OUR_FMUS) and all("no-leak" in name for name in failures), failures
+    assert status == 0 and ": FAILED" not in out
+    waived = [line for line in out.splitlines() if ": WAIVED:" in line]
+    assert len(waived) == len(OUR_FMUS) and all(": no-leak: WAIVED:" in line for line in waived)
+    assert all("pythonfmu 0.7.0" in line and "conformance-waivers.toml: waiver 1]" in line for line in waived)
+    cases = list(ET.parse(junit).getroot().iter("testcase"))
+    assert not [case for case in cases if case.find("failure") is not None]
+    skipped = [case.get("name") for case in cases if case.find("skipped") is not None]
+    assert len(skipped) == len(OUR_FMUS) and all("no-leak" in name for name in skipped), skipped
+    suites = ET.parse(junit).getroot().findall("testsuite")
+    assert [s.get("skipped") for s in suites] == ["1"] * len(OUR_FMUS)
+
+    status = cli.main(["check", fmus[0], "--no-waivers", "--failures-only"])
+    failed = [line for line in capsys.readouterr().out.splitlines() if ": FAILED" in line]
+    assert status == 1 and len(failed) == 1 and ": no-leak: FAILED:" in failed[0]
+
+
+# -- waivers ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", OUR_FMUS)
+def test_the_waiver_covers_exactly_pythonfmus_leak(checked, name):
+    """Waived: the one failure, within its bound; the measured leak is one Python object per instance
+    (the MRO list pythonfmu's loader keeps) and a few KiB; nothing else grows."""
+    findings = apply_waivers(checked[name], load_waivers(OUR_WAIVERS))
+    assert failures(findings) == []
+    (leak,) = [f for f in findings if f.waiver]
+    assert leak.rule == "no-leak" and leak.passed and "pythonfmu 0.7.0" in leak.waiver
+    values = dict(leak.values)
+    assert values["python_objects_per_instance"] == pytest.approx(1.0, abs=0.02)
+    assert 0.5 < values["resident_kib_per_instance"] <= 16.0
+    assert values["sys_path_entries"] == 0 and values["open_file_descriptors"] == 0
+
+
+def write_waiver(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "waivers.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_a_waiver_does_not_cover_a_leak_past_its_limits(checked, tmp_path):
+    """The C FMU that leaks 64 KiB and a file per instance: a waiver for its tool with the pythonfmu
+    limits still fails it, and says which waiver's limits it passed; another tool's waiver is not used."""
+    leaky = checked["ActuatorMMLeak"]
+    assert failures(apply_waivers(leaky, load_waivers(OUR_WAIVERS))) == failures(leaky)  # not pythonfmu
+    waiver = write_waiver(
+        tmp_path,
+        '[[waiver]]\nrule = "no-leak"\ngeneration_tool = "hand-written C"\nreason = "test"\n'
+        "[waiver.limits]\nresident_kib_per_instance = 80.0\n",
+    )
+    (leak,) = failures(apply_waivers(leaky, load_waivers(waiver)))
+    assert leak.rule == "no-leak" and not leak.waiver
+    assert "open file descriptors beyond the limit" in leak.message
+    assert "resident memory beyond" not in leak.message  # 64 KiB is within the raised 80
+    assert f"beyond the limits of {waiver}: waiver 1" in leak.message
+    # a waiver for a rule that does not measure accepts its failure, printed as WAIVED
+    step_error = write_waiver(
+        tmp_path, '[[waiver]]\nrule = "lifecycle"\ngeneration_tool = "hand-written C"\nreason = "known"\n'
+    )
+    findings = apply_waivers(checked["ActuatorMMStepError"], load_waivers(step_error))
+    (waived,) = [f for f in findings if f.waiver]
+    assert failures(findings) == [] and ": lifecycle: WAIVED:" in waived.line()
+    assert "(waived: known [" in waived.line()
+
+
+@pytest.mark.parametrize(
+    ("text", "reason"),
+    [
+        ('[[waiver]]\nrule = "no-such-rule"\ngeneration_tool = "x"\nreason = "r"\n',
+         "unknown rule 'no-such-rule'"),
+        ('[[waiver]]\nrule = "no-leak"\ngeneration_tool = "x"\n', "`reason` must be a non-empty string"),
+        ('[[waiver]]\nrule = "no-leak"\ngeneration_tool = "x"\nreason = "r"\nlimits = {heap = 1}\n',
+         "limits.heap: not a quantity of no-leak"),
+        ('[[waiver]]\nrule = "no-leak"\ngeneration_tool = "x"\nreason = "r"\n'
+         "limits = {sys_path_entries = -1}\n", "limits.sys_path_entries: must be a number >= 0"),
+        ('[[waiver]]\nrule = "lifecycle"\ngeneration_tool = "x"\nreason = "r"\n'
+         "limits = {sys_path_entries = 1}\n", "[limits] is only for a rule that measures"),
+        ('[[waiver]]\nrule = "no-leak"\ngeneration_tool = "x"\nreason = "r"\nexpires = 1\n',
+         "unknown key expires"),
+        ("[[waiver]\n", "cannot read"),
+    ],
+)
+def test_a_bad_waiver_file_is_one_line_naming_it(tmp_path, capsys, text, reason):
+    path = write_waiver(tmp_path, text)
+    with pytest.raises(WaiverError, match=re.escape(reason)) as info:
+        load_waivers(path)
+    assert str(info.value).startswith(f"{path}:") and "\n" not in str(info.value)
+    # the command stops before checking anything, with that line and exit status 2
+    parser = argparse.ArgumentParser()
+    add_check_arguments(parser)
+    assert run_check(parser.parse_args([str(path), "--waivers", str(path)])) == 2
+    assert capsys.readouterr().out.strip() == f"check: {info.value}"

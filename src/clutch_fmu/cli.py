@@ -56,8 +56,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="only step-0-10-11-0 with default and pid and one mismatch (seconds)")
 
     from cosim.conformance import add_check_arguments
+
+    from .parameters import models_dir
     add_check_arguments(sub.add_parser(
-        "check", help="FMI 2.0 conformance of FMUs (default: every FMU in fmus/), static and dynamic"))
+        "check", help="FMI 2.0 conformance of FMUs (default: every FMU in fmus/), static and dynamic"),
+        default_waivers=models_dir() / "conformance-waivers.toml")
     from .verify import add_verify_arguments
     add_verify_arguments(sub.add_parser(
         "verify", help="check a requirements file (default paper-spec) through the FMUs and the master"))
