@@ -31,6 +31,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 PYTHONFMU_DIR = Path(pythonfmu.__file__).resolve().parent
 SHIM_SOURCE = PACKAGE_DIR / "fmu" / "shim" / "status_shim.c"
 FIXED_TIME = (2020, 1, 1, 0, 0, 0)
+FMI2_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"  # fmi2Functions.h and the rest
 
 
 class BuildError(RuntimeError):
@@ -150,18 +151,23 @@ def _requirements() -> str:
             f"numpy>={numpy.__version__.split('.')[0]}.0\nscipy>={'.'.join(scipy.__version__.split('.')[:2])}\n")
 
 
+def c_compiler(purpose: str) -> str:
+    """The system's C compiler (gcc or cc), or a BuildError saying what it is needed for."""
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    if gcc is None:
+        raise BuildError(f"no C compiler (gcc or cc) on PATH: it is needed for {purpose}; "
+                         "install one (Debian: apt-get install gcc)")
+    return gcc
+
+
 def compile_shim(dest: Path) -> None:
     """Compile the status shim to `dest` with the system's C compiler (gcc or cc).
 
     Without the shim a pythonfmu FMU cannot report bad input as fmi2Error, so there is no fallback:
     the build stops. Only linux64 is built: the shim is not compiled for other platforms.
     """
-    gcc = shutil.which("gcc") or shutil.which("cc")
-    if gcc is None:
-        raise BuildError("no C compiler (gcc or cc) on PATH: it is needed for the FMU's status shim; "
-                         "install one (Debian: apt-get install gcc)")
-    include = Path(fmpy.__file__).resolve().parent / "c-code"
-    cmd = [gcc, "-shared", "-fPIC", "-O2", "-Wall", f"-I{include}", "-o", str(dest), str(SHIM_SOURCE), "-ldl"]
+    cmd = [c_compiler("the FMU's status shim"), "-shared", "-fPIC", "-O2", "-Wall", f"-I{FMI2_HEADERS}",
+           "-o", str(dest), str(SHIM_SOURCE), "-ldl"]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
         raise BuildError(f"{SHIM_SOURCE}: compiling the status shim failed: {result.stderr.strip()}")
@@ -197,14 +203,23 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="clutch_fmu_build_") as tmp:
         files = _files(spec, Path(tmp))
-    digest = hashlib.sha256()
-    for name in sorted(files):
-        digest.update(name.encode() + b"\0" + hashlib.sha256(files[name]).digest())
     info = ModelInfo(model_name=spec.name, description=spec.description,
                      generation_tool=f"clutch-fmu {__version__} (pythonfmu {pythonfmu.__version__})",
                      version=__version__, default_step=spec.default_step)
-    files["modelDescription.xml"] = model_description_xml(info, spec.variables(), digest.hexdigest())
-    target = out_dir / f"{spec.name}.fmu"
+    files["modelDescription.xml"] = model_description_xml(info, spec.variables(), content_digest(files))
+    return write_archive(out_dir / f"{spec.name}.fmu", files)
+
+
+def content_digest(files: dict[str, bytes]) -> str:
+    """sha256 over the archive's names and contents (it enters the GUID)."""
+    digest = hashlib.sha256()
+    for name in sorted(files):
+        digest.update(name.encode() + b"\0" + hashlib.sha256(files[name]).digest())
+    return digest.hexdigest()
+
+
+def write_archive(target: Path, files: dict[str, bytes]) -> Path:
+    """A reproducible FMU archive: sorted entries, fixed timestamps; written aside, then moved in."""
     partial = target.with_suffix(".fmu.part")
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
         for name in sorted(files):
@@ -216,19 +231,34 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
     return target
 
 
+def all_specs() -> dict:
+    """Name -> spec of every FMU the project builds: the Python ones (FMUS), then the C ones."""
+    from .cfmu import c_fmus
+    return {**FMUS, **c_fmus()}
+
+
 def build_all(out_dir: str | Path = "fmus", names: list[str] | None = None) -> list[Path]:
     """Build the named FMUs (default all) into out_dir."""
-    names = names or list(FMUS)
-    unknown = [n for n in names if n not in FMUS]
+    specs = all_specs()
+    names = names or list(specs)
+    unknown = [n for n in names if n not in specs]
     if unknown:
-        raise BuildError(f"unknown FMU(s) {', '.join(unknown)}; known: {', '.join(FMUS)}")
-    return [build_fmu(FMUS[n], Path(out_dir)) for n in names]
+        raise BuildError(f"unknown FMU(s) {', '.join(unknown)}; known: {', '.join(specs)}")
+    return [_build(specs[n], Path(out_dir)) for n in names]
+
+
+def _build(spec, out_dir: Path) -> Path:
+    if isinstance(spec, FmuSpec):
+        return build_fmu(spec, out_dir)
+    from .cbuild import build_c_fmu
+    return build_c_fmu(spec, out_dir)
 
 
 def _newest_source() -> float:
-    """mtime of the newest file an FMU is built from: this package's code, the shim, the model data."""
-    files = [*_python_files(PACKAGE_DIR), SHIM_SOURCE]
-    files += [models_dir() / name for spec in FMUS.values() for name in spec.data_files]
+    """mtime of the newest file an FMU is built from: this package's code and C sources, the shim,
+    the model data."""
+    files = [*_python_files(PACKAGE_DIR), SHIM_SOURCE, *sorted((PACKAGE_DIR / "cfmu").rglob("*.[ch]"))]
+    files += [models_dir() / name for spec in all_specs().values() for name in spec.data_files]
     return max(p.stat().st_mtime for p in files if p.is_file())
 
 
@@ -236,7 +266,7 @@ def ensure_built(out_dir: str | Path = "fmus") -> Path:
     """Build the FMUs into out_dir if any is missing or older than its sources; return out_dir."""
     out_dir = Path(out_dir)
     newest = _newest_source()
-    stale = [n for n in FMUS if not (out_dir / f"{n}.fmu").is_file() or
+    stale = [n for n in all_specs() if not (out_dir / f"{n}.fmu").is_file() or
              (out_dir / f"{n}.fmu").stat().st_mtime < newest]
     if stale:
         print(f"building {', '.join(stale)} into {out_dir}/")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from xml.dom import minidom
 from xml.etree.ElementTree import Element, SubElement, tostring
 
-from .units import BASE_UNITS, DISPLAY_UNITS
+from .units import BASE_UNITS, DISPLAY_UNITS, UNIT_FACTORS
 from .variables import Variable
 
 LOG_CATEGORIES = {
@@ -40,6 +40,7 @@ class ModelInfo:
     default_step: float | None = None
     default_stop: float | None = None
     default_tolerance: float | None = None
+    source_files: tuple[str, ...] = ()  # C sources in sources/ (a source FMU)
 
 
 def _number(value: float) -> str:
@@ -75,6 +76,10 @@ def model_description_xml(info: ModelInfo, variables: Sequence[Variable], conten
         "canSerializeFMUstate": str(info.can_serialize_state).lower(),
         "providesDirectionalDerivative": "false",
     })
+    if info.source_files:
+        files = SubElement(root.find("CoSimulation"), "SourceFiles")
+        for name in info.source_files:
+            SubElement(files, "File", {"name": name})
 
     used_units = sorted({v.unit for v in variables if v.type == "Real" and v.unit is not None})
     units = SubElement(root, "UnitDefinitions")
@@ -82,7 +87,10 @@ def model_description_xml(info: ModelInfo, variables: Sequence[Variable], conten
         if name not in BASE_UNITS:
             raise ValueError(f"unit '{name}' has no BaseUnit definition in units.py")
         unit = SubElement(units, "Unit", {"name": name})
-        SubElement(unit, "BaseUnit", {k: str(e) for k, e in BASE_UNITS[name].items()})
+        base = {k: str(e) for k, e in BASE_UNITS[name].items()}
+        if name in UNIT_FACTORS:
+            base["factor"] = _number(UNIT_FACTORS[name])
+        SubElement(unit, "BaseUnit", base)
         for display, factor in DISPLAY_UNITS.get(name, ()):
             SubElement(unit, "DisplayUnit", {"name": display, "factor": _number(factor)})
 

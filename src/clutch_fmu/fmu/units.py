@@ -33,7 +33,20 @@ BASE_UNITS: dict[str, dict[str, int]] = {
     "1/m": {"m": -1},
     "1/(m.s)": {"m": -1, "s": -1},
     "s/m": {"m": -1, "s": 1},
+    "J": {"kg": 1, "m": 2, "s": -2},
+    "W": {"kg": 1, "m": 2, "s": -3},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "kg/m3": {"kg": 1, "m": -3},
+    "m2": {"m": 2},
+    "rad": {"rad": 1},
+    # scaled units, for the C FMUs that stand in for other tools (factor in UNIT_FACTORS)
+    "mm": {"m": 1},
+    "mm/s": {"m": 1, "s": -1},
+    "%": {},
 }
+
+UNIT_FACTORS: dict[str, float] = {"mm": 1e-3, "mm/s": 1e-3, "%": 1e-2}
+"""Units that are not SI: value in the base unit = factor * value (the BaseUnit `factor`)."""
 
 DISPLAY_UNITS: dict[str, tuple[tuple[str, float], ...]] = {
     "m": (("mm", 1000.0),),
