@@ -74,7 +74,8 @@ def variables_header(spec: CFmuSpec, variables: list[Variable], guid: str) -> st
     for index, v in enumerate(variables):
         if not v.name.isidentifier():
             raise BuildError(f"{spec.name}: variable name {v.name!r} is not a C identifier")
-        lines.append(f"#define VR_{v.name} {index}  /* {v.causality} [{v.unit if v.type == 'Real' else v.type}] */")
+        kind = v.unit if v.type == "Real" else v.type
+        lines.append(f"#define VR_{v.name} {index}  /* {v.causality} [{kind}] */")
     lines += ["", "static const CfmuVariable CFMU_VARIABLES[CFMU_N_VARIABLES] = {"]
     for v in variables:
         start = 0.0 if v.start is None else float(v.start)
@@ -89,7 +90,8 @@ def variables_header(spec: CFmuSpec, variables: list[Variable], guid: str) -> st
             raise BuildError(f"{spec.name}: constant name {name!r} must be an upper-case C identifier")
         if isinstance(value, list | tuple):
             body = ", ".join(_c_number(x) for x in value)
-            lines += [f"#define {name}_N {len(value)}", f"static const double {name}[{len(value)}] = {{{body}}};"]
+            lines += [f"#define {name}_N {len(value)}",
+                      f"static const double {name}[{len(value)}] = {{{body}}};"]
         else:
             lines.append(f"#define {name} {_c_number(value)}")
     lines += ["", "#endif", ""]

@@ -10,7 +10,8 @@ def lag_variables() -> list[Variable]:
     return [
         Variable("u", "input", "input", "1", start=0.0, min=-10.0, max=10.0),
         Variable("y", "output", "lagged input", "1", depends=(), initial_depends=("y0",)),
-        Variable("u_twice", "output", "2 u (direct feedthrough)", "1", depends=("u",), initial_depends=("u",)),
+        Variable("u_twice", "output", "2 u (direct feedthrough)", "1", depends=("u",),
+                 initial_depends=("u",)),
         Variable("steps", "output", "steps taken", None, type="Integer", depends=(), initial_depends=()),
         Variable("tau", "parameter", "time constant", "s", start=0.1),
         Variable("y0", "parameter", "initial output", "1", start=0.0),
