@@ -115,3 +115,34 @@ def test_exact_friction_creeps_to_the_band_edge_then_sticks(params):
     net = 2 * math.pi / 0.004 * 0.045 * x3 - spring_mm(x1 * 1e3)
     assert abs(net) < 39.56 + 7.5e3 * (x1 - 1.9563e-3)
     assert plant.friction_force == pytest.approx(net, abs=0.05)  # the holding force balances the drive
+
+
+def test_an_external_spring_arrives_through_the_load(params):
+    """external_spring leaves Fs(x1) out of (5b): at rest at 8 mm on the holding current, the plant
+    with its own spring stays; with the spring external and no load it runs away towards release;
+    with the spring's force given as load_force (a driveline's release force, held per 0.1 ms step)
+    it follows the internal-spring plant to within a few micrometres over a duty pulse."""
+    x = 8e-3
+    own = ActuatorModel(params)
+    hold = own.spring.force(x) / own.thrust_per_ampere
+    u_hold = (params.voltage_map(hold)[0]) / params.battery_voltage
+    internal = ActuatorPlant(params)
+    alone = ActuatorPlant(params, external_spring=True)
+    fed = ActuatorPlant(params, external_spring=True)
+    for plant in (internal, alone, fed):
+        plant.reset(x, 0.0, hold)
+    assert alone.model.spring.force(x) == 0.0 and alone.model.spring.x0 == own.spring.x0
+    step = 1e-4
+    worst = 0.0
+    for k in range(3000):  # 0.3 s: hold, a 0.1 s release pulse, hold again
+        u = u_hold + (0.1 if 1000 <= k < 2000 else 0.0)
+        internal.advance(u, 0.0, step)
+        alone.advance(u, 0.0, step)
+        fed.advance(u, own.spring.force(fed.y[0]), step)
+        worst = max(worst, abs(fed.y[0] - internal.y[0]))
+        if k == 999:
+            assert abs(internal.y[0] - x) < 2e-6  # held by its own spring
+            assert alone.y[0] > x + 1e-3  # nothing holds it back
+    print(f"external spring fed as load: worst position difference {worst * 1e6:.3f} um")
+    assert worst < 5e-6, worst
+    assert internal.spring_force > 0.0 and fed.spring_force == 0.0

@@ -44,10 +44,10 @@ class ActuatorPlant:
     """Plant state x = (position [m], velocity [m/s], current [A]) and its integration in time."""
 
     def __init__(self, params: ActuatorParameters, friction_model: str = REGULARIZED,
-                 tolerances: SolverTolerances | None = None):
+                 tolerances: SolverTolerances | None = None, external_spring: bool = False):
         if friction_model not in FRICTION_MODELS:
             raise ClutchFmuError(f"friction model must be one of {FRICTION_MODELS}, got {friction_model!r}")
-        self.model = ActuatorModel(params)
+        self.model = ActuatorModel(params, external_spring)
         self.friction_model = friction_model
         self.tolerances = tolerances or SolverTolerances()
         self.solver = Rodas3(rtol=self.tolerances.rtol, atol=self.tolerances.atol)

@@ -11,6 +11,9 @@ spring, pushes towards smaller positions).
 
 `ActuatorModel` gives the right-hand side with regularized friction, its Jacobian and a solver for
 the Rosenbrock matrix (I/(h gamma) - J), which is tridiagonal here. It knows nothing of FMI.
+With `external_spring` the plant leaves Fs(x1) out of (5b): the diaphragm spring belongs to a clutch
+model that delivers its force through F_load (a vehicle driveline's release force); the contact
+point x0 still shapes the friction level (37).
 """
 
 from __future__ import annotations
@@ -45,10 +48,13 @@ class DrivingForces:
 class ActuatorModel:
     """The plant equations for one parameter set; all methods are scalar and FMI-free."""
 
-    def __init__(self, params: ActuatorParameters):
+    def __init__(self, params: ActuatorParameters, external_spring: bool = False):
         self.params = params
-        self.spring = SpringLoad.from_parameters(params)
-        self.friction = Friction.from_parameters(params, self.spring.x0)
+        spring = SpringLoad.from_parameters(params)
+        self.friction = Friction.from_parameters(params, spring.x0)
+        self.external_spring = external_spring
+        # an external spring: Fs = 0 and dFs/dx1 = 0 here, x0 kept for the friction
+        self.spring = SpringLoad(0.0, 0.0, 0.0, 0.0, spring.x0) if external_spring else spring
         self.va = params.voltage_map
         lead_ratio = 2.0 * math.pi / params.screw_lead                       # rad/m
         self.thrust_per_ampere = lead_ratio * params.torque_constant          # N/A, (2 pi/h) Kt

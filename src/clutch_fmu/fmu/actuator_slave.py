@@ -36,7 +36,8 @@ def actuator_variables(params: ActuatorParameters) -> list[Variable]:
                  initial_depends=("velocity_start",)),
         Variable("current", "output", "armature current x3", "A", depends=(),
                  initial_depends=("current_start",)),
-        Variable("spring_force", "output", "diaphragm spring load Fs(x1), pushing towards smaller positions",
+        Variable("spring_force", "output", "diaphragm spring load Fs(x1), pushing towards smaller positions "
+                 "(0 with external_spring)",
                  "N", depends=(), initial_depends=("position_start", *spring_keys)),
         Variable("friction_force", "output", "friction force Ff, positive opposing positive speed; while "
                  "sticking (exact model) the force that holds", "N", depends=("load_force",),
@@ -51,6 +52,9 @@ def actuator_variables(params: ActuatorParameters) -> list[Variable]:
         Variable("current_start", "parameter", "initial current x3(0)", "A", start=0.0),
         Variable("friction_model", "parameter", "0 = regularized tanh friction (default, fast), "
                  "1 = exact stick/slip with events (reference)", None, type="Integer", start=0, min=0, max=1),
+        Variable("external_spring", "parameter", "true: the diaphragm spring load Fs(x1) is left out of the "
+                 "plant and arrives through load_force (a clutch or driveline model's release force)",
+                 None, type="Boolean", start=False),
         Variable("rtol", "parameter", "relative tolerance of the variable-step solver", "1",
                  start=tol.rtol, min=0.0),
         Variable("atol_position", "parameter", "absolute tolerance on position", "m",
@@ -96,7 +100,8 @@ class ActuatorSlave(SlaveBase):
         params = from_values({k: getattr(self, k) for k in self.nominal.values()},
                              self.nominal.voltage_map, self.instance_name)
         tol = SolverTolerances(self.rtol, self.atol_position, self.atol_velocity, self.atol_current)
-        self.plant = ActuatorPlant(params, FRICTION_MODEL_CODES[self.friction_model], tol)
+        self.plant = ActuatorPlant(params, FRICTION_MODEL_CODES[self.friction_model], tol,
+                                   external_spring=bool(self.external_spring))
         self.plant.load = self.load_force
         self.plant.reset(self.position_start, self.velocity_start, self.current_start, self.start_time)
 
