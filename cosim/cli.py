@@ -28,15 +28,19 @@ def _pairs(values: list[str], option: str, parser: argparse.ArgumentParser) -> l
 
 
 def _replacements(argv_pairs: list[tuple[str, str, str]]) -> dict:
-    """--replace and --map in command-line order: each --map belongs to the --replace before it."""
-    replace: dict[str, tuple[str, dict[str, str]]] = {}
+    """--replace, --map and --drop in command-line order: each --map and --drop belongs to the
+    --replace before it."""
+    replace: dict[str, tuple[str, dict[str, str], set[str]]] = {}
     current = None
     for option, name, value in argv_pairs:
         if option == "--replace":
-            replace[name] = (value, {})
+            replace[name] = (value, {}, set())
             current = name
         elif current is None:
-            raise CosimError(f"--map {name}={value} must follow the --replace it belongs to")
+            shown = f"{name}={value}" if option == "--map" else name
+            raise CosimError(f"{option} {shown} must follow the --replace it belongs to")
+        elif option == "--drop":
+            replace[current][2].add(name)
         else:
             replace[current][1][name] = value
     return replace
@@ -74,6 +78,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="INNER=OUTER",
         help="the new FMU's variable INNER serves the system's connector OUTER",
     )
+    run.add_argument(
+        "--drop",
+        action="append",
+        default=[],
+        metavar="CONNECTOR",
+        help="an input connector of the replaced unit the new FMU does not serve: its connections end",
+    )
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     run.add_argument("--out", type=Path, required=True, help="results CSV (streamed while it runs)")
     args = parser.parse_args(argv)
@@ -81,16 +92,23 @@ def main(argv: list[str] | None = None) -> int:
     ordered = []
     raw = list(sys.argv[1:] if argv is None else argv)
     for i, token in enumerate(raw):
-        for option in ("--replace", "--map"):
+        for option in ("--replace", "--map", "--drop"):
             if token == option and i + 1 < len(raw):
                 ordered.append((option, raw[i + 1]))
             elif token.startswith(option + "="):
                 ordered.append((option, token[len(option) + 1 :]))
     try:
-        pairs = [(option, *_pairs([value], option, parser)[0]) for option, value in ordered]
+        pairs = [
+            (option, value, "") if option == "--drop" else (option, *_pairs([value], option, parser)[0])
+            for option, value in ordered
+        ]
         replace = _replacements(pairs)
         inputs = read_csv(args.input, args.interpolation) if args.input else None
         with System.load(args.system, replace=replace, step=args.step) as system:
+            for name, (fmu, _, dropped) in replace.items():
+                for connector in sorted(dropped):
+                    print(f"note: --replace {name}={fmu}: connector '{connector}' dropped, "
+                          "its connections end")
             result = system.run(
                 args.stop_time,
                 inputs=inputs,

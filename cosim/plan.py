@@ -70,10 +70,14 @@ class UnitPlan:
     model: FmuModel
     component: Component
     variable_of: dict[str, str]  # connector (outer) name -> FMU variable (inner) name
+    dropped: frozenset[str] = frozenset()  # input connectors a replacing FMU does not serve
     step_ns: int = 0
     start_values: dict[str, object] = field(default_factory=dict)
 
     def variable(self, outer: str) -> VariableInfo | None:
+        """The FMU variable behind connector `outer` (None if there is none or it was dropped)."""
+        if outer in self.dropped:
+            return None
         return self.model.variables.get(self.variable_of.get(outer, outer))
 
 
@@ -140,11 +144,12 @@ def _to_ns(seconds: float, what: str, problems: _Collector) -> int:
 def build_plan(
     structure: SystemStructure,
     default_step: float | None = None,
-    replacements: dict[str, tuple[Path, dict[str, str]]] | None = None,
+    replacements: dict[str, tuple] | None = None,
     workroot: Path | None = None,
     stop_time: float | None = None,
 ) -> Plan:
-    """Flatten and check `structure`; `replacements` maps a unit path to (FMU path, {inner: outer})."""
+    """Flatten and check `structure`; `replacements` maps a unit path to (FMU path, {inner: outer})
+    or (FMU path, {inner: outer}, {input connectors the FMU does not serve: their connections end})."""
     problems = _Collector()
     replacements = dict(replacements or {})
     units: dict[str, UnitPlan] = {}
@@ -160,12 +165,17 @@ def build_plan(
         for comp in system.components.values():
             name = prefix + comp.name
             mapping: dict[str, str] = {}
+            dropped: frozenset[str] = frozenset()
             source = comp.source
             if name in replacements:
-                source, inner_to_outer = replacements.pop(name)
+                source, inner_to_outer, *rest = replacements.pop(name)
                 mapping = {outer: inner for inner, outer in inner_to_outer.items()}
+                dropped = frozenset(rest[0]) if rest else frozenset()
+                for connector in sorted(dropped - set(comp.connectors)):
+                    problems.add(f"--drop {name}.{connector}: component '{name}' has no connector "
+                                 f"'{connector}' (connectors: {', '.join(comp.connectors)})")
             used_by = f"component '{name}' at {structure.path}:{comp.line}"
-            units[name] = UnitPlan(name, model_for(Path(source), used_by), comp, mapping)
+            units[name] = UnitPlan(name, model_for(Path(source), used_by), comp, mapping, dropped)
         for child in system.systems.values():
             collect(child, prefix + child.name + ".")
 
@@ -347,6 +357,11 @@ def _check_port(
     name = key[0]
     if name in units:
         unit = units[name]
+        if connector in unit.dropped:
+            if role == "start":
+                problems.add(f"{where}: --drop {name}.{connector}: other units read this output; only "
+                             "an input connector can be dropped")
+            return
         decl = unit.component.connectors.get(connector)
         var = unit.variable(connector)
         if var is None:

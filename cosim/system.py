@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import tempfile
 import time as clock
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +28,10 @@ from .recorder import Recorder
 from .signals import Signal, as_signal
 from .ssd import SystemStructure, read_ssd
 
-Replacement = str | Path | tuple[str | Path, Mapping[str, str]]
+# an FMU path, or (path, {inner: outer}), or (path, {inner: outer}, input connectors it does not serve)
+Replacement = (
+    str | Path | tuple[str | Path, Mapping[str, str]] | tuple[str | Path, Mapping[str, str], Iterable[str]]
+)
 
 
 @dataclass
@@ -53,14 +56,16 @@ class System:
         cls, path: str | Path, replace: Mapping[str, Replacement] | None = None, step: float | None = None
     ) -> System:
         """Read and check a `.ssd`/`.ssp`. `replace` swaps units: {unit: FMU path} or
-        {unit: (FMU path, {inner_name: outer_name})}; `step` is the step of units without a hint."""
+        {unit: (FMU path, {inner_name: outer_name})} or {unit: (FMU path, {inner: outer}, dropped)}
+        with `dropped` the unit's input connectors the new FMU does not serve (their connections end
+        there); `step` is the step of units without a hint."""
         structure = read_ssd(path)
         workdir = tempfile.TemporaryDirectory(prefix="cosim_fmus_")
         try:
             replacements = {}
             for name, value in (replace or {}).items():
-                fmu, mapping = (value, {}) if isinstance(value, str | Path) else value
-                replacements[name] = (Path(fmu).resolve(), dict(mapping))
+                fmu, mapping, *dropped = (value, {}) if isinstance(value, str | Path) else value
+                replacements[name] = (Path(fmu).resolve(), dict(mapping), set(*dropped))
             plan = build_plan(structure, step, replacements, Path(workdir.name))
         except BaseException:
             workdir.cleanup()
