@@ -47,7 +47,8 @@ def test_the_c_pid_replaces_the_controller_from_the_command_line(fmu_dir, tmp_pa
     the same position trajectory to 1e-9 m; the Controller's current connector is dropped."""
     ref, stop = reference_csv(tmp_path, "step-1-11")
     common = ["--input", str(ref), "--stop-time", str(stop)]
-    ours, _ = run(capsys, tmp_path, "pid", *common, "--replace", f"Controller={fmu_dir / 'PIDController.fmu'}")
+    ours, _ = run(capsys, tmp_path, "pid", *common,
+                  "--replace", f"Controller={fmu_dir / 'PIDController.fmu'}")
     theirs, out = run(capsys, tmp_path, "pid_c", *common,
                       *swap("Controller", fmu_dir / "PIDControllerC.fmu", PID_MAP, "current"))
     assert "connector 'current' dropped" in out
@@ -75,7 +76,7 @@ def test_without_the_drop_the_missing_input_is_named(fmu_dir, tmp_path, capsys):
 )
 def test_a_bad_drop_is_one_line(fmu_dir, tmp_path, capsys, drop, reason):
     out = tmp_path / "x.csv"
-    mapping = {k: v for k, v in PID_MAP.items()}
+    mapping = dict(PID_MAP)
     status = cli.main(["run", str(CLUTCH_LOOP), "--stop-time", "0.01", "--out", str(out),
                        *swap("Controller", fmu_dir / "PIDControllerC.fmu", mapping, "current", drop)])
     err = capsys.readouterr().err
