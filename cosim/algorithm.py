@@ -52,6 +52,7 @@ class Runtime:
     feeds: list[Feed] = field(default_factory=list)
     externals: list[tuple[Callable[[float], float], int, float, float]] = field(default_factory=list)
     dirty: bool = True
+    reread: bool = False  # a recorded variable changes when the inputs are set: read it again then
 
     @property
     def name(self) -> str:
@@ -61,7 +62,9 @@ class Runtime:
 def feedthrough_order(plan: Plan) -> list[str]:
     """Unit names ordered so that every direct-feedthrough dependency is evaluated first.
 
-    Raises CosimError naming the loop if outputs depend on themselves through connections.
+    Raises CosimError naming the loop if outputs depend on themselves through connections, or if a
+    unit's output that feeds a link depends on an input fed by a unit evaluated after it (an output
+    no link reads may: the recorder reads it again after that input is set, `Runtime.reread`).
     """
     depends = {}  # (unit, output) -> inputs it depends on directly (None: all)
     for unit in plan.units.values():
@@ -108,7 +111,8 @@ def feedthrough_order(plan: Plan) -> list[str]:
     for name in plan.units:
         if name not in units:
             units.append(name)
-    _check_unit_order(units, plan, depends, feeders)
+    read = {(link.source.unit, link.source.variable) for link in plan.links if link.source.unit is not None}
+    _check_unit_order(units, {k: d for k, d in depends.items() if k in read}, feeders)
     return units
 
 
@@ -117,8 +121,9 @@ def _loop_text(trail, node) -> str:
     return " <- ".join(parts) + f" <- {node[0]}.{node[1]}"
 
 
-def _check_unit_order(units, plan, depends, feeders) -> None:
-    """Unit-level evaluation needs the feedthrough edges between units to be acyclic too."""
+def _check_unit_order(units, depends, feeders) -> None:
+    """Unit-level evaluation needs the feedthrough edges between units to be acyclic too, for the
+    outputs that are read (`depends` holds only those)."""
     position = {name: i for i, name in enumerate(units)}
     for (target_unit, target_input), sources in feeders.items():
         uses = any(d is None or target_input in d for (u, _), d in depends.items() if u == target_unit)
@@ -160,7 +165,14 @@ class Master:
                 {lk.source.variable for lk in plan.links if lk.source.unit == name and lk.type == "Real"}
                 | set(extra_outputs.get(name, []))
             )
-            self.runtimes[name] = Runtime(unit, instances[name], real_in, real_out)
+            runtime = Runtime(unit, instances[name], real_in, real_out)
+            linked = {lk.source.variable for lk in plan.links if lk.source.unit == name}
+            for var in (unit.model.variables[n] for n in set(extra_outputs.get(name, [])) - linked):
+                feedthrough = var.causality == "output" and (
+                    var.depends_on is None or bool(set(var.depends_on) & set(real_in))
+                )
+                runtime.reread |= var.causality == "input" or feedthrough
+            self.runtimes[name] = runtime
         self.other_links = [
             lk for lk in plan.links if lk.type != "Real" and lk.source.unit and lk.target.unit
         ]
@@ -318,6 +330,8 @@ class Master:
         for runtime, _ in entries:
             if runtime.dirty or not gauss_seidel:
                 self._set(runtime, t)
+                if runtime.reread:  # a recorded input or feedthrough output: its value at t
+                    self._get(runtime, t)
         self._active = entries
 
     def step(self, stop_ns: int) -> None:
