@@ -36,7 +36,8 @@ def main(argv: list[str] | None = None) -> int:
 
     run = sub.add_parser("run", help="a scenario through the FMUs and the cosim master (builds stale FMUs)")
     run.add_argument("scenario", nargs="?", default="step-0-10-11-0",
-                     help="scenario name from models/scenarios/ (default step-0-10-11-0)")
+                     help="scenario name from models/scenarios/ (default step-0-10-11-0), or a vehicle "
+                     "launch from models/launches/ (launch, launch-stall) through models/systems/launch.ssd")
     run.add_argument("--controller", default="default",
                      help="default, paper, full, filtered (triple-step variants) or pid")
     run.add_argument("--mismatch", metavar="SPEC",
@@ -95,6 +96,16 @@ def main(argv: list[str] | None = None) -> int:
                 build_all(args.fmus, ["ClutchActuator"])
             run_demo(fmu, Path(args.out), duty=args.duty, stop_time=args.stop_time)
             print(f"wrote {Path(args.out) / 'demo.csv'} and {Path(args.out) / 'demo.png'}")
+        elif args.command == "run" and args.scenario in _launch_names():
+            from .launch import launch_table, run_launch, write_launch
+            if args.controller != "default" or args.mismatch or args.sensor_noise:
+                run.error("a launch runs the default controller on the nominal plant: "
+                          "--controller, --mismatch and --sensor-noise are for the clutch-loop scenarios")
+            result = run_launch(args.scenario, Path(args.fmus) if args.fmus else None)
+            out = Path(args.out or f"out/{args.scenario}")
+            write_launch(result, out)
+            print(launch_table(result))
+            print(f"wrote {out / 'results.csv'}, {out / 'metrics.json'} and {out / 'figure.png'}")
         elif args.command == "run":
             from .experiment import Mismatch, metrics_table, run_scenario, write_run
             mismatch = Mismatch.parse(args.mismatch, battery_measured=args.battery == "measured")
@@ -119,6 +130,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"clutch-fmu: error: {exc}", file=sys.stderr)
         return 1
     return 0
+
+
+def _launch_names() -> list[str]:
+    from .launch import launch_names
+    return launch_names()
 
 
 if __name__ == "__main__":

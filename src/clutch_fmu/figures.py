@@ -38,3 +38,46 @@ def scenario_figure(run, png: Path) -> None:
     fig.tight_layout()
     fig.savefig(png, dpi=100)
     plt.close(fig)
+
+
+def launch_figure(run, png: Path) -> None:
+    """A launch: engine and gearbox-input speed, vehicle speed, clutch slip, clutch position and
+    reference (rpm, km/h, mm)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = run.data
+    t = d["time"]
+    rpm = 60.0 / (2.0 * 3.141592653589793)
+    fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+    axes[0].plot(t, d["engine_speed"] * rpm, color="tab:red", label="engine")
+    axes[0].plot(t, (d["engine_speed"] - d["slip_speed"]) * rpm, "--", color="tab:blue",
+                 label="gearbox input")
+    axes[0].axhline(run.stall_speed * rpm, color="tab:gray", linestyle=":", linewidth=0.8,
+                    label="stall speed")
+    axes[0].set_ylabel("speed [rpm]")
+    axes[0].legend(loc="best")
+    axes[1].plot(t, d["vehicle_speed"] * 3.6, color="k")
+    axes[1].set_ylabel("vehicle speed [km/h]")
+    axes[2].plot(t, d["slip_speed"] * rpm, color="tab:purple")
+    axes[2].set_ylabel("clutch slip [rpm]")
+    axes[3].plot(t, d["clutch_ref"] * 1e3, "--", color="tab:gray", label="reference")
+    axes[3].plot(t, d["position"] * 1e3, color="tab:blue", label="release bearing")
+    axes[3].set_ylabel("clutch position [mm]")
+    axes[3].set_xlabel("time [s]")
+    axes[3].legend(loc="best")
+    m = run.metrics
+    if m.lockup_time is not None:
+        for ax in axes:
+            ax.axvline(m.lockup_time, color="tab:green", linestyle=":", linewidth=0.8)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    title = f"{run.launch.name}: " + ("engine STALLED" if m.engine_stalled else
+                                      f"locked at {m.lockup_time:.2f} s" if m.lockup_time is not None else
+                                      "clutch never locked")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
