@@ -27,9 +27,10 @@ def _pairs(values: list[str], option: str, parser: argparse.ArgumentParser) -> l
     return out
 
 
-def _replacements(argv_pairs: list[tuple[str, str, str]]) -> dict:
-    """--replace, --map and --drop in command-line order: each --map and --drop belongs to the
-    --replace before it."""
+def replacements(argv_pairs: list[tuple[str, str, str]]) -> dict:
+    """{unit: (FMU, {inner: outer}, {dropped connectors})} from (option, name, value) triples of
+    --replace NAME=FMU, --map INNER=OUTER and --drop CONNECTOR (value "") in command-line order:
+    each --map and --drop belongs to the --replace before it."""
     replace: dict[str, tuple[str, dict[str, str], set[str]]] = {}
     current = None
     for option, name, value in argv_pairs:
@@ -102,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
             (option, value, "") if option == "--drop" else (option, *_pairs([value], option, parser)[0])
             for option, value in ordered
         ]
-        replace = _replacements(pairs)
+        replace = replacements(pairs)
         inputs = read_csv(args.input, args.interpolation) if args.input else None
         with System.load(args.system, replace=replace, step=args.step) as system:
             for name, (fmu, _, dropped) in replace.items():

@@ -11,6 +11,7 @@ import pytest
 
 from clutch_fmu.errors import ParameterError
 from clutch_fmu.verify import (
+    DEFAULT_REQUIREMENTS,
     add_verify_arguments,
     junit_cases,
     load_requirements,
@@ -269,15 +270,18 @@ def test_a_swapped_fmu_without_a_start_variable_is_noted(fmu_dir, tmp_path, caps
 def test_replace_and_map_keep_command_line_order(capsys):
     args = parse_args("--replace", "Plant=a.fmu", "--map", "x=position", "--replace", "Controller=b.fmu",
                       "--map", "y=u", "--map", "z=current")
-    assert replacements(args.swaps) == {"Plant": ("a.fmu", {"x": "position"}),
-                                        "Controller": ("b.fmu", {"y": "u", "z": "current"})}
-    assert replacements(parse_args().swaps) == {}
-    for argv in (["--map", "x=y"], ["--replace", "Plant"]):
+    assert replacements(args.swaps) == {"Plant": ("a.fmu", {"x": "position"}, set()),
+                                        "Controller": ("b.fmu", {"y": "u", "z": "current"}, set())}
+    assert replacements(parse_args().swaps or []) == {}
+    args = parse_args("--replace", "Controller=c.fmu", "--map", "y=u", "--drop", "current")
+    assert replacements(args.swaps) == {"Controller": ("c.fmu", {"y": "u"}, {"current"})}
+    for argv in (["--map", "x=y"], ["--replace", "Plant"], ["--drop", "current"]):
         with pytest.raises(SystemExit) as info:
             parse_args(*argv)
         assert info.value.code == 2
     err = capsys.readouterr().err
     assert "--map x=y must follow the --replace it belongs to" in err and "expects NAME=FMU" in err
+    assert "--drop current must follow the --replace it belongs to" in err
 
 
 def test_an_unknown_controller_is_refused(tmp_path):
@@ -296,3 +300,23 @@ def test_clutch_fmu_verify_command_passes_on_our_fmus(fmu_dir, tmp_path, capsys)
     assert "33 checks: all passed" in capsys.readouterr().out
     suite = ET.parse(junit).getroot().find("testsuite")
     assert suite.get("tests") == "33" and suite.get("failures") == "0"
+
+
+def test_the_c_pid_swapped_in_misses_what_our_pid_misses(fmu_dir, capsys):
+    """`verify --controller pid` on our PID FMU and `verify --replace Controller=PIDControllerC.fmu
+    --map ... --drop current` on the C PID (mm, percent, no current input): the same measurements to
+    1e-9 and the same verdicts on every requirement, scenario and step."""
+    ours = verify(DEFAULT_REQUIREMENTS, "pid", fmu_dir)
+    args = parse_args("--fmus", str(fmu_dir), "--controller", "pid",
+                      "--replace", f"Controller={fmu_dir / 'PIDControllerC.fmu'}",
+                      "--map", "ref_mm=position_ref", "--map", "pos_mm=position", "--map", "duty_percent=u",
+                      "--drop", "current")
+    theirs = verify(DEFAULT_REQUIREMENTS, "pid", fmu_dir, replacements(args.swaps))
+    assert len(ours) == len(theirs) == 33
+    assert [(o.requirement.name, o.scenario, o.step, o.passed) for o in ours] == [
+        (o.requirement.name, o.scenario, o.step, o.passed) for o in theirs]
+    assert not all(o.passed for o in theirs)  # the PID misses the paper's bounds, as the paper says
+    for a, b in zip(ours, theirs, strict=True):
+        assert (a.measured is None and b.measured is None) or abs(a.measured - b.measured) < 1e-9
+    assert run_verify(args) == 1
+    assert f"Controller swapped for {fmu_dir / 'PIDControllerC.fmu'}" in capsys.readouterr().out

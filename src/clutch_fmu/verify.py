@@ -28,6 +28,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cosim.cli import replacements
+
 from .closed_loop import CONTROLLERS, holding_current
 from .datafile import check_number, read_toml
 from .errors import ClutchFmuError, ParameterError
@@ -258,7 +260,8 @@ def verify(requirements_path: str | Path | None = None, controller: str | None =
     every step segment: the outcomes in the order requirement, scenario, segment.
 
     `fmu_dir`: the built FMUs (default fmus/, built when stale). `replace`: {unit: FMU} or
-    {unit: (FMU, {inner: outer})} swaps units of the clutch loop; start values the swapped FMU lacks
+    {unit: (FMU, {inner: outer}[, dropped input connectors])} swaps units of the clutch loop (as
+    `cosim.system.System.load`); start values the swapped FMU lacks
     are skipped and described in `notes` (if given).
     """
     spec = load_requirements(requirements_path)
@@ -400,16 +403,18 @@ def junit_cases(suite: str, outcomes: Sequence[Outcome]) -> list:
 
 # -- command line ------------------------------------------------------------------------------------------
 class _Swap(argparse.Action):
-    """--replace NAME=FMU and --map INNER=OUTER into one list in command-line order (each --map belongs to
-    the --replace before it)."""
+    """--replace NAME=FMU, --map INNER=OUTER and --drop CONNECTOR into one list in command-line order
+    (each --map and --drop belongs to the --replace before it; `cosim.cli.replacements` reads it)."""
 
     def __call__(self, parser, namespace, values, option_string=None):
         name, sep, value = str(values).partition("=")
-        if not sep or not name or not value:
+        if option_string == "--drop":
+            name, sep, value = str(values), "", ""
+        elif not sep or not name or not value:
             parser.error(f"{option_string} expects {self.metavar}, got '{values}'")
         swaps = list(getattr(namespace, self.dest) or [])
-        if option_string == "--map" and not swaps:
-            parser.error(f"--map {values} must follow the --replace it belongs to")
+        if option_string in ("--map", "--drop") and not swaps:
+            parser.error(f"{option_string} {values} must follow the --replace it belongs to")
         swaps.append((option_string, name, value))
         setattr(namespace, self.dest, swaps)
 
@@ -426,25 +431,12 @@ def add_verify_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
                         help="swap a unit of the clutch loop (Plant, Controller) for this FMU")
     parser.add_argument("--map", dest="swaps", action=_Swap, default=None, metavar="INNER=OUTER",
                         help="the swapped FMU's variable INNER serves the loop's connector OUTER")
+    parser.add_argument("--drop", dest="swaps", action=_Swap, default=None, metavar="CONNECTOR",
+                        help="an input connector of the swapped unit its FMU does not serve")
     parser.add_argument("--junit", default=None, metavar="FILE",
                         help="write a JUnit XML report: a test case per requirement, scenario and step")
     parser.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/)")
     return parser
-
-
-def replacements(swaps: Sequence[tuple[str, str, str]] | None) -> dict[str, tuple[str, dict[str, str]]]:
-    """{unit: (FMU, {inner: outer})} from the ordered (option, name, value) of --replace/--map."""
-    replace: dict[str, tuple[str, dict[str, str]]] = {}
-    current = None
-    for option, name, value in swaps or ():
-        if option == "--replace":
-            replace[name] = (value, {})
-            current = name
-        elif current is None:
-            raise ParameterError(f"--map {name}={value} must follow the --replace it belongs to")
-        else:
-            replace[current][1][name] = value
-    return replace
 
 
 def run_verify(args: argparse.Namespace) -> int:
@@ -452,12 +444,12 @@ def run_verify(args: argparse.Namespace) -> int:
     try:
         spec = load_requirements(args.requirements)
         controller = args.controller or spec.controller
-        replace = replacements(args.swaps)
+        replace = replacements(args.swaps or [])
         notes: list[str] = []
         outcomes = verify(spec.path, controller, Path(args.fmus) if args.fmus else None, replace, notes=notes)
         for note in notes:
             print(f"note: {note}")
-        swapped = "".join(f", {unit} swapped for {fmu}" for unit, (fmu, _) in replace.items())
+        swapped = "".join(f", {unit} swapped for {fmu}" for unit, (fmu, *_) in replace.items())
         print(outcomes_table(outcomes, f"verify {spec.name} ({spec.path}): controller {controller}{swapped}"))
         if args.junit:
             from cosim.junit import write_junit
