@@ -304,30 +304,40 @@ def test_entry_module_does_not_grow_sys_path(checked):
         assert "sys.path entries +0" in finding.message, finding.message
 
 
-def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys):
-    """What CI runs: `clutch-fmu check` on the built FMUs with JUnit. Every rule passes; pythonfmu's own
-    per-instance leak is WAIVED by models/conformance-waivers.toml (printed, a skipped JUnit case);
-    with --no-waivers it fails, and only it."""
+def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys, monkeypatch):
+    """What CI runs: `clutch-fmu check` (default: every FMU in fmus/) with JUnit on all six FMUs we
+    build. Every rule passes; pythonfmu's own per-instance leak is WAIVED on the three Python FMUs by
+    models/conformance-waivers.toml (printed, a skipped JUnit case), the C FMUs need no waiver; with
+    --no-waivers it fails, and only it."""
     from xml.etree import ElementTree as ET
 
     from clutch_fmu import cli
+    from clutch_fmu.build import all_specs
 
-    fmus = [str(fmu_dir / f"{name}.fmu") for name in OUR_FMUS]
+    names = sorted(all_specs())
+    assert len(names) == 6 and set(OUR_FMUS) < set(names)
+    monkeypatch.chdir(tmp_path)  # `clutch-fmu check` without FMUs checks ./fmus/*.fmu
+    (tmp_path / "fmus").mkdir()
+    for name in names:
+        (tmp_path / "fmus" / f"{name}.fmu").symlink_to(fmu_dir / f"{name}.fmu")
     junit = tmp_path / "check.xml"
-    status = cli.main(["check", *fmus, "--junit", str(junit)])
+    status = cli.main(["check", "--junit", str(junit)])
     out = capsys.readouterr().out
     assert status == 0 and ": FAILED" not in out
+    table = out.split("\n\n")[-1]
+    assert all(re.search(rf"fmus/{name}\.fmu\s+26\s+", table) for name in names), table
     waived = [line for line in out.splitlines() if ": WAIVED:" in line]
     assert len(waived) == len(OUR_FMUS) and all(": no-leak: WAIVED:" in line for line in waived)
+    assert {line.split(".fmu:")[0].split("/")[-1] for line in waived} == set(OUR_FMUS)
     assert all("pythonfmu 0.7.0" in line and "conformance-waivers.toml: waiver 1]" in line for line in waived)
     cases = list(ET.parse(junit).getroot().iter("testcase"))
+    assert len(cases) >= 26 * len(names)
     assert not [case for case in cases if case.find("failure") is not None]
     skipped = [case.get("name") for case in cases if case.find("skipped") is not None]
     assert len(skipped) == len(OUR_FMUS) and all("no-leak" in name for name in skipped), skipped
-    suites = ET.parse(junit).getroot().findall("testsuite")
-    assert [s.get("skipped") for s in suites] == ["1"] * len(OUR_FMUS)
 
-    status = cli.main(["check", fmus[0], "--no-waivers", "--failures-only"])
+    fmu = str(fmu_dir / "ClutchActuator.fmu")
+    status = cli.main(["check", fmu, "--no-waivers", "--failures-only"])
     failed = [line for line in capsys.readouterr().out.splitlines() if ": FAILED" in line]
     assert status == 1 and len(failed) == 1 and ": no-leak: FAILED:" in failed[0]
 
