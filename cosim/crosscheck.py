@@ -179,9 +179,16 @@ def read_signals(path: str | Path, what: str = "signals") -> np.ndarray:
 
 
 def write_signals(path: Path, data: np.ndarray) -> None:
-    """`fmpy.util.write_csv` (quoted names, shortest round-trip numbers), within the 1 MB limit."""
+    """`fmpy.util.write_csv` (quoted names, shortest round-trip numbers), within the 1 MB limit;
+    Booleans as 0 and 1 (the cross-check CSV holds numbers only)."""
     from fmpy.util import write_csv
 
+    if any(data.dtype[n] == np.bool_ for n in data.dtype.names):
+        as_numbers = np.empty(data.shape, dtype=[(n, int if data.dtype[n] == np.bool_ else data.dtype[n])
+                                                 for n in data.dtype.names])
+        for n in data.dtype.names:
+            as_numbers[n] = data[n]
+        data = as_numbers
     for name in data.dtype.names:
         if not np.all(np.isfinite(data[name])):
             raise CrossCheckError(f"{path}: column \"{name}\" has a value that is not a finite number")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from fmpy.util import read_csv, read_ref_opt_file
 
-from clutch_fmu.build import FMUS
+from clutch_fmu.build import all_specs
 from clutch_fmu.cli import main
 from clutch_fmu.crosscheck_inputs import CASES, write_cross_check
 from cosim.conformance import add_check_arguments, run_check
@@ -26,15 +26,25 @@ from cosim.crosscheck import (
     write_signals,
 )
 
+SPECS = all_specs()  # the Python FMUs and the C ones
+FMUS = list(SPECS)
 OUTPUTS = {
     "ClutchActuator": ["position", "velocity", "current", "spring_force", "friction_force"],
     "TripleStepController": ["u", "velocity_estimate", "force_estimate"],
     "PIDController": ["u"],
+    "VehicleDriveline": ["engine_speed", "vehicle_speed", "clutch_slip_speed", "clutch_torque",
+                         "clutch_capacity", "release_force", "engine_work", "clutch_heat", "driveline_loss",
+                         "resistance_work", "kinetic_energy", "clutch_locked", "engine_stalled"],
+    "ClutchActuatorC": ["pos_mm", "speed_mm_s", "current_A", "spring_force_N", "friction_force_N"],
+    "PIDControllerC": ["duty_percent"],
 }
 INPUTS = {
     "ClutchActuator": ["u", "load_force"],
     "TripleStepController": ["position_ref", "position", "current", "battery_voltage"],
     "PIDController": ["position_ref", "position", "current", "battery_voltage"],
+    "VehicleDriveline": ["clutch_position_mm", "throttle", "gear"],
+    "ClutchActuatorC": ["duty_percent", "load_force_N"],
+    "PIDControllerC": ["ref_mm", "pos_mm"],
 }
 
 
@@ -78,11 +88,14 @@ def test_artefacts_have_the_cross_check_names_and_headers(reference_dir, model):
     experiment = CASES[model].experiment
     assert reference["time"][0] == experiment.start_time
     assert reference["time"][-1] == pytest.approx(experiment.stop_time)
-    for name in OUTPUTS[model]:  # the inputs move every output
-        assert np.ptp(reference[name]) > 0, name
-    if model != "ClutchActuator":
-        assert {round(v, 6) for v in reference["u"]} >= {1.0}  # saturated, and more than that
-        assert len(set(reference["u"])) > 50
+    for name in OUTPUTS[model]:  # the inputs move every output (a launch that does not stall)
+        assert np.ptp(reference[name]) > 0 or name == "engine_stalled", name
+    duty = {"TripleStepController": ("u", 1.0), "PIDController": ("u", 1.0),
+            "PIDControllerC": ("duty_percent", 100.0)}
+    if model in duty:
+        name, full = duty[model]
+        assert {round(v, 6) for v in reference[name]} >= {full}  # saturated, and more than that
+        assert len(set(reference[name])) > 50
 
 
 @pytest.mark.parametrize("model", list(FMUS))
@@ -95,7 +108,7 @@ def test_opt_keys_parse(reference_dir, model):
     assert opts == {"StartTime": experiment.start_time, "StopTime": experiment.stop_time,
                     "StepSize": experiment.step_size, "RelTol": experiment.rel_tol}
     assert Experiment.read(path) == experiment
-    assert experiment.step_size == FMUS[model].default_step
+    assert experiment.step_size == SPECS[model].default_step
 
 
 def test_the_fmus_pass_against_their_own_artefacts(fmu_dir, reference_dir, capsys):

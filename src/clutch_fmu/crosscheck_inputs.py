@@ -12,6 +12,11 @@ TripleStepController  position_ref steps 0 -> 8 mm at 10 ms while the measured p
 PIDController         at 110 ms and 8 mm at 210 ms and the current ramps to 10 A, then back to 2 A;
                       12 V battery, 0.3 s: u saturates, then falls as the error closes (both
                       controllers), the observer's velocity and force estimates move (triple-step).
+ClutchActuatorC,      the signals of their Python peers in their own names and units (percent duty,
+PIDControllerC        mm).
+VehicleDriveline      first gear, the clutch released (11 mm), throttle 0 -> 0.4 over 0.1-0.5 s, the
+                      bearing ramped to 1 mm from 0.3... 1.3 s: the engine flares, the clutch slips
+                      and locks, the car drives off, 2 s.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ class CrossCheckCase:
     points: tuple[tuple[float, ...], ...]  # (time, *columns); a repeated time is a step
 
     def inputs(self) -> np.ndarray:
-        dtype = [("time", float), *((name, float) for name in self.columns)]
+        dtype = [("time", float), *((name, int if name == "gear" else float) for name in self.columns)]
         return np.array(list(self.points), dtype=dtype)
 
 
@@ -62,10 +67,30 @@ CONTROLLER = CrossCheckCase(
      (0.11, 8 * MM, 4 * MM, 10.0, 12.0), (0.21, 8 * MM, 8 * MM, 2.0, 12.0), (0.3, 8 * MM, 8 * MM, 2.0, 12.0)),
 )
 
+# The C FMUs, in their own names and units (percent, mm): the same signals as their Python peers.
+PLANT_C = CrossCheckCase(
+    Experiment(0.0, 0.6, STEP, RELTOL),
+    ("duty_percent", "load_force_N"),
+    tuple((t, 100.0 * u, load) for t, u, load in PLANT.points),
+)
+PID_C = CrossCheckCase(
+    Experiment(0.0, 0.3, STEP, RELTOL),
+    ("ref_mm", "pos_mm"),
+    tuple((t, ref / MM, pos / MM) for t, ref, pos, _current, _vbat in CONTROLLER.points),
+)
+DRIVELINE = CrossCheckCase(
+    Experiment(0.0, 2.0, STEP, RELTOL),
+    ("clutch_position_mm", "throttle", "gear"),
+    ((0.0, 11.0, 0.0, 1), (0.1, 11.0, 0.0, 1), (0.5, 11.0, 0.4, 1), (1.3, 1.0, 0.4, 1), (2.0, 1.0, 0.4, 1)),
+)
+
 CASES: dict[str, CrossCheckCase] = {
     "ClutchActuator": PLANT,
     "TripleStepController": CONTROLLER,
     "PIDController": CONTROLLER,
+    "ClutchActuatorC": PLANT_C,
+    "PIDControllerC": PID_C,
+    "VehicleDriveline": DRIVELINE,
 }
 
 
