@@ -410,3 +410,29 @@ def test_shipped_clutch_loop_in_ecos_ssp_reader_matches_our_master(fmu_dir, tmp_
     assert abs(judge["Plant.position"][-1] - 5e-3) < 1e-4
     np.testing.assert_allclose(ours.data["Plant.position"], judge["Plant.position"], rtol=0, atol=1e-9)
     np.testing.assert_allclose(ours.data["Controller.u"], judge["Controller.u"], rtol=0, atol=1e-9)
+
+
+# -- the C FMUs we build: libcosimpy, ecospy and fmpy agree on each ---------------------------------
+C_CASES = {
+    # model: (inputs, recorded outputs, stop [s])
+    "ClutchActuatorC": ({"duty_percent": [(0.0, 0.0), (0.02, 30.0), (0.15, -20.0)]},
+                        ["pos_mm", "current_A", "friction_force_N"], 0.3),
+    "PIDControllerC": ({"ref_mm": [(0.0, 0.0), (0.01, 8.0)], "pos_mm": [(0.0, 0.0), (0.1, 4.0), (0.2, 7.9)]},
+                       ["duty_percent"], 0.3),
+    "VehicleDriveline": ({"clutch_position_mm": [(0.0, 11.0), (0.3, 6.0), (0.6, 4.0), (1.0, 1.0)],
+                          "throttle": [(0.0, 0.0), (0.2, 0.4)], "gear": [(0.0, 1)]},
+                         ["engine_speed", "vehicle_speed", "clutch_slip_speed", "clutch_torque"], 1.5),
+}
+
+
+@pytest.mark.parametrize("model", list(C_CASES))
+def test_the_hosts_agree_on_our_c_fmus(fmu_dir, model):
+    """The cfmu layer in three independent hosts: the same outputs to 1e-9 (libcosim's time is
+    integer nanoseconds, its observer reads Real and Integer outputs: the driveline's Booleans are
+    not recorded)."""
+    inputs, outputs, stop = C_CASES[model]
+    comparison = compare_hosts(fmu_dir / f"{model}.fmu", inputs, outputs, 1e-3, stop)
+    report = "\n".join(comparison.lines())
+    assert comparison.unavailable == {}, report
+    assert comparison.agree(1e-9), report
+    assert all(np.ptp(comparison.results["fmpy"][name]) > 0 for name in outputs), report
