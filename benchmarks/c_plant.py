@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import statistics
 import tempfile
-import time
 from pathlib import Path
 
 from clutch_fmu.build import build_all
@@ -33,10 +32,9 @@ def time_loop(fmu_dir: Path, plant: str, repeat: int) -> tuple[list[float], floa
     walls, position = [], 0.0
     for _ in range(repeat):
         with System.load(models_dir() / "systems" / "clutch_loop.ssd", replace=replace) as system:
-            start = time.perf_counter()
             result = system.run(scenario.stop_time, inputs={"position_ref": scenario.reference},
                                 record=["position"])
-            walls.append((time.perf_counter() - start) / scenario.stop_time)
+            walls.append(result.wall_time / scenario.stop_time)  # the stepping, not instantiation
         position = float(result.data["position"][-1])
     return walls, position
 
