@@ -28,6 +28,12 @@ def reference_csv(tmp_path: Path, scenario: str) -> tuple[Path, float]:
     return path, s.stop_time
 
 
+def ours(fmu_dir: Path, *units: str) -> list[str]:
+    """--replace of units by our FMUs in the test's build (the shipped file points at ./fmus/)."""
+    fmus = {"Plant": "ClutchActuator", "Controller": "TripleStepController"}
+    return [a for u in units for a in ("--replace", f"{u}={fmu_dir / (fmus[u] + '.fmu')}")]
+
+
 def run(capsys, tmp_path: Path, name: str, *options: str) -> tuple[np.ndarray, str]:
     out = tmp_path / f"{name}.csv"
     status = cli.main(["run", str(CLUTCH_LOOP), *options, "--out", str(out)])
@@ -47,21 +53,22 @@ def test_the_c_pid_replaces_the_controller_from_the_command_line(fmu_dir, tmp_pa
     the same position trajectory to 1e-9 m; the Controller's current connector is dropped."""
     ref, stop = reference_csv(tmp_path, "step-1-11")
     common = ["--input", str(ref), "--stop-time", str(stop)]
-    ours, _ = run(capsys, tmp_path, "pid", *common,
-                  "--replace", f"Controller={fmu_dir / 'PIDController.fmu'}")
-    theirs, out = run(capsys, tmp_path, "pid_c", *common,
-                      *swap("Controller", fmu_dir / "PIDControllerC.fmu", PID_MAP, "current"))
+    common += ours(fmu_dir, "Plant")
+    python, _ = run(capsys, tmp_path, "pid", *common,
+                    "--replace", f"Controller={fmu_dir / 'PIDController.fmu'}")
+    c, out = run(capsys, tmp_path, "pid_c", *common,
+                 *swap("Controller", fmu_dir / "PIDControllerC.fmu", PID_MAP, "current"))
     assert "connector 'current' dropped" in out
-    assert len(ours) == len(theirs) == round(stop / 1e-3) + 1
-    assert np.ptp(ours["position"]) > 5e-3  # it moved: 1 -> 11 mm
-    assert np.max(np.abs(ours["position"] - theirs["position"])) < 1e-9
-    assert np.max(np.abs(ours["u"] - theirs["u"])) < 1e-9
+    assert len(python) == len(c) == round(stop / 1e-3) + 1
+    assert np.ptp(python["position"]) > 5e-3  # it moved: 1 -> 11 mm
+    assert np.max(np.abs(python["position"] - c["position"])) < 1e-9
+    assert np.max(np.abs(python["u"] - c["u"])) < 1e-9
 
 
 def test_without_the_drop_the_missing_input_is_named(fmu_dir, tmp_path, capsys):
     out = tmp_path / "x.csv"
     status = cli.main(["run", str(CLUTCH_LOOP), "--stop-time", "0.01", "--out", str(out),
-                       *swap("Controller", fmu_dir / "PIDControllerC.fmu", PID_MAP)])
+                       *ours(fmu_dir, "Plant"), *swap("Controller", fmu_dir / "PIDControllerC.fmu", PID_MAP)])
     err = capsys.readouterr().err
     assert status == 1 and "unit 'Controller' (PIDControllerC.fmu) has no variable 'current'" in err
     assert len(err.splitlines()) == 1
@@ -78,6 +85,7 @@ def test_a_bad_drop_is_one_line(fmu_dir, tmp_path, capsys, drop, reason):
     out = tmp_path / "x.csv"
     mapping = dict(PID_MAP)
     status = cli.main(["run", str(CLUTCH_LOOP), "--stop-time", "0.01", "--out", str(out),
+                       *ours(fmu_dir, "Plant"),
                        *swap("Controller", fmu_dir / "PIDControllerC.fmu", mapping, "current", drop)])
     err = capsys.readouterr().err
     assert status == 1 and reason in err and len(err.splitlines()) == 1, err
@@ -88,10 +96,10 @@ def test_the_c_actuator_replaces_the_plant_from_the_command_line(fmu_dir, tmp_pa
     of the Python plant under the triple-step controller: the same closed-loop trajectory to 1e-9 m
     (the two plants agree to rounding error, test_actuator_c.py)."""
     ref, stop = reference_csv(tmp_path, "step-0-10-11-0")
-    common = ["--input", str(ref), "--stop-time", str(stop)]
-    ours, _ = run(capsys, tmp_path, "python_plant", *common)
-    theirs, _ = run(capsys, tmp_path, "c_plant", *common,
-                    *swap("Plant", fmu_dir / "ClutchActuatorC.fmu", PLANT_MAP))
-    assert np.ptp(ours["position"]) > 10e-3  # 0 -> 11 mm -> 0
-    assert np.max(np.abs(ours["position"] - theirs["position"])) < 1e-9
-    assert np.max(np.abs(ours["u"] - theirs["u"])) < 1e-6
+    common = ["--input", str(ref), "--stop-time", str(stop), *ours(fmu_dir, "Controller")]
+    python, _ = run(capsys, tmp_path, "python_plant", *common, *ours(fmu_dir, "Plant"))
+    c, _ = run(capsys, tmp_path, "c_plant", *common,
+               *swap("Plant", fmu_dir / "ClutchActuatorC.fmu", PLANT_MAP))
+    assert np.ptp(python["position"]) > 10e-3  # 0 -> 11 mm -> 0
+    assert np.max(np.abs(python["position"] - c["position"])) < 1e-9
+    assert np.max(np.abs(python["u"] - c["u"])) < 1e-6
