@@ -80,7 +80,7 @@ class ActuatorPlant:
         model = self.model
         if self.friction_model == REGULARIZED:
             self.y = self.solver.integrate(
-                lambda y: model.derivatives(y, duty, load), model.rosenbrock_solver, self.y, span,
+                model.rhs(duty, load), model.rosenbrock_solver, self.y, span,
                 self.solver_state)
         else:
             tol = self.tolerances

@@ -19,11 +19,14 @@ point x0 still shapes the friction level (37).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from .friction import Friction
 from .parameters import ActuatorParameters
 from .spring import SpringLoad
+
+State = tuple[float, float, float]  # (x1 [m], x2 [m/s], x3 [A]), or their time derivatives
 
 
 def clip_duty(u: float) -> float:
@@ -68,19 +71,28 @@ class ActuatorModel:
         return DrivingForces(self.thrust_per_ampere * x3, self.spring.force(x1), load)
 
     # -- regularized right-hand side --------------------------------------------------------------
+    def rhs(self, u: float, load: float) -> Callable[[State], State]:
+        """y -> `derivatives(y, u, load)` with u and load held (what the solver calls over a step): the
+        same arithmetic, with the model's data bound once instead of looked up at every call."""
+        c0, c1, c2, c3, xs = self.spring.c0, self.spring.c1, self.spring.c2, self.spring.c3, self.spring.x0
+        fr = self.friction
+        coulomb, slope, xf, v_eps, viscous = fr.coulomb, fr.load_slope, fr.x0, fr.v_eps, fr.viscous
+        va, tanh = self.va.value, math.tanh
+        kt, kv, m = self.thrust_per_ampere, self.emf_per_speed, self.equivalent_mass
+        drive, la = self.battery_voltage * u, self.inductance
+
+        def f(y: State) -> State:
+            x1, x2, x3 = y
+            fs = 0.0 if x1 < xs else ((c3 * x1 + c2) * x1 + c1) * x1 + c0
+            level = coulomb + slope * (x1 - xf) if x1 > xf else coulomb
+            ff = level * tanh(x2 / v_eps) + viscous * x2
+            return (x2, (kt * x3 - fs - ff - load) / m, (drive - kv * x2 - va(x3)) / la)
+
+        return f
+
     def derivatives(self, y: tuple[float, float, float], u: float, load: float) -> tuple[float, float, float]:
         """(x1', x2', x3') of (5) with tanh-regularized friction; u is taken as given (clip first)."""
-        x1, x2, x3 = y
-        spring, fr = self.spring, self.friction
-        fs = 0.0 if x1 < spring.x0 else ((spring.c3 * x1 + spring.c2) * x1 + spring.c1) * x1 + spring.c0
-        level = fr.coulomb + fr.load_slope * (x1 - fr.x0) if x1 > fr.x0 else fr.coulomb
-        ff = level * math.tanh(x2 / fr.v_eps) + fr.viscous * x2
-        va = self.va(x3)[0]
-        return (
-            x2,
-            (self.thrust_per_ampere * x3 - fs - ff - load) / self.equivalent_mass,
-            (self.battery_voltage * u - self.emf_per_speed * x2 - va) / self.inductance,
-        )
+        return self.rhs(u, load)(y)
 
     def jacobian(self, y: tuple[float, float, float]) -> tuple[float, float, float, float]:
         """The non-trivial entries (J21, J22, J23, J32, J33) of d(5)/dx with regularized friction.

@@ -89,6 +89,9 @@ class Rodas3:
             stats.jacobian_evaluations += 1
             if solve is None:
                 err = float("inf")
+            elif n == 3:
+                y_new, err = _stages3(f, solve, y, f0, 1.0 / step, atol, rtol)
+                stats.rhs_evaluations += 2
             else:
                 ih = 1.0 / step
                 k1 = solve(f0)
@@ -104,8 +107,8 @@ class Rodas3:
                 for i in range(n):
                     scale = atol[i] + rtol * max(abs(y[i]), abs(y_new[i]))
                     err = max(err, abs(k4[i]) / scale)
-                if err != err:  # NaN
-                    err = float("inf")
+            if err != err:  # NaN
+                err = float("inf")
             if err <= 1.0:
                 stats.steps += 1
                 t = span if last else t + step
@@ -126,3 +129,27 @@ class Rodas3:
                 h = step * factor
                 if h < min_step:
                     raise IntegrationError(f"step size {h:.3g} s below the minimum at t+{t:.6g} s")
+
+
+def _stages3(f, solve, y, f0, ih, atol, rtol):
+    """The four stages and the error norm of one step for three states: the general loop's arithmetic
+    written out, operation for operation (the same results to the bit, without the per-component
+    generator overhead that dominates at n = 3)."""
+    y0, y1, y2 = y
+    a, b, c = f0
+    k1 = solve(f0)
+    p0, p1, p2 = k1
+    k2 = solve((a + C21 * ih * p0, b + C21 * ih * p1, c + C21 * ih * p2))
+    q0, q1, q2 = k2
+    a, b, c = f((y0 + A31 * p0, y1 + A31 * p1, y2 + A31 * p2))
+    r0, r1, r2 = solve((a + ih * (C31 * p0 + C32 * q0), b + ih * (C31 * p1 + C32 * q1),
+                        c + ih * (C31 * p2 + C32 * q2)))
+    y4 = (y0 + A41 * p0 + A43 * r0, y1 + A41 * p1 + A43 * r1, y2 + A41 * p2 + A43 * r2)
+    a, b, c = f(y4)
+    s0, s1, s2 = solve((a + ih * (C41 * p0 + C42 * q0 + C43 * r0), b + ih * (C41 * p1 + C42 * q1 + C43 * r1),
+                        c + ih * (C41 * p2 + C42 * q2 + C43 * r2)))
+    n0, n1, n2 = y4[0] + s0, y4[1] + s1, y4[2] + s2
+    err = max(0.0, abs(s0) / (atol[0] + rtol * max(abs(y0), abs(n0))))
+    err = max(err, abs(s1) / (atol[1] + rtol * max(abs(y1), abs(n1))))
+    err = max(err, abs(s2) / (atol[2] + rtol * max(abs(y2), abs(n2))))
+    return (n0, n1, n2), err

@@ -47,25 +47,46 @@ class VoltageMap:
         slope = PchipInterpolator(i, v).derivative()(i)
         return cls(tuple(i.tolist()), tuple(v.tolist()), tuple(float(s) for s in slope))
 
+    def __post_init__(self) -> None:
+        # per interval k: (x_k, h_k, y_k, y_k+1, m_k = slope_k h_k, m_k+1 = slope_k+1 h_k), computed once
+        x, y, s = self.current, self.voltage, self.slope
+        pieces = tuple((x[k], x[k + 1] - x[k], y[k], y[k + 1], s[k] * (x[k + 1] - x[k]),
+                        s[k + 1] * (x[k + 1] - x[k])) for k in range(len(x) - 1))
+        object.__setattr__(self, "_pieces", pieces)
+        object.__setattr__(self, "_last", len(x) - 1)
+
     def __call__(self, i: float) -> tuple[float, float]:
         """Return (va [V], dva/di [V/A]) at current i [A]."""
         x = self.current
         k = bisect_right(x, i) - 1
         if k < 0:
             return self.voltage[0] + self.slope[0] * (i - x[0]), self.slope[0]
-        if k >= len(x) - 1:
+        if k >= self._last:
             return self.voltage[-1] + self.slope[-1] * (i - x[-1]), self.slope[-1]
         # cubic Hermite on [x_k, x_k+1]
-        h = x[k + 1] - x[k]
-        t = (i - x[k]) / h
-        y0, y1 = self.voltage[k], self.voltage[k + 1]
-        m0, m1 = self.slope[k] * h, self.slope[k + 1] * h
+        xk, h, y0, y1, m0, m1 = self._pieces[k]
+        t = (i - xk) / h
         t2 = t * t
         t3 = t2 * t
         value = (2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * m0 + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * m1
         deriv = ((6 * t2 - 6 * t) * y0 + (3 * t2 - 4 * t + 1) * m0 + (-6 * t2 + 6 * t) * y1
                  + (3 * t2 - 2 * t) * m1) / h
         return value, deriv
+
+    def value(self, i: float) -> float:
+        """va [V] at current i [A]: the value of `__call__`, the same arithmetic, without the slope
+        (the plant's right-hand side needs only this)."""
+        x = self.current
+        k = bisect_right(x, i) - 1
+        if k < 0:
+            return self.voltage[0] + self.slope[0] * (i - x[0])
+        if k >= self._last:
+            return self.voltage[-1] + self.slope[-1] * (i - x[-1])
+        xk, h, y0, y1, m0, m1 = self._pieces[k]
+        t = (i - xk) / h
+        t2 = t * t
+        t3 = t2 * t
+        return (2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * m0 + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * m1
 
     def inverse(self, v: float) -> float:
         """Current i [A] with va(i) = v (bisection on the monotone map; for tests and initialization)."""

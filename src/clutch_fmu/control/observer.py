@@ -101,18 +101,23 @@ class StateObserver:
         spring, friction, va = model.spring, model.friction, model.va
         m, la, kt, kv = model.mass, model.inductance, plant.thrust_per_ampere, plant.emf_per_speed
         viscous = friction.viscous
+        # Fs(x1) and Fc(x1) as spring.force and friction.level compute them, the data bound once
+        c0, c1, c2, c3, xs = spring.c0, spring.c1, spring.c2, spring.c3, spring.x0
+        coulomb, slope, xf = friction.coulomb, friction.load_slope, friction.x0
         dt = self.sample_time / self.substeps
         drive_voltage = vbat * duty
+        copysign = math.copysign
         for _ in range(self.substeps):
             v, dv = va(x3)
             x3_next = x3 + dt * (drive_voltage - kv * x2 - v) / (la + dt * dv)    # (5c), linearly implicit
-            force = kt * x3 - spring.force(x1) - d                                  # (5b) without friction
-            level = friction.level(x1)
+            fs = 0.0 if x1 < xs else ((c3 * x1 + c2) * x1 + c1) * x1 + c0
+            force = kt * x3 - fs - d                                                # (5b) without friction
+            level = coulomb + slope * (x1 - xf) if x1 > xf else coulomb             # (36)-(37)
             if x2 == 0.0:
                 if abs(force) <= level:
                     x2_next = 0.0                                                   # sticks
                 else:
-                    x2_next = dt * (force - math.copysign(level, force)) / m         # breaks away
+                    x2_next = dt * (force - copysign(level, force)) / m              # breaks away
             else:
                 direction = 1.0 if x2 > 0.0 else -1.0
                 x2_next = x2 + dt * (force - direction * level - viscous * x2) / m
