@@ -49,16 +49,21 @@ def run_closed_loop(
     friction_model: str = REGULARIZED,
     tolerances: SolverTolerances | None = None,
     stop_time: float | None = None,
+    plant: ActuatorPlant | None = None,
 ) -> np.ndarray:
     """Simulate a scenario; returns a structured array of LOOP_FIELDS (SI), one row per sample.
 
     `plant_params` default to the controller's own plant data (no mismatch). With
     `measured_battery` the controller sees the plant's battery voltage, else its nominal one.
+    `plant`: a prepared plant to run (its solver counters can be read afterwards); it overrides
+    `plant_params`, `friction_model` and `tolerances`.
     """
     settings = settings or load_controller()
-    plant_params = plant_params or settings.plant
     ctrl = make_controller(settings, controller, noise)
-    plant = ActuatorPlant(plant_params, friction_model, tolerances or DEFAULT_TOLERANCES)
+    if plant is None:
+        plant = ActuatorPlant(plant_params or settings.plant, friction_model,
+                              tolerances or DEFAULT_TOLERANCES)
+    plant_params = plant.model.params
     ts = settings.sample_time
     x0 = scenario.initial_position
     plant.reset(x0, 0.0, holding_current(plant.model, x0))

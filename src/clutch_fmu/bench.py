@@ -1,0 +1,299 @@
+"""`clutch-fmu bench`: wall seconds per simulated second of the step-0-10-11-0 clutch loop, five ways,
+in one run on one machine.
+
+    a  master     our cosim master, the Python plant and triple-step controller FMUs (models/systems/
+                  clutch_loop.ssd), Gauss-Seidel at 1 ms: the stepping, not the instantiation
+    b  libcosim   the same FMUs and connections in libcosimpy (fixed-step, Jacobi): initialization
+                  and stepping, not the loading
+    c  fmpy       a hand-written loop of fmpy FMU2Slave getReal/setReal/doStep on the same FMUs
+    d  plain      the monolithic plain-Python closed loop of the same model code, no FMI
+    e  c-plant    the master with the C plant ClutchActuatorC swapped in (--replace/--map)
+
+Each way runs in its own child process (a crash or a leak cannot touch the others, and its peak
+resident memory is its own), `repeat` times; the table shows the median, min and max, the ratios
+a/b, a/c, a/d, a/e against the aims, the plant's solver work per simulated second and each child's
+peak memory. Nothing is asserted: the numbers are printed, and returned by `run_bench`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+SCENARIO = "step-0-10-11-0"
+WAYS = ("master", "libcosim", "fmpy", "plain", "c-plant")
+LETTER = dict(zip(WAYS, "abcde", strict=True))
+C_PLANT_MAP = {"duty_percent": "u", "pos_mm": "position", "current_A": "current"}
+AIMS = {"libcosim": 1.0, "fmpy": 1.1, "plain": 1.5}  # a/x at most
+REAL_TIME_FACTOR_AIM = 20.0  # the closed loop through the master at least this much faster than real time
+
+
+@dataclass
+class Way:
+    """One way's measurement: wall seconds per simulated second of each repetition, or why not."""
+
+    name: str
+    walls: list[float] = field(default_factory=list)
+    peak_mib: float | None = None
+    error: str | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def median(self) -> float | None:
+        return statistics.median(self.walls) if self.walls else None
+
+
+@dataclass
+class BenchResult:
+    scenario: str
+    stop_time: float
+    repeat: int
+    ways: dict[str, Way]
+
+    def ratio(self, way: str) -> float | None:
+        """a/x: the master's median over way x's median."""
+        a, x = self.ways["master"].median, self.ways[way].median
+        return a / x if a is not None and x else None
+
+    @property
+    def real_time_factor(self) -> float | None:
+        a = self.ways["master"].median
+        return 1.0 / a if a else None
+
+
+# -- the five ways (each runs in a child: `python -m clutch_fmu.bench --child WAY ...`) ------------------
+def _loop(fmu_dir: Path, plant: str):
+    from cosim.system import System
+
+    from .parameters import models_dir
+
+    replace = {"Controller": fmu_dir / "TripleStepController.fmu",
+               "Plant": (fmu_dir / "ClutchActuatorC.fmu", C_PLANT_MAP) if plant == "c" else
+               fmu_dir / "ClutchActuator.fmu"}
+    return System.load(models_dir() / "systems" / "clutch_loop.ssd", replace=replace)
+
+
+def _reference_points(scenario) -> list[tuple[float, float]]:
+    return list(zip(scenario.times, scenario.values, strict=True))
+
+
+def way_master(fmu_dir: Path, repeat: int, plant: str = "python") -> tuple[list[float], dict]:
+    from .scenarios import load_scenario
+
+    scenario = load_scenario(SCENARIO)
+    walls = []
+    with _loop(fmu_dir, plant) as system:
+        for _ in range(repeat):
+            result = system.run(scenario.stop_time, inputs={"position_ref": scenario.reference},
+                                record=["position"])
+            walls.append(result.wall_time / scenario.stop_time)
+    return walls, {"final_position": float(result.data["position"][-1])}
+
+
+def way_libcosim(fmu_dir: Path, repeat: int) -> tuple[list[float], dict]:
+    from cosim.osp import available, time_plan
+
+    from .scenarios import load_scenario
+
+    reason = available()
+    if reason:
+        raise RuntimeError(reason)
+    scenario = load_scenario(SCENARIO)
+    walls = []
+    with _loop(fmu_dir, "python") as system:
+        for _ in range(repeat):
+            wall = time_plan(system.plan, {"position_ref": _reference_points(scenario)}, scenario.stop_time)
+            walls.append(wall / scenario.stop_time)
+    return walls, {}
+
+
+def way_fmpy(fmu_dir: Path, repeat: int) -> tuple[list[float], dict]:
+    """Gauss-Seidel by hand with fmpy's FMU2Slave convenience calls (what a user would write); the
+    instances are made once and fmi2Reset between repetitions (pythonfmu finalizes its interpreter
+    when the last instance of a process is freed)."""
+    import shutil
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from .scenarios import load_scenario
+
+    scenario = load_scenario(SCENARIO)
+    step = 1e-3
+    n = round(scenario.stop_time / step)
+    slaves, vr, folders = {}, {}, []
+    for name in ("ClutchActuator", "TripleStepController"):
+        path = str(fmu_dir / f"{name}.fmu")
+        md = read_model_description(path)
+        folders.append(extract(path))
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=folders[-1],
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        slave.instantiate()
+        slaves[name], vr[name] = slave, {v.name: v.valueReference for v in md.modelVariables}
+    plant, ctrl = slaves["ClutchActuator"], slaves["TripleStepController"]
+    pv, cv = vr["ClutchActuator"], vr["TripleStepController"]
+    p_out, c_in = [pv["position"], pv["current"]], [cv["position_ref"], cv["position"], cv["current"]]
+    u_ref, p_u = [cv["u"]], [pv["u"]]
+    walls = []
+    for k in range(repeat):
+        for slave in slaves.values():
+            if k:
+                slave.reset()
+            slave.setupExperiment(startTime=0.0)
+            slave.enterInitializationMode()
+        ctrl.setReal([cv["position_ref"]], [scenario.reference(0.0)])
+        plant.exitInitializationMode()
+        ctrl.exitInitializationMode()
+        begin = time.perf_counter()
+        for i in range(n):
+            t = i * step
+            position, current = plant.getReal(p_out)
+            ctrl.setReal(c_in, [scenario.reference(t), position, current])
+            plant.setReal(p_u, ctrl.getReal(u_ref))
+            plant.doStep(t, step)
+            ctrl.doStep(t, step)
+        walls.append((time.perf_counter() - begin) / scenario.stop_time)
+    final = plant.getReal([pv["position"]])[0]
+    for slave in slaves.values():
+        slave.terminate()
+    for folder in folders:
+        shutil.rmtree(folder, ignore_errors=True)
+    return walls, {"final_position": float(final)}
+
+
+def way_plain(_fmu_dir: Path, repeat: int) -> tuple[list[float], dict]:
+    from .actuator import DEFAULT_TOLERANCES, REGULARIZED, ActuatorPlant
+    from .closed_loop import run_closed_loop
+    from .control.settings import load_controller
+    from .scenarios import load_scenario
+
+    scenario = load_scenario(SCENARIO)
+    settings = load_controller()
+    walls, work = [], {}
+    for _ in range(repeat):
+        plant = ActuatorPlant(settings.plant, REGULARIZED, DEFAULT_TOLERANCES)
+        begin = time.perf_counter()
+        data = run_closed_loop(scenario, "default", settings=settings, plant=plant)
+        walls.append((time.perf_counter() - begin) / scenario.stop_time)
+        s = plant.stats
+        work = {"solver_steps_per_s": s.steps / scenario.stop_time,
+                "rejected_steps_per_s": s.rejected / scenario.stop_time,
+                "rhs_evaluations_per_s": s.rhs_evaluations / scenario.stop_time,
+                "jacobian_evaluations_per_s": s.jacobian_evaluations / scenario.stop_time,
+                "final_position": float(data["position"][-1])}
+    return walls, work
+
+
+RUNNERS = {"master": way_master, "libcosim": way_libcosim, "fmpy": way_fmpy, "plain": way_plain,
+           "c-plant": lambda d, r: way_master(d, r, plant="c")}
+
+
+def _child(way: str, fmu_dir: str, repeat: int, out: str) -> None:
+    try:
+        walls, extra = RUNNERS[way](Path(fmu_dir), repeat)
+        record = {"walls": walls, "extra": extra}
+    except Exception as exc:  # noqa: BLE001 - reported by the parent, the other ways still run
+        record = {"error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
+    record["peak_kib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    Path(out).write_text(json.dumps(record))
+    sys.stdout.flush()
+    os._exit(0)  # no interpreter teardown with FMUs and libcosim loaded: its crash is not a result
+
+
+def measure(way: str, fmu_dir: Path, repeat: int, timeout: float = 600.0) -> Way:
+    """One way in a child process."""
+    with tempfile.TemporaryDirectory(prefix="clutch_bench_") as tmp:
+        out = Path(tmp) / "result.json"
+        cmd = [sys.executable, "-m", "clutch_fmu.bench", "--child", way, str(fmu_dir), str(repeat), str(out)]
+        try:
+            done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return Way(way, error=f"no result within {timeout:g} s")
+        if not out.is_file():
+            tail = " | ".join(done.stderr.strip().splitlines()[-3:])
+            return Way(way, error=f"the child process failed (exit {done.returncode}): {tail}")
+        record = json.loads(out.read_text())
+    return Way(way, record.get("walls", []), record["peak_kib"] / 1024.0, record.get("error"),
+               record.get("extra", {}))
+
+
+def run_bench(fmu_dir: Path | None = None, repeat: int = 5, ways: tuple[str, ...] = WAYS) -> BenchResult:
+    """Every way, measured in its own child process (the FMUs built first if stale)."""
+    from .build import ensure_built
+    from .parameters import models_dir
+    from .scenarios import load_scenario
+
+    fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus").resolve()
+    results = {way: measure(way, fmu_dir, repeat) for way in ways}
+    for way in WAYS:
+        results.setdefault(way, Way(way, error="not asked for (--ways)"))
+    return BenchResult(SCENARIO, load_scenario(SCENARIO).stop_time, repeat, results)
+
+
+def bench_table(result: BenchResult) -> str:
+    lines = [f"clutch loop {result.scenario} ({result.stop_time:g} s simulated, 1 ms), {result.repeat} "
+             f"repetitions per way; wall seconds per simulated second",
+             f"  {'way':12} {'median':>8} {'min':>8} {'max':>8} {'peak MiB':>9}"]
+    for way in WAYS:
+        w = result.ways[way]
+        label = f"{LETTER[way]} {way}"
+        if w.error:
+            lines.append(f"  {label:12} not measured: {w.error}")
+            continue
+        peak = f"{w.peak_mib:9.0f}" if w.peak_mib is not None else " " * 9
+        lines.append(f"  {label:12} {w.median:8.4f} {min(w.walls):8.4f} {max(w.walls):8.4f} {peak}")
+    lines.append("  ratios (a/x: below 1 the master is faster)")
+    for way in WAYS[1:]:
+        r = result.ratio(way)
+        aim = AIMS.get(way)
+        verdict = "" if r is None or aim is None else f"  aim <= {aim:g}: {'met' if r <= aim else 'MISSED'}"
+        lines.append(f"    a/{LETTER[way]} {way:9} " + ("-" if r is None else f"{r:.3f}") + verdict)
+    rtf = result.real_time_factor
+    if rtf is not None:
+        lines.append(f"  the master's closed loop runs {rtf:.1f}x faster than real time (aim >= "
+                     f"{REAL_TIME_FACTOR_AIM:g}: {'met' if rtf >= REAL_TIME_FACTOR_AIM else 'MISSED'})")
+    work = result.ways["plain"].extra
+    if "solver_steps_per_s" in work:
+        lines.append(f"  plant solver per simulated second: {work['solver_steps_per_s']:.0f} accepted and "
+                     f"{work['rejected_steps_per_s']:.0f} rejected Rodas3 steps, "
+                     f"{work['rhs_evaluations_per_s']:.0f} RHS and "
+                     f"{work['jacobian_evaluations_per_s']:.0f} Jacobian evaluations")
+    return "\n".join(lines)
+
+
+def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--repeat", type=int, default=5, help="repetitions per way (default 5)")
+    parser.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/, built when stale)")
+    parser.add_argument("--ways", nargs="+", choices=WAYS, default=list(WAYS), help="the ways to measure")
+    parser.add_argument("--json", type=Path, metavar="FILE", help="also write the measurements as JSON")
+
+
+def run_bench_command(args: argparse.Namespace) -> int:
+    if args.repeat < 1:
+        print("clutch-fmu: error: --repeat must be >= 1", file=sys.stderr)
+        return 2
+    result = run_bench(Path(args.fmus) if args.fmus else None, args.repeat, tuple(args.ways))
+    print(bench_table(result))
+    if args.json:
+        args.json.write_text(json.dumps({
+            "scenario": result.scenario, "stop_time": result.stop_time, "repeat": result.repeat,
+            "ways": {w.name: {"walls": w.walls, "median": w.median, "peak_mib": w.peak_mib, "error": w.error,
+                              **w.extra} for w in result.ways.values()},
+            "ratios": {f"a/{LETTER[w]}": result.ratio(w) for w in WAYS[1:]},
+            "real_time_factor": result.real_time_factor}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 6 and sys.argv[1] == "--child":
+        _child(sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5])
+    sys.exit("usage: python -m clutch_fmu.bench --child WAY FMU_DIR REPEAT OUT (run by clutch-fmu bench)")

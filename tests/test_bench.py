@@ -1,0 +1,61 @@
+"""`clutch-fmu bench`: every way runs and is printed; the ratios are the measured medians' ratios; the
+ways compute the same closed loop. No timing is asserted."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from clutch_fmu import cli
+from clutch_fmu.bench import LETTER, WAYS, bench_table, run_bench
+
+
+@pytest.fixture(scope="module")
+def bench(fmu_dir):
+    return run_bench(fmu_dir, repeat=2)
+
+
+def test_every_way_is_measured_and_printed(bench):
+    table = bench_table(bench)
+    for way in WAYS:
+        w = bench.ways[way]
+        assert w.error is None, (way, w.error)
+        assert len(w.walls) == 2 and all(x > 0 for x in w.walls) and w.peak_mib > 10
+        assert f"{LETTER[way]} {way}" in table and f"{w.median:8.4f}" in table
+    for way in WAYS[1:]:
+        assert f"a/{LETTER[way]} {way}" in table
+    assert "faster than real time" in table and "Rodas3 steps" in table
+
+
+def test_the_ratios_are_the_medians_ratios(bench):
+    a = bench.ways["master"].median
+    for way in WAYS[1:]:
+        assert bench.ratio(way) == a / bench.ways[way].median
+    assert bench.real_time_factor == 1.0 / a
+
+
+def test_the_ways_compute_the_same_closed_loop(bench):
+    """The master, the hand-written fmpy loop, the C plant and the plain loop end on one position
+    (the FMU loop is the plain loop bit for bit; the C plant agrees to rounding)."""
+    plain = bench.ways["plain"].extra["final_position"]
+    assert abs(plain) < 0.1e-3  # back at 0 mm at the end of step-0-10-11-0
+    for way in ("master", "fmpy", "c-plant"):
+        assert abs(bench.ways[way].extra["final_position"] - plain) < 1e-9, way
+    work = bench.ways["plain"].extra
+    assert work["solver_steps_per_s"] > 1000
+    assert work["rhs_evaluations_per_s"] > 3 * work["solver_steps_per_s"]
+
+
+def test_the_command_writes_json_and_refuses_a_bad_repeat(fmu_dir, tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert cli.main(["bench", "--fmus", str(fmu_dir), "--repeat", "1", "--ways", "master", "plain",
+                     "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "not asked for (--ways)" in printed and "a/d plain" in printed
+    record = json.loads(out.read_text())
+    ways = record["ways"]
+    assert record["ratios"]["a/d"] == ways["master"]["median"] / ways["plain"]["median"]
+    assert record["ratios"]["a/b"] is None and ways["libcosim"]["error"] == "not asked for (--ways)"
+    assert cli.main(["bench", "--repeat", "0"]) == 2
+    assert "--repeat must be >= 1" in capsys.readouterr().err
