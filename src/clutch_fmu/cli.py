@@ -62,11 +62,18 @@ def main(argv: list[str] | None = None) -> int:
     add_check_arguments(sub.add_parser(
         "check", help="FMI 2.0 conformance of FMUs (default: every FMU in fmus/), static and dynamic"),
         default_waivers=models_dir() / "conformance-waivers.toml")
+    from .bench import add_bench_arguments
+    add_bench_arguments(sub.add_parser(
+        "bench", help="wall time per simulated second of the clutch loop: our master, libcosimpy, a plain "
+                      "fmpy loop, plain Python, the C plant; ratios and peak memory"))
     from .verify import add_verify_arguments
     add_verify_arguments(sub.add_parser(
         "verify", help="check a requirements file (default paper-spec) through the FMUs and the master"))
 
     args = parser.parse_args(argv)
+    if args.command == "bench":
+        from .bench import run_bench_command
+        return run_bench_command(args)
     if args.command == "check":
         from cosim.conformance import run_check
         return run_check(args)
