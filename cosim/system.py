@@ -8,6 +8,12 @@ Loading reads and validates the system file, extracts every FMU safely into a pr
 folder and checks the whole interface (all mismatches listed at once); nothing is instantiated
 yet. `run` instantiates, initializes, steps and records; whatever happens, every instance is
 terminated and freed and the CSV holds the rows computed so far. `close` removes the folder.
+
+With `System.load(..., reuse_instances=True)` the instances outlive a run: after a successful run
+each is terminated and kept, and the next `run` calls fmi2Reset on it and initializes it again
+instead of instantiating (the FMU's start values are back after the reset, so a run gives what a
+fresh instance gives). An instance whose call failed is freed (the next run instantiates a new one);
+if the failure cannot be pinned on one unit, all are. `close` frees the kept instances.
 """
 
 from __future__ import annotations
@@ -21,8 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from .algorithm import Master
-from .errors import CosimError
-from .fmu import FmuInstance
+from .errors import CosimError, SimulationError
+from .fmu import FmuInstance, FmuModel
 from .plan import NS_PER_S, Plan, build_plan
 from .recorder import Recorder
 from .signals import Signal, as_signal
@@ -48,17 +54,31 @@ class Result:
 class System:
     """A loaded, checked system; `run` it once or many times, then `close` it (or use `with`)."""
 
-    def __init__(self, structure: SystemStructure, plan: Plan, workdir: tempfile.TemporaryDirectory):
+    def __init__(
+        self,
+        structure: SystemStructure,
+        plan: Plan,
+        workdir: tempfile.TemporaryDirectory,
+        reuse_instances: bool = False,
+    ):
         self.structure, self.plan, self._workdir = structure, plan, workdir
+        self.reuse_instances = reuse_instances
+        # reuse: instances kept between runs by unit, with the loggingOn they were instantiated with
+        self._kept: dict[str, tuple[FmuInstance, bool]] = {}
 
     @classmethod
     def load(
-        cls, path: str | Path, replace: Mapping[str, Replacement] | None = None, step: float | None = None
+        cls,
+        path: str | Path,
+        replace: Mapping[str, Replacement] | None = None,
+        step: float | None = None,
+        reuse_instances: bool = False,
     ) -> System:
         """Read and check a `.ssd`/`.ssp`. `replace` swaps units: {unit: FMU path} or
         {unit: (FMU path, {inner_name: outer_name})} or {unit: (FMU path, {inner: outer}, dropped)}
         with `dropped` the unit's input connectors the new FMU does not serve (their connections end
-        there); `step` is the step of units without a hint."""
+        there); `step` [s] is the step of units without a hint. `reuse_instances`: keep the instances
+        between runs and fmi2Reset them instead of instantiating anew (module docstring)."""
         structure = read_ssd(path)
         workdir = tempfile.TemporaryDirectory(prefix="cosim_fmus_")
         try:
@@ -71,9 +91,11 @@ class System:
             workdir.cleanup()
             structure.close()
             raise
-        return cls(structure, plan, workdir)
+        return cls(structure, plan, workdir, reuse_instances)
 
     def close(self) -> None:
+        """Free the instances kept for reuse and remove the extracted FMUs."""
+        self._free_kept()
         if self._workdir is not None:
             self._workdir.cleanup()
             self._workdir = None
@@ -167,11 +189,14 @@ class System:
             if unit is not None:
                 extra.setdefault(unit, []).append(var)
         signals = {k: as_signal(v) for k, v in (inputs or {}).items()}
+        if self._workdir is None:
+            raise CosimError("the system is closed")
         instances: dict[str, FmuInstance] = {}
         recorder = Recorder(names, Path(out) if out is not None else None)
+        completed, failed_unit = False, None
         try:
             for name, unit in plan.units.items():
-                instances[name] = FmuInstance(unit.model, name, logging)
+                instances[name] = self._instance(name, unit.model, logging)
             master = Master(plan, instances, signals, extra, algorithm)
             master.initialize({k: dict(v) for k, v in (start_values or {}).items()})
             outputs = {link.target.variable: link for link in master.system_outputs}
@@ -202,8 +227,58 @@ class System:
                 master.step(stop_ns)
             wall = clock.perf_counter() - start
             steps = master.steps
+            completed = True
+        except SimulationError as exc:
+            failed_unit = exc.unit
+            raise
         finally:
             data = recorder.close()
+            self._after_run(instances, completed, failed_unit, logging)
+        return Result(data, recorder.path, wall, steps)
+
+    # -- instance reuse ---------------------------------------------------------------------------
+    def _instance(self, name: str, model: FmuModel, logging: bool) -> FmuInstance:
+        """A kept instance of unit `name` after fmi2Reset, else a new one."""
+        kept, kept_logging = self._kept.pop(name, (None, logging))
+        if kept is not None and kept_logging == logging:
+            try:
+                kept.call("reset", self.plan.start_ns / NS_PER_S)
+            except SimulationError:
+                kept.free()
+            else:
+                kept.initialized = False
+                kept.log.clear()  # error lines of this run name only this run's messages
+                return kept
+        elif kept is not None:
+            kept.free()
+        return FmuInstance(model, name, logging)
+
+    def _after_run(
+        self, instances: dict[str, FmuInstance], completed: bool, failed_unit: str | None, logging: bool
+    ) -> None:
+        """Free the run's instances, or with reuse keep the healthy ones: after a successful run all
+        (terminated), after a unit's failure the others (reset at the next run)."""
+        if not self.reuse_instances or (not completed and failed_unit not in instances):
             for instance in instances.values():
                 instance.free()
-        return Result(data, recorder.path, wall, steps)
+            return
+        for name, instance in instances.items():
+            if name == failed_unit or instance.fatal or (completed and not _terminated(instance)):
+                instance.free()
+            else:
+                self._kept[name] = (instance, logging)
+
+    def _free_kept(self) -> None:
+        kept, self._kept = self._kept, {}
+        for instance, _ in kept.values():
+            instance.free()
+
+
+def _terminated(instance: FmuInstance) -> bool:
+    """fmi2Terminate an instance after its successful run, to keep it; False if that failed."""
+    try:
+        instance.call("terminate", 0.0)
+    except SimulationError:
+        return False
+    instance.initialized = False
+    return True

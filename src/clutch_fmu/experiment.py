@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,44 +26,61 @@ from .parameters import ActuatorParameters, load_actuator, models_dir
 from .plant import ActuatorModel
 from .scenarios import Scenario, load_scenario
 
+if TYPE_CHECKING:
+    from cosim.system import Result, System
+
 RESULT_COLUMNS = ("time", "reference", "position", "velocity", "current", "u")
 VARIANT_CODES = {"default": 0, "paper": 1, "full": 2, "filtered": 3}
 FRICTION_KEYS = ("coulomb_friction", "motor_friction_torque", "viscous_friction", "load_friction_slope")
+SPRING_KEYS = ("spring_c0", "spring_c1", "spring_c2", "spring_c3")
+_MISMATCH_KEYS = ("mass", "friction", "vbat", "spring", "inductance")
 
 
 @dataclass(frozen=True)
 class Mismatch:
-    """Plant perturbations: relative mass and friction changes, an absolute battery voltage [V]."""
+    """Plant perturbations: relative mass, friction and inductance changes, a factor on the spring
+    polynomial, an absolute battery voltage [V]."""
 
-    mass: float = 0.0  # relative: +0.2 is +20 %
+    mass: float = 0.0  # relative: +0.2 is +20 % (mass and rotor inertia)
     friction: float = 0.0  # relative, on every friction parameter
-    battery_voltage: float | None = None
+    battery_voltage: float | None = None  # V; None: the nominal
     battery_measured: bool = True
+    spring_scale: float = 1.0  # factor on spring_c0..spring_c3 (the contact point, a root, stays)
+    inductance: float = 0.0  # relative
 
     @classmethod
     def parse(cls, text: str | None, battery_measured: bool = True) -> Mismatch:
-        """From `mass=+20%,friction=-50%,vbat=10`."""
+        """From `mass=+20%,friction=-50%,vbat=10,spring=x1.1,inductance=+20%`: mass, friction and
+        inductance in percent, vbat in volts, spring as a factor (`x1.1`) or in percent (`+10%`)."""
         values: dict[str, float] = {}
         for item in filter(None, (text or "").split(",")):
             key, sep, value = item.partition("=")
-            key = key.strip()
-            if not sep or key not in ("mass", "friction", "vbat"):
-                raise ParameterError(f"--mismatch: '{item}' is not mass=..%, friction=..% or vbat=..V")
+            key, value = key.strip(), value.strip()
+            if not sep or key not in _MISMATCH_KEYS:
+                raise ParameterError(
+                    f"--mismatch: '{item}' is not mass=..%, friction=..%, vbat=..V, spring=x.. "
+                    "or inductance=..%"
+                )
             try:
                 if key == "vbat":
                     values["battery_voltage"] = float(value.rstrip("V"))
+                elif key == "spring" and value[:1] in ("x", "*"):
+                    values["spring_scale"] = float(value[1:])
+                elif not value.endswith("%"):
+                    raise ValueError
+                elif key == "spring":
+                    values["spring_scale"] = 1.0 + float(value[:-1]) / 100.0
                 else:
-                    if not value.endswith("%"):
-                        raise ValueError
                     values[key] = float(value[:-1]) / 100.0
             except ValueError:
                 raise ParameterError(
-                    f"--mismatch: '{item}': give mass and friction in percent (mass=+20%), "
-                    "vbat in volts (vbat=10)"
+                    f"--mismatch: '{item}': give mass, friction and inductance in percent (mass=+20%), "
+                    "vbat in volts (vbat=10), spring as a factor (spring=x1.1) or in percent"
                 ) from None
         return cls(**values, battery_measured=battery_measured)
 
-    def apply(self, params: ActuatorParameters) -> ActuatorParameters:
+    def apply(self, params: ActuatorParameters, origin: str = "--mismatch") -> ActuatorParameters:
+        """The perturbed, validated plant parameters (`origin` names the source in errors)."""
         changes = {}
         if self.mass:
             changes.update(
@@ -72,7 +90,11 @@ class Mismatch:
             changes.update({k: getattr(params, k) * (1 + self.friction) for k in FRICTION_KEYS})
         if self.battery_voltage is not None:
             changes["battery_voltage"] = self.battery_voltage
-        return params.replace("--mismatch", **changes) if changes else params
+        if self.spring_scale != 1.0:
+            changes.update({k: getattr(params, k) * self.spring_scale for k in SPRING_KEYS})
+        if self.inductance:
+            changes["inductance"] = params.inductance * (1 + self.inductance)
+        return params.replace(origin, **changes) if changes else params
 
     def label(self) -> str:
         parts = [
@@ -81,6 +103,8 @@ class Mismatch:
             f"vbat {self.battery_voltage:g} V ({'measured' if self.battery_measured else 'unknown'})"
             if self.battery_voltage is not None
             else "",
+            f"spring x{self.spring_scale:g}" if self.spring_scale != 1.0 else "",
+            f"inductance {self.inductance:+.0%}" if self.inductance else "",
         ]
         return ", ".join(p for p in parts if p) or "nominal"
 
@@ -107,57 +131,95 @@ class Run:
         }
 
 
+def loop_system_path() -> Path:
+    """The clutch loop's system file, `models/systems/clutch_loop.ssd`."""
+    return models_dir() / "systems" / "clutch_loop.ssd"
+
+
+def loop_replacements(controller: str, fmu_dir: Path) -> dict[str, Path]:
+    """The loop's units pointed at the FMUs in `fmu_dir` for `controller` (pid: the PIDController)."""
+    if controller not in CONTROLLERS:
+        raise ParameterError(f"unknown controller '{controller}': choose one of {', '.join(CONTROLLERS)}")
+    fmu_dir = Path(fmu_dir)
+    controller_fmu = "PIDController.fmu" if controller == "pid" else "TripleStepController.fmu"
+    return {"Plant": fmu_dir / "ClutchActuator.fmu", "Controller": fmu_dir / controller_fmu}
+
+
+def load_loop(controller: str, fmu_dir: Path, reuse_instances: bool = False) -> System:
+    """The clutch loop loaded with the FMUs for `controller` (no build); close it after use."""
+    from cosim.system import System
+
+    return System.load(
+        loop_system_path(), replace=loop_replacements(controller, fmu_dir), reuse_instances=reuse_instances
+    )
+
+
 def run_scenario(
     name: str,
     controller: str = "default",
     mismatch: Mismatch | None = None,
     fmu_dir: Path | None = None,
     sensor_noise: bool = False,
+    system: System | None = None,
+    noise_seed: int | None = None,
 ) -> Run:
     """Simulate a scenario with a controller through the FMUs and the master at 1 ms; with
-    `sensor_noise` the controller's sensors add seeded noise (2 um, 50 mA rms) before its ADC."""
-    from cosim.system import System
-
+    `sensor_noise` the controller's sensors add seeded noise (2 um, 50 mA rms) before its ADC
+    (`noise_seed`: its seed, default the FMU's). `system`: an already loaded clutch loop for this
+    controller (`load_loop`; kept open, not rebuilt: the same results as a fresh load)."""
     if controller not in CONTROLLERS:
         raise ParameterError(f"unknown controller '{controller}': choose one of {', '.join(CONTROLLERS)}")
     scenario = load_scenario(name)
     mismatch = mismatch or Mismatch()
-    fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus")
     nominal = load_actuator()
-    plant = mismatch.apply(nominal)
+    plant = mismatch.apply(nominal, f"plant mismatch {mismatch.label()}")
     x0 = scenario.initial_position
     plant_start = {"position_start": x0, "current_start": holding_current(ActuatorModel(plant), x0)}
     plant_start.update({k: v for k, v in plant.values().items() if v != nominal.values()[k]})
-    controller_fmu = fmu_dir / ("PIDController.fmu" if controller == "pid" else "TripleStepController.fmu")
     controller_start: dict[str, object] = {}
     if controller != "pid":
         controller_start["variant"] = VARIANT_CODES[controller]
     if sensor_noise:
         controller_start["sensor_noise"] = True
+        if noise_seed is not None:
+            controller_start["noise_seed"] = int(noise_seed)
     if mismatch.battery_measured:
         controller_start["battery_voltage"] = plant.battery_voltage
-    with System.load(
-        models_dir() / "systems" / "clutch_loop.ssd",
-        replace={"Plant": fmu_dir / "ClutchActuator.fmu", "Controller": controller_fmu},
-    ) as system:
-        result = system.run(
-            scenario.stop_time,
-            inputs={"position_ref": scenario.reference},
-            record=[
-                "Controller.position_ref",
-                "Plant.position",
-                "Plant.velocity",
-                "Plant.current",
-                "Controller.u",
-            ],
-            start_values={"Plant": plant_start, "Controller": controller_start},
-        )
+    if system is None:
+        fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus")
+        with load_loop(controller, fmu_dir) as loop:
+            result = _run_loop(loop, scenario, plant_start, controller_start)
+    else:
+        expected = {unit: path.name for unit, path in loop_replacements(controller, Path()).items()}
+        units = system.plan.units
+        loaded = {unit: units[unit].model.path.name for unit in expected if unit in units}
+        if loaded != expected:
+            raise ParameterError(f"run_scenario: the system given runs {loaded}, controller '{controller}' "
+                                 f"needs {expected}")
+        result = _run_loop(system, scenario, plant_start, controller_start)
     raw = result.data
     data = np.zeros(len(raw), dtype=[(c, float) for c in RESULT_COLUMNS])
     for column, source in zip(RESULT_COLUMNS, raw.dtype.names, strict=True):
         data[column] = raw[source]
     metrics = scenario_metrics(scenario, data["time"], data["reference"], data["position"], data["u"])
     return Run(scenario, controller, mismatch, data, metrics)
+
+
+def _run_loop(
+    system: System, scenario: Scenario, plant_start: dict[str, object], controller_start: dict[str, object]
+) -> Result:
+    return system.run(
+        scenario.stop_time,
+        inputs={"position_ref": scenario.reference},
+        record=[
+            "Controller.position_ref",
+            "Plant.position",
+            "Plant.velocity",
+            "Plant.current",
+            "Controller.u",
+        ],
+        start_values={"Plant": plant_start, "Controller": controller_start},
+    )
 
 
 def write_run(run: Run, out_dir: Path) -> None:
