@@ -59,3 +59,17 @@ def test_the_command_writes_json_and_refuses_a_bad_repeat(fmu_dir, tmp_path, cap
     assert record["ratios"]["a/b"] is None and ways["libcosim"]["error"] == "not asked for (--ways)"
     assert cli.main(["bench", "--repeat", "0"]) == 2
     assert "--repeat must be >= 1" in capsys.readouterr().err
+
+
+def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path, capsys):
+    """`bench --scaling`: the sweep's runs/s on a LocalCluster of 1 and 2 workers, and the parallel
+    efficiency computed from them (r2 / 2 r1)."""
+    out = tmp_path / "bench.json"
+    assert cli.main(["bench", "--fmus", str(fmu_dir), "--repeat", "1", "--ways", "plain", "--scaling",
+                     "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    s = json.loads(out.read_text())["scaling"]
+    assert s["runs"] == 16 and s["runs_per_second_1"] > 0 and s["runs_per_second_2"] > 0
+    assert s["efficiency"] == s["runs_per_second_2"] / (2 * s["runs_per_second_1"])
+    assert f"{s['runs_per_second_1']:.2f} runs/s on 1 worker" in printed
+    assert f"parallel efficiency {s['efficiency']:.2f}" in printed

@@ -12,7 +12,8 @@ in one run on one machine.
 Each way runs in its own child process (a crash or a leak cannot touch the others, and its peak
 resident memory is its own), `repeat` times; the table shows the median, min and max, the ratios
 a/b, a/c, a/d, a/e against the aims, the plant's solver work per simulated second and each child's
-peak memory. Nothing is asserted: the numbers are printed, and returned by `run_bench`.
+peak memory. `--scaling` adds the sweep's runs per second on 1 and 2 Dask workers. Nothing is
+asserted: the numbers are printed, and returned by `run_bench`.
 """
 
 from __future__ import annotations
@@ -275,6 +276,9 @@ def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/, built when stale)")
     parser.add_argument("--ways", nargs="+", choices=WAYS, default=list(WAYS), help="the ways to measure")
     parser.add_argument("--json", type=Path, metavar="FILE", help="also write the measurements as JSON")
+    parser.add_argument("--scaling", action="store_true",
+                        help="also the sweep's runs per second on a Dask LocalCluster of 1 and 2 workers, "
+                             "and the parallel efficiency (about 15 s)")
 
 
 def run_bench_command(args: argparse.Namespace) -> int:
@@ -283,13 +287,23 @@ def run_bench_command(args: argparse.Namespace) -> int:
         return 2
     result = run_bench(Path(args.fmus) if args.fmus else None, args.repeat, tuple(args.ways))
     print(bench_table(result))
+    scaling = None
+    if args.scaling:
+        from .sweep import measure_scaling
+
+        scaling = measure_scaling(Path(args.fmus) if args.fmus else None, echo=False)
+        print(f"  {scaling.line()}")
     if args.json:
         args.json.write_text(json.dumps({
             "scenario": result.scenario, "stop_time": result.stop_time, "repeat": result.repeat,
             "ways": {w.name: {"walls": w.walls, "median": w.median, "peak_mib": w.peak_mib, "error": w.error,
                               **w.extra} for w in result.ways.values()},
             "ratios": {f"a/{LETTER[w]}": result.ratio(w) for w in WAYS[1:]},
-            "real_time_factor": result.real_time_factor}, indent=2) + "\n")
+            "real_time_factor": result.real_time_factor,
+            "scaling": None if scaling is None else {
+                "runs": scaling.runs, "runs_per_second_1": scaling.runs_per_second_1,
+                "runs_per_second_2": scaling.runs_per_second_2, "efficiency": scaling.efficiency}},
+            indent=2) + "\n")
     return 0
 
 

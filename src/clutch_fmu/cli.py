@@ -41,7 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--controller", default="default",
                      help="default, paper, full, filtered (triple-step variants) or pid")
     run.add_argument("--mismatch", metavar="SPEC",
-                     help="plant perturbation, e.g. mass=+20%%,friction=-50%%,vbat=10")
+                     help="plant perturbation, e.g. mass=+20%%,friction=-50%%,vbat=10,spring=x1.1,"
+                     "inductance=+20%%")
     run.add_argument("--battery", choices=("measured", "unknown"), default="measured",
                      help="whether the controller measures the battery voltage (default measured)")
     run.add_argument("--sensor-noise", action="store_true",
@@ -66,6 +67,10 @@ def main(argv: list[str] | None = None) -> int:
     add_bench_arguments(sub.add_parser(
         "bench", help="wall time per simulated second of the clutch loop: our master, libcosimpy, a plain "
                       "fmpy loop, plain Python, the C plant; ratios and peak memory"))
+    from .sweep import add_sweep_arguments
+    add_sweep_arguments(sub.add_parser(
+        "sweep", help="a grid or Monte Carlo of plant mismatches, controllers and scenarios on Dask: one "
+                      "results table and a summary figure (exit 0 even when variants fail)"))
     from .verify import add_verify_arguments
     add_verify_arguments(sub.add_parser(
         "verify", help="check a requirements file (default paper-spec) through the FMUs and the master"))
@@ -74,6 +79,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "bench":
         from .bench import run_bench_command
         return run_bench_command(args)
+    if args.command == "sweep":
+        from .sweep import run_sweep
+        return run_sweep(args)
     if args.command == "check":
         from cosim.conformance import run_check
         return run_check(args)
