@@ -57,14 +57,7 @@ def check_number(value: Any, rule: str, where: str, unit: str = "") -> float:
 def entry(table: dict[str, Any], key: str, unit: str, where: str, kind: type = float,
           rule: str = "any") -> Any:
     """The checked value of `table[key]` = {value, unit, source}; `where` names file and table."""
-    item = table.get(key)
-    if item is None:
-        raise ParameterError(f"{where}: missing key '{key}'")
-    if not isinstance(item, dict) or "value" not in item or "unit" not in item:
-        raise ParameterError(f"{where} {key}: needs 'value' and 'unit'")
-    if item["unit"] != unit:
-        raise ParameterError(f"{where} {key}: unit must be '{unit}', got '{item['unit']}'")
-    value = item["value"]
+    value = _value(table, key, unit, where)
     if kind is bool:
         if not isinstance(value, bool):
             raise ParameterError(f"{where} {key}: value must be true or false, got {value!r}")
@@ -81,3 +74,24 @@ def reject_unknown(table: dict[str, Any], known: set[str], where: str) -> None:
     unknown = sorted(set(table) - known)
     if unknown:
         raise ParameterError(f"{where}: unknown key(s) {', '.join(unknown)}")
+
+
+def _value(table: dict[str, Any], key: str, unit: str, where: str) -> Any:
+    """`table[key]["value"]` once the entry exists with a value and the expected unit."""
+    item = table.get(key)
+    if item is None:
+        raise ParameterError(f"{where}: missing key '{key}'")
+    if not isinstance(item, dict) or "value" not in item or "unit" not in item:
+        raise ParameterError(f"{where} {key}: needs 'value' and 'unit'")
+    if item["unit"] != unit:
+        raise ParameterError(f"{where} {key}: unit must be '{unit}', got '{item['unit']}'")
+    return item["value"]
+
+
+def entry_list(table: dict[str, Any], key: str, unit: str, where: str,
+               rule: str = "any") -> tuple[float, ...]:
+    """The checked values of a table entry {value = [numbers], unit, source} (each by `rule`)."""
+    value = _value(table, key, unit, where)
+    if not isinstance(value, list) or not value:
+        raise ParameterError(f"{where} {key}: value must be a non-empty list of numbers")
+    return tuple(check_number(x, rule, f"{where} {key}[{k}]", unit) for k, x in enumerate(value))

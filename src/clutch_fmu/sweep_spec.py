@@ -49,7 +49,7 @@ from .datafile import read_toml
 from .errors import ParameterError
 from .experiment import Mismatch
 from .parameters import models_dir
-from .scenarios import scenario_names
+from .scenarios import _as_number, _require, _string, scenario_names
 
 KINDS = ("grid", "monte-carlo")
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std")}
@@ -239,32 +239,11 @@ def _distribution(path: Path, table: dict[str, Any], where: str, info: Parameter
     return Distribution(kind, a * info.to_si, b * info.to_si)
 
 
-def _require(path: Path, table: dict[str, Any], key: str, prefix: str = "") -> Any:
-    if key not in table:
-        raise ParameterError(f"{path}: missing key '{prefix}{key}'")
-    return table[key]
-
-
 def _check_keys(path: Path, table: dict[str, Any], allowed: set[str], prefix: str) -> None:
     unknown = sorted(set(table) - allowed)
     if unknown:
         raise ParameterError(f"{path}: unknown key(s) {', '.join(prefix + k for k in unknown)}; "
                              f"allowed: {', '.join(prefix + k for k in sorted(allowed))}")
-
-
-def _string(path: Path, table: dict[str, Any], key: str, prefix: str = "") -> str:
-    value = _require(path, table, key, prefix)
-    if not isinstance(value, str) or not value:
-        raise ParameterError(f"{path}: key '{prefix}{key}' must be a non-empty string, got {value!r}")
-    return value
-
-
-def _as_number(path: Path, value: Any, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ParameterError(f"{path}: key '{key}' must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ParameterError(f"{path}: key '{key}' must be finite, got {value}")
-    return float(value)
 
 
 def _integer(path: Path, table: dict[str, Any], key: str, minimum: int) -> int:

@@ -11,7 +11,7 @@ x0 of the shipped parameters go into the generated header as constants (`actuato
 from __future__ import annotations
 
 from ..actuator import DEFAULT_TOLERANCES
-from ..fmu.variables import Variable
+from ..fmu.variables import Variable, solver_variables
 from ..parameters import PLANT_SCHEMA, load_actuator
 from ..spring import MAX_CONTACT_POSITION, SpringLoad
 
@@ -46,19 +46,7 @@ def actuator_c_variables() -> list[Variable]:
     out += [
         Variable("pos_start_mm", "parameter", "initial position x1(0); the speed and current start at 0",
                  "mm", start=0.0),
-        Variable("rtol", "parameter", "relative tolerance of the variable-step solver", "1",
-                 start=tol.rtol, min=0.0),
-        Variable("atol_position", "parameter", "absolute tolerance on position", "m",
-                 start=tol.atol_position, min=0.0),
-        Variable("atol_velocity", "parameter", "absolute tolerance on speed", "m/s",
-                 start=tol.atol_velocity, min=0.0),
-        Variable("atol_current", "parameter", "absolute tolerance on current", "A",
-                 start=tol.atol_current, min=0.0),
-        Variable("solver_steps", "local", "accepted solver steps since initialization", None, type="Integer"),
-        Variable("solver_rejected", "local", "rejected solver steps since initialization", None,
-                 type="Integer"),
-        Variable("rhs_evaluations", "local", "right-hand-side evaluations since initialization", None,
-                 type="Integer"),
+        *solver_variables(tol, rejected=True),
     ]
     return out
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..datafile import check_number, entry, read_toml, reject_unknown, section
+from ..datafile import entry, entry_list, read_toml, reject_unknown, section
 from ..errors import ParameterError
 from ..fmu.variables import Variable
 from ..parameters import load_actuator, models_dir
@@ -82,19 +82,6 @@ class DrivelineData:
     gear_ratios: tuple[float, ...]
 
 
-def _table(table: dict, key: str, unit: str, rule: str, where: str) -> tuple[float, ...]:
-    item = table.get(key)
-    if item is None:
-        raise ParameterError(f"{where}: missing key '{key}'")
-    if not isinstance(item, dict) or "value" not in item or "unit" not in item:
-        raise ParameterError(f"{where} {key}: needs 'value' and 'unit'")
-    if item["unit"] != unit:
-        raise ParameterError(f"{where} {key}: unit must be '{unit}', got '{item['unit']}'")
-    if not isinstance(item["value"], list) or not item["value"]:
-        raise ParameterError(f"{where} {key}: value must be a non-empty list of numbers")
-    return tuple(check_number(x, rule, f"{where} {key}[{k}]", unit) for k, x in enumerate(item["value"]))
-
-
 def load_driveline(path: str | Path | None = None) -> DrivelineData:
     """Load and check a driveline data file (default: the shipped `driveline.toml`)."""
     path = Path(path) if path is not None else models_dir() / "driveline.toml"
@@ -113,7 +100,7 @@ def load_driveline(path: str | Path | None = None) -> DrivelineData:
                 values[fmu_name] = entry(table, key, unit, where, rule=rule)
         for t, key, unit, rule in TABLES:
             if t == name:
-                tables[key] = _table(table, key, unit, rule, where)
+                tables[key] = entry_list(table, key, unit, where, rule)
     speed, torque = tables["torque_map_speed"], tables["torque_map_torque"]
     where = f"{path}: [engine]"
     if len(speed) < 2 or len(speed) != len(torque):

@@ -15,7 +15,7 @@ from ..errors import ClutchFmuError
 from ..parameters import PLANT_SCHEMA, ActuatorParameters, check_value, from_values, load_actuator, models_dir
 from ..rodas import IntegrationError
 from .slave_base import SlaveBase
-from .variables import Variable
+from .variables import Variable, solver_variables
 
 FRICTION_MODEL_CODES = {0: REGULARIZED, 1: EXACT}
 
@@ -55,17 +55,7 @@ def actuator_variables(params: ActuatorParameters) -> list[Variable]:
         Variable("external_spring", "parameter", "true: the diaphragm spring load Fs(x1) is left out of the "
                  "plant and arrives through load_force (a clutch or driveline model's release force)",
                  None, type="Boolean", start=False),
-        Variable("rtol", "parameter", "relative tolerance of the variable-step solver", "1",
-                 start=tol.rtol, min=0.0),
-        Variable("atol_position", "parameter", "absolute tolerance on position", "m",
-                 start=tol.atol_position, min=0.0),
-        Variable("atol_velocity", "parameter", "absolute tolerance on speed", "m/s",
-                 start=tol.atol_velocity, min=0.0),
-        Variable("atol_current", "parameter", "absolute tolerance on current", "A",
-                 start=tol.atol_current, min=0.0),
-        Variable("solver_steps", "local", "accepted solver steps since initialization", None, type="Integer"),
-        Variable("rhs_evaluations", "local", "right-hand-side evaluations since initialization", None,
-                 type="Integer"),
+        *solver_variables(tol),
     ]
     return out
 

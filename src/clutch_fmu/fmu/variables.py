@@ -4,6 +4,10 @@ modelDescription.xml writer, so the two cannot disagree."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..actuator import SolverTolerances
 
 
 @dataclass(frozen=True)
@@ -45,3 +49,23 @@ class Variable:
         if self.causality in ("output", "calculatedParameter", "local"):
             return "calculated" if self.start is None else "exact"
         return None  # inputs: no initial attribute, start required
+
+
+def solver_variables(tol: SolverTolerances, rejected: bool = False) -> list[Variable]:
+    """The solver's tolerances (parameters) and work counters (Integer locals) of a plant FMU;
+    `rejected`: also the rejected steps."""
+    return [
+        Variable("rtol", "parameter", "relative tolerance of the variable-step solver", "1",
+                 start=tol.rtol, min=0.0),
+        Variable("atol_position", "parameter", "absolute tolerance on position", "m",
+                 start=tol.atol_position, min=0.0),
+        Variable("atol_velocity", "parameter", "absolute tolerance on speed", "m/s",
+                 start=tol.atol_velocity, min=0.0),
+        Variable("atol_current", "parameter", "absolute tolerance on current", "A",
+                 start=tol.atol_current, min=0.0),
+        Variable("solver_steps", "local", "accepted solver steps since initialization", None, type="Integer"),
+        *([Variable("solver_rejected", "local", "rejected solver steps since initialization", None,
+                    type="Integer")] if rejected else []),
+        Variable("rhs_evaluations", "local", "right-hand-side evaluations since initialization", None,
+                 type="Integer"),
+    ]
