@@ -8,7 +8,7 @@ that see the FMU folder and the package at the same paths and run one task at a 
 FMU (`System.load(..., reuse_instances=True)`, cached by system file and FMUs) and resets the
 instances between runs (fmi2Reset), which gives the results of fresh instances bit for bit.
 
-Written to DIR (default out/sweep-<name>/): `results.csv` (one row per run, sorted by run index, SI;
+Written to DIR (default out/sweep-<name>/, by `sweep_output.py`): `results.csv` (one row per run, sorted by run index, SI;
 `results.parquet` with `--format parquet`, which needs pyarrow), `results.json` (the columns with
 units and meaning, the spec, counts) and `summary.png` (worst settling time and steady error against
 each swept parameter per controller, with the spec bounds; mm on the axes). A run that fails (the
@@ -19,7 +19,6 @@ sweep goes on. Same spec, same table, byte for byte: with any number of workers,
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import logging
 import math
@@ -27,7 +26,7 @@ import os
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -38,37 +37,21 @@ from .errors import ClutchFmuError
 from .experiment import Mismatch, Run, loop_replacements, loop_system_path, run_scenario
 from .metrics import SineMetrics
 from .parameters import load_actuator, models_dir
+from .sweep_output import (
+    METRIC_COLUMNS,
+    SETTLING_SPEC,
+    STEADY_SPEC,
+    sidecar,
+    summary_figure,
+    write_csv,
+    write_parquet,
+)
 from .sweep_spec import PARAMETERS, SweepSpec, load_spec, mismatch_of
 
 if TYPE_CHECKING:
     from distributed import Client
 
     from cosim.system import System
-
-SETTLING_SPEC = 0.15  # s, the spec bound drawn in the figure (NOTES "Specification")
-STEADY_SPEC = 0.1e-3  # m
-
-# (name, SI unit, meaning) of the table's columns, in order; `noise_seed` only with sensor noise
-COLUMNS: tuple[tuple[str, str, str], ...] = (
-    ("run", "", "run index (rows sorted by it)"),
-    ("scenario", "", "scenario name (models/scenarios)"),
-    ("controller", "", "controller: default, paper, full, filtered, pid"),
-    *((name, info.si_unit, info.description) for name, info in PARAMETERS.items()),
-    ("battery_measured", "", "true: the controller measures the battery voltage; false: it assumes 12 V"),
-    ("noise_seed", "", "seed of the controller's sensor noise (from the sweep seed and the run index)"),
-    ("status", "", "ok or error"),
-    ("error", "", "the error message of a failed run"),
-    ("settling_time", "s", "worst settling time over the step segments (inf: a step never settles)"),
-    ("overshoot", "m", "largest overshoot over the step segments"),
-    ("steady_state_error", "m", "largest steady-state error over the step segments"),
-    ("dither", "1/s", "largest control dither over the step segments"),
-    ("meets_spec", "", "every step settles < 0.15 s with steady error < 0.1 mm"),
-    ("sine_peak_error", "m", "sine scenario: peak |r - y|"),
-    ("sine_rms_error", "m", "sine scenario: RMS of r - y"),
-)
-METRIC_COLUMNS = ("settling_time", "overshoot", "steady_state_error", "dither", "meets_spec",
-                  "sine_peak_error", "sine_rms_error")
-
 
 # ------------------------------------------------------------------------------------------------------
 # runs
@@ -281,127 +264,6 @@ class Cluster:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-# ------------------------------------------------------------------------------------------------------
-# outputs
-# ------------------------------------------------------------------------------------------------------
-def columns(noise: bool) -> list[tuple[str, str, str]]:
-    return [c for c in COLUMNS if noise or c[0] != "noise_seed"]
-
-
-def cell(value: Any) -> str:
-    """A CSV cell: floats by repr (round trip, inf, nan), booleans true/false, None empty."""
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float | np.floating):
-        return repr(float(value))
-    return str(value)
-
-
-def write_csv(rows: Iterable[dict[str, Any]], path: Path, noise: bool) -> None:
-    names = [c[0] for c in columns(noise)]
-    with open(path, "w", encoding="utf-8", newline="") as handle:
-        writer = csv.writer(handle, lineterminator="\n")
-        writer.writerow(names)
-        for row in rows:
-            writer.writerow([cell(row.get(n)) for n in names])
-
-
-def write_parquet(rows: list[dict[str, Any]], path: Path, noise: bool) -> None:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    names = [c[0] for c in columns(noise)]
-    pq.write_table(pa.Table.from_pylist([{n: r.get(n) for n in names} for r in rows]), path)
-
-
-def sidecar(spec: SweepSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """results.json: what the table holds (no timings: the folder is reproducible)."""
-    return {
-        "sweep": spec.name,
-        "description": spec.description,
-        "spec": str(spec.path),
-        "kind": spec.kind,
-        "seed": spec.seed,
-        "samples": spec.samples,
-        "battery": "measured" if spec.battery_measured else "unknown",
-        "sensor_noise": spec.sensor_noise,
-        "runs": len(rows),
-        "failures": sum(r["status"] != "ok" for r in rows),
-        "spec_bounds": {"settling_time_s": SETTLING_SPEC, "steady_state_error_m": STEADY_SPEC},
-        "columns": [{"name": n, "unit": u, "description": d} for n, u, d in columns(spec.sensor_noise)],
-    }
-
-
-def _display(name: str, value: float) -> float:
-    return value * 100.0 if PARAMETERS[name].unit == "%" else value
-
-
-def summary_figure(spec: SweepSpec, rows: list[dict[str, Any]], path: Path) -> None:
-    """Worst settling time [s] and steady error [mm] (sine: peak error [mm]) of each run against each
-    swept parameter, one colour per controller, the spec bounds dashed; failed runs left out."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ok = [r for r in rows if r["status"] == "ok"]
-    steps = [r for r in ok if r.get("settling_time") is not None]
-    sines = [r for r in ok if r.get("sine_peak_error") is not None]
-    swept = [p for p in spec.swept if len({r[p] for r in rows}) > 1] or ["run"]
-    panels: list[tuple[str, list[dict[str, Any]], Callable[[dict], float], float | None, str]] = []
-    if steps or not sines:
-        panels += [("worst settling time [s]", steps, lambda r: r["settling_time"], SETTLING_SPEC, "0.15 s"),
-                   ("max steady error [mm]", steps, lambda r: r["steady_state_error"] * 1e3,
-                    STEADY_SPEC * 1e3, "0.1 mm")]
-    if sines:
-        panels.append(("sine peak error [mm]", sines, lambda r: r["sine_peak_error"] * 1e3, None, ""))
-    size = (max(6.5, 3.6 * len(swept) + 1.2), 2.8 * len(panels) + 0.4)
-    fig, axes = plt.subplots(len(panels), len(swept), figsize=size, squeeze=False, constrained_layout=True)
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for col, param in enumerate(swept):
-        for row_i, (label, subset, value, bound, bound_text) in enumerate(panels):
-            ax = axes[row_i][col]
-            finite = [value(r) for r in subset if math.isfinite(value(r))]
-            top = max(finite + [bound or 0.0]) * 1.15 or 1.0
-            for k, controller in enumerate(spec.controllers):
-                mine = [r for r in subset if r["controller"] == controller]
-                x = [_display(param, r[param]) if param != "run" else r["run"] for r in mine]
-                y = [value(r) for r in mine]
-                colour = colours[k % len(colours)]
-                ax.scatter([a for a, b in zip(x, y, strict=True) if math.isfinite(b)],
-                           [b for b in y if math.isfinite(b)], s=14, alpha=0.6, color=colour,
-                           label=controller)
-                never = [a for a, b in zip(x, y, strict=True) if not math.isfinite(b)]
-                if never:
-                    ax.scatter(never, [top] * len(never), marker="^", s=28, color=colour)
-                if spec.kind == "grid" and param != "run" and y:
-                    worst: dict[float, float] = {}
-                    for a, b in zip(x, y, strict=True):
-                        worst[a] = max(worst.get(a, -math.inf), min(b, top))
-                    xs = sorted(worst)
-                    ax.plot(xs, [worst[a] for a in xs], color=colour, linewidth=1.0)
-            if bound is not None:
-                ax.axhline(bound, color="0.3", linestyle="--", linewidth=0.8)
-                ax.annotate(f"spec {bound_text}", (0.01, bound), xycoords=("axes fraction", "data"),
-                            fontsize=7, color="0.3", va="bottom")
-            ax.set_ylim(0.0, top * 1.05)
-            ax.grid(alpha=0.3)
-            if col == 0:
-                ax.set_ylabel(label)
-            if row_i == len(panels) - 1:
-                ax.set_xlabel(PARAMETERS[param].display if param != "run" else "run")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, fontsize=8, loc="outside right upper")
-    failed = len(rows) - len(ok)
-    lines = "; lines: worst at each value" if spec.kind == "grid" else ""
-    fig.suptitle(f"sweep {spec.name}: {len(rows)} runs, {failed} failed (left out)\n▲ never settles{lines}",
-                 fontsize=9)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 # ------------------------------------------------------------------------------------------------------
