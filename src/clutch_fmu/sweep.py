@@ -8,12 +8,13 @@ that see the FMU folder and the package at the same paths and run one task at a 
 FMU (`System.load(..., reuse_instances=True)`, cached by system file and FMUs) and resets the
 instances between runs (fmi2Reset), which gives the results of fresh instances bit for bit.
 
-Written to DIR (default out/sweep-<name>/, by `sweep_output.py`): `results.csv` (one row per run, sorted by run index, SI;
-`results.parquet` with `--format parquet`, which needs pyarrow), `results.json` (the columns with
-units and meaning, the spec, counts) and `summary.png` (worst settling time and steady error against
-each swept parameter per controller, with the spec bounds; mm on the axes). A run that fails (the
-plant refuses its parameters, an FMU call fails) is a row with status "error" and its message; the
-sweep goes on. Same spec, same table, byte for byte: with any number of workers, or serially.
+Written to DIR (default out/sweep-<name>/, by `sweep_output.py`): `results.csv` (one row per run,
+sorted by run index, SI; `results.parquet` with `--format parquet`, which needs pyarrow),
+`results.json` (the columns with units and meaning, the spec, counts) and `summary.png` (worst
+settling time and steady error against each swept parameter per controller, with the spec bounds; mm
+on the axes). A run that fails (the plant refuses its parameters, an FMU call fails) is a row with
+status "error" and its message; the sweep goes on. Same spec, same table, byte for byte: with any
+number of workers, or serially.
 """
 
 from __future__ import annotations
