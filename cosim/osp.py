@@ -31,6 +31,10 @@ def time_plan(plan: Plan, inputs: Mapping[str, Sequence[tuple[float, float]]], s
     """Wall seconds of libcosim's initialization and stepping of `plan` to `stop` [s] at the plan's base
     step, the root inputs `inputs` (name -> (time [s], value) switch points, held) overridden at their
     times; Real start values {unit: {variable: value}}. The FMUs' loading is not timed."""
+    for link in plan.links:  # before libcosim loads anything
+        if link.type == "Real" and link.target.unit is not None and not link.identity:
+            raise ValueError(f"libcosim converts no units: {link.description} has scale {link.scale}, "
+                             f"offset {link.offset}")
     from libcosimpy._internal import get_last_error_message
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -53,9 +57,6 @@ def time_plan(plan: Plan, inputs: Mapping[str, Sequence[tuple[float, float]]], s
     for link in plan.links:
         if link.type != "Real" or link.target.unit is None:
             continue
-        if not link.identity:
-            raise ValueError(f"libcosim converts no units: {link.description} has scale {link.scale}, "
-                             f"offset {link.offset}")
         target = (index[link.target.unit], refs[link.target.unit][link.target.variable])
         if link.source.unit is None:
             externals.setdefault(link.source.variable, []).append(target)

@@ -73,3 +73,18 @@ def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path
     assert s["efficiency"] == s["runs_per_second_2"] / (2 * s["runs_per_second_1"])
     assert f"{s['runs_per_second_1']:.2f} runs/s on 1 worker" in printed
     assert f"parallel efficiency {s['efficiency']:.2f}" in printed
+
+
+def test_libcosim_refuses_a_plan_that_needs_unit_conversion(fmu_dir):
+    """libcosim converts no units: a link with a scale (the C plant's mm and percent) is refused with
+    the link named, before anything runs."""
+    from clutch_fmu.bench import C_PLANT_MAP
+    from clutch_fmu.parameters import models_dir
+    from cosim.osp import time_plan
+    from cosim.system import System
+
+    replace = {"Controller": fmu_dir / "TripleStepController.fmu",
+               "Plant": (fmu_dir / "ClutchActuatorC.fmu", C_PLANT_MAP)}
+    with System.load(models_dir() / "systems" / "clutch_loop.ssd", replace=replace) as system:
+        with pytest.raises(ValueError, match="libcosim converts no units: .* has scale"):
+            time_plan(system.plan, {"position_ref": [(0.0, 0.0)]}, 0.01)
