@@ -494,50 +494,41 @@ def _probe(
             raise FatalStatus
 
 
-def step_wrong_state_do_step(t: Target, emit: Emit) -> None:
-    _probe(
-        t,
-        emit,
-        "wrong-state-doStep",
+# the calls in a wrong state or with wrong arguments: rule -> (initialize first, the call, what it is)
+PROBES: dict[str, tuple[bool, Callable[[Target, Instance], int], Callable[[Target], str]]] = {
+    "wrong-state-doStep": (
         False,
-        lambda i: i.step(t.start_time, t.step_size),
-        "fmi2DoStep right after fmi2Instantiate (before initialization)",
-    )
-
-
-def step_invalid_vr_get_real(t: Target, emit: Emit) -> None:
-    vr = t.unused_reference
-    _probe(
-        t,
-        emit,
-        "invalid-vr-getReal",
+        lambda t, i: i.step(t.start_time, t.step_size),
+        lambda t: "fmi2DoStep right after fmi2Instantiate (before initialization)",
+    ),
+    "invalid-vr-getReal": (
         True,
-        lambda i: i.get_reals([vr])[0],
-        f"fmi2GetReal of value reference {vr} (no variable has it), after initialization",
-    )
-
-
-def step_invalid_vr_set_real(t: Target, emit: Emit) -> None:
-    vr = t.unused_reference
-    _probe(
-        t,
-        emit,
-        "invalid-vr-setReal",
+        lambda t, i: i.get_reals([t.unused_reference])[0],
+        lambda t: f"fmi2GetReal of value reference {t.unused_reference} (no variable has it), "
+        "after initialization",
+    ),
+    "invalid-vr-setReal": (
         True,
-        lambda i: i.set_reals([vr], [0.0]),
-        f"fmi2SetReal of value reference {vr} (no variable has it), after initialization",
-    )
-
-
-def step_invalid_step_size(t: Target, emit: Emit) -> None:
-    _probe(
-        t,
-        emit,
-        "invalid-step-size",
+        lambda t, i: i.set_reals([t.unused_reference], [0.0]),
+        lambda t: f"fmi2SetReal of value reference {t.unused_reference} (no variable has it), "
+        "after initialization",
+    ),
+    "invalid-step-size": (
         True,
-        lambda i: i.step(t.start_time, -t.step_size),
-        f"fmi2DoStep with communicationStepSize = {-t.step_size:g} s",
-    )
+        lambda t, i: i.step(t.start_time, -t.step_size),
+        lambda t: f"fmi2DoStep with communicationStepSize = {-t.step_size:g} s",
+    ),
+}
+
+
+def probe_step(rule: str) -> Callable[[Target, Emit], None]:
+    """The step that runs the probe of `rule` (PROBES)."""
+    initialize, call, what = PROBES[rule]
+
+    def step(t: Target, emit: Emit) -> None:
+        _probe(t, emit, rule, initialize, lambda i: call(t, i), what(t))
+
+    return step
 
 
 def _run(inst: Instance, t: Target, time: float, steps: int) -> tuple[str, list[list[float]]]:
@@ -696,10 +687,7 @@ STEP_FUNCTIONS: dict[str, Callable[[Target, Emit], object]] = {
     "binary-interface": step_binary_interface,
     "lifecycle": step_lifecycle,
     "instantiate-free": step_instantiate_free,
-    "wrong-state-doStep": step_wrong_state_do_step,
-    "invalid-vr-getReal": step_invalid_vr_get_real,
-    "invalid-vr-setReal": step_invalid_vr_set_real,
-    "invalid-step-size": step_invalid_step_size,
+    **{rule: probe_step(rule) for rule in PROBES},
     "fmu-state": step_fmu_state,
 }
 

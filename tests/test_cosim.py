@@ -51,6 +51,20 @@ def run_loop(system: System, stop: float, position_ref) -> np.ndarray:
                       start_values={"Plant": {"position_start": 1e-3}})
 
 
+def by_hand(plant, ctrl, exchange, steps: int = 300, step: float = 1e-3) -> list:
+    """The Gauss-Seidel loop written out: at each of the steps + 1 points `exchange()` reads the plant,
+    feeds the controller and the plant and returns what the test compares; then both step. Closes both."""
+    seen = []
+    for k in range(steps + 1):
+        seen.append(exchange())
+        if k < steps:
+            plant.slave.doStep(k * step, step)
+            ctrl.slave.doStep(k * step, step)
+    plant.close()
+    ctrl.close()
+    return seen
+
+
 def run_cli(capsys, out, system_file, *options: str) -> np.ndarray:
     """`python -m cosim run SYSTEM OPTIONS --out OUT`, which must succeed; the CSV it wrote."""
     status = cli.main(["run", str(system_file), *options, "--out", str(out)])
@@ -190,18 +204,14 @@ def test_units_and_linear_transformation_convert(fmu_dir, tmp_path):
         {"position_start": 1e-3},
         controller_inputs=dict(position_ref=0.001 * 6.0, position=1e-3 + 0.001, current=0.0),
     )
-    positions = []
-    for k in range(301):
+
+    def exchange() -> float:
         position, current = plant.get("position", "current")
         ctrl.set(position_ref=0.001 * 6.0, position=1.0 * position + 0.001, current=current)
         plant.set(u=ctrl.get("u")[0])
-        positions.append(position)
-        if k < 300:
-            plant.slave.doStep(k * 1e-3, 1e-3)
-            ctrl.slave.doStep(k * 1e-3, 1e-3)
-    plant.close()
-    ctrl.close()
-    assert np.array_equal(result.data["position"], positions)
+        return position
+
+    assert np.array_equal(result.data["position"], by_hand(plant, ctrl, exchange))
     assert abs(result.data["position"][-1] - 0.005) < 0.1e-3  # 6 mm commanded, sensor reads 1 mm high
 
 
@@ -281,19 +291,15 @@ def test_swap_with_a_c_fmu_maps_names_and_converts_units(fmu_dir, tmp_path, cfmu
         fmu_dir / "TripleStepController.fmu",
         controller_inputs=dict(position_ref=0.005, position=0.0, current=0.0),
     )
-    us = []
-    for k in range(301):
+
+    def exchange() -> float:
         stroke, current = plant.get("stroke", "motor_current")
         ctrl.set(position_ref=0.005, position=0.001 * stroke, current=current)
         (u,) = ctrl.get("u")
         plant.set(duty_cycle=100.0 * u)
-        us.append(u)
-        if k < 300:
-            plant.slave.doStep(k * 1e-3, 1e-3)
-            ctrl.slave.doStep(k * 1e-3, 1e-3)
-    plant.close()
-    ctrl.close()
-    assert np.array_equal(data["Controller.u"], us)
+        return u
+
+    assert np.array_equal(data["Controller.u"], by_hand(plant, ctrl, exchange))
     assert np.ptp(data["position"]) > 1e-3  # the swapped plant moved
 
 

@@ -292,58 +292,62 @@ fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], s
     return set((CfmuInstance *)component, "fmi2SetReal", vr, nvr, CFMU_REAL, value);
 }
 
-/* Integer and Boolean values travel as double inside; these convert a call's array in chunks. */
-#define CHUNK 32
-fmi2Status fmi2GetInteger(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[])
+/* Integer and Boolean values travel as double inside (fmi2Integer and fmi2Boolean are both int):
+ * a call's values go through one buffer (on the stack up to 32, else allocated), so a refused call
+ * changes nothing, as for Reals. */
+#define STACK_VALUES 32
+static fmi2Status get_ints(fmi2Component component, const char *function, const fmi2ValueReference vr[],
+                           size_t nvr, CfmuType type, int value[])
 {
-    double buffer[CHUNK];
-    for (size_t k = 0; k == 0 || k < nvr; k += CHUNK) {
-        size_t n = nvr - k < CHUNK ? nvr - k : CHUNK;
-        fmi2Status status = get((CfmuInstance *)component, "fmi2GetInteger", vr ? vr + k : vr, n, CFMU_INTEGER, buffer);
-        if (status != fmi2OK) return status;
-        for (size_t j = 0; j < n; j++) value[k + j] = (fmi2Integer)buffer[j];
-    }
-    return fmi2OK;
+    CfmuInstance *c = (CfmuInstance *)component;
+    double stack[STACK_VALUES], *buffer = nvr <= STACK_VALUES ? stack : malloc(nvr * sizeof *buffer);
+    fmi2Status status;
+    if (c == NULL) return fmi2Error;
+    if (buffer == NULL) return fail(c, function, "out of memory");
+    status = nvr > 0 && value == NULL ? fail(c, function, "null array") : get(c, function, vr, nvr, type, buffer);
+    for (size_t k = 0; status == fmi2OK && k < nvr; k++)
+        value[k] = type == CFMU_BOOLEAN ? (buffer[k] != 0.0 ? fmi2True : fmi2False) : (int)buffer[k];
+    if (buffer != stack) free(buffer);
+    return status;
 }
 
-fmi2Status fmi2SetInteger(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[])
+static fmi2Status set_ints(fmi2Component component, const char *function, const fmi2ValueReference vr[],
+                           size_t nvr, CfmuType type, const int value[])
 {
-    double buffer[CHUNK];
-    for (size_t k = 0; k == 0 || k < nvr; k += CHUNK) {
-        size_t n = nvr - k < CHUNK ? nvr - k : CHUNK;
-        for (size_t j = 0; j < n; j++) buffer[j] = (double)value[k + j];
-        fmi2Status status = set((CfmuInstance *)component, "fmi2SetInteger", vr ? vr + k : vr, n, CFMU_INTEGER, buffer);
-        if (status != fmi2OK) return status;
+    CfmuInstance *c = (CfmuInstance *)component;
+    double stack[STACK_VALUES], *buffer = nvr <= STACK_VALUES ? stack : malloc(nvr * sizeof *buffer);
+    fmi2Status status;
+    if (c == NULL) return fmi2Error;
+    if (buffer == NULL) return fail(c, function, "out of memory");
+    if (nvr > 0 && value == NULL) {
+        status = fail(c, function, "null array");
+    } else {
+        for (size_t k = 0; k < nvr; k++)
+            buffer[k] = type == CFMU_BOOLEAN ? (value[k] ? 1.0 : 0.0) : (double)value[k];
+        status = set(c, function, vr, nvr, type, buffer);
     }
-    return fmi2OK;
+    if (buffer != stack) free(buffer);
+    return status;
 }
 
-fmi2Status fmi2GetBoolean(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[])
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
 {
-    double buffer[CHUNK];
-    for (size_t k = 0; k == 0 || k < nvr; k += CHUNK) {
-        size_t n = nvr - k < CHUNK ? nvr - k : CHUNK;
-        fmi2Status status = get((CfmuInstance *)component, "fmi2GetBoolean", vr ? vr + k : vr, n, CFMU_BOOLEAN, buffer);
-        if (status != fmi2OK) return status;
-        for (size_t j = 0; j < n; j++) value[k + j] = buffer[j] != 0.0 ? fmi2True : fmi2False;
-    }
-    return fmi2OK;
+    return get_ints(c, "fmi2GetInteger", vr, nvr, CFMU_INTEGER, value);
 }
 
-fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[])
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
 {
-    double buffer[CHUNK];
-    for (size_t k = 0; k == 0 || k < nvr; k += CHUNK) {
-        size_t n = nvr - k < CHUNK ? nvr - k : CHUNK;
-        for (size_t j = 0; j < n; j++) buffer[j] = value[k + j] ? 1.0 : 0.0;
-        fmi2Status status = set((CfmuInstance *)component, "fmi2SetBoolean", vr ? vr + k : vr, n, CFMU_BOOLEAN, buffer);
-        if (status != fmi2OK) return status;
-    }
-    return fmi2OK;
+    return set_ints(c, "fmi2SetInteger", vr, nvr, CFMU_INTEGER, value);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
+{
+    return get_ints(c, "fmi2GetBoolean", vr, nvr, CFMU_BOOLEAN, value);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
+{
+    return set_ints(c, "fmi2SetBoolean", vr, nvr, CFMU_BOOLEAN, value);
 }
 
 fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
