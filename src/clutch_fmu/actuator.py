@@ -91,7 +91,8 @@ class ActuatorPlant:
             self.y, self.mode, nfev, _ = advance_exact(model, self.y, self.mode, duty, load, span,
                                                        tol.rtol, tol.atol)
             self.solver_state.stats.rhs_evaluations += nfev
-        if not all(math.isfinite(v) for v in self.y):
+        x1, x2, x3 = self.y
+        if not (math.isfinite(x1) and math.isfinite(x2) and math.isfinite(x3)):
             raise IntegrationError(f"state became non-finite at t={self.time + span:.6g} s: {self.y}")
         self.time += span
 

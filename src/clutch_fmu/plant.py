@@ -65,6 +65,10 @@ class ActuatorModel:
         self.equivalent_mass = params.mass + lead_ratio**2 * params.rotor_inertia  # kg, (6a)
         self.battery_voltage = params.battery_voltage
         self.inductance = params.inductance
+        sp, fr = self.spring, self.friction
+        self._rhs_data = (sp.c0, sp.c1, sp.c2, sp.c3, sp.x0, fr.coulomb, fr.load_slope, fr.x0, fr.v_eps,
+                          fr.viscous, self.va.value, self.thrust_per_ampere, self.emf_per_speed,
+                          self.equivalent_mass, self.battery_voltage, self.inductance)
 
     # -- forces ---------------------------------------------------------------------------------
     def driving_forces(self, x1: float, x3: float, load: float) -> DrivingForces:
@@ -74,12 +78,9 @@ class ActuatorModel:
     def rhs(self, u: float, load: float) -> Callable[[State], State]:
         """y -> `derivatives(y, u, load)` with u and load held (what the solver calls over a step): the
         same arithmetic, with the model's data bound once instead of looked up at every call."""
-        c0, c1, c2, c3, xs = self.spring.c0, self.spring.c1, self.spring.c2, self.spring.c3, self.spring.x0
-        fr = self.friction
-        coulomb, slope, xf, v_eps, viscous = fr.coulomb, fr.load_slope, fr.x0, fr.v_eps, fr.viscous
-        va, tanh = self.va.value, math.tanh
-        kt, kv, m = self.thrust_per_ampere, self.emf_per_speed, self.equivalent_mass
-        drive, la = self.battery_voltage * u, self.inductance
+        c0, c1, c2, c3, xs, coulomb, slope, xf, v_eps, viscous, va, kt, kv, m, vbat, la = self._rhs_data
+        tanh = math.tanh
+        drive = vbat * u
 
         def f(y: State) -> State:
             x1, x2, x3 = y

@@ -48,11 +48,19 @@ class VoltageMap:
         return cls(tuple(i.tolist()), tuple(v.tolist()), tuple(float(s) for s in slope))
 
     def __post_init__(self) -> None:
-        # per interval k: (x_k, h_k, y_k, y_k+1, m_k = slope_k h_k, m_k+1 = slope_k+1 h_k), computed once
+        # per interval k the cubic in power form of t = (i - x_k) / h_k, computed once:
+        #   va = y_k + t (m_k + t (c2 + t c3)),  dva/di = (m_k + t (2 c2 + 3 c3 t)) / h_k
+        # with m = slope h (the Hermite tangents), c2 = 3 (y_k+1 - y_k) - 2 m_k - m_k+1,
+        # c3 = 2 (y_k - y_k+1) + m_k + m_k+1: the Hermite cubic, in 6 operations instead of 20.
         x, y, s = self.current, self.voltage, self.slope
-        pieces = tuple((x[k], x[k + 1] - x[k], y[k], y[k + 1], s[k] * (x[k + 1] - x[k]),
-                        s[k + 1] * (x[k + 1] - x[k])) for k in range(len(x) - 1))
-        object.__setattr__(self, "_pieces", pieces)
+        pieces = []
+        for k in range(len(x) - 1):
+            h = x[k + 1] - x[k]
+            m0, m1 = s[k] * h, s[k + 1] * h
+            c2 = 3.0 * (y[k + 1] - y[k]) - 2.0 * m0 - m1
+            c3 = 2.0 * (y[k] - y[k + 1]) + m0 + m1
+            pieces.append((x[k], h, y[k], m0, c2, c3, 2.0 * c2, 3.0 * c3))
+        object.__setattr__(self, "_pieces", tuple(pieces))
         object.__setattr__(self, "_last", len(x) - 1)
 
     def __call__(self, i: float) -> tuple[float, float]:
@@ -63,15 +71,9 @@ class VoltageMap:
             return self.voltage[0] + self.slope[0] * (i - x[0]), self.slope[0]
         if k >= self._last:
             return self.voltage[-1] + self.slope[-1] * (i - x[-1]), self.slope[-1]
-        # cubic Hermite on [x_k, x_k+1]
-        xk, h, y0, y1, m0, m1 = self._pieces[k]
+        xk, h, y0, m0, c2, c3, d2, d3 = self._pieces[k]
         t = (i - xk) / h
-        t2 = t * t
-        t3 = t2 * t
-        value = (2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * m0 + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * m1
-        deriv = ((6 * t2 - 6 * t) * y0 + (3 * t2 - 4 * t + 1) * m0 + (-6 * t2 + 6 * t) * y1
-                 + (3 * t2 - 2 * t) * m1) / h
-        return value, deriv
+        return y0 + t * (m0 + t * (c2 + t * c3)), (m0 + t * (d2 + t * d3)) / h
 
     def value(self, i: float) -> float:
         """va [V] at current i [A]: the value of `__call__`, the same arithmetic, without the slope
@@ -82,11 +84,9 @@ class VoltageMap:
             return self.voltage[0] + self.slope[0] * (i - x[0])
         if k >= self._last:
             return self.voltage[-1] + self.slope[-1] * (i - x[-1])
-        xk, h, y0, y1, m0, m1 = self._pieces[k]
+        xk, h, y0, m0, c2, c3, _, _ = self._pieces[k]
         t = (i - xk) / h
-        t2 = t * t
-        t3 = t2 * t
-        return (2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * m0 + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * m1
+        return y0 + t * (m0 + t * (c2 + t * c3))
 
     def inverse(self, v: float) -> float:
         """Current i [A] with va(i) = v (bisection on the monotone map; for tests and initialization)."""

@@ -22,13 +22,15 @@ class Quantizer:
         """One count [unit of the signal]."""
         return (self.high - self.low) / (1 << self.bits)
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_conversion", (self.low, self.lsb, (1 << self.bits) - 1))  # bound once
+
     def __call__(self, x: float) -> float:
         if not self.enabled:
             return x
-        lsb = self.lsb
-        count = round((x - self.low) / lsb)
-        top = (1 << self.bits) - 1
-        return self.low + lsb * (0 if count < 0 else top if count > top else count)
+        low, lsb, top = self._conversion
+        count = round((x - low) / lsb)
+        return low + lsb * (0 if count < 0 else top if count > top else count)
 
     @property
     def noise_variance(self) -> float:

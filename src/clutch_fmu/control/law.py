@@ -17,15 +17,15 @@ integrated by forward Euler at the sample time.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from .model import ControllerModel
 from .settings import LawGains
 
 
-@dataclass(frozen=True)
-class LawTerms:
-    """The parts of u [1] at one sample, each as the paper names it."""
+class LawTerms(NamedTuple):
+    """The parts of u [1] at one sample, each as the paper names it (a named tuple: made at every
+    sample, four times cheaper than a frozen dataclass)."""
 
     steady: float            # fs (10)
     feedforward: float       # ff (14), or its truncation in (39)

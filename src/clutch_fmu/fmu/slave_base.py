@@ -36,6 +36,7 @@ class SlaveBase(Fmi2Slave):
         self.by_name = {v.name: v for v in self.interface}
         self._real_names: dict[int, str] = {}
         self._real_setters: dict[int, Any] = {}
+        self._plain_inputs: dict[int, str] = {}  # Real inputs with no `on_input` hook
         for v in self.interface:
             setattr(self, v.name, v.start if v.start is not None else (0.0 if v.type == "Real" else 0))
             if v.causality in ("input", "parameter"):
@@ -49,6 +50,8 @@ class SlaveBase(Fmi2Slave):
             if v.type == "Real":
                 self._real_names[variable.value_reference] = v.name
                 self._real_setters[variable.value_reference] = setter
+                if v.causality == "input" and v.name not in self.feedthrough_inputs:
+                    self._plain_inputs[variable.value_reference] = v.name
 
     # -- the hot path: pythonfmu calls these at every communication step -----------------------
     def get_real(self, vrs: list[int]) -> list[float]:
@@ -61,8 +64,14 @@ class SlaveBase(Fmi2Slave):
             return [0.0] * len(vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
-        setters = self._real_setters
+        """Inputs without a hook and with a finite value are stored directly; everything else goes
+        through its variable's setter (checks, hooks, error reports)."""
+        plain, setters = self._plain_inputs, self._real_setters
         for vr, value in zip(vrs, values, strict=True):
+            name = plain.get(vr)
+            if name is not None and value - value == 0.0:  # finite
+                setattr(self, name, value)
+                continue
             setter = setters.get(vr)
             if setter is None:
                 self.report(self.fail(f"setReal: value reference {vr} is not a Real variable"))

@@ -153,12 +153,11 @@ static double va(const struct CfmuModel *m, double i, double *dva)
     double t = (i - x[k]) / h;
     double y0 = v[k], y1 = v[k + 1];
     double m0 = sl[k] * h, m1 = sl[k + 1] * h;
-    double t2 = t * t;
-    double t3 = t2 * t;
-    *dva = ((6.0 * t2 - 6.0 * t) * y0 + (3.0 * t2 - 4.0 * t + 1.0) * m0 + (-6.0 * t2 + 6.0 * t) * y1 +
-            (3.0 * t2 - 2.0 * t) * m1) / h;
-    return (2.0 * t3 - 3.0 * t2 + 1.0) * y0 + (t3 - 2.0 * t2 + t) * m0 + (-2.0 * t3 + 3.0 * t2) * y1 +
-           (t3 - t2) * m1;
+    /* the Hermite cubic in power form of t, as voltage_map.py keeps it per interval */
+    double c2 = 3.0 * (y1 - y0) - 2.0 * m0 - m1;
+    double c3 = 2.0 * (y0 - y1) + m0 + m1;
+    *dva = (m0 + t * (2.0 * c2 + t * (3.0 * c3))) / h;
+    return y0 + t * (m0 + t * (c2 + t * c3));
 }
 
 /* va(i) [V] and its slope [V/A] with this binary's table, outside any instance: exported for the
