@@ -149,6 +149,7 @@ class Master:
         if algorithm not in ALGORITHMS:
             raise CosimError(f"unknown algorithm '{algorithm}': choose one of {', '.join(ALGORITHMS)}")
         self.plan, self.algorithm = plan, algorithm
+        self.gauss_seidel = algorithm == "gauss-seidel"
         order = feedthrough_order(plan) if algorithm == "gauss-seidel" else list(plan.units)
         missing = sorted(set(plan.inputs) - set(inputs))
         used = {link.source.variable for link in plan.links if link.source.unit is None}
@@ -309,29 +310,37 @@ class Master:
     def exchange(self) -> None:
         """Make the values at the current time consistent (the communication point's exchange)."""
         t = self.time_ns / NS_PER_S
-        entries = self._pattern(self.time_ns)
-        gauss_seidel = self.algorithm == "gauss-seidel"
-        if not gauss_seidel:
+        entries = self._patterns.get(0) if self.period == 1 else None  # one pattern: no phase to find
+        if entries is None:
+            entries = self._pattern(self.time_ns)
+        gauss_seidel = self.gauss_seidel
+        runtime = None
+        try:
+            if not gauss_seidel:
+                for runtime, _ in entries:
+                    if runtime.outputs:
+                        runtime.calls.get_outputs()
+            for runtime, feeds in entries:
+                if gauss_seidel:
+                    if runtime.dirty or runtime.externals:
+                        self._set(runtime, t)
+                    if runtime.outputs:
+                        runtime.calls.get_outputs()
+                out = runtime.calls.output_values
+                for target, values, target_index, source_index, scale, offset in feeds:
+                    values[target_index] = (
+                        out[source_index] if scale is None else scale * out[source_index] + offset
+                    )
+                    target.dirty = True
+            if self.other_links:
+                self._other_links(t, {r.name for r, _ in entries})
             for runtime, _ in entries:
-                self._get(runtime, t)
-        for runtime, feeds in entries:
-            if gauss_seidel:
-                if runtime.dirty or runtime.externals:
+                if runtime.dirty or not gauss_seidel:
                     self._set(runtime, t)
-                self._get(runtime, t)
-            out = runtime.calls.output_values
-            for target, values, target_index, source_index, scale, offset in feeds:
-                values[target_index] = (
-                    out[source_index] if scale is None else scale * out[source_index] + offset
-                )
-                target.dirty = True
-        if self.other_links:
-            self._other_links(t, {r.name for r, _ in entries})
-        for runtime, _ in entries:
-            if runtime.dirty or not gauss_seidel:
-                self._set(runtime, t)
-                if runtime.reread:  # a recorded input or feedthrough output: its value at t
-                    self._get(runtime, t)
+                    if runtime.reread and runtime.outputs:  # a recorded input or feedthrough output
+                        runtime.calls.get_outputs()
+        except FmiCallError as exc:  # from getReal (_set converts its own)
+            raise runtime.instance.failed(exc, t) from None
         self._active = entries
 
     def step(self, stop_ns: int) -> None:

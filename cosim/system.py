@@ -209,7 +209,8 @@ class System:
                     )
                 else:
                     readers.append((master.runtimes[unit], var, scale, offset))
-            slots = [(rt.calls.output_values, rt.outputs.index(var), s, o) for rt, var, s, o in readers]
+            slots = [(rt.calls.output_values, rt.outputs.index(var), s, o, (s, o) == (1.0, 0.0))
+                     for rt, var, s, o in readers]
             start = clock.perf_counter()
             while True:
                 master.exchange()
@@ -217,10 +218,7 @@ class System:
                 if (t_ns - plan.start_ns) % interval_ns == 0 or t_ns == stop_ns:
                     recorder.write(
                         t_ns / NS_PER_S,
-                        [
-                            s * values[i] + o if (s, o) != (1.0, 0.0) else values[i]
-                            for values, i, s, o in slots
-                        ],
+                        [values[i] if same else s * values[i] + o for values, i, s, o, same in slots],
                     )
                 if t_ns >= stop_ns:
                     break

@@ -169,14 +169,16 @@ def c_compiler(purpose: str) -> str:
     return gcc
 
 
-def compile_shim(dest: Path) -> None:
-    """Compile the status shim to `dest` with the system's C compiler (gcc or cc).
+def compile_shim(dest: Path, package: str) -> None:
+    """Compile the status shim to `dest` with the system's C compiler (gcc or cc); its fast calls
+    take the slaves' methods from `package`.fmu.slave_base (`claim_fast_calls`).
 
     Without the shim a pythonfmu FMU cannot report bad input as fmi2Error, so there is no fallback:
     the build stops. Only linux64 is built: the shim is not compiled for other platforms.
     """
-    cmd = [c_compiler("the FMU's status shim"), "-shared", "-fPIC", "-O2", "-Wall", f"-I{FMI2_HEADERS}",
-           "-o", str(dest), str(SHIM_SOURCE), "-ldl"]
+    registry = f"{package}.fmu.slave_base"
+    cmd = [c_compiler("the FMU's status shim"), "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror",
+           f"-I{FMI2_HEADERS}", f'-DSLAVE_REGISTRY="{registry}"', "-o", str(dest), str(SHIM_SOURCE), "-ldl"]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
         raise BuildError(f"{SHIM_SOURCE}: compiling the status shim failed: {result.stderr.strip()}")
@@ -204,7 +206,7 @@ def _files(spec: FmuSpec, workdir: Path) -> dict[str, bytes]:
         files[f"resources/models/{name}"] = source.read_bytes()
     wrapper = PYTHONFMU_DIR / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
     shim = workdir / f"{spec.name}.so"
-    compile_shim(shim)
+    compile_shim(shim, package)
     files[f"binaries/linux64/{spec.name}.so"] = shim.read_bytes()
     files["binaries/linux64/pythonfmu-export.so"] = wrapper.read_bytes()
     return files

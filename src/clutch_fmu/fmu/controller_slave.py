@@ -404,10 +404,6 @@ class SampledControllerSlave(SlaveBase):
         self.u = 0.0
 
     # -- sampling -----------------------------------------------------------------------------------
-    def _grid(self, t: float) -> float:
-        """Time t in sample periods since the start time."""
-        return (t - self.start_time) / self.controller.sample_time
-
     def take_sample(self) -> None:
         self.u = self.controller.sample(self.position_ref, self.position, self.current, self.battery_voltage)
         self.sample_due = False
@@ -421,7 +417,7 @@ class SampledControllerSlave(SlaveBase):
             self.take_sample()
         elif self.phase == INITIALIZING and self.controller is not None:
             self._preview_sample()
-        return super().get_real(vrs)
+        return SlaveBase.get_real(self, vrs)
 
     def _preview_sample(self) -> None:
         """During initialization, outputs show the first sample from the current inputs (not taken)."""
@@ -440,10 +436,10 @@ class SampledControllerSlave(SlaveBase):
         self.check_step(current_time, step_size, self.model_time)
         if self.sample_due:
             self.take_sample()
-        start, end = self._grid(current_time), self._grid(current_time + step_size)
+        t0, ts = self.start_time, self.controller.sample_time
+        start, end = (current_time - t0) / ts, (current_time + step_size - t0) / ts  # in sample periods
         inner = math.floor(start + GRID_TOLERANCE) + 1  # the first sample instant after `start`
         if inner < end - GRID_TOLERANCE:
-            ts = self.controller.sample_time
             raise self.fail(
                 f"doStep from t = {current_time:.9g} s over {step_size:.9g} s spans the sample instant "
                 f"t = {self.start_time + inner * ts:.9g} s: communication points must include every sample "

@@ -5,11 +5,17 @@ Errors: bad input raises `ClutchFmuError` inside the slave; the FMI entry points
 its message with status fmi2Error and return normally (a rejected value is not stored, a failed
 step returns False). The FMU's status shim (`shim/status_shim.c`) turns that call's status into
 fmi2Error. Any other exception is a bug and stays fmi2Fatal: pythonfmu then discards the instance.
+
+Fast calls: right after pythonfmu constructs a slave (fmi2Instantiate, fmi2Reset) the shim takes
+`claim_fast_calls()` from this module and from then on calls `get_real`, `set_real` and `do_step`
+itself, without pythonfmu's per-call glue (the shim's docstring says why and how).
 """
 
 from __future__ import annotations
 
 import math
+import threading
+import weakref
 from typing import Any
 
 from pythonfmu import Fmi2Slave
@@ -22,6 +28,19 @@ from .variables import Variable
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 INSTANTIATED, INITIALIZING, STEPPING, TERMINATED = "instantiated", "initialization", "stepping", "terminated"
 PHASES = {phase: phase for phase in (INSTANTIATED, INITIALIZING, STEPPING, TERMINATED)}
+_constructed = threading.local()  # .slave: weak reference to the slave constructed last on this thread
+
+
+def claim_fast_calls() -> tuple | None:
+    """(get_real, set_real, do_step, log_queue) of the slave constructed last on this thread, once;
+    None if there is none. The status shim calls this right after pythonfmu made the instance, on
+    the same thread, so it gets that instance's methods (a weak reference: never keeps one alive)."""
+    ref = getattr(_constructed, "slave", None)
+    _constructed.slave = None
+    slave = ref() if ref is not None else None
+    if slave is None:
+        return None
+    return slave.get_real, slave.set_real, slave.do_step, slave.log_queue
 
 
 class SlaveBase(Fmi2Slave):
@@ -30,6 +49,7 @@ class SlaveBase(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        _constructed.slave = weakref.ref(self)
         self.phase = INSTANTIATED
         self.start_time = 0.0
         self.interface: tuple[Variable, ...] = tuple(self.variables())

@@ -21,6 +21,21 @@
  * (numpy, scipy) register static destructors of their own, and in a C host, where pythonfmu owns the
  * interpreter, Py_Finalize must run before those (exit handlers run last-registered first). The
  * handler is idempotent.
+ *
+ * Fast calls. pythonfmu's glue costs about 1.3 us per fmi2GetReal/SetReal/DoStep (a list and a
+ * boxed int per value reference, a method looked up by its C name, its log buffer scanned with
+ * four strings built per call): three times the C call itself, and with six such calls per step
+ * a fifth of a closed-loop step. So after pythonfmu made an instance (fmi2Instantiate, fmi2Reset)
+ * the shim asks the slave module (SLAVE_REGISTRY, set by the build) for that instance's bound
+ * get_real, set_real and do_step and its log queue, and calls them itself: the same methods with
+ * the same arguments pythonfmu would pass, the value references as a cached tuple, the GIL taken as
+ * pythonfmu takes it. A message the call logged is delivered by pythonfmu itself (a zero-length
+ * fmi2GetString drains its queue through its logger, so statuses and texts stay pythonfmu's). A
+ * Python exception is fmi2Fatal with its text logged, as in pythonfmu; the instance then answers
+ * fmi2Fatal to every further fast call. fmi2DoStep keeps the last successful time for
+ * fmi2GetRealStatus. The Python C API is found with dlsym in the process (never linked: a C host
+ * provides libpython, see tests/test_c_host.py); without it, with more than FAST_MAX_VR value
+ * references, or with CLUTCH_FMU_FAST_CALLS=0 in the environment, every call goes through pythonfmu.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -33,13 +48,65 @@
 
 #define INNER_LIBRARY "pythonfmu-export.so"
 
+#ifndef SLAVE_REGISTRY
+#define SLAVE_REGISTRY "" /* no fast calls */
+#endif
+#define FAST_MAX_VR 64
+
+typedef struct PyObj PyObj; /* PyObject, opaque: only pointers pass through here */
+
+typedef struct {
+    PyObj *refs; /* tuple of ints, or NULL */
+    size_t n;
+    fmi2ValueReference vr[FAST_MAX_VR];
+} VrCache;
+
+typedef struct {
+    PyObj *get_real, *set_real, *do_step, *log_queue;
+    VrCache get_refs[2], set_refs[2];
+    int next_get, next_set;
+} Fast;
+
 typedef struct {
     fmi2Component inner;
     fmi2CallbackFunctions host;
     fmi2CallbackFunctions mine;
     int host_logging;
     int call_error;
+    int fatal;
+    fmi2Real last_successful_time;
+    Fast *fast;
+    char name[256];
 } Shim;
+
+/* The Python C API functions the fast calls use (stable ABI), found in the process at the first
+ * instantiation. PyGILState_STATE is an enum: passed as int. */
+static struct {
+    int resolved, usable;
+    int (*GILState_Ensure)(void);
+    void (*GILState_Release)(int);
+    void (*IncRef)(PyObj *);
+    void (*DecRef)(PyObj *);
+    PyObj *(*Import_ImportModule)(const char *);
+    PyObj *(*Object_CallMethod)(PyObj *, const char *, const char *, ...);
+    PyObj *(*Object_CallObject)(PyObj *, PyObj *);
+    PyObj *(*Tuple_New)(long);
+    int (*Tuple_SetItem)(PyObj *, long, PyObj *);
+    PyObj *(*Tuple_GetItem)(PyObj *, long);
+    long (*Tuple_Size)(PyObj *);
+    long (*List_Size)(PyObj *);
+    PyObj *(*List_GetItem)(PyObj *, long);
+    PyObj *(*Long_FromUnsignedLong)(unsigned long);
+    PyObj *(*Float_FromDouble)(double);
+    double (*Float_AsDouble)(PyObj *);
+    int (*Object_IsTrue)(PyObj *);
+    PyObj *(*Err_Occurred)(void);
+    void (*Err_Fetch)(PyObj **, PyObj **, PyObj **);
+    PyObj *(*Object_Str)(PyObj *);
+    const char *(*Unicode_AsUTF8)(PyObj *);
+    void (*Err_Clear)(void);
+    PyObj *none;
+} py;
 
 /* Every FMI 2.0 co-simulation function, once (X-macro). */
 #define FMI2_FUNCTIONS(X) \
@@ -126,6 +193,247 @@ static fmi2Status mapped(Shim *s, fmi2Status status)
     return status;
 }
 
+/* -- fast calls (module comment) ------------------------------------------------------------------ */
+static void resolve_python(void)
+{
+    if (py.resolved) return;
+    py.resolved = 1;
+    const char *off = getenv("CLUTCH_FMU_FAST_CALLS");
+    if (!SLAVE_REGISTRY[0] || (off && strcmp(off, "0") == 0)) return;
+#define FIND(field, symbol) \
+    if (!(*(void **)(&py.field) = dlsym(RTLD_DEFAULT, symbol))) return;
+    FIND(GILState_Ensure, "PyGILState_Ensure")
+    FIND(GILState_Release, "PyGILState_Release")
+    FIND(IncRef, "Py_IncRef")
+    FIND(DecRef, "Py_DecRef")
+    FIND(Import_ImportModule, "PyImport_ImportModule")
+    FIND(Object_CallMethod, "PyObject_CallMethod")
+    FIND(Object_CallObject, "PyObject_CallObject")
+    FIND(Tuple_New, "PyTuple_New")
+    FIND(Tuple_SetItem, "PyTuple_SetItem")
+    FIND(Tuple_GetItem, "PyTuple_GetItem")
+    FIND(Tuple_Size, "PyTuple_Size")
+    FIND(List_Size, "PyList_Size")
+    FIND(List_GetItem, "PyList_GetItem")
+    FIND(Long_FromUnsignedLong, "PyLong_FromUnsignedLong")
+    FIND(Float_FromDouble, "PyFloat_FromDouble")
+    FIND(Float_AsDouble, "PyFloat_AsDouble")
+    FIND(Object_IsTrue, "PyObject_IsTrue")
+    FIND(Err_Occurred, "PyErr_Occurred")
+    FIND(Err_Fetch, "PyErr_Fetch")
+    FIND(Object_Str, "PyObject_Str")
+    FIND(Unicode_AsUTF8, "PyUnicode_AsUTF8")
+    FIND(Err_Clear, "PyErr_Clear")
+    FIND(none, "_Py_NoneStruct")
+#undef FIND
+    py.usable = 1;
+}
+
+/* Drop the references to the instance's methods (GIL held by the caller). */
+static void fast_drop(Shim *s)
+{
+    Fast *f = s->fast;
+    if (!f) return;
+    py.DecRef(f->get_real);
+    py.DecRef(f->set_real);
+    py.DecRef(f->do_step);
+    py.DecRef(f->log_queue);
+    for (int i = 0; i < 2; i++) {
+        if (f->get_refs[i].refs) py.DecRef(f->get_refs[i].refs);
+        if (f->set_refs[i].refs) py.DecRef(f->set_refs[i].refs);
+    }
+    free(f);
+    s->fast = NULL;
+}
+
+/* After pythonfmu made the Python instance (on this thread): take its methods, or run without. */
+static void fast_claim(Shim *s)
+{
+    resolve_python();
+    if (!py.usable) return;
+    int gil = py.GILState_Ensure();
+    fast_drop(s);
+    PyObj *module = py.Import_ImportModule(SLAVE_REGISTRY);
+    PyObj *calls = module ? py.Object_CallMethod(module, "claim_fast_calls", NULL) : NULL;
+    if (module) py.DecRef(module);
+    Fast *f = NULL;
+    if (calls && calls != py.none && py.Tuple_Size(calls) == 4 && (f = (Fast *)calloc(1, sizeof(Fast)))) {
+        PyObj **slots[4] = {&f->get_real, &f->set_real, &f->do_step, &f->log_queue};
+        for (long i = 0; i < 4; i++) {
+            *slots[i] = py.Tuple_GetItem(calls, i);
+            py.IncRef(*slots[i]);
+        }
+        s->fast = f;
+    }
+    if (calls) py.DecRef(calls);
+    if (py.Err_Occurred()) py.Err_Clear(); /* no registry: pythonfmu's path */
+    py.GILState_Release(gil);
+}
+
+/* Free the fast calls' references before pythonfmu frees (or replaces) the instance. */
+static void fast_release(Shim *s)
+{
+    if (!s->fast) return;
+    int gil = py.GILState_Ensure();
+    fast_drop(s);
+    py.GILState_Release(gil);
+}
+
+/* The value references as a tuple of ints, cached in one of two slots (borrowed; NULL on error). */
+static PyObj *fast_refs(VrCache cache[2], int *next, const fmi2ValueReference vr[], size_t n)
+{
+    for (int i = 0; i < 2; i++)
+        if (cache[i].refs && cache[i].n == n && memcmp(cache[i].vr, vr, n * sizeof vr[0]) == 0)
+            return cache[i].refs;
+    PyObj *refs = py.Tuple_New((long)n);
+    if (!refs) return NULL;
+    for (size_t i = 0; i < n; i++) {
+        PyObj *item = py.Long_FromUnsignedLong(vr[i]);
+        if (!item) {
+            py.DecRef(refs);
+            return NULL;
+        }
+        py.Tuple_SetItem(refs, (long)i, item);
+    }
+    VrCache *slot = &cache[*next];
+    *next ^= 1;
+    if (slot->refs) py.DecRef(slot->refs);
+    slot->refs = refs;
+    slot->n = n;
+    memcpy(slot->vr, vr, n * sizeof vr[0]);
+    return refs;
+}
+
+static PyObj *pack2(PyObj *a, PyObj *b) /* a new tuple (a, b); steals both (NULL-safe) */
+{
+    PyObj *args = (a && b) ? py.Tuple_New(2) : NULL;
+    if (!args) {
+        if (a) py.DecRef(a);
+        if (b) py.DecRef(b);
+        return NULL;
+    }
+    py.Tuple_SetItem(args, 0, a);
+    py.Tuple_SetItem(args, 1, b);
+    return args;
+}
+
+/* A Python exception in a fast call: its text logged as fmi2Fatal (GIL held), as pythonfmu does. */
+static fmi2Status fast_fatal(Shim *s, const char *function)
+{
+    PyObj *type = NULL, *value = NULL, *trace = NULL;
+    char text[2048];
+    py.Err_Fetch(&type, &value, &trace);
+    PyObj *str = (value || type) ? py.Object_Str(value ? value : type) : NULL;
+    const char *utf8 = str ? py.Unicode_AsUTF8(str) : NULL;
+    snprintf(text, sizeof text, "[%s] %s", function, utf8 ? utf8 : "Python error (no message)");
+    if (str) py.DecRef(str);
+    if (type) py.DecRef(type);
+    if (value) py.DecRef(value);
+    if (trace) py.DecRef(trace);
+    py.Err_Clear();
+    s->fatal = 1;
+    shim_logger(s, s->name, fmi2Fatal, "logStatusFatal", "%s", text);
+    return fmi2Fatal;
+}
+
+/* After a fast call: if it logged, let pythonfmu deliver the messages (a zero-length getString
+ * runs only its log drain), then map the status like every forwarded call. */
+static fmi2Status fast_finish(Shim *s, fmi2Status status, int logged)
+{
+    if (logged) {
+        fmi2ValueReference none_vr = 0;
+        fmi2String none_value = NULL;
+        (void)lib.GetString(s->inner, &none_vr, 0, &none_value);
+    }
+    return mapped(s, status);
+}
+
+static fmi2Status fast_get_real(Shim *s, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{
+    Fast *f = s->fast;
+    int gil = py.GILState_Ensure();
+    PyObj *refs = fast_refs(f->get_refs, &f->next_get, vr, n);
+    PyObj *args = refs ? py.Tuple_New(1) : NULL;
+    PyObj *out = NULL;
+    if (args) {
+        py.IncRef(refs);
+        py.Tuple_SetItem(args, 0, refs);
+        out = py.Object_CallObject(f->get_real, args);
+        py.DecRef(args);
+    }
+    long size = out ? py.List_Size(out) : -1; /* -1 with an exception if not a list */
+    if (out && size == (long)n)
+        for (size_t i = 0; i < n; i++) v[i] = py.Float_AsDouble(py.List_GetItem(out, (long)i));
+    if (out) py.DecRef(out);
+    if (py.Err_Occurred() || !out) {
+        fmi2Status status = fast_fatal(s, "getReal");
+        py.GILState_Release(gil);
+        return status;
+    }
+    if (size != (long)n) {
+        py.GILState_Release(gil);
+        s->fatal = 1;
+        shim_logger(s, s->name, fmi2Fatal, "logStatusFatal", "[getReal] get_real returned %ld values for %zu",
+                    size, n);
+        return fmi2Fatal;
+    }
+    int logged = py.List_Size(f->log_queue) > 0;
+    py.GILState_Release(gil);
+    return fast_finish(s, fmi2OK, logged);
+}
+
+static fmi2Status fast_set_real(Shim *s, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
+{
+    Fast *f = s->fast;
+    int gil = py.GILState_Ensure();
+    PyObj *refs = fast_refs(f->set_refs, &f->next_set, vr, n);
+    PyObj *values = refs ? py.Tuple_New((long)n) : NULL;
+    PyObj *out = NULL;
+    if (values) {
+        int ok = 1;
+        for (size_t i = 0; i < n && ok; i++) {
+            PyObj *item = py.Float_FromDouble(v[i]);
+            ok = item != NULL;
+            if (ok) py.Tuple_SetItem(values, (long)i, item);
+        }
+        py.IncRef(refs);
+        PyObj *args = ok ? pack2(refs, values) : (py.DecRef(refs), py.DecRef(values), NULL);
+        if (args) {
+            out = py.Object_CallObject(f->set_real, args);
+            py.DecRef(args);
+        }
+    }
+    if (!out) {
+        fmi2Status status = fast_fatal(s, "setReal");
+        py.GILState_Release(gil);
+        return status;
+    }
+    py.DecRef(out);
+    int logged = py.List_Size(f->log_queue) > 0;
+    py.GILState_Release(gil);
+    return fast_finish(s, fmi2OK, logged);
+}
+
+static fmi2Status fast_do_step(Shim *s, fmi2Real t, fmi2Real h)
+{
+    Fast *f = s->fast;
+    int gil = py.GILState_Ensure();
+    PyObj *args = pack2(py.Float_FromDouble(t), py.Float_FromDouble(h));
+    PyObj *out = args ? py.Object_CallObject(f->do_step, args) : NULL;
+    if (args) py.DecRef(args);
+    int ok = out ? py.Object_IsTrue(out) : -1;
+    if (out) py.DecRef(out);
+    if (ok < 0) {
+        fmi2Status status = fast_fatal(s, "doStep");
+        py.GILState_Release(gil);
+        return status;
+    }
+    int logged = py.List_Size(f->log_queue) > 0;
+    py.GILState_Release(gil);
+    s->last_successful_time = ok ? t + h : t; /* as pythonfmu's cppfmu layer keeps it */
+    return fast_finish(s, ok ? fmi2OK : fmi2Discard, logged);
+}
+
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
@@ -153,6 +461,8 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     }
     lib.SetDebugLogging(s->inner, fmi2True, 0, NULL); /* the shim must see every error message */
     s->call_error = 0;
+    snprintf(s->name, sizeof s->name, "%s", name ? name : "");
+    fast_claim(s);
     arm_finalizer(); /* after the modules the instance imported */
     return s;
 }
@@ -161,6 +471,7 @@ void fmi2FreeInstance(fmi2Component c)
 {
     Shim *s = (Shim *)c;
     if (!s) return;
+    fast_release(s);
     lib.FreeInstance(s->inner);
     free(s);
     arm_finalizer();
@@ -183,12 +494,9 @@ FORWARD(SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Rea
 FORWARD(EnterInitializationMode, (fmi2Component c), (S->inner))
 FORWARD(ExitInitializationMode, (fmi2Component c), (S->inner))
 FORWARD(Terminate, (fmi2Component c), (S->inner))
-FORWARD(Reset, (fmi2Component c), (S->inner))
-FORWARD(GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (S->inner, vr, n, v))
 FORWARD(GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (S->inner, vr, n, v))
 FORWARD(GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (S->inner, vr, n, v))
 FORWARD(GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), (S->inner, vr, n, v))
-FORWARD(SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]), (S->inner, vr, n, v))
 FORWARD(SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]),
         (S->inner, vr, n, v))
 FORWARD(SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]),
@@ -208,10 +516,56 @@ FORWARD(SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[]
         const fmi2Integer order[], const fmi2Real v[]), (S->inner, vr, n, order, v))
 FORWARD(GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
         const fmi2Integer order[], fmi2Real v[]), (S->inner, vr, n, order, v))
-FORWARD(DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior), (S->inner, t, h, noSetPrior))
 FORWARD(CancelStep, (fmi2Component c), (S->inner))
 FORWARD(GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (S->inner, k, v))
-FORWARD(GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (S->inner, k, v))
 FORWARD(GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (S->inner, k, v))
 FORWARD(GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (S->inner, k, v))
 FORWARD(GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (S->inner, k, v))
+
+/* -- the calls with a fast path, and the ones that must know of it --------------------------------- */
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    if (!c) return fmi2Error;
+    fast_release(S); /* pythonfmu makes a new Python instance */
+    fmi2Status status = mapped(S, lib.Reset(S->inner));
+    S->fatal = 0;
+    fast_claim(S);
+    return status;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{
+    if (!c) return fmi2Error;
+    if (S->fatal) return fmi2Fatal;
+    if (S->fast && n <= FAST_MAX_VR) return fast_get_real(S, vr, n, v);
+    return mapped(S, lib.GetReal(S->inner, vr, n, v));
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
+{
+    if (!c) return fmi2Error;
+    if (S->fatal) return fmi2Fatal;
+    if (S->fast && n <= FAST_MAX_VR) return fast_set_real(S, vr, n, v);
+    return mapped(S, lib.SetReal(S->inner, vr, n, v));
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
+{
+    if (!c) return fmi2Error;
+    if (S->fatal) return fmi2Fatal;
+    if (S->fast) return fast_do_step(S, t, h);
+    fmi2Status status = lib.DoStep(S->inner, t, h, noSetPrior);
+    if (status == fmi2OK) S->last_successful_time = t + h; /* pythonfmu's statuses, as fast_do_step */
+    else if (status == fmi2Discard) S->last_successful_time = t;
+    return mapped(S, status);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
+{
+    if (!c) return fmi2Error;
+    if (k == fmi2LastSuccessfulTime && v) { /* the shim sees every step, fast or not */
+        *v = S->last_successful_time;
+        return fmi2OK;
+    }
+    return mapped(S, lib.GetRealStatus(S->inner, k, v));
+}
