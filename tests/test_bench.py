@@ -88,3 +88,14 @@ def test_libcosim_refuses_a_plan_that_needs_unit_conversion(fmu_dir):
     with System.load(models_dir() / "systems" / "clutch_loop.ssd", replace=replace) as system:
         with pytest.raises(ValueError, match="libcosim converts no units: .* has scale"):
             time_plan(system.plan, {"position_ref": [(0.0, 0.0)]}, 0.01)
+
+
+def test_a_way_that_fails_is_reported_and_the_others_still_run(tmp_path):
+    """The children take their repetitions in turn; one that cannot set up (no FMUs in this folder)
+    reports its error once and the rest go on."""
+    from clutch_fmu.bench import measure_ways
+
+    ways = measure_ways(("master", "plain"), tmp_path, 3)
+    assert ways["master"].walls == [] and "TripleStepController.fmu: FMU not found" in ways["master"].error
+    assert ways["plain"].error is None and len(ways["plain"].walls) == 3
+    assert ways["plain"].peak_mib > 10 and ways["master"].peak_mib > 10

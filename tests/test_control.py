@@ -354,6 +354,45 @@ def test_observer_error_eigenvalues_lie_inside_the_unit_circle(settings):
     qp, qc = adcs(settings)
     assert qp.lsb == pytest.approx(0.02 / 4096) and qc.lsb == pytest.approx(160.0 / 4096)
 
+def reference_prediction(observer: StateObserver, state, duty: float, vbat: float):
+    """The observer's time update restated from its docstring with the model's own methods
+    (va(x3), Fs, Fc): linearly implicit current, sticking speed, trapezoidal position."""
+    model = observer.model
+    x1, x2, x3, d = state
+    dt = observer.sample_time / observer.substeps
+    for _ in range(observer.substeps):
+        v, dv = model.va(x3)
+        x3_next = x3 + dt * (vbat * duty - model.plant.emf_per_speed * x2 - v) / (model.inductance + dt * dv)
+        force = model.plant.thrust_per_ampere * x3 - model.spring.force(x1) - d
+        level = model.friction.level(x1)
+        if x2 == 0.0:
+            x2_next = 0.0 if abs(force) <= level else dt * (force - math.copysign(level, force)) / model.mass
+        else:
+            direction = 1.0 if x2 > 0.0 else -1.0
+            x2_next = x2 + dt * (force - direction * level - model.friction.viscous * x2) / model.mass
+            x2_next = 0.0 if x2_next * direction < 0.0 else x2_next
+        x1 += 0.5 * dt * (x2 + x2_next)
+        x2, x3 = x2_next, x3_next
+    return (x1, x2, x3, d)
+
+
+def test_observer_prediction_is_its_documented_update(settings):
+    """The prediction evaluates va inline for speed: it must give, to the bit, what the plain
+    restatement gives, inside the va table, beyond both ends of it, sticking and sliding."""
+    observer = make_observer(settings)
+    knots = observer.model.va.current
+    rng = np.random.default_rng(5)
+    states = [(0.0, 0.0, 0.0, 0.0), (0.004, 0.0, 1.0, 3.0), (0.012, -0.05, knots[0] - 5.0, 0.0),
+              (0.009, 0.08, knots[-1] + 5.0, -20.0)]
+    states += [(rng.uniform(-0.001, 0.018), rng.choice([0.0, rng.normal(0, 0.1)]),
+                rng.uniform(knots[0] - 2.0, knots[-1] + 2.0), rng.normal(0, 10.0)) for _ in range(200)]
+    for state in states:
+        for duty in (-1.0, -0.1, 0.0, 0.35, 1.0):
+            observer.state = state
+            observer.predict(duty, 12.0)
+            assert observer.state == reference_prediction(observer, state, duty, 12.0)
+
+
 
 # ------------------------------------------------------------------------------------------------------
 # 3. the observer in open loop on the plant

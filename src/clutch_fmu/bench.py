@@ -10,7 +10,9 @@ in one run on one machine.
     e  c-plant    the master with the C plant ClutchActuatorC swapped in (--replace/--map)
 
 Each way runs in its own child process (a crash or a leak cannot touch the others, and its peak
-resident memory is its own), `repeat` times; the table shows the median, min and max, the ratios
+resident memory is its own); the children set up first (and run one warm-up repetition), then take
+their `repeat` repetitions in turn, a c d e a c d e ..., so a slow spell of this shared machine falls
+on every way alike instead of on one. The table shows the median, min and max, the ratios
 a/b, a/c, a/d, a/e against the aims, the plant's solver work per simulated second and each child's
 peak memory. `--scaling` adds the sweep's runs per second on 1 and 2 Dask workers. Nothing is
 asserted: the numbers are printed, and returned by `run_bench`.
@@ -19,6 +21,7 @@ asserted: the numbers are printed, and returned by `run_bench`.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import resource
@@ -27,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -87,20 +91,24 @@ def _reference_points(scenario) -> list[tuple[float, float]]:
     return list(zip(scenario.times, scenario.values, strict=True))
 
 
-def way_master(fmu_dir: Path, repeat: int, plant: str = "python") -> tuple[list[float], dict]:
+# Each way is a generator: it sets up (loads, instantiates), then yields (wall seconds per simulated
+# second, extra) once per repetition, as long as it is asked.
+Repetitions = Iterator[tuple[float, dict]]
+
+
+def way_master(fmu_dir: Path, plant: str = "python") -> Repetitions:
     from .scenarios import load_scenario
 
     scenario = load_scenario(SCENARIO)
-    walls = []
     with _loop(fmu_dir, plant) as system:
-        for _ in range(repeat):
+        while True:
             result = system.run(scenario.stop_time, inputs={"position_ref": scenario.reference},
                                 record=["position"])
-            walls.append(result.wall_time / scenario.stop_time)
-    return walls, {"final_position": float(result.data["position"][-1])}
+            final = float(result.data["position"][-1])
+            yield result.wall_time / scenario.stop_time, {"final_position": final}
 
 
-def way_libcosim(fmu_dir: Path, repeat: int) -> tuple[list[float], dict]:
+def way_libcosim(fmu_dir: Path) -> Repetitions:
     from cosim.osp import available, time_plan
 
     from .scenarios import load_scenario
@@ -109,20 +117,16 @@ def way_libcosim(fmu_dir: Path, repeat: int) -> tuple[list[float], dict]:
     if reason:
         raise RuntimeError(reason)
     scenario = load_scenario(SCENARIO)
-    walls = []
     with _loop(fmu_dir, "python") as system:
-        for _ in range(repeat):
+        while True:
             wall = time_plan(system.plan, {"position_ref": _reference_points(scenario)}, scenario.stop_time)
-            walls.append(wall / scenario.stop_time)
-    return walls, {}
+            yield wall / scenario.stop_time, {}
 
 
-def way_fmpy(fmu_dir: Path, repeat: int) -> tuple[list[float], dict]:
+def way_fmpy(fmu_dir: Path) -> Repetitions:
     """Gauss-Seidel by hand with fmpy's FMU2Slave convenience calls (what a user would write); the
     instances are made once and fmi2Reset between repetitions (pythonfmu finalizes its interpreter
     when the last instance of a process is freed)."""
-    import shutil
-
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -131,12 +135,11 @@ def way_fmpy(fmu_dir: Path, repeat: int) -> tuple[list[float], dict]:
     scenario = load_scenario(SCENARIO)
     step = 1e-3
     n = round(scenario.stop_time / step)
-    slaves, vr, folders = {}, {}, []
+    slaves, vr = {}, {}
     for name in ("ClutchActuator", "TripleStepController"):
         path = str(fmu_dir / f"{name}.fmu")
         md = read_model_description(path)
-        folders.append(extract(path))
-        slave = FMU2Slave(guid=md.guid, unzipDirectory=folders[-1],
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         slave.instantiate()
         slaves[name], vr[name] = slave, {v.name: v.valueReference for v in md.modelVariables}
@@ -144,8 +147,7 @@ def way_fmpy(fmu_dir: Path, repeat: int) -> tuple[list[float], dict]:
     pv, cv = vr["ClutchActuator"], vr["TripleStepController"]
     p_out, c_in = [pv["position"], pv["current"]], [cv["position_ref"], cv["position"], cv["current"]]
     u_ref, p_u = [cv["u"]], [pv["u"]]
-    walls = []
-    for k in range(repeat):
+    for k in itertools.count():
         for slave in slaves.values():
             if k:
                 slave.reset()
@@ -162,16 +164,11 @@ def way_fmpy(fmu_dir: Path, repeat: int) -> tuple[list[float], dict]:
             plant.setReal(p_u, ctrl.getReal(u_ref))
             plant.doStep(t, step)
             ctrl.doStep(t, step)
-        walls.append((time.perf_counter() - begin) / scenario.stop_time)
-    final = plant.getReal([pv["position"]])[0]
-    for slave in slaves.values():
-        slave.terminate()
-    for folder in folders:
-        shutil.rmtree(folder, ignore_errors=True)
-    return walls, {"final_position": float(final)}
+        wall = (time.perf_counter() - begin) / scenario.stop_time
+        yield wall, {"final_position": float(plant.getReal([pv["position"]])[0])}
 
 
-def way_plain(_fmu_dir: Path, repeat: int) -> tuple[list[float], dict]:
+def way_plain(_fmu_dir: Path) -> Repetitions:
     from .actuator import DEFAULT_TOLERANCES, REGULARIZED, ActuatorPlant
     from .closed_loop import run_closed_loop
     from .control.settings import load_controller
@@ -179,52 +176,111 @@ def way_plain(_fmu_dir: Path, repeat: int) -> tuple[list[float], dict]:
 
     scenario = load_scenario(SCENARIO)
     settings = load_controller()
-    walls, work = [], {}
-    for _ in range(repeat):
+    while True:
         plant = ActuatorPlant(settings.plant, REGULARIZED, DEFAULT_TOLERANCES)
         begin = time.perf_counter()
         data = run_closed_loop(scenario, "default", settings=settings, plant=plant)
-        walls.append((time.perf_counter() - begin) / scenario.stop_time)
+        wall = (time.perf_counter() - begin) / scenario.stop_time
         s = plant.stats
-        work = {"solver_steps_per_s": s.steps / scenario.stop_time,
-                "rejected_steps_per_s": s.rejected / scenario.stop_time,
-                "rhs_evaluations_per_s": s.rhs_evaluations / scenario.stop_time,
-                "jacobian_evaluations_per_s": s.jacobian_evaluations / scenario.stop_time,
-                "final_position": float(data["position"][-1])}
-    return walls, work
+        yield wall, {"solver_steps_per_s": s.steps / scenario.stop_time,
+                     "rejected_steps_per_s": s.rejected / scenario.stop_time,
+                     "rhs_evaluations_per_s": s.rhs_evaluations / scenario.stop_time,
+                     "jacobian_evaluations_per_s": s.jacobian_evaluations / scenario.stop_time,
+                     "final_position": float(data["position"][-1])}
 
 
 RUNNERS = {"master": way_master, "libcosim": way_libcosim, "fmpy": way_fmpy, "plain": way_plain,
-           "c-plant": lambda d, r: way_master(d, r, plant="c")}
+           "c-plant": lambda d: way_master(d, plant="c")}
 
 
-def _child(way: str, fmu_dir: str, repeat: int, out: str) -> None:
+def _child(way: str, fmu_dir: str) -> None:
+    """One way in this process: set up, say `ready`, then one repetition per `go` line on stdin, each
+    answered by one JSON line; at end of input the peak memory. Every failure is one JSON line."""
+    def say(record: dict) -> None:
+        sys.stdout.write(json.dumps(record) + "\n")
+        sys.stdout.flush()
+
     try:
-        walls, extra = RUNNERS[way](Path(fmu_dir), repeat)
-        record = {"walls": walls, "extra": extra}
+        repetitions = RUNNERS[way](Path(fmu_dir))
+        first = next(repetitions)  # the setup and a warm-up repetition, not counted
+        say({"ready": True, "extra": first[1]})
+        for _ in sys.stdin:
+            wall, extra = next(repetitions)
+            say({"wall": wall, "extra": extra})
     except Exception as exc:  # noqa: BLE001 - reported by the parent, the other ways still run
-        record = {"error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
-    record["peak_kib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    Path(out).write_text(json.dumps(record))
-    sys.stdout.flush()
+        say({"error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"})
+    say({"peak_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss})
     os._exit(0)  # no interpreter teardown with FMUs and libcosim loaded: its crash is not a result
 
 
-def measure(way: str, fmu_dir: Path, repeat: int, timeout: float = 600.0) -> Way:
-    """One way in a child process."""
-    with tempfile.TemporaryDirectory(prefix="clutch_bench_") as tmp:
-        out = Path(tmp) / "result.json"
-        cmd = [sys.executable, "-m", "clutch_fmu.bench", "--child", way, str(fmu_dir), str(repeat), str(out)]
+class _Child:
+    """A way's child process, driven one repetition at a time."""
+
+    def __init__(self, way: str, fmu_dir: Path):
+        self.way = Way(way)
+        cmd = [sys.executable, "-m", "clutch_fmu.bench", "--child", way, str(fmu_dir)]
+        self.stderr = tempfile.TemporaryFile(mode="w+")  # a file, not a pipe: it cannot fill up and block
+        self.process = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                        stderr=self.stderr, text=True)
+
+    def _answer(self) -> dict | None:
+        line = self.process.stdout.readline()
+        while line and not line.startswith("{"):  # something the way itself printed
+            line = self.process.stdout.readline()
+        if not line:
+            self.process.wait()
+            self.stderr.seek(0)
+            tail = " | ".join(self.stderr.read().strip().splitlines()[-3:])
+            self.way.error = f"the child process failed (exit {self.process.returncode}): {tail}"
+            return None
+        record = json.loads(line)
+        if "error" in record:
+            self.way.error = record["error"]
+            return None
+        return record
+
+    def ready(self) -> None:
+        record = self._answer()
+        if record is not None:
+            self.way.extra = record["extra"]
+
+    def repetition(self) -> None:
+        if self.way.error is not None:
+            return
+        self.process.stdin.write("go\n")
+        self.process.stdin.flush()
+        record = self._answer()
+        if record is not None:
+            self.way.walls.append(record["wall"])
+            self.way.extra = record["extra"]
+
+    def finish(self, timeout: float) -> Way:
+        """End of input: the child reports its peak memory and exits."""
+        self.process.stdin.close()
+        out = self.process.stdout.read()  # through the reader's buffer, which may hold the last line
         try:
-            done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+            self.process.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
-            return Way(way, error=f"no result within {timeout:g} s")
-        if not out.is_file():
-            tail = " | ".join(done.stderr.strip().splitlines()[-3:])
-            return Way(way, error=f"the child process failed (exit {done.returncode}): {tail}")
-        record = json.loads(out.read_text())
-    return Way(way, record.get("walls", []), record["peak_kib"] / 1024.0, record.get("error"),
-               record.get("extra", {}))
+            self.process.kill()
+            self.process.wait()
+            self.way.error = self.way.error or f"no end within {timeout:g} s"
+        self.stderr.close()
+        for line in out.splitlines():
+            if line.startswith('{"peak_kib"'):
+                self.way.peak_mib = json.loads(line)["peak_kib"] / 1024.0
+        return self.way
+
+
+def measure_ways(ways: tuple[str, ...], fmu_dir: Path, repeat: int, timeout: float = 600.0) -> dict[str, Way]:
+    """The ways in their own child processes, all set up first, then their repetitions interleaved
+    (a, c, d, ... a, c, d, ...) so that a slow spell of the machine falls on every way alike."""
+    children = [_Child(way, fmu_dir) for way in ways]
+    for child in children:
+        child.ready()
+    for _ in range(repeat):
+        for child in children:
+            child.repetition()
+    return {child.way.name: child.finish(timeout) for child in children}
 
 
 def run_bench(fmu_dir: Path | None = None, repeat: int = 5, ways: tuple[str, ...] = WAYS) -> BenchResult:
@@ -234,7 +290,7 @@ def run_bench(fmu_dir: Path | None = None, repeat: int = 5, ways: tuple[str, ...
     from .scenarios import load_scenario
 
     fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus").resolve()
-    results = {way: measure(way, fmu_dir, repeat) for way in ways}
+    results = measure_ways(tuple(w for w in WAYS if w in ways), fmu_dir, repeat)
     for way in WAYS:
         results.setdefault(way, Way(way, error="not asked for (--ways)"))
     return BenchResult(SCENARIO, load_scenario(SCENARIO).stop_time, repeat, results)
@@ -308,6 +364,6 @@ def run_bench_command(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) == 6 and sys.argv[1] == "--child":
-        _child(sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5])
-    sys.exit("usage: python -m clutch_fmu.bench --child WAY FMU_DIR REPEAT OUT (run by clutch-fmu bench)")
+    if len(sys.argv) == 4 and sys.argv[1] == "--child":
+        _child(sys.argv[2], sys.argv[3])
+    sys.exit("usage: python -m clutch_fmu.bench --child WAY FMU_DIR (run by clutch-fmu bench)")

@@ -63,6 +63,13 @@ class VoltageMap:
         object.__setattr__(self, "_pieces", tuple(pieces))
         object.__setattr__(self, "_last", len(x) - 1)
 
+    @property
+    def pieces(self) -> tuple[tuple[float, ...], tuple[tuple[float, ...], ...], int]:
+        """(knots, per-interval (x_k, h_k, y_k, m_k, c2, c3, 2 c2, 3 c3), number of intervals): for a
+        hot loop that evaluates `__call__` inline (the observer's prediction) with the same arithmetic.
+        Outside [x_0, x_last] call the map itself."""
+        return self.current, self._pieces, self._last
+
     def __call__(self, i: float) -> tuple[float, float]:
         """Return (va [V], dva/di [V/A]) at current i [A]."""
         x = self.current

@@ -19,6 +19,7 @@ sample; measurement noise: the sensors' plus the ADC's quantization (lsb^2/12).
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
@@ -104,11 +105,18 @@ class StateObserver:
         # Fs(x1) and Fc(x1) as spring.force and friction.level compute them, the data bound once
         c0, c1, c2, c3, xs = spring.c0, spring.c1, spring.c2, spring.c3, spring.x0
         coulomb, slope, xf = friction.coulomb, friction.load_slope, friction.x0
+        knots, pieces, intervals = va.pieces
         dt = self.sample_time / self.substeps
         drive_voltage = vbat * duty
         copysign = math.copysign
         for _ in range(self.substeps):
-            v, dv = va(x3)
+            k = bisect_right(knots, x3) - 1
+            if 0 <= k < intervals:  # va(x3) and its slope, as VoltageMap.__call__ computes them, inline
+                xk, h, y0, m0, p2, p3, d2, d3 = pieces[k]
+                t = (x3 - xk) / h
+                v, dv = y0 + t * (m0 + t * (p2 + t * p3)), (m0 + t * (d2 + t * d3)) / h
+            else:
+                v, dv = va(x3)
             x3_next = x3 + dt * (drive_voltage - kv * x2 - v) / (la + dt * dv)    # (5c), linearly implicit
             fs = 0.0 if x1 < xs else ((c3 * x1 + c2) * x1 + c1) * x1 + c0
             force = kt * x3 - fs - d                                                # (5b) without friction

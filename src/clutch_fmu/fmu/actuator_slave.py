@@ -98,10 +98,42 @@ class ActuatorSlave(SlaveBase):
     def refresh_outputs(self) -> None:
         plant = self.plant
         self.position, self.velocity, self.current = plant.y
-        self.spring_force = plant.spring_force
-        self.friction_force = plant.friction_force
-        self.solver_steps = plant.stats.steps
-        self.rhs_evaluations = plant.stats.rhs_evaluations
+        stats = plant.stats
+        self.solver_steps = stats.steps
+        self.rhs_evaluations = stats.rhs_evaluations
+        self._derived_due = True
+
+    # spring_force and friction_force follow the plant, computed when read: most hosts read only
+    # the states, and the two cost as much as all the other outputs together
+    _derived_due = False
+    _spring_force = 0.0
+    _friction_force = 0.0
+
+    def _derived(self) -> None:
+        if self._derived_due:
+            self._spring_force = self.plant.spring_force
+            self._friction_force = self.plant.friction_force
+            self._derived_due = False
+
+    @property
+    def spring_force(self) -> float:
+        self._derived()
+        return self._spring_force
+
+    @spring_force.setter
+    def spring_force(self, value: float) -> None:
+        self._derived()
+        self._spring_force = value
+
+    @property
+    def friction_force(self) -> float:
+        self._derived()
+        return self._friction_force
+
+    @friction_force.setter
+    def friction_force(self, value: float) -> None:
+        self._derived()
+        self._friction_force = value
 
     feedthrough_inputs = frozenset({"load_force"})
 
@@ -109,7 +141,7 @@ class ActuatorSlave(SlaveBase):
         plant = self.plant
         if plant is not None and plant.load != self.load_force:
             plant.load = self.load_force
-            self.friction_force = plant.friction_force  # direct feedthrough while sticking
+            self._derived_due = True  # friction_force: direct feedthrough while sticking
 
     def snapshot(self) -> dict:
         return self.plant.snapshot()
