@@ -33,6 +33,10 @@ def test_the_ratios_are_the_medians_ratios(bench):
     for way in WAYS[1:]:
         assert bench.ratio(way) == a / bench.ways[way].median
     assert bench.real_time_factor == 1.0 / a
+    fastest = min(bench.ways["master"].walls)
+    for way in WAYS[1:]:
+        assert bench.fastest_ratio(way) == fastest / min(bench.ways[way].walls)
+        assert f"a/{LETTER[way]} {bench.fastest_ratio(way):.3f}" in bench_table(bench)
 
 
 def test_the_ways_compute_the_same_closed_loop(bench):
@@ -56,6 +60,7 @@ def test_the_command_writes_json_and_refuses_a_bad_repeat(fmu_dir, tmp_path, cap
     record = json.loads(out.read_text())
     ways = record["ways"]
     assert record["ratios"]["a/d"] == ways["master"]["median"] / ways["plain"]["median"]
+    assert record["ratios_fastest"]["a/d"] == min(ways["master"]["walls"]) / min(ways["plain"]["walls"])
     assert record["ratios"]["a/b"] is None and ways["libcosim"]["error"] == "not asked for (--ways)"
     assert cli.main(["bench", "--repeat", "0"]) == 2
     assert "--repeat must be >= 1" in capsys.readouterr().err

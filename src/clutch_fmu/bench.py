@@ -74,6 +74,11 @@ class BenchResult:
         a = self.ways["master"].median
         return 1.0 / a if a else None
 
+    def fastest_ratio(self, way: str) -> float | None:
+        """a/x of the fastest repetitions (timeit's estimate: noise only ever adds time)."""
+        a, x = self.ways["master"].walls, self.ways[way].walls
+        return min(a) / min(x) if a and x else None
+
 
 # -- the five ways (each runs in a child: `python -m clutch_fmu.bench --child WAY ...`) ------------------
 def _loop(fmu_dir: Path, plant: str):
@@ -314,6 +319,12 @@ def bench_table(result: BenchResult) -> str:
         aim = AIMS.get(way)
         verdict = "" if r is None or aim is None else f"  aim <= {aim:g}: {'met' if r <= aim else 'MISSED'}"
         lines.append(f"    a/{LETTER[way]} {way:9} " + ("-" if r is None else f"{r:.3f}") + verdict)
+    fastest = [(way, result.fastest_ratio(way)) for way in WAYS[1:]]
+    if any(r is not None for _, r in fastest):
+        walls = result.ways["master"].walls
+        lines.append("  of the fastest repetitions: " + ", ".join(
+            f"a/{LETTER[way]} {r:.3f}" for way, r in fastest if r is not None)
+            + (f"; {1.0 / min(walls):.1f}x real time" if walls else ""))
     rtf = result.real_time_factor
     if rtf is not None:
         lines.append(f"  the master's closed loop runs {rtf:.1f}x faster than real time (aim >= "
@@ -355,6 +366,7 @@ def run_bench_command(args: argparse.Namespace) -> int:
             "ways": {w.name: {"walls": w.walls, "median": w.median, "peak_mib": w.peak_mib, "error": w.error,
                               **w.extra} for w in result.ways.values()},
             "ratios": {f"a/{LETTER[w]}": result.ratio(w) for w in WAYS[1:]},
+            "ratios_fastest": {f"a/{LETTER[w]}": result.fastest_ratio(w) for w in WAYS[1:]},
             "real_time_factor": result.real_time_factor,
             "scaling": None if scaling is None else {
                 "runs": scaling.runs, "runs_per_second_1": scaling.runs_per_second_1,
