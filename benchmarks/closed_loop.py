@@ -42,6 +42,26 @@ def _instance(fmu: Path, unzip: str, name: str, parameters: dict[str, float]) ->
     return slave, vr
 
 
+def prebuilt_steps(plant, pvr: dict, ctrl, cvr: dict, reference, n: int) -> float:
+    """n steps of the clutch loop (plant first, 1 ms) through StepCalls, the master's prebuilt ctypes
+    calls, on two initialized FMU2Slave instances; returns the wall seconds."""
+    pc = StepCalls(plant, [pvr["u"]], [pvr["position"], pvr["current"]])
+    cc = StepCalls(ctrl, [cvr["position_ref"], cvr["position"], cvr["current"]], [cvr["u"]])
+    pin, pout, cin, cout = pc.input_values, pc.output_values, cc.input_values, cc.output_values
+    begin = time.perf_counter()
+    for k in range(n):
+        t = k * STEP
+        pc.get_outputs()
+        cin[0], cin[1], cin[2] = reference(t), pout[0], pout[1]
+        cc.set_inputs()
+        cc.get_outputs()
+        pin[0] = cout[0]
+        pc.set_inputs()
+        pc.do_step(t, STEP)
+        cc.do_step(t, STEP)
+    return time.perf_counter() - begin
+
+
 def fmu_loop(fmus: dict[str, tuple[Path, str]], scenario, prebuilt: bool) -> float:
     """Wall seconds of one scenario through the two FMUs (default variant; Gauss-Seidel, plant first)."""
     x0 = scenario.initial_position
@@ -53,19 +73,7 @@ def fmu_loop(fmus: dict[str, tuple[Path, str]], scenario, prebuilt: bool) -> flo
     reference = scenario.reference
     start = time.perf_counter()
     if prebuilt:
-        pc = StepCalls(plant, [pvr["u"]], [pvr["position"], pvr["current"]])
-        cc = StepCalls(ctrl, [cvr["position_ref"], cvr["position"], cvr["current"]], [cvr["u"]])
-        pin, pout, cin, cout = pc.input_values, pc.output_values, cc.input_values, cc.output_values
-        for k in range(n):
-            t = k * STEP
-            pc.get_outputs()
-            cin[0], cin[1], cin[2] = reference(t), pout[0], pout[1]
-            cc.set_inputs()
-            cc.get_outputs()
-            pin[0] = cout[0]
-            pc.set_inputs()
-            pc.do_step(t, STEP)
-            cc.do_step(t, STEP)
+        prebuilt_steps(plant, pvr, ctrl, cvr, reference, n)
     else:
         outs, ins, u_ref = [pvr["position"], pvr["current"]], [cvr["position_ref"], cvr["position"],
                                                                 cvr["current"]], [cvr["u"]]

@@ -21,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+from closed_loop import prebuilt_steps  # benchmarks/: the script's folder is on sys.path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
@@ -29,7 +30,6 @@ from clutch_fmu.closed_loop import run_closed_loop
 from clutch_fmu.fmu.actuator_slave import ActuatorSlave
 from clutch_fmu.fmu.controller_slave import TripleStepSlave
 from clutch_fmu.scenarios import load_scenario
-from cosim.fastcall import StepCalls
 
 SCENARIO = load_scenario("step-0-10-11-0")
 STEP, STEPS = 1e-3, 1250
@@ -90,21 +90,7 @@ class Fmi:
         c.setReal([cv["position_ref"]], [ref(0.0)])
         p.exitInitializationMode()
         c.exitInitializationMode()
-        pc = StepCalls(p, [pv["u"]], [pv["position"], pv["current"]])
-        cc = StepCalls(c, [cv["position_ref"], cv["position"], cv["current"]], [cv["u"]])
-        p_in, p_out, c_in, c_out = pc.input_values, pc.output_values, cc.input_values, cc.output_values
-        begin = time.perf_counter()
-        for i in range(STEPS):
-            t = i * STEP
-            pc.get_outputs()
-            c_in[0], c_in[1], c_in[2] = ref(t), p_out[0], p_out[1]
-            cc.set_inputs()
-            cc.get_outputs()
-            p_in[0] = c_out[0]
-            pc.set_inputs()
-            pc.do_step(t, STEP)
-            cc.do_step(t, STEP)
-        return time.perf_counter() - begin
+        return prebuilt_steps(p, pv, c, cv, ref, STEPS)
 
 
 def layers(fmu_dir: Path, repeat: int) -> None:

@@ -60,6 +60,20 @@ def actuator_variables(params: ActuatorParameters) -> list[Variable]:
     return out
 
 
+def _derived_output(stored: str, doc: str) -> property:
+    """An output kept in `stored`, brought up to date from the plant when read or overwritten."""
+
+    def get(self) -> float:
+        self._derived()
+        return getattr(self, stored)
+
+    def put(self, value: float) -> None:
+        self._derived()
+        setattr(self, stored, value)
+
+    return property(get, put, doc=doc)
+
+
 class ActuatorSlave(SlaveBase):
     """pythonfmu slave of the clutch actuator plant."""
 
@@ -115,25 +129,8 @@ class ActuatorSlave(SlaveBase):
             self._friction_force = self.plant.friction_force
             self._derived_due = False
 
-    @property
-    def spring_force(self) -> float:
-        self._derived()
-        return self._spring_force
-
-    @spring_force.setter
-    def spring_force(self, value: float) -> None:
-        self._derived()
-        self._spring_force = value
-
-    @property
-    def friction_force(self) -> float:
-        self._derived()
-        return self._friction_force
-
-    @friction_force.setter
-    def friction_force(self, value: float) -> None:
-        self._derived()
-        self._friction_force = value
+    spring_force = _derived_output("_spring_force", "Fs(x1) [N]")
+    friction_force = _derived_output("_friction_force", "Ff [N], positive opposing positive speed")
 
     feedthrough_inputs = frozenset({"load_force"})
 
