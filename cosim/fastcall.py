@@ -56,6 +56,7 @@ class StepCalls:
         self._n_outputs = c_size_t(len(outputs))
         self.input_values = (c_double * len(inputs))()
         self.output_values = (c_double * len(outputs))()
+        self._time, self._step = c_double(), c_double()  # doStep's arguments, reused (passed by value)
 
     def set_inputs(self) -> None:
         """fmi2SetReal of all inputs from `input_values`."""
@@ -65,7 +66,8 @@ class StepCalls:
 
     def do_step(self, current_time: float, step_size: float) -> int:
         """fmi2DoStep; returns the status (OK, Warning or Discard), raises on Error and worse."""
-        status = self._do_step(self._component, c_double(current_time), c_double(step_size), 1)
+        self._time.value, self._step.value = current_time, step_size
+        status = self._do_step(self._component, self._time, self._step, 1)
         if status > FMI2_DISCARD:
             raise FmiCallError(self.instance, "fmi2DoStep", status)
         return status

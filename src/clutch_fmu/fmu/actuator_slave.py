@@ -14,7 +14,7 @@ from ..actuator import DEFAULT_TOLERANCES, EXACT, REGULARIZED, ActuatorPlant, So
 from ..errors import ClutchFmuError
 from ..parameters import PLANT_SCHEMA, ActuatorParameters, check_value, from_values, load_actuator, models_dir
 from ..rodas import IntegrationError
-from .slave_base import SlaveBase
+from .slave_base import STEPPING, SlaveBase
 from .variables import Variable, solver_variables
 
 FRICTION_MODEL_CODES = {0: REGULARIZED, 1: EXACT}
@@ -148,11 +148,18 @@ class ActuatorSlave(SlaveBase):
 
     def advance(self, current_time: float, step_size: float) -> None:
         plant = self.plant
-        self.check_step(current_time, step_size, plant.time if plant else 0.0)
+        model_time = plant.time if plant else 0.0
+        if not (self.phase is STEPPING and step_size > 0.0  # check_step's test, inline: the hot path
+                and abs(current_time - model_time) <= 1e-9 * max(1.0, abs(model_time))):
+            self.check_step(current_time, step_size, model_time)  # raises with the reason
         plant.time = current_time
         try:
             plant.advance(self.u, self.load_force, step_size)
         except (IntegrationError, ClutchFmuError) as exc:
             plant.time = current_time
             raise self.fail(f"step from t = {current_time:.9g} s failed: {exc}") from None
-        self.refresh_outputs()
+        self.position, self.velocity, self.current = plant.y  # refresh_outputs, inline
+        stats = plant.stats
+        self.solver_steps = stats.steps
+        self.rhs_evaluations = stats.rhs_evaluations
+        self._derived_due = True

@@ -433,7 +433,10 @@ class SampledControllerSlave(SlaveBase):
         """Outputs wait for the first sample (taken at the first getReal or doStep)."""
 
     def advance(self, current_time: float, step_size: float) -> None:
-        self.check_step(current_time, step_size, self.model_time)
+        model_time = self.model_time
+        if not (self.phase is STEPPING and step_size > 0.0  # check_step's test, inline: the hot path
+                and abs(current_time - model_time) <= 1e-9 * max(1.0, abs(model_time))):
+            self.check_step(current_time, step_size, model_time)  # raises with the reason
         if self.sample_due:
             self.take_sample()
         t0, ts = self.start_time, self.controller.sample_time
