@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from .errors import CosimError, SimulationError
-from .fastcall import FMI2_WARNING, FmiCallError, StepCalls
+from .fastcall import FMI2_DISCARD, FMI2_WARNING, FmiCallError, StepCalls
 from .fmu import FmuInstance
 from .plan import NS_PER_S, Link, Plan, UnitPlan
 
@@ -216,10 +216,10 @@ class Master:
         for signal, index, scale, offset in runtime.externals:
             runtime.calls.input_values[index] = scale * signal(t) + offset
         if runtime.inputs:
-            try:
-                runtime.calls.set_inputs()
-            except FmiCallError as exc:
-                raise runtime.instance.failed(exc, t) from None
+            calls = runtime.calls
+            status = calls.set_call()
+            if status > FMI2_WARNING:
+                raise runtime.instance.failed(FmiCallError(calls.instance, "fmi2SetReal", status), t)
         runtime.dirty = False
 
     @staticmethod
@@ -321,12 +321,15 @@ class Master:
                     if runtime.outputs:
                         runtime.calls.get_outputs()
             for runtime, feeds in entries:
+                calls = runtime.calls
                 if gauss_seidel:
                     if runtime.dirty or runtime.externals:
                         self._set(runtime, t)
                     if runtime.outputs:
-                        runtime.calls.get_outputs()
-                out = runtime.calls.output_values
+                        status = calls.get_call()
+                        if status > FMI2_WARNING:
+                            raise FmiCallError(calls.instance, "fmi2GetReal", status)
+                out = calls.output_values
                 for target, values, target_index, source_index, scale, offset in feeds:
                     values[target_index] = (
                         out[source_index] if scale is None else scale * out[source_index] + offset
@@ -350,10 +353,11 @@ class Master:
         remaining = stop_ns - t_ns
         for runtime, _ in self._active:
             h_ns = runtime.plan.step_ns if runtime.plan.step_ns <= remaining else remaining
-            try:
-                status = runtime.calls.do_step(t, h_ns / NS_PER_S)
-            except FmiCallError as exc:
-                raise runtime.instance.failed(exc, t) from None
+            calls = runtime.calls
+            calls.time.value, calls.step.value = t, h_ns / NS_PER_S
+            status = calls.step_call()
+            if status > FMI2_DISCARD:
+                raise runtime.instance.failed(FmiCallError(calls.instance, "fmi2DoStep", status), t)
             if status > FMI2_WARNING:
                 raise SimulationError(
                     runtime.name, "fmi2DoStep", "fmi2Discard", t, runtime.instance.last_log()

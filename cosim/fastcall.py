@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from ctypes import c_double, c_int, c_size_t, c_uint, c_void_p
+from functools import partial
 
 from fmpy.fmi2 import FMU2Slave
 
@@ -56,24 +57,31 @@ class StepCalls:
         self._n_outputs = c_size_t(len(outputs))
         self.input_values = (c_double * len(inputs))()
         self.output_values = (c_double * len(outputs))()
-        self._time, self._step = c_double(), c_double()  # doStep's arguments, reused (passed by value)
+        self.time, self.step = c_double(), c_double()  # doStep's arguments, reused (passed by value)
+        # The three calls as C-level callables of no arguments that return the status: what the
+        # master calls at every step (no Python frame of ours around the ctypes call).
+        self.set_call = partial(self._set_real, self._component, self._input_refs, self._n_inputs,
+                                self.input_values)
+        self.get_call = partial(self._get_real, self._component, self._output_refs, self._n_outputs,
+                                self.output_values)
+        self.step_call = partial(self._do_step, self._component, self.time, self.step, 1)
 
     def set_inputs(self) -> None:
         """fmi2SetReal of all inputs from `input_values`."""
-        status = self._set_real(self._component, self._input_refs, self._n_inputs, self.input_values)
+        status = self.set_call()
         if status > FMI2_WARNING:
             raise FmiCallError(self.instance, "fmi2SetReal", status)
 
     def do_step(self, current_time: float, step_size: float) -> int:
         """fmi2DoStep; returns the status (OK, Warning or Discard), raises on Error and worse."""
-        self._time.value, self._step.value = current_time, step_size
-        status = self._do_step(self._component, self._time, self._step, 1)
+        self.time.value, self.step.value = current_time, step_size
+        status = self.step_call()
         if status > FMI2_DISCARD:
             raise FmiCallError(self.instance, "fmi2DoStep", status)
         return status
 
     def get_outputs(self) -> None:
         """fmi2GetReal of all outputs into `output_values`."""
-        status = self._get_real(self._component, self._output_refs, self._n_outputs, self.output_values)
+        status = self.get_call()
         if status > FMI2_WARNING:
             raise FmiCallError(self.instance, "fmi2GetReal", status)
