@@ -90,6 +90,7 @@ static struct {
     PyObj *(*Import_ImportModule)(const char *);
     PyObj *(*Object_CallMethod)(PyObj *, const char *, const char *, ...);
     PyObj *(*Object_CallObject)(PyObj *, PyObj *);
+    PyObj *(*Object_Vectorcall)(PyObj *, PyObj *const *, size_t, PyObj *); /* 3.9+; else NULL */
     PyObj *(*Tuple_New)(long);
     int (*Tuple_SetItem)(PyObj *, long, PyObj *);
     PyObj *(*Tuple_GetItem)(PyObj *, long);
@@ -226,6 +227,7 @@ static void resolve_python(void)
     FIND(Err_Clear, "PyErr_Clear")
     FIND(none, "_Py_NoneStruct")
 #undef FIND
+    *(void **)(&py.Object_Vectorcall) = dlsym(RTLD_DEFAULT, "PyObject_Vectorcall");
     py.usable = 1;
 }
 
@@ -304,17 +306,22 @@ static PyObj *fast_refs(VrCache cache[2], int *next, const fmi2ValueReference vr
     return refs;
 }
 
-static PyObj *pack2(PyObj *a, PyObj *b) /* a new tuple (a, b); steals both (NULL-safe) */
+/* callable(a) or, with b, callable(a, b); the arguments borrowed. Vectorcall where this Python has
+ * it (no argument tuple), else through a tuple. */
+static PyObj *call_with(PyObj *callable, PyObj *a, PyObj *b)
 {
-    PyObj *args = (a && b) ? py.Tuple_New(2) : NULL;
-    if (!args) {
-        if (a) py.DecRef(a);
-        if (b) py.DecRef(b);
-        return NULL;
+    PyObj *argv[2] = {a, b};
+    size_t n = b ? 2 : 1;
+    if (py.Object_Vectorcall) return py.Object_Vectorcall(callable, argv, n, NULL);
+    PyObj *args = py.Tuple_New((long)n);
+    if (!args) return NULL;
+    for (size_t i = 0; i < n; i++) {
+        py.IncRef(argv[i]);
+        py.Tuple_SetItem(args, (long)i, argv[i]);
     }
-    py.Tuple_SetItem(args, 0, a);
-    py.Tuple_SetItem(args, 1, b);
-    return args;
+    PyObj *out = py.Object_CallObject(callable, args);
+    py.DecRef(args);
+    return out;
 }
 
 /* A Python exception in a fast call: its text logged as fmi2Fatal (GIL held), as pythonfmu does. */
@@ -353,14 +360,7 @@ static fmi2Status fast_get_real(Shim *s, const fmi2ValueReference vr[], size_t n
     Fast *f = s->fast;
     int gil = py.GILState_Ensure();
     PyObj *refs = fast_refs(f->get_refs, &f->next_get, vr, n);
-    PyObj *args = refs ? py.Tuple_New(1) : NULL;
-    PyObj *out = NULL;
-    if (args) {
-        py.IncRef(refs);
-        py.Tuple_SetItem(args, 0, refs);
-        out = py.Object_CallObject(f->get_real, args);
-        py.DecRef(args);
-    }
+    PyObj *out = refs ? call_with(f->get_real, refs, NULL) : NULL;
     long size = out ? py.List_Size(out) : -1; /* -1 with an exception if not a list */
     if (out && size == (long)n)
         for (size_t i = 0; i < n; i++) v[i] = py.Float_AsDouble(py.List_GetItem(out, (long)i));
@@ -396,12 +396,8 @@ static fmi2Status fast_set_real(Shim *s, const fmi2ValueReference vr[], size_t n
             ok = item != NULL;
             if (ok) py.Tuple_SetItem(values, (long)i, item);
         }
-        py.IncRef(refs);
-        PyObj *args = ok ? pack2(refs, values) : (py.DecRef(refs), py.DecRef(values), NULL);
-        if (args) {
-            out = py.Object_CallObject(f->set_real, args);
-            py.DecRef(args);
-        }
+        if (ok) out = call_with(f->set_real, refs, values);
+        py.DecRef(values);
     }
     if (!out) {
         fmi2Status status = fast_fatal(s, "setReal");
@@ -418,9 +414,10 @@ static fmi2Status fast_do_step(Shim *s, fmi2Real t, fmi2Real h)
 {
     Fast *f = s->fast;
     int gil = py.GILState_Ensure();
-    PyObj *args = pack2(py.Float_FromDouble(t), py.Float_FromDouble(h));
-    PyObj *out = args ? py.Object_CallObject(f->do_step, args) : NULL;
-    if (args) py.DecRef(args);
+    PyObj *at = py.Float_FromDouble(t), *over = py.Float_FromDouble(h);
+    PyObj *out = at && over ? call_with(f->do_step, at, over) : NULL;
+    if (at) py.DecRef(at);
+    if (over) py.DecRef(over);
     int ok = out ? py.Object_IsTrue(out) : -1;
     if (out) py.DecRef(out);
     if (ok < 0) {
