@@ -36,9 +36,9 @@ STEP, STEPS = 1e-3, 1250
 
 
 def plain() -> float:
-    begin = time.perf_counter()
-    run_closed_loop(SCENARIO)
-    return time.perf_counter() - begin
+    timing: dict = {}
+    run_closed_loop(SCENARIO, timing=timing)
+    return timing["stepping"]  # the sample loop, without building the controller (as the others)
 
 
 def slaves() -> float:

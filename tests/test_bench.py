@@ -104,3 +104,17 @@ def test_a_way_that_fails_is_reported_and_the_others_still_run(tmp_path):
     assert ways["master"].walls == [] and "TripleStepController.fmu: FMU not found" in ways["master"].error
     assert ways["plain"].error is None and len(ways["plain"].walls) == 3
     assert ways["plain"].peak_mib > 10 and ways["master"].peak_mib > 10
+
+
+def test_the_plain_way_times_the_stepping_alone():
+    """(d) is timed like (a): the sample loop, not the controller's construction (its Kalman gain)."""
+    import time
+
+    from clutch_fmu.closed_loop import run_closed_loop
+    from clutch_fmu.scenarios import load_scenario
+
+    timing: dict = {}
+    begin = time.perf_counter()
+    data = run_closed_loop(load_scenario("step-0-10-11-0"), stop_time=0.05, timing=timing)
+    total = time.perf_counter() - begin
+    assert len(data) == 51 and 0.0 < timing["stepping"] < total

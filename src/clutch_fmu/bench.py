@@ -183,9 +183,9 @@ def way_plain(_fmu_dir: Path) -> Repetitions:
     settings = load_controller()
     while True:
         plant = ActuatorPlant(settings.plant, REGULARIZED, DEFAULT_TOLERANCES)
-        begin = time.perf_counter()
-        data = run_closed_loop(scenario, "default", settings=settings, plant=plant)
-        wall = (time.perf_counter() - begin) / scenario.stop_time
+        timing: dict = {}
+        data = run_closed_loop(scenario, "default", settings=settings, plant=plant, timing=timing)
+        wall = timing["stepping"] / scenario.stop_time  # the stepping, as (a): not the controller's setup
         s = plant.stats
         yield wall, {"solver_steps_per_s": s.steps / scenario.stop_time,
                      "rejected_steps_per_s": s.rejected / scenario.stop_time,

@@ -9,6 +9,8 @@ initial position with the current whose thrust balances the spring there.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from .actuator import DEFAULT_TOLERANCES, REGULARIZED, ActuatorPlant, SolverTolerances
@@ -50,13 +52,15 @@ def run_closed_loop(
     tolerances: SolverTolerances | None = None,
     stop_time: float | None = None,
     plant: ActuatorPlant | None = None,
+    timing: dict | None = None,
 ) -> np.ndarray:
     """Simulate a scenario; returns a structured array of LOOP_FIELDS (SI), one row per sample.
 
     `plant_params` default to the controller's own plant data (no mismatch). With
     `measured_battery` the controller sees the plant's battery voltage, else its nominal one.
     `plant`: a prepared plant to run (its solver counters can be read afterwards); it overrides
-    `plant_params`, `friction_model` and `tolerances`.
+    `plant_params`, `friction_model` and `tolerances`. `timing`: gets "stepping", the wall seconds
+    of the sample loop alone (without building the controller: what a master's stepping is).
     """
     settings = settings or load_controller()
     ctrl = make_controller(settings, controller, noise)
@@ -71,6 +75,7 @@ def run_closed_loop(
     n = int(round((stop_time if stop_time is not None else scenario.stop_time) / ts))
     out = np.zeros(n + 1, dtype=[(f, float) for f in LOOP_FIELDS])
     ctrl.reset(scenario.reference(0.0), plant.y[0], plant.y[2])
+    begin = time.perf_counter()
     for k in range(n + 1):
         t = k * ts
         x1, x2, x3 = plant.y
@@ -80,4 +85,6 @@ def run_closed_loop(
         if k < n:
             plant.time = t
             plant.advance(u, 0.0, ts)
+    if timing is not None:
+        timing["stepping"] = time.perf_counter() - begin
     return out
