@@ -198,6 +198,16 @@ class Instance:
         status = self.call("fmi2ExitInitializationMode")
         return ("fmi2ExitInitializationMode", status) if status > WARNING else ("", OK)
 
+    def init_or_report(self, emit, rule: str, context: str = "") -> bool:
+        """`init()`; if a call fails, emit `not checked: CONTEXT<call> returned <status>` for the
+        rule (with the FMU's last log lines) and return False."""
+        function, status = self.init()
+        if function:
+            message = f"not checked: {context}{function} returned {status_name(status)}{self.detail()}"
+            emit(function, rule, message, False)
+            return False
+        return True
+
     def get_reals(self, refs: list[int]) -> tuple[int, list[float]]:
         vr, value = (fmi2ValueReference * len(refs))(*refs), (fmi2Real * len(refs))()
         return self.call("fmi2GetReal", vr, len(refs), value), list(value)
@@ -468,16 +478,8 @@ def _probe(
         emit("fmi2Instantiate", rule, f"not checked: {exc}", False)
         return
     try:
-        if initialize:
-            function, status = inst.init()
-            if function:
-                emit(
-                    function,
-                    rule,
-                    f"not checked: initialization returned {status_name(status)}{inst.detail()}",
-                    False,
-                )
-                return
+        if initialize and not inst.init_or_report(emit, rule):
+            return
         status = action(inst)
         passed = status >= ERROR
         emit(
@@ -563,14 +565,7 @@ def step_fmu_state(t: Target, emit: Emit) -> None:
     try:
         a = t.instance("state-a")
         insts.append(a)
-        function, status = a.init()
-        if function:
-            emit(
-                function,
-                identity,
-                f"not checked: {function} returned {status_name(status)}{a.detail()}",
-                False,
-            )
+        if not a.init_or_report(emit, identity):
             emit(ELEMENTS[serialize], serialize, "not checked: initialization failed", False)
             return
         problem, _ = _run(a, t, t.start_time, before)
@@ -634,14 +629,7 @@ def step_fmu_state(t: Target, emit: Emit) -> None:
         blob = bytes(buffer)
         b = t.instance("state-b", own_library=True)
         insts.append(b)
-        function, status = b.init()
-        if function:
-            emit(
-                function,
-                serialize,
-                f"not checked: a second instance: {function} returned {status_name(status)}{b.detail()}",
-                False,
-            )
+        if not b.init_or_report(emit, serialize, "a second instance: "):
             return
         data = (fmi2Byte * len(blob)).from_buffer_copy(blob)
         if (status := b.call("fmi2DeSerializeFMUstate", data, len(blob), byref(copy))) > WARNING:

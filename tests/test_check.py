@@ -58,6 +58,11 @@ C_VARIANTS = {
         ("#include <math.h>\n", "#include <math.h>\n#include <signal.h>\n"),
         (GET_REAL_UNKNOWN, "            raise(SIGSEGV);\n            return fmi2Error;"),
     ],
+    # initialization is refused: every rule that needs an initialized instance cannot run
+    "ActuatorMMInitError": [(
+        "    resetStates(comp); /* the outputs are valid from here on */\n",
+        '    return fail(comp, "fmi2ExitInitializationMode", "refused on purpose");\n',
+    )],
     # every instance leaks an open file and 64 KiB of touched memory
     "ActuatorMMLeak": [
         (
@@ -153,6 +158,17 @@ def test_a_crash_fails_its_rule_and_the_other_rules_still_run(checked):
     assert "crashed (SIGSEGV)" in by_rule(findings, "invalid-vr-getReal")[0].message
     after = ("invalid-vr-setReal", "invalid-step-size", "fmu-state-identity", "clean-exit")
     assert all(by_rule(findings, rule)[0].passed for rule in after)
+
+
+def test_a_refused_initialization_fails_lifecycle_and_the_rules_that_need_it(checked):
+    findings = checked["ActuatorMMInitError"]
+    needs_init = ("invalid-vr-getReal", "invalid-vr-setReal", "invalid-step-size")
+    assert failed(findings) == {rule: ["fmi2ExitInitializationMode"] for rule in ("lifecycle", *needs_init)}
+    for rule in needs_init:
+        assert by_rule(findings, rule)[0].message == (
+            "not checked: fmi2ExitInitializationMode returned fmi2Error "
+            "(FMU log: [fmi2Error] fmi2ExitInitializationMode: refused on purpose)")
+    assert by_rule(findings, "wrong-state-doStep")[0].passed  # needs no initialization
 
 
 def test_a_leaking_instance_is_measured(checked):

@@ -64,3 +64,25 @@ def test_replace_validates(params):
     with pytest.raises(ParameterError, match="unknown parameter"):
         params.replace(colour=1.0)
     assert math.isfinite(params.replace(coulomb_friction=0.0).coulomb_friction)
+
+
+@pytest.mark.parametrize("load,kind,folder", [
+    ("clutch_fmu.scenarios:load_scenario", "scenario", "scenarios"),
+    ("clutch_fmu.launch:load_launch", "launch", "launches"),
+    ("clutch_fmu.sweep_spec:load_spec", "sweep", "sweeps"),
+    ("clutch_fmu.verify:load_requirements", "requirements file", "requirements"),
+])
+def test_data_files_by_name_or_path(load, kind, folder, tmp_path):
+    """Every loader of a models/ subfolder takes a bare name or a path: an unknown name lists the
+    valid ones, a missing path is named as not found."""
+    import importlib
+
+    module, function = load.split(":")
+    loader = getattr(importlib.import_module(module), function)
+    shipped = sorted(p.stem for p in (ROOT / "models" / folder).glob("*.toml"))
+    with pytest.raises(ParameterError, match=f"unknown {kind} 'no-such'; valid names: {', '.join(shipped)}$"):
+        loader("no-such")
+    missing = tmp_path / "missing.toml"
+    with pytest.raises(ParameterError, match=f"{missing}: .*file not found"):
+        loader(str(missing))
+    loader(shipped[0])  # a shipped name loads

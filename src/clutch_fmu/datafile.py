@@ -28,6 +28,25 @@ def read_toml(path: Path, kind: str = "parameter") -> dict[str, Any]:
         raise ParameterError(f"{path}: not valid TOML: {exc}") from None
 
 
+def named_files(folder: Path) -> list[str]:
+    """The stems of the TOML files in `folder`, sorted: the names a user may give for them."""
+    return sorted(p.stem for p in folder.glob("*.toml"))
+
+
+def resolve_named(name_or_path: str | Path, folder: Path, kind: str) -> Path:
+    """A path as given (a Path, or text with a '/' or ending in .toml), or a bare name looked up as
+    `folder/NAME.toml`: an unknown name is a ParameterError that lists the valid ones. (A path that
+    does not exist is left to `read_toml`, which names it.)"""
+    text = str(name_or_path)
+    if isinstance(name_or_path, Path) or "/" in text or text.endswith(".toml"):
+        return Path(name_or_path)
+    path = folder / f"{text}.toml"
+    if not path.is_file():
+        valid = ", ".join(named_files(folder))
+        raise ParameterError(f"{folder}: unknown {kind} '{text}'; valid names: {valid}")
+    return path
+
+
 def section(data: dict[str, Any], name: str, path: Path) -> dict[str, Any]:
     """A table of the file (dotted names for nested tables), or a ParameterError if absent."""
     table: Any = data

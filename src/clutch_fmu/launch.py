@@ -24,7 +24,7 @@ import numpy as np
 
 from .build import ensure_built
 from .closed_loop import holding_current
-from .datafile import read_toml
+from .datafile import named_files, read_toml, resolve_named
 from .errors import ParameterError
 from .parameters import load_actuator, models_dir
 from .plant import ActuatorModel
@@ -101,16 +101,12 @@ def launches_dir() -> Path:
 
 
 def launch_names() -> list[str]:
-    return sorted(p.stem for p in launches_dir().glob("*.toml"))
+    return named_files(launches_dir())
 
 
 def load_launch(name_or_path: str | Path) -> Launch:
     """A launch by name (a file in models/launches/) or path, validated, in SI."""
-    text = str(name_or_path)
-    path = Path(text) if text.endswith(".toml") else launches_dir() / f"{text}.toml"
-    if not path.is_file():
-        raise ParameterError(f"{launches_dir()}: unknown launch '{name_or_path}'; valid names: "
-                             f"{', '.join(launch_names())}")
+    path = resolve_named(name_or_path, launches_dir(), "launch")
     data = read_toml(path, "launch")
     _check_keys(path, data, _KEYS, "")
     name = _string(path, data, "name")

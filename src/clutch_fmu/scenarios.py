@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import bisect
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .datafile import named_files, read_toml, resolve_named
 from .errors import ParameterError
 from .parameters import models_dir
 
@@ -103,29 +103,13 @@ def scenarios_dir() -> Path:
 
 def scenario_names() -> list[str]:
     """The names (file stems) of the shipped scenarios, sorted."""
-    return sorted(path.stem for path in scenarios_dir().glob("*.toml"))
+    return named_files(scenarios_dir())
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load and validate a scenario by name (a file in `scenarios_dir()`) or by path; SI on return."""
-    path = _resolve(name_or_path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ParameterError(f"{path}: scenario file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{path}: not valid TOML: {exc}") from None
-    return _parse(path, data)
-
-
-def _resolve(name_or_path: str | Path) -> Path:
-    if isinstance(name_or_path, Path) or "/" in name_or_path or name_or_path.endswith(".toml"):
-        return Path(name_or_path)
-    path = scenarios_dir() / f"{name_or_path}.toml"
-    if not path.is_file():
-        raise ParameterError(f"{scenarios_dir()}: unknown scenario '{name_or_path}'; valid names: "
-                             f"{', '.join(scenario_names())}")
-    return path
+    path = resolve_named(name_or_path, scenarios_dir(), "scenario")
+    return _parse(path, read_toml(path, "scenario"))
 
 
 def _parse(path: Path, data: dict[str, Any]) -> Scenario:

@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from .closed_loop import CONTROLLERS
-from .datafile import read_toml
+from .datafile import read_toml, resolve_named
 from .errors import ParameterError
 from .experiment import Mismatch
 from .parameters import models_dir
@@ -152,17 +152,9 @@ def sweeps_dir() -> Path:
     return models_dir() / "sweeps"
 
 
-def resolve_spec(name_or_path: str | Path) -> Path:
-    """A path as given, or a bare name looked up in `sweeps_dir()`."""
-    text = str(name_or_path)
-    if isinstance(name_or_path, Path) or "/" in text or text.endswith(".toml"):
-        return Path(name_or_path)
-    return sweeps_dir() / f"{text}.toml"
-
-
 def load_spec(name_or_path: str | Path) -> SweepSpec:
     """Load and validate a sweep file (a path, or a name in `sweeps_dir()`); ParameterError if bad."""
-    path = resolve_spec(name_or_path)
+    path = resolve_named(name_or_path, sweeps_dir(), "sweep")
     data = read_toml(path, "sweep")
     _check_keys(path, data, _TOP_KEYS, "")
     name = _string(path, data, "name") if "name" in data else path.stem

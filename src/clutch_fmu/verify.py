@@ -31,7 +31,7 @@ from typing import Any
 from cosim.cli import replacements
 
 from .closed_loop import CONTROLLERS, holding_current
-from .datafile import check_number, read_toml
+from .datafile import check_number, read_toml, resolve_named
 from .errors import ClutchFmuError, ParameterError
 from .metrics import SETTLING_TOLERANCE, SegmentMetrics, SineMetrics, scenario_metrics
 from .parameters import load_actuator, models_dir
@@ -150,7 +150,8 @@ def requirements_dir() -> Path:
 def load_requirements(name_or_path: str | Path | None = None) -> Requirements:
     """Load and check a requirements file, by path or by name in `requirements_dir()` (default
     paper-spec); one-line ParameterErrors name the file and the key."""
-    path = _resolve(DEFAULT_REQUIREMENTS if name_or_path is None else name_or_path)
+    path = resolve_named(DEFAULT_REQUIREMENTS if name_or_path is None else name_or_path, requirements_dir(),
+                         "requirements file")
     data = read_toml(path, "requirements")
     _reject_unknown(data, _TOP_KEYS, f"{path}")
     description = _string(data, "description", f"{path}")
@@ -172,12 +173,6 @@ def load_requirements(name_or_path: str | Path | None = None) -> Requirements:
         raise ParameterError(f"{path}: needs [requirements.NAME] tables (metric, bound, unit, source)")
     requirements = tuple(_requirement(path, name, item, kinds) for name, item in table.items())
     return Requirements(path, path.stem, description, controller, scenarios, requirements)
-
-
-def _resolve(name_or_path: str | Path) -> Path:
-    if isinstance(name_or_path, Path) or "/" in name_or_path or name_or_path.endswith(".toml"):
-        return Path(name_or_path)
-    return requirements_dir() / f"{name_or_path}.toml"
 
 
 def _requirement(path: Path, name: str, item: Any, kinds: dict[str, str]) -> Requirement:
