@@ -15,9 +15,9 @@ import tempfile
 from pathlib import Path
 
 from clutch_fmu.build import build_all
-from clutch_fmu.parameters import models_dir
-from clutch_fmu.scenarios import load_scenario
-from cosim.system import System
+from clutch_fmu.plant.parameters import models_dir
+from clutch_fmu.studies.scenarios import load_scenario
+from cosim.master.system import System
 
 C_PLANT_MAP = {"duty_percent": "u", "pos_mm": "position", "current_A": "current"}
 SCENARIO = "step-0-10-11-0"

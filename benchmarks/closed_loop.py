@@ -20,11 +20,11 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from clutch_fmu.build import build_all
-from clutch_fmu.closed_loop import CONTROLLERS, holding_current, make_controller, run_closed_loop
 from clutch_fmu.control.settings import load_controller
-from clutch_fmu.plant import ActuatorModel
-from clutch_fmu.scenarios import load_scenario
-from cosim.fastcall import StepCalls
+from clutch_fmu.plant.dynamics import ActuatorModel
+from clutch_fmu.studies.closed_loop import CONTROLLERS, holding_current, make_controller, run_closed_loop
+from clutch_fmu.studies.scenarios import load_scenario
+from cosim.master.step_calls import StepCalls
 
 STEP = 1e-3
 

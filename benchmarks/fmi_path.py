@@ -25,11 +25,11 @@ from closed_loop import prebuilt_steps  # benchmarks/: the script's folder is on
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from clutch_fmu.bench import _loop
-from clutch_fmu.closed_loop import run_closed_loop
-from clutch_fmu.fmu.actuator_slave import ActuatorSlave
-from clutch_fmu.fmu.controller_slave import TripleStepSlave
-from clutch_fmu.scenarios import load_scenario
+from clutch_fmu.python_fmus.actuator_slave import ActuatorSlave
+from clutch_fmu.python_fmus.controller_slave import TripleStepSlave
+from clutch_fmu.studies.bench import _loop
+from clutch_fmu.studies.closed_loop import run_closed_loop
+from clutch_fmu.studies.scenarios import load_scenario
 
 SCENARIO = load_scenario("step-0-10-11-0")
 STEP, STEPS = 1e-3, 1250

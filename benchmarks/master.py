@@ -20,8 +20,8 @@ from cosim_systems import clutch_loop  # noqa: E402
 from libcosim_host import time_libcosim  # noqa: E402
 
 from clutch_fmu.build import build_all  # noqa: E402
-from cosim.fastcall import StepCalls  # noqa: E402
-from cosim.system import System  # noqa: E402
+from cosim.master.step_calls import StepCalls  # noqa: E402
+from cosim.master.system import System  # noqa: E402
 
 from fmi_host import Host  # noqa: E402
 

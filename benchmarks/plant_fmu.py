@@ -20,11 +20,11 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from clutch_fmu.actuator import ActuatorPlant
 from clutch_fmu.build import build_all
-from clutch_fmu.fmu.actuator_slave import DEFAULT_TOLERANCES
-from clutch_fmu.parameters import load_actuator
-from cosim.fastcall import StepCalls
+from clutch_fmu.plant.actuator import ActuatorPlant
+from clutch_fmu.plant.parameters import load_actuator
+from clutch_fmu.python_fmus.actuator_slave import DEFAULT_TOLERANCES
+from cosim.master.step_calls import StepCalls
 
 STEP = 1e-3
 
@@ -52,7 +52,8 @@ def plain_loop(n: int) -> tuple[float, ActuatorPlant]:
 def fmu_loop(fmu: Path, unzip: str, n: int, calls: str) -> tuple[float, int, int]:
     """The FMU loaded by fmpy's FMU2Slave, stepped through: `convenience` its list-converting
     setReal/getReal (as simulate_fmu does), `wrappers` its fmi2* functions with preallocated ctypes
-    arrays, `prebuilt` cosim.fastcall.StepCalls (arguments converted once, as the cosim master does)."""
+    arrays, `prebuilt` cosim.master.step_calls.StepCalls (arguments converted once, as the cosim master
+    does)."""
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     outputs = [vr[n] for n in ("position", "velocity", "current", "spring_force", "friction_force")]

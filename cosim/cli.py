@@ -11,10 +11,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from .algorithm import ALGORITHMS
 from .errors import CosimError
-from .signals import INTERPOLATIONS, read_csv
-from .system import System
+from .master.algorithm import ALGORITHMS
+from .master.signals import INTERPOLATIONS, read_csv
+from .master.system import System
 
 
 def _pairs(values: list[str], option: str, parser: argparse.ArgumentParser) -> list[tuple[str, str]]:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from clutch_fmu.parameters import load_actuator
+from clutch_fmu.plant.parameters import load_actuator
 
 ROOT = Path(__file__).resolve().parents[1]
 

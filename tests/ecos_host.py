@@ -35,9 +35,10 @@ Ecos's ordering (ecos 0.7.2; traced with a pythonfmu FMU that logs every FMI cal
    reflects the new inputs). t is the float sum of the steps, not ``k * h``.
 
 So Ecos's fixed-step algorithm is Jacobi with libcosim's initialization: on the clutch loop it equals
-libcosim and our master's ``algorithm="jacobi"`` (tests/test_hosts.py). Ecos 0.7.2 does not check the
+libcosim and our master's ``algorithm="jacobi"`` (tests/cosim_conformance/test_hosts.py). Ecos 0.7.2
+does not check the
 status fmi2DoStep returns: an FMU's fmi2Error only shows as its log message (at debug level), and the
-simulation steps on (cosim.conformance_hosts looks for these messages).
+simulation steps on (cosim.conformance.hosts looks for these messages).
 """
 
 from __future__ import annotations

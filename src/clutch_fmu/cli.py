@@ -57,36 +57,36 @@ def main(argv: list[str] | None = None) -> int:
     report.add_argument("--quick", action="store_true",
                         help="only step-0-10-11-0 with default and pid and one mismatch (seconds)")
 
-    from cosim.conformance import add_check_arguments
+    from cosim.conformance.check import add_check_arguments
 
-    from .parameters import models_dir
+    from .plant.parameters import models_dir
     add_check_arguments(sub.add_parser(
         "check", help="FMI 2.0 conformance of FMUs (default: every FMU in fmus/), static and dynamic"),
         default_waivers=models_dir() / "conformance-waivers.toml")
-    from .bench import add_bench_arguments
+    from .studies.bench import add_bench_arguments
     add_bench_arguments(sub.add_parser(
         "bench", help="wall time per simulated second of the clutch loop: our master, libcosimpy, a plain "
                       "fmpy loop, plain Python, the C plant; ratios and peak memory"))
-    from .sweep import add_sweep_arguments
+    from .studies.sweep import add_sweep_arguments
     add_sweep_arguments(sub.add_parser(
         "sweep", help="a grid or Monte Carlo of plant mismatches, controllers and scenarios on Dask: one "
                       "results table and a summary figure (exit 0 even when variants fail)"))
-    from .verify import add_verify_arguments
+    from .studies.verify import add_verify_arguments
     add_verify_arguments(sub.add_parser(
         "verify", help="check a requirements file (default paper-spec) through the FMUs and the master"))
 
     args = parser.parse_args(argv)
     if args.command == "bench":
-        from .bench import run_bench_command
+        from .studies.bench import run_bench_command
         return run_bench_command(args)
     if args.command == "sweep":
-        from .sweep import run_sweep
+        from .studies.sweep import run_sweep
         return run_sweep(args)
     if args.command == "check":
-        from cosim.conformance import run_check
+        from cosim.conformance.check import run_check
         return run_check(args)
     if args.command == "verify":
-        from .verify import run_verify
+        from .studies.verify import run_verify
         return run_verify(args)
     if args.command == "analyze":
         from .control.settings import VARIANTS
@@ -100,19 +100,19 @@ def main(argv: list[str] | None = None) -> int:
             for path in paths:
                 print(f"built {path}")
             if args.cross_check:
-                from .crosscheck_inputs import write_cross_check
+                from .studies.crosscheck_inputs import write_cross_check
                 for files in write_cross_check(paths, args.cross_check):
                     print(f"wrote {files.in_csv}, {files.ref_csv.name}, {files.ref_opt.name}")
         elif args.command == "demo":
             from .build import build_all
-            from .demo import run_demo
+            from .studies.demo import run_demo
             fmu = Path(args.fmus) / "ClutchActuator.fmu"
             if not fmu.is_file():
                 build_all(args.fmus, ["ClutchActuator"])
             run_demo(fmu, Path(args.out), duty=args.duty, stop_time=args.stop_time)
             print(f"wrote {Path(args.out) / 'demo.csv'} and {Path(args.out) / 'demo.png'}")
         elif args.command == "run" and args.scenario in _launch_names():
-            from .launch import launch_table, run_launch, write_launch
+            from .studies.launch import launch_table, run_launch, write_launch
             if args.controller != "default" or args.mismatch or args.sensor_noise:
                 run.error("a launch runs the default controller on the nominal plant: "
                           "--controller, --mismatch and --sensor-noise are for the clutch-loop scenarios")
@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
             print(launch_table(result))
             print(f"wrote {out / 'results.csv'}, {out / 'metrics.json'} and {out / 'figure.png'}")
         elif args.command == "run":
-            from .experiment import Mismatch, metrics_table, run_scenario, write_run
+            from .studies.experiment import Mismatch, metrics_table, run_scenario, write_run
             mismatch = Mismatch.parse(args.mismatch, battery_measured=args.battery == "measured")
             fmus = Path(args.fmus) if args.fmus else None
             result = run_scenario(args.scenario, args.controller, mismatch, fmus, args.sensor_noise)
@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
             print(metrics_table(result))
             print(f"wrote {out / 'results.csv'}, {out / 'metrics.json'} and {out / 'figure.png'}")
         elif args.command == "report":
-            from .report import write_report
+            from .studies.report import write_report
             path = write_report(Path(args.out), Path(args.fmus) if args.fmus else None, quick=args.quick)
             print(f"wrote {path}")
         elif args.command == "analyze":
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _launch_names() -> list[str]:
-    from .launch import launch_names
+    from .studies.launch import launch_names
     return launch_names()
 
 

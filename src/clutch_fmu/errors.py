@@ -2,7 +2,7 @@
 
 
 class ClutchFmuError(Exception):
-    """Base class. Inside an FMU the slave turns it into a logged fmi2Error (`fmu/slave_base.py`)."""
+    """Base class. Inside an FMU the slave turns it into a logged fmi2Error (`python_fmus/slave_base.py`)."""
 
 
 class ParameterError(ClutchFmuError, ValueError):

@@ -2,8 +2,8 @@
 
 from pathlib import Path
 
-from clutch_fmu.cbuild import CFmuSpec
-from clutch_fmu.fmu.variables import Variable
+from clutch_fmu.c_fmus.build import CFmuSpec
+from clutch_fmu.fmi_export.variables import Variable
 
 
 def lag_variables() -> list[Variable]:

@@ -11,8 +11,8 @@ The battery voltage is an argument: the controller uses the measured one.
 
 from __future__ import annotations
 
-from ..parameters import ActuatorParameters
-from ..plant import ActuatorModel
+from ..plant.dynamics import ActuatorModel
+from ..plant.parameters import ActuatorParameters
 
 
 class ControllerModel:

@@ -10,7 +10,7 @@ The measured position goes through the same sensors (noise, ADC) as the triple-s
 
 from __future__ import annotations
 
-from ..plant import clip_duty
+from ..plant.dynamics import clip_duty
 from .sensors import SensorNoise, Sensors
 from .settings import ControllerSettings
 

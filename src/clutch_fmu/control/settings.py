@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..datafile import entry, read_toml, reject_unknown, section
 from ..errors import ParameterError
-from ..parameters import ActuatorParameters, load_actuator, models_dir
+from ..plant.parameters import ActuatorParameters, load_actuator, models_dir
 
 VARIANTS = ("default", "paper", "full", "filtered")
 

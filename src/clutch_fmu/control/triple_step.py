@@ -15,7 +15,7 @@ The measured battery voltage enters B and fs.
 from __future__ import annotations
 
 from ..errors import ParameterError
-from ..plant import clip_duty
+from ..plant.dynamics import clip_duty
 from .law import LawTerms, TripleStepLaw, back_calculation
 from .model import ControllerModel
 from .observer import StateObserver

@@ -1,0 +1,249 @@
+"""A conformance checker for FMI 2.0 co-simulation FMUs: `check_fmu(path) -> list[Finding]`.
+
+One finding per rule checked, passed or failed (a rule that finds several problems gives one failed
+finding per problem, each naming its element), so a JUnit report can list them all. The static rules
+(`conformance_static`) read the archive and modelDescription.xml; the dynamic rules
+(`conformance_dynamic`) drive the binary through fmpy in a child process, so a crashing FMU becomes
+a finding instead of ending the checker.
+
+Rules, in the order they run:
+
+static   archive-safe                 no member outside the archive, no links, size and ratio bounds
+         xml-safe                     modelDescription.xml: size bound, no DTD/entities, well-formed
+         xsd-schema                   valid against fmpy's fmi2ModelDescription.xsd
+         fmpy-validation              fmpy.validation.validate_fmu reports nothing
+         fmi2-cosimulation            fmiVersion 2.0 with a CoSimulation element and modelIdentifier
+         linux64-binary               binaries/linux64/<modelIdentifier>.so is in the archive
+         unique-value-references      one value per reference and base type (alias sets excepted)
+         causality-variability-initial  FMI 2.0 2.2.7 table of combinations and of `initial`
+         start-values                 start given where required (exact/approx/input), not where forbidden
+         real-unit-declared           every Real has a unit, own or through its declaredType (policy)
+         unit-defined                 every unit (and displayUnit) used is defined in UnitDefinitions
+         outputs-listed               ModelStructure/Outputs lists exactly the outputs
+         initial-unknowns-complete    InitialUnknowns exactly as FMI 2.0 2.2.8 requires, in index order
+         dependencies-valid           dependency indices exist, increase, and are knowns
+         capability-flags             canSerializeFMUstate only with canGetAndSetFMUstate
+dynamic  binary-interface             the binary loads, exports every FMI 2.0 CS function, version 2.0
+         lifecycle                    instantiate .. 10 doSteps of the default step .. terminate, free
+         repeated-instantiate         110 instantiate/free cycles succeed
+         no-leak                      and leak no file descriptors, memory or Python objects
+         wrong-state-doStep           doStep before initialization returns fmi2Error/fmi2Fatal
+         invalid-vr-getReal           getReal of an unknown value reference returns fmi2Error/fmi2Fatal
+         invalid-vr-setReal           setReal of an unknown value reference returns fmi2Error/fmi2Fatal
+         invalid-step-size            doStep with a negative step returns fmi2Error/fmi2Fatal
+         fmu-state-identity           save, step, restore, step: identical outputs (canGetAndSetFMUstate)
+         fmu-state-serialize          the same through serialize/deserialize (canSerializeFMUstate)
+         clean-exit                   the process that ran the FMU exits without crashing
+option   cross-check-reference        --reference DIR: each output of a run on DIR/<Model>/<Model>_in.csv
+                                      and _ref.opt within fmpy's cross-check band of _ref.csv (crosscheck.py)
+
+`run_check(args)` is the command line (`add_check_arguments` declares it): one line per finding
+`FILE: element: rule: ok|WAIVED|FAILED: message`, a summary table, exit status 1 on any failure.
+`--waivers FILE` accepts the known failures a file lists, each within its bound (conformance_waivers).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from xml.etree.ElementTree import Element, SubElement, tostring
+
+from .dynamic import CHILD_TIMEOUT, check_dynamic
+from .findings import Finding, failures
+from .static import check_static
+
+
+def check_fmu(
+    path: str | Path, dynamic: bool = True, isolate: bool = True, timeout: float = CHILD_TIMEOUT
+) -> list[Finding]:
+    """Every rule on one FMU. `dynamic=False`: the static rules only. `isolate=False`: the dynamic rules
+    in this process (a crashing FMU then ends it). `timeout`: seconds for each child process."""
+    path = Path(path)
+    findings: list[Finding] = []
+
+    def emit(
+        element: str, rule: str, message: str, passed: bool, values: dict[str, float] | None = None
+    ) -> None:
+        findings.append(Finding(path, element, rule, message, passed, tuple((values or {}).items())))
+
+    md = check_static(path, emit)
+    if dynamic:
+        blocking = {"archive-safe", "xml-safe", "fmi2-cosimulation", "linux64-binary"}
+        blocked = sorted({f.rule for f in failures(findings)} & blocking)
+        if md is None or blocked:
+            emit(
+                "binaries/linux64",
+                "binary-interface",
+                f"dynamic rules not run: {', '.join(blocked) or 'the description cannot be read'} failed",
+                False,
+            )
+        else:
+            check_dynamic(path, emit, timeout=timeout, isolate=isolate)
+    return findings
+
+
+def check_fmus(paths: Iterable[str | Path], jobs: int = 1, **options) -> list[Finding]:
+    """`check_fmu` on each path (`jobs` at a time: each runs its dynamic rules in its own processes),
+    the findings in the order of `paths`."""
+    paths = list(paths)
+    if jobs <= 1 or not options.get("isolate", True):
+        return [f for p in paths for f in check_fmu(p, **options)]
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        results = list(pool.map(lambda p: check_fmu(p, **options), paths))
+    return [f for result in results for f in result]
+
+
+def junit_xml(findings: Iterable[Finding]) -> bytes:
+    """A JUnit XML report: a testsuite per FMU, a testcase per finding."""
+    by_fmu: dict[Path, list[Finding]] = {}
+    for f in findings:
+        by_fmu.setdefault(f.fmu, []).append(f)
+    root = Element("testsuites", name="fmi2-conformance")
+    for fmu, items in by_fmu.items():
+        suite = SubElement(
+            root,
+            "testsuite",
+            name=str(fmu),
+            tests=str(len(items)),
+            failures=str(len(failures(items))),
+            skipped=str(sum(1 for f in items if f.waiver)),
+        )
+        for f in items:
+            case = SubElement(suite, "testcase", classname=fmu.stem, name=f"{f.rule} [{f.element}]")
+            if f.waiver:
+                SubElement(case, "skipped", message=f"waived: {f.waiver}").text = f.line()
+            elif f.passed:
+                if f.message:
+                    SubElement(case, "system-out").text = f.message
+            else:
+                SubElement(case, "failure", message=f.message or f.rule).text = f.line()
+    return tostring(root, encoding="utf-8", xml_declaration=True)
+
+
+def summary_table(findings: list[Finding], paths: list[Path]) -> str:
+    rows = [("FMU", "rules", "passed", "waived", "failed", "result")]
+    for path in paths:
+        items = [f for f in findings if f.fmu == path]
+        failed = {f.rule for f in failures(items)}
+        waived = {f.rule for f in items if f.waiver} - failed
+        rules = {f.rule for f in items}
+        rows.append(
+            (
+                str(path),
+                str(len(rules)),
+                str(len(rules - failed - waived)),
+                str(len(waived)),
+                str(len(failed)),
+                "FAIL" if failed else "pass",
+            )
+        )
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    lines = [
+        "  ".join(
+            cell.ljust(w) if i == 0 else cell.rjust(w)
+            for i, (cell, w) in enumerate(zip(row, widths, strict=True))
+        )
+        for row in rows
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def add_check_arguments(parser: argparse.ArgumentParser, default_waivers: Path | None = None) -> None:
+    """The command's options; `default_waivers`: the waiver file used unless --waivers or --no-waivers."""
+    parser.add_argument("fmus", nargs="*", type=Path, help="FMU files (default: every *.fmu in ./fmus/)")
+    parser.add_argument("--static-only", action="store_true", help="only the rules on the archive and XML")
+    parser.add_argument("--failures-only", action="store_true", help="print failed findings only")
+    parser.add_argument("--junit", type=Path, metavar="FILE", help="also write a JUnit XML report")
+    parser.add_argument("--jobs", type=int, default=4, help="FMUs checked at the same time (default 4)")
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=CHILD_TIMEOUT,
+        help=f"seconds a child process may run an FMU (default {CHILD_TIMEOUT:g})",
+    )
+    parser.add_argument(
+        "--waivers",
+        type=Path,
+        metavar="FILE",
+        default=default_waivers,
+        help="accept the known failures this TOML file lists, each within its bound, printed as WAIVED "
+        + (f"(default {default_waivers})" if default_waivers else "(conformance_waivers.py)"),
+    )
+    parser.add_argument(
+        "--no-waivers", action="store_true", help="waive nothing: every failure fails"
+    )
+    parser.add_argument(
+        "--reference",
+        type=Path,
+        metavar="DIR",
+        help="also compare a run of each FMU with its FMI cross-check files DIR/<Model>/<Model>_in.csv, "
+        "_ref.opt, _ref.csv (rule cross-check-reference)",
+    )
+
+
+def run_check(args: argparse.Namespace) -> int:
+    """The command: findings, a summary table; 0 if every rule passed on every FMU, 1 otherwise, 2 if
+    there is nothing to check."""
+    paths = list(getattr(args, "fmus", None) or sorted(Path("fmus").glob("*.fmu")))
+    if not paths:
+        print("check: no FMU given and no *.fmu in ./fmus/")
+        return 2
+    missing = [p for p in paths if not Path(p).is_file()]
+    if missing:
+        print(f"check: not found: {', '.join(map(str, missing))}")
+        return 2
+    waivers = []
+    waiver_file = None if getattr(args, "no_waivers", False) else getattr(args, "waivers", None)
+    if waiver_file is not None:
+        from .waivers import WaiverError, load_waivers
+
+        try:
+            waivers = load_waivers(waiver_file)
+        except WaiverError as exc:
+            print(f"check: {exc}")
+            return 2
+    compared = []
+    if getattr(args, "reference", None) is not None:
+        from .crosscheck import CrossCheckError, reference_findings
+
+        try:
+            jobs, timeout = getattr(args, "jobs", 4), getattr(args, "timeout", CHILD_TIMEOUT)
+            compared = reference_findings(paths, args.reference, jobs=jobs, timeout=timeout)
+        except CrossCheckError as exc:
+            print(f"check: {exc}")
+            return 2
+    findings = check_fmus(
+        paths,
+        jobs=getattr(args, "jobs", 4),
+        dynamic=not getattr(args, "static_only", False),
+        timeout=getattr(args, "timeout", CHILD_TIMEOUT),
+    )
+    findings += compared
+    if waivers:
+        from .waivers import apply_waivers
+
+        findings = apply_waivers(findings, waivers)
+    for f in findings:
+        if not (f.passed and getattr(args, "failures_only", False)):
+            print(f.line())
+    print()
+    print(summary_table(findings, [Path(p) for p in paths]))
+    junit = getattr(args, "junit", None)
+    if junit:
+        Path(junit).write_bytes(junit_xml(findings))
+    return 1 if failures(findings) else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m cosim.conformance.check", description="FMI 2.0 co-simulation conformance of FMUs"
+    )
+    add_check_arguments(parser)
+    return run_check(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

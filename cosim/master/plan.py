@@ -1,0 +1,454 @@
+"""From a system structure to a flat plan: units (FMU instances to be), links (output -> input with
+the composed linear map of unit conversions and transformations), parameter values, step sizes.
+
+Nested systems are flattened: units are named by their path below the root system ("Plant",
+"Driveline.Clutch"); connections through system connectors are followed to their ends. Every
+mismatch (missing variable, wrong causality or type, inconvertible unit, step not a multiple of
+the base step, a capability the plan needs) is collected, and `InterfaceError` lists them all.
+
+Units along a link: a value leaves an FMU output in the variable's unit, is converted to the unit
+its connector declares (if any), follows connections (a connection without transformation
+converts to the next connector's declared unit; one with `ssc:LinearTransformation` maps
+end = factor * start + offset in the two connectors' own units, in place of a conversion), and is
+finally converted to the input variable's unit. Unit names are looked up in the SSD's Units, then
+the FMU's UnitDefinitions, then a table of coherent SI units (`SI_UNITS`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import InterfaceError
+from ..ssp.ssd import Component, Connection, Connector, ParameterValue, SystemDef, SystemStructure
+from ..ssp.units import Unit, UnitError, conversion
+from .fmu import FmuModel, VariableInfo
+
+NS_PER_S = 1_000_000_000
+
+
+def _si(name: str, **exp: int) -> Unit:
+    from ..ssp.units import BASE
+
+    return Unit(name, tuple(exp.get(k, 0) for k in BASE))
+
+
+SI_UNITS = {
+    u.name: u
+    for u in (
+        _si("1"),
+        _si("m", m=1),
+        _si("s", s=1),
+        _si("kg", kg=1),
+        _si("A", A=1),
+        _si("K", K=1),
+        _si("rad", rad=1),
+        _si("mol", mol=1),
+        _si("cd", cd=1),
+        _si("N", kg=1, m=1, s=-2),
+        _si("V", kg=1, m=2, s=-3, A=-1),
+        _si("W", kg=1, m=2, s=-3),
+        _si("Ohm", kg=1, m=2, s=-3, A=-2),
+        _si("Hz", s=-1),
+        _si("m/s", m=1, s=-1),
+        _si("m/s2", m=1, s=-2),
+        _si("rad/s", rad=1, s=-1),
+        _si("N.m", kg=1, m=2, s=-2),
+        _si("Pa", kg=1, m=-1, s=-2),
+        _si("J", kg=1, m=2, s=-2),
+    )
+}
+
+
+@dataclass
+class UnitPlan:
+    """One FMU instance of the flat system."""
+
+    name: str  # path below the root system
+    model: FmuModel
+    component: Component
+    variable_of: dict[str, str]  # connector (outer) name -> FMU variable (inner) name
+    dropped: frozenset[str] = frozenset()  # input connectors a replacing FMU does not serve
+    step_ns: int = 0
+    start_values: dict[str, object] = field(default_factory=dict)
+
+    def variable(self, outer: str) -> VariableInfo | None:
+        """The FMU variable behind connector `outer` (None if there is none or it was dropped)."""
+        if outer in self.dropped:
+            return None
+        return self.model.variables.get(self.variable_of.get(outer, outer))
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    unit: str | None  # None: a connector of the root system (external input or system output)
+    variable: str  # FMU variable name (inner) or root connector name
+
+
+@dataclass(frozen=True)
+class Link:
+    source: Endpoint
+    target: Endpoint
+    type: str
+    scale: float = 1.0
+    offset: float = 0.0
+    description: str = ""
+
+    @property
+    def identity(self) -> bool:
+        return self.scale == 1.0 and self.offset == 0.0
+
+
+@dataclass
+class Plan:
+    name: str
+    units: dict[str, UnitPlan]
+    links: list[Link]
+    inputs: dict[str, Connector]  # root input connectors (external signals)
+    outputs: dict[str, Connector]  # root output connectors
+    base_ns: int
+    start_ns: int
+    stop_ns: int | None
+
+
+class _Collector:
+    def __init__(self):
+        self.problems: list[str] = []
+
+    def add(self, text: str) -> None:
+        if text not in self.problems:
+            self.problems.append(text)
+
+
+def _lookup_unit(name: str | None, structure: SystemStructure, model: FmuModel | None) -> Unit | None:
+    if not name:
+        return None
+    if name in structure.units:
+        return structure.units[name]
+    if model is not None:
+        for v in model.variables.values():
+            if v.unit_name == name and v.unit is not None:
+                return v.unit
+    return SI_UNITS.get(name)
+
+
+def _to_ns(seconds: float, what: str, problems: _Collector) -> int:
+    ns = round(seconds * NS_PER_S)
+    if ns <= 0 or abs(ns - seconds * NS_PER_S) > 1e-3:  # within a picosecond of whole nanoseconds
+        problems.add(f"{what} = {seconds!r} s is not a positive whole number of nanoseconds")
+    return ns
+
+
+def build_plan(
+    structure: SystemStructure,
+    default_step: float | None = None,
+    replacements: dict[str, tuple] | None = None,
+    workroot: Path | None = None,
+    stop_time: float | None = None,
+) -> Plan:
+    """Flatten and check `structure`; `replacements` maps a unit path to (FMU path, {inner: outer})
+    or (FMU path, {inner: outer}, {input connectors the FMU does not serve: their connections end})."""
+    problems = _Collector()
+    replacements = dict(replacements or {})
+    units: dict[str, UnitPlan] = {}
+    models: dict[Path, FmuModel] = {}
+    root = structure.root
+
+    def model_for(path: Path, used_by: str) -> FmuModel:
+        if path not in models:
+            models[path] = FmuModel(path, workroot / f"fmu{len(models)}_{path.stem}", used_by)
+        return models[path]
+
+    def collect(system: SystemDef, prefix: str) -> None:
+        for comp in system.components.values():
+            name = prefix + comp.name
+            mapping: dict[str, str] = {}
+            dropped: frozenset[str] = frozenset()
+            source = comp.source
+            if name in replacements:
+                source, inner_to_outer, *rest = replacements.pop(name)
+                mapping = {outer: inner for inner, outer in inner_to_outer.items()}
+                dropped = frozenset(rest[0]) if rest else frozenset()
+                for connector in sorted(dropped - set(comp.connectors)):
+                    problems.add(f"--drop {name}.{connector}: component '{name}' has no connector "
+                                 f"'{connector}' (connectors: {', '.join(comp.connectors)})")
+            used_by = f"component '{name}' at {structure.path}:{comp.line}"
+            units[name] = UnitPlan(name, model_for(Path(source), used_by), comp, mapping, dropped)
+        for child in system.systems.values():
+            collect(child, prefix + child.name + ".")
+
+    collect(root, "")
+    for name in replacements:
+        problems.add(f"--replace {name}: the system has no unit '{name}' (units: {', '.join(units)})")
+
+    # -- ports and connections ------------------------------------------------------------------
+    systems: dict[str, SystemDef] = {}
+
+    def index(system: SystemDef, path: str) -> None:
+        systems[path] = system
+        for child in system.systems.values():
+            index(child, f"{path}.{child.name}" if path else child.name)
+
+    index(root, "")
+    edges: dict[tuple[str, str], list[tuple[tuple[str, str], Connection, str]]] = {}
+    for path, system in systems.items():
+        for c in system.connections:
+            start = _port(path, c.start_element, c.start_connector)
+            end = _port(path, c.end_element, c.end_connector)
+            for key, element, connector, role in (
+                (start, c.start_element, c.start_connector, "start"),
+                (end, c.end_element, c.end_connector, "end"),
+            ):
+                _check_port(
+                    key, element, connector, role, path, system, units, systems, c, structure, problems
+                )
+            edges.setdefault(start, []).append((end, c, path))
+
+    def port_connector(key: tuple[str, str]) -> tuple[Connector | None, UnitPlan | None]:
+        element, connector = key
+        if element in units:
+            return units[element].component.connectors.get(connector), units[element]
+        if element in systems:
+            return systems[element].connectors.get(connector), None
+        return None, None
+
+    links: list[Link] = []
+    walk = _Walk(edges, port_connector, structure, links, problems)
+    sources = [((name, c), c) for name, u in units.items() for c in _connected_names(u, edges, "start")]
+    sources += [(("", c.name), c.name) for c in root.connectors.values() if c.kind in ("input", "inout")]
+    for key, _ in sources:
+        element, connector = key
+        decl, unit = port_connector(key)
+        if unit is not None:
+            var = unit.variable(connector)
+            if var is None:
+                continue  # reported by _check_port
+            value_unit, value_name, kind = var.unit, var.unit_name, var.type
+            origin = Endpoint(unit.name, var.name)
+            scale, offset = 1.0, 0.0
+            if decl is not None and decl.unit:
+                target = _lookup_unit(decl.unit, structure, unit.model)
+                try:
+                    scale, offset = conversion(value_unit, target, value_name or "", decl.unit)
+                except UnitError as exc:
+                    problems.add(f"{unit.name}.{connector}: {exc} (variable '{var.name}' to its connector)")
+                    continue
+                value_unit, value_name = target, decl.unit
+        else:
+            kind = decl.type or "Real"
+            origin = Endpoint(None, connector)
+            value_name = decl.unit
+            value_unit = _lookup_unit(decl.unit, structure, None)
+            scale, offset = 1.0, 0.0
+        walk.follow(
+            key,
+            origin,
+            kind,
+            (scale, offset, value_unit, value_name),
+            [f"{element + '.' if element else ''}{connector}"],
+            set(),
+        )
+
+    # -- parameters -----------------------------------------------------------------------------
+    for name, unit in units.items():
+        values = list(unit.component.parameters)
+        parts = name.split(".")
+        for depth in range(len(parts)):
+            system_path = ".".join(parts[:depth])
+            rest = ".".join(parts[depth:]) + "."
+            values += [
+                ParameterValue(p.name[len(rest) :], p.type, p.value, p.unit, p.origin)
+                for p in systems[system_path].parameters
+                if p.name.startswith(rest)
+            ]
+        for p in values:
+            var = unit.variable(p.name)
+            if var is None:
+                problems.add(f"{p.origin}: parameter '{p.name}': unit '{name}' has no such variable")
+                continue
+            if var.causality not in ("parameter", "input"):
+                problems.add(f"{p.origin}: parameter '{p.name}': '{name}.{var.name}' is an {var.causality}")
+                continue
+            value = p.value
+            if var.type == "Real" and p.unit and var.unit_name and p.unit != var.unit_name:
+                try:
+                    s, o = conversion(
+                        _lookup_unit(p.unit, structure, unit.model), var.unit, p.unit, var.unit_name
+                    )
+                    value = s * float(value) + o
+                except UnitError as exc:
+                    problems.add(f"{p.origin}: parameter '{p.name}': {exc}")
+                    continue
+            unit.start_values[var.name] = value
+
+    # -- steps ------------------------------------------------------------------------------------
+    for name, unit in units.items():
+        step = unit.component.step_size or default_step or structure.base_step or unit.model.default_step
+        if step is None:
+            problems.add(f"unit '{name}': no step size (no osp:StepSizeHint, --step or default experiment)")
+            continue
+        unit.step_ns = _to_ns(step, f"step of unit '{name}'", problems)
+    steps = [u.step_ns for u in units.values() if u.step_ns > 0]
+    base_ns = (
+        _to_ns(structure.base_step, "base step", problems)
+        if structure.base_step
+        else (math.gcd(*steps) if steps else 0)
+    )
+    for name, unit in units.items():
+        if base_ns and unit.step_ns and unit.step_ns % base_ns:
+            problems.add(
+                f"unit '{name}': step {unit.step_ns / NS_PER_S:g} s is not a multiple of the base step "
+                f"{base_ns / NS_PER_S:g} s"
+            )
+    stop = stop_time if stop_time is not None else structure.stop_time
+    start_ns = round(structure.start_time * NS_PER_S)
+    stop_ns = round(stop * NS_PER_S) if stop is not None else None
+    if stop_ns is not None:
+        for name, unit in units.items():
+            if (
+                unit.step_ns
+                and (stop_ns - start_ns) % unit.step_ns
+                and not unit.model.cs.canHandleVariableCommunicationStepSize
+            ):
+                problems.add(
+                    f"unit '{name}': the stop time is not a multiple of its step "
+                    f"{unit.step_ns / NS_PER_S:g} s and it cannot handle a shorter last step "
+                    "(canHandleVariableCommunicationStepSize=false)"
+                )
+    shared = {}
+    for unit in units.values():
+        shared.setdefault(unit.model.path, []).append(unit.name)
+    for path, names in shared.items():
+        if len(names) > 1 and units[names[0]].model.cs.canBeInstantiatedOnlyOncePerProcess:
+            problems.add(f"{path}: canBeInstantiatedOnlyOncePerProcess, but used by {', '.join(names)}")
+    if problems.problems:
+        raise InterfaceError(f"{structure.path}: the system does not fit together", problems.problems)
+    return Plan(
+        root.name,
+        units,
+        links,
+        {c.name: c for c in root.connectors.values() if c.kind in ("input", "inout")},
+        {c.name: c for c in root.connectors.values() if c.kind == "output"},
+        base_ns,
+        start_ns,
+        stop_ns,
+    )
+
+
+def _port(path: str, element: str | None, connector: str) -> tuple[str, str]:
+    if element is None:
+        return path, connector
+    return (f"{path}.{element}" if path else element), connector
+
+
+def _connected_names(unit: UnitPlan, edges, role: str) -> list[str]:
+    return sorted({key[1] for key in edges if key[0] == unit.name})
+
+
+def _check_port(
+    key, element, connector, role, path, system, units, systems, connection, structure, problems
+) -> None:
+    where = (
+        f"{structure.path}:{connection.line}: connection {connection.start_element or '(system)'}."
+        f"{connection.start_connector} -> {connection.end_element or '(system)'}.{connection.end_connector}"
+    )
+    name = key[0]
+    if name in units:
+        unit = units[name]
+        if connector in unit.dropped:
+            if role == "start":
+                problems.add(f"{where}: --drop {name}.{connector}: other units read this output; only "
+                             "an input connector can be dropped")
+            return
+        decl = unit.component.connectors.get(connector)
+        var = unit.variable(connector)
+        if var is None:
+            inner = unit.variable_of.get(connector, connector)
+            problems.add(
+                f"{where}: unit '{name}' ({unit.model.path.name}) has no variable '{inner}'"
+                + (f" (mapped from '{connector}')" if inner != connector else "")
+            )
+            return
+        wanted = "output" if role == "start" else "input"
+        if var.causality != wanted:
+            problems.add(
+                f"{where}: '{name}.{var.name}' is an {var.causality}, a connection {role} needs an {wanted}"
+            )
+        if decl is not None and decl.type and decl.type != var.type:
+            problems.add(
+                f"{where}: connector '{name}.{connector}' is {decl.type}, variable '{var.name}' is {var.type}"
+            )
+        if decl is not None and decl.kind and decl.kind not in (wanted, "inout"):
+            problems.add(f"{where}: connector '{name}.{connector}' has kind '{decl.kind}', used as {wanted}")
+    elif name in systems:
+        if connector not in systems[name].connectors:
+            problems.add(f"{where}: system '{name or systems[name].name}' has no connector '{connector}'")
+    else:
+        problems.add(f"{where}: no element '{element}' in system '{system.name}'")
+
+
+@dataclass
+class _Walk:
+    """Follows connections from a source port to every input (or system output) it reaches."""
+
+    edges: dict
+    port_connector: Callable
+    structure: SystemStructure
+    links: list[Link]
+    problems: _Collector
+
+    def follow(self, key, origin: Endpoint, kind: str, value: tuple, trail: list[str], seen: set) -> None:
+        """`value` = (scale, offset, unit, unit name): the map from the source's value to here."""
+        edges, port_connector, structure = self.edges, self.port_connector, self.structure
+        links, problems = self.links, self.problems
+        scale, offset, value_unit, value_name = value
+        for end, connection, _path in edges.get(key, []):
+            if end in seen:
+                problems.add(f"connections form a cycle through {' -> '.join(trail)}")
+                continue
+            decl, unit = port_connector(end)
+            s, o, u, n = scale, offset, value_unit, value_name
+            step = f"{end[0] + '.' if end[0] else ''}{end[1]}"
+            if connection.transformed:
+                s, o = connection.factor * s, connection.factor * o + connection.offset
+                u, n = (
+                    (_lookup_unit(decl.unit, structure, unit.model if unit else None), decl.unit)
+                    if decl is not None and decl.unit
+                    else (None, None)
+                )
+            elif decl is not None and decl.unit:
+                target = _lookup_unit(decl.unit, structure, unit.model if unit else None)
+                try:
+                    cs, co = conversion(u, target, n or "", decl.unit)
+                except UnitError as exc:
+                    problems.add(f"{' -> '.join(trail + [step])}: {exc}")
+                    continue
+                s, o, u, n = cs * s, cs * o + co, target, decl.unit
+            if unit is not None:
+                var = unit.variable(end[1])
+                if var is None:
+                    continue
+                if var.type != kind:
+                    problems.add(
+                        f"{' -> '.join(trail + [step])}: a {kind} value reaches the {var.type} input "
+                        f"'{unit.name}.{var.name}'"
+                    )
+                    continue
+                if kind == "Real":
+                    try:
+                        cs, co = conversion(u, var.unit, n or "", var.unit_name or "")
+                    except UnitError as exc:
+                        problems.add(
+                            f"{' -> '.join(trail + [step])}: {exc} (connector to variable '{var.name}')"
+                        )
+                        continue
+                    s, o = cs * s, cs * o + co
+                links.append(
+                    Link(origin, Endpoint(unit.name, var.name), kind, s, o, " -> ".join(trail + [step]))
+                )
+            elif end[0] == "" and decl is not None and decl.kind == "output":
+                links.append(Link(origin, Endpoint(None, end[1]), kind, s, o, " -> ".join(trail + [step])))
+            else:
+                self.follow(end, origin, kind, (s, o, u, n), trail + [step], seen | {end})

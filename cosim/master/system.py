@@ -1,0 +1,282 @@
+"""The master's Python API: `System.load(path)` and `.run(stop_time, inputs=..., record=...)`.
+
+    with System.load("models/systems/clutch_loop.ssd") as system:
+        result = system.run(1.25, inputs={"position_ref": signal}, record=["Plant.position"], out="r.csv")
+    result.data["Plant.position"]
+
+Loading reads and validates the system file, extracts every FMU safely into a private temporary
+folder and checks the whole interface (all mismatches listed at once); nothing is instantiated
+yet. `run` instantiates, initializes, steps and records; whatever happens, every instance is
+terminated and freed and the CSV holds the rows computed so far. `close` removes the folder.
+
+With `System.load(..., reuse_instances=True)` the instances outlive a run: after a successful run
+each is terminated and kept, and the next `run` calls fmi2Reset on it and initializes it again
+instead of instantiating (the FMU's start values are back after the reset, so a run gives what a
+fresh instance gives). An instance whose call failed is freed (the next run instantiates a new one);
+if the failure cannot be pinned on one unit, all are. `close` frees the kept instances.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time as clock
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import CosimError, SimulationError
+from ..ssp.ssd import SystemStructure, read_ssd
+from .algorithm import Master
+from .fmu import FmuInstance, FmuModel
+from .plan import NS_PER_S, Plan, build_plan
+from .recorder import Recorder
+from .signals import Signal, as_signal
+
+# an FMU path, or (path, {inner: outer}), or (path, {inner: outer}, input connectors it does not serve)
+Replacement = (
+    str | Path | tuple[str | Path, Mapping[str, str]] | tuple[str | Path, Mapping[str, str], Iterable[str]]
+)
+
+
+@dataclass
+class Result:
+    """Recorded values (`data`: structured array with `time` [s] and one field per recorded name),
+    the CSV written (if any), wall seconds of the stepping, and base steps taken."""
+
+    data: np.ndarray
+    path: Path | None
+    wall_time: float
+    steps: int
+
+
+class System:
+    """A loaded, checked system; `run` it once or many times, then `close` it (or use `with`)."""
+
+    def __init__(
+        self,
+        structure: SystemStructure,
+        plan: Plan,
+        workdir: tempfile.TemporaryDirectory,
+        reuse_instances: bool = False,
+    ):
+        self.structure, self.plan, self._workdir = structure, plan, workdir
+        self.reuse_instances = reuse_instances
+        # reuse: instances kept between runs by unit, with the loggingOn they were instantiated with
+        self._kept: dict[str, tuple[FmuInstance, bool]] = {}
+
+    @classmethod
+    def load(
+        cls,
+        path: str | Path,
+        replace: Mapping[str, Replacement] | None = None,
+        step: float | None = None,
+        reuse_instances: bool = False,
+    ) -> System:
+        """Read and check a `.ssd`/`.ssp`. `replace` swaps units: {unit: FMU path} or
+        {unit: (FMU path, {inner_name: outer_name})} or {unit: (FMU path, {inner: outer}, dropped)}
+        with `dropped` the unit's input connectors the new FMU does not serve (their connections end
+        there); `step` [s] is the step of units without a hint. `reuse_instances`: keep the instances
+        between runs and fmi2Reset them instead of instantiating anew (module docstring)."""
+        structure = read_ssd(path)
+        workdir = tempfile.TemporaryDirectory(prefix="cosim_fmus_")
+        try:
+            replacements = {}
+            for name, value in (replace or {}).items():
+                fmu, mapping, *dropped = (value, {}) if isinstance(value, str | Path) else value
+                replacements[name] = (Path(fmu).resolve(), dict(mapping), set(*dropped))
+            plan = build_plan(structure, step, replacements, Path(workdir.name))
+        except BaseException:
+            workdir.cleanup()
+            structure.close()
+            raise
+        return cls(structure, plan, workdir, reuse_instances)
+
+    def close(self) -> None:
+        """Free the instances kept for reuse and remove the extracted FMUs."""
+        self._free_kept()
+        if self._workdir is not None:
+            self._workdir.cleanup()
+            self._workdir = None
+        self.structure.close()
+
+    def __enter__(self) -> System:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- names ----------------------------------------------------------------------------------
+    def recordable(self) -> list[str]:
+        """Names `run(record=...)` accepts: system output connectors and `Unit.variable`."""
+        names = list(self.plan.outputs)
+        for unit in self.plan.units.values():
+            names += [f"{unit.name}.{v}" for v in unit.component.connectors]
+            names += [
+                f"{unit.name}.{v.name}"
+                for v in unit.model.variables.values()
+                if v.type == "Real" and v.causality in ("output", "local", "input")
+            ]
+        return list(dict.fromkeys(names))
+
+    def _resolve_record(self, name: str) -> tuple[str | None, str, float, float]:
+        """(unit or None for a system output, FMU variable, scale, offset) of a record name."""
+        if name in self.plan.outputs:
+            feeds = [lk for lk in self.plan.links if lk.target.unit is None and lk.target.variable == name]
+            if not feeds or feeds[0].source.unit is None or feeds[0].type != "Real":
+                raise CosimError(f"cannot record system output '{name}': no unit's Real output feeds it")
+            return None, name, 1.0, 0.0
+        unit_name, _, var = name.rpartition(".")
+        unit = self.plan.units.get(unit_name)
+        if unit is None or unit.variable(var) is None or unit.variable(var).type != "Real":
+            raise CosimError(
+                f"cannot record '{name}': no such system output or unit Real variable "
+                f"(e.g. {', '.join(self.recordable()[:6])}, ...)"
+            )
+        info = unit.variable(var)
+        scale, offset = 1.0, 0.0
+        decl = unit.component.connectors.get(var)
+        if decl is not None and decl.unit and info.unit_name and decl.unit != info.unit_name:
+            from ..ssp.units import conversion
+            from .plan import SI_UNITS, _lookup_unit
+
+            target = _lookup_unit(decl.unit, self.structure, unit.model) or SI_UNITS.get(decl.unit)
+            scale, offset = conversion(info.unit, target, info.unit_name, decl.unit)
+        return unit.name, info.name, scale, offset
+
+    # -- running --------------------------------------------------------------------------------
+    def run(
+        self,
+        stop_time: float | None = None,
+        inputs: Mapping[str, float | Callable | Signal] | None = None,
+        record: list[str] | None = None,
+        record_interval: float | None = None,
+        out: str | Path | None = None,
+        algorithm: str = "gauss-seidel",
+        start_values: Mapping[str, Mapping[str, object]] | None = None,
+        logging: bool = False,
+    ) -> Result:
+        """Simulate from the start time to `stop_time` [s] (default: the DefaultExperiment's).
+
+        `inputs`: signals for the system's input connectors; `record`: names (default: the system's
+        outputs); `record_interval` [s] (default: the base step); `out`: CSV path streamed while it
+        runs; `start_values`: {unit: {variable: value}} applied before initialization.
+        """
+        plan = self.plan
+        stop = stop_time if stop_time is not None else (plan.stop_ns / NS_PER_S if plan.stop_ns else None)
+        if stop is None:
+            raise CosimError("no stop time: give stop_time (the system has no DefaultExperiment stopTime)")
+        stop_ns = round(stop * NS_PER_S)
+        if stop_ns <= plan.start_ns:
+            raise CosimError(f"stop time {stop} s is not after the start time {plan.start_ns / NS_PER_S} s")
+        interval_ns = round(record_interval * NS_PER_S) if record_interval is not None else plan.base_ns
+        if interval_ns <= 0 or interval_ns % plan.base_ns:
+            raise CosimError(
+                f"record interval {record_interval} s is not a multiple of the base step "
+                f"{plan.base_ns / NS_PER_S:g} s"
+            )
+        unknown_inputs = sorted(set(inputs or {}) - set(plan.inputs))
+        if unknown_inputs:
+            raise CosimError(
+                f"unknown system input(s) {', '.join(unknown_inputs)}; the system has "
+                f"{', '.join(plan.inputs) or 'none'}"
+            )
+        names = list(record) if record else list(plan.outputs)
+        resolved = [self._resolve_record(n) for n in names]
+        extra: dict[str, list[str]] = {}
+        for unit, var, _, _ in resolved:
+            if unit is not None:
+                extra.setdefault(unit, []).append(var)
+        signals = {k: as_signal(v) for k, v in (inputs or {}).items()}
+        if self._workdir is None:
+            raise CosimError("the system is closed")
+        instances: dict[str, FmuInstance] = {}
+        recorder = Recorder(names, Path(out) if out is not None else None)
+        completed, failed_unit = False, None
+        try:
+            for name, unit in plan.units.items():
+                instances[name] = self._instance(name, unit.model, logging)
+            master = Master(plan, instances, signals, extra, algorithm)
+            master.initialize({k: dict(v) for k, v in (start_values or {}).items()})
+            outputs = {link.target.variable: link for link in master.system_outputs}
+            readers = []
+            for unit, var, scale, offset in resolved:
+                if unit is None:
+                    link = outputs[var]
+                    readers.append(
+                        (master.runtimes[link.source.unit], link.source.variable, link.scale, link.offset)
+                    )
+                else:
+                    readers.append((master.runtimes[unit], var, scale, offset))
+            slots = [(rt.calls.output_values, rt.outputs.index(var), s, o, (s, o) == (1.0, 0.0))
+                     for rt, var, s, o in readers]
+            start = clock.perf_counter()
+            while True:
+                master.exchange()
+                t_ns = master.time_ns
+                if (t_ns - plan.start_ns) % interval_ns == 0 or t_ns == stop_ns:
+                    recorder.write(
+                        t_ns / NS_PER_S,
+                        [values[i] if same else s * values[i] + o for values, i, s, o, same in slots],
+                    )
+                if t_ns >= stop_ns:
+                    break
+                master.step(stop_ns)
+            wall = clock.perf_counter() - start
+            steps = master.steps
+            completed = True
+        except SimulationError as exc:
+            failed_unit = exc.unit
+            raise
+        finally:
+            data = recorder.close()
+            self._after_run(instances, completed, failed_unit, logging)
+        return Result(data, recorder.path, wall, steps)
+
+    # -- instance reuse ---------------------------------------------------------------------------
+    def _instance(self, name: str, model: FmuModel, logging: bool) -> FmuInstance:
+        """A kept instance of unit `name` after fmi2Reset, else a new one."""
+        kept, kept_logging = self._kept.pop(name, (None, logging))
+        if kept is not None and kept_logging == logging:
+            try:
+                kept.call("reset", self.plan.start_ns / NS_PER_S)
+            except SimulationError:
+                kept.free()
+            else:
+                kept.initialized = False
+                kept.log.clear()  # error lines of this run name only this run's messages
+                return kept
+        elif kept is not None:
+            kept.free()
+        return FmuInstance(model, name, logging)
+
+    def _after_run(
+        self, instances: dict[str, FmuInstance], completed: bool, failed_unit: str | None, logging: bool
+    ) -> None:
+        """Free the run's instances, or with reuse keep the healthy ones: after a successful run all
+        (terminated), after a unit's failure the others (reset at the next run)."""
+        if not self.reuse_instances or (not completed and failed_unit not in instances):
+            for instance in instances.values():
+                instance.free()
+            return
+        for name, instance in instances.items():
+            if name == failed_unit or instance.fatal or (completed and not _terminated(instance)):
+                instance.free()
+            else:
+                self._kept[name] = (instance, logging)
+
+    def _free_kept(self) -> None:
+        kept, self._kept = self._kept, {}
+        for instance, _ in kept.values():
+            instance.free()
+
+
+def _terminated(instance: FmuInstance) -> bool:
+    """fmi2Terminate an instance after its successful run, to keep it; False if that failed."""
+    try:
+        instance.call("terminate", 0.0)
+    except SimulationError:
+        return False
+    instance.initialized = False
+    return True

@@ -1,0 +1,1 @@
+"""Reading system files: SSD/SSP/SSV/SSM, archives, safe XML, units."""

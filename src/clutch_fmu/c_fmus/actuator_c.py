@@ -1,0 +1,69 @@
+"""The interface of ClutchActuatorC: the Python ClutchActuator's plant in C, other names and units.
+
+Inputs duty_percent [%] (the duty ratio x 100, clipped to +-100 % like the Python plant's u) and
+load_force_N [N]; outputs pos_mm [mm], speed_mm_s [mm/s], current_A [A], spring_force_N [N],
+friction_force_N [N]. Parameters: every plant parameter of models/actuator.toml under the Python
+FMU's keys (SI; start values from the file), pos_start_mm [mm], and the solver tolerances (start
+values from `clutch_fmu.plant.actuator.DEFAULT_TOLERANCES`). The va(x3) table and the spring contact point
+x0 of the shipped parameters go into the generated header as constants (`actuator_c_constants`).
+"""
+
+from __future__ import annotations
+
+from ..fmi_export.variables import Variable, solver_variables
+from ..plant.actuator import DEFAULT_TOLERANCES
+from ..plant.parameters import PLANT_SCHEMA, load_actuator
+from ..plant.spring import MAX_CONTACT_POSITION, SpringLoad
+
+SPRING_KEYS = ("spring_c0", "spring_c1", "spring_c2", "spring_c3")
+TOLERANCE_KEYS = ("rtol", "atol_position", "atol_velocity", "atol_current")
+
+
+def actuator_c_variables() -> list[Variable]:
+    """The FMU interface; parameter start values from models/actuator.toml and DEFAULT_TOLERANCES."""
+    params = load_actuator()
+    values = params.values()
+    tol = DEFAULT_TOLERANCES
+    out = [
+        Variable("duty_percent", "input", "PWM duty ratio x 100, clipped to [-100, 100] %; positive "
+                 "drives towards release", "%", start=0.0, min=-100.0, max=100.0),
+        Variable("load_force_N", "input", "external axial load on the release bearing; positive pushes "
+                 "towards smaller positions, like the spring", "N", start=0.0),
+        Variable("pos_mm", "output", "clutch actuator position x1 (0 = engaged end, grows when releasing)",
+                 "mm", depends=(), initial_depends=("pos_start_mm",)),
+        Variable("speed_mm_s", "output", "actuator speed x2", "mm/s", depends=(), initial_depends=()),
+        Variable("current_A", "output", "armature current x3", "A", depends=(), initial_depends=()),
+        Variable("spring_force_N", "output", "diaphragm spring load Fs(x1), pushing towards smaller "
+                 "positions", "N", depends=(), initial_depends=("pos_start_mm", *SPRING_KEYS)),
+        # regularized friction only: a function of the state, not of the load (no direct feedthrough);
+        # at initialization the speed is 0, so Ff = 0 whatever the parameters
+        Variable("friction_force_N", "output", "regularized friction force Ff, positive opposing "
+                 "positive speed", "N", depends=(), initial_depends=()),
+    ]
+    for spec in PLANT_SCHEMA:
+        out.append(Variable(spec.key, "parameter", f"{spec.description} ({spec.symbol})", spec.unit,
+                            start=values[spec.key], min=0.0 if spec.rule != "any" else None))
+    out += [
+        Variable("pos_start_mm", "parameter", "initial position x1(0); the speed and current start at 0",
+                 "mm", start=0.0),
+        *solver_variables(tol, rejected=True),
+    ]
+    return out
+
+
+def actuator_c_constants() -> dict[str, float | list[float]]:
+    """The va(x3) table (knots, as read from va_map.csv); the spring contact point x0 of the shipped
+    spring coefficients and the range it must lie in (the C model finds x0 itself only when a host
+    changes the coefficients); the value references of the parameters that must be > 0 (the schema's
+    positive plant parameters and the tolerances; the others are >= 0 by their min)."""
+    params = load_actuator()
+    va = params.voltage_map
+    names = [v.name for v in actuator_c_variables()]
+    positive = [spec.key for spec in PLANT_SCHEMA if spec.rule == "positive"] + list(TOLERANCE_KEYS)
+    return {
+        "VA_CURRENT": list(va.current),
+        "VA_VOLTAGE": list(va.voltage),
+        "SPRING_X0": SpringLoad.from_parameters(params).x0,
+        "SPRING_X0_MAX": MAX_CONTACT_POSITION,
+        "POSITIVE_VR": [float(names.index(key)) for key in positive],
+    }

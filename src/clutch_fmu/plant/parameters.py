@@ -1,0 +1,160 @@
+"""Plant parameters as data: the schema, the loader of `models/actuator.toml` and its validation.
+
+Every value is SI. The file gives each key a `value`, a `unit` (checked against the schema) and a
+`source`; `voltage_map` names the CSV table of va(x3) beside it. The same validation serves the file
+loader and an FMU whose parameters a host has changed, so both fail with the same clear message.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+from ..datafile import read_toml
+from ..errors import ParameterError
+from .voltage_map import VoltageMap, load_voltage_map
+
+
+def models_dir() -> Path:
+    """The folder of parameter and system files: `$CLUTCH_FMU_MODELS`, else the project's `models/`."""
+    override = os.environ.get("CLUTCH_FMU_MODELS")
+    return Path(override) if override else Path(__file__).resolve().parents[3] / "models"
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One plant parameter: its key, SI unit, the paper's symbol, sign rule and meaning."""
+
+    key: str
+    unit: str
+    symbol: str
+    rule: str  # "positive", "nonnegative" or "any"
+    description: str
+
+
+PLANT_SCHEMA: tuple[ParameterSpec, ...] = (
+    ParameterSpec("battery_voltage", "V", "vbat", "positive", "supply voltage of the PWM bridge"),
+    ParameterSpec("inductance", "H", "La", "positive", "armature inductance"),
+    ParameterSpec("torque_constant", "N.m/A", "Kt", "positive", "motor torque constant"),
+    ParameterSpec("back_emf_constant", "V.s/rad", "Kv", "positive", "motor back-EMF constant"),
+    ParameterSpec("rotor_inertia", "kg.m2", "Jm", "nonnegative", "rotor and screw inertia"),
+    ParameterSpec("motor_friction_torque", "N.m", "Tmf", "nonnegative", "motor Coulomb friction torque"),
+    ParameterSpec("mass", "kg", "m", "positive", "translating mass: nut, rod, bearing, lever"),
+    ParameterSpec("screw_lead", "m", "h", "positive", "ball-screw lead (travel per motor revolution)"),
+    ParameterSpec("coulomb_friction", "N", "Ff0(0)", "nonnegative", "Coulomb friction at the nut"),
+    ParameterSpec("viscous_friction", "N.s/m", "dFf/dx2", "nonnegative", "viscous friction coefficient"),
+    ParameterSpec("load_friction_slope", "N/m", "dFf/dx1", "nonnegative",
+                  "friction increase per metre of spring deflection beyond x0"),
+    ParameterSpec("spring_c0", "N", "Fs c0", "any", "spring load polynomial, constant term"),
+    ParameterSpec("spring_c1", "N/m", "Fs c1", "any", "spring load polynomial, linear coefficient"),
+    ParameterSpec("spring_c2", "N/m2", "Fs c2", "any", "spring load polynomial, quadratic coefficient"),
+    ParameterSpec("spring_c3", "N/m3", "Fs c3", "any", "spring load polynomial, cubic coefficient"),
+    ParameterSpec("friction_velocity_scale", "m/s", "v_eps", "positive",
+                  "speed scale of the regularized friction tanh(x2/v_eps)"),
+)
+PLANT_KEYS = tuple(spec.key for spec in PLANT_SCHEMA)
+
+
+@dataclass(frozen=True)
+class ActuatorParameters:
+    """Validated plant parameters (SI) and the va(x3) map."""
+
+    battery_voltage: float
+    inductance: float
+    torque_constant: float
+    back_emf_constant: float
+    rotor_inertia: float
+    motor_friction_torque: float
+    mass: float
+    screw_lead: float
+    coulomb_friction: float
+    viscous_friction: float
+    load_friction_slope: float
+    spring_c0: float
+    spring_c1: float
+    spring_c2: float
+    spring_c3: float
+    friction_velocity_scale: float
+    voltage_map: VoltageMap
+
+    def values(self) -> dict[str, float]:
+        """The scalar parameters by key (the voltage map left out)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "voltage_map"}
+
+    def replace(self, origin: str = "parameters", **changes: float) -> ActuatorParameters:
+        """A validated copy with some scalar values changed."""
+        values = self.values()
+        unknown = sorted(set(changes) - set(values))
+        if unknown:
+            raise ParameterError(f"{origin}: unknown parameter(s) {', '.join(unknown)}")
+        values.update(changes)
+        return from_values(values, self.voltage_map, origin)
+
+
+def check_value(key: str, value: object, origin: str) -> float:
+    """Check one scalar against the schema; return it as float or raise ParameterError."""
+    spec = _SPEC_BY_KEY.get(key)
+    if spec is None:
+        raise ParameterError(f"{origin}: unknown parameter '{key}'")
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(f"{origin}: [{key}] value must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ParameterError(f"{origin}: [{key}] value must be finite, got {value}")
+    if spec.rule == "positive" and not value > 0.0:
+        raise ParameterError(f"{origin}: [{key}] must be > 0 {spec.unit}, got {value}")
+    if spec.rule == "nonnegative" and not value >= 0.0:
+        raise ParameterError(f"{origin}: [{key}] must be >= 0 {spec.unit}, got {value}")
+    return value
+
+
+def from_values(values: Mapping[str, float], voltage_map: VoltageMap, origin: str) -> ActuatorParameters:
+    """Validate a complete mapping key -> SI value and build the parameters."""
+    missing = [key for key in PLANT_KEYS if key not in values]
+    if missing:
+        raise ParameterError(f"{origin}: missing parameter(s) {', '.join(missing)}")
+    checked = {key: check_value(key, values[key], origin) for key in PLANT_KEYS}
+    params = ActuatorParameters(voltage_map=voltage_map, **checked)
+    _check_spring(params, origin)
+    return params
+
+
+def load_actuator(path: str | Path | None = None) -> ActuatorParameters:
+    """Load and validate a plant parameter file (default: the shipped `actuator.toml`)."""
+    path = Path(path) if path is not None else models_dir() / "actuator.toml"
+    data = read_toml(path)
+    values: dict[str, float] = {}
+    for key in PLANT_KEYS:
+        entry = data.get(key)
+        if entry is None:
+            raise ParameterError(f"{path}: missing key [{key}]")
+        if not isinstance(entry, dict) or "value" not in entry or "unit" not in entry:
+            raise ParameterError(f"{path}: [{key}] needs 'value' and 'unit'")
+        spec = _SPEC_BY_KEY[key]
+        if entry["unit"] != spec.unit:
+            raise ParameterError(f"{path}: [{key}] unit must be '{spec.unit}', got '{entry['unit']}'")
+        values[key] = check_value(key, entry["value"], str(path))
+    unknown = sorted(k for k in data if k not in _SPEC_BY_KEY and k != "voltage_map")
+    if unknown:
+        raise ParameterError(f"{path}: unknown key(s) {', '.join(unknown)}")
+    map_name = data.get("voltage_map")
+    if not isinstance(map_name, str):
+        raise ParameterError(f"{path}: 'voltage_map' must name the va(x3) table file")
+    voltage_map = load_voltage_map(path.parent / map_name)
+    return from_values(values, voltage_map, str(path))
+
+
+def _check_spring(params: ActuatorParameters, origin: str) -> None:
+    """The spring polynomial must have its contact point x0 in the stroke (see `spring.py`)."""
+    from .spring import SpringLoad  # local import: spring.py depends on nothing here
+
+    try:
+        SpringLoad.from_parameters(params)
+    except ValueError as exc:
+        raise ParameterError(f"{origin}: [spring_c0..spring_c3] {exc}") from None
+
+
+_SPEC_BY_KEY = {spec.key: spec for spec in PLANT_SCHEMA}

@@ -1,0 +1,549 @@
+"""The TripleStepController and PIDController FMUs: sampled controllers behind FMI 2.0 co-simulation.
+
+Inputs position_ref [m], position [m], current [A], battery_voltage [V] (start 12 V, so leaving it
+unconnected works); output u [1], a discrete Real that changes only at sample instants
+t0 + k sample_time and is held in between.
+
+Sampling rule. A sample is taken at each sample instant that is a communication point, once, at the
+first fmi2GetReal or fmi2DoStep at that time, with the inputs set by then (inputs set later at the
+same instant are after the conversion and wait for the next sample). A communication step must not
+span a sample instant: steps of sample_time or of a divisor of it (0.5 ms, 0.25 ms at 1 ms) are
+accepted; 0.7 ms, 1.5 ms or 2 ms are refused with fmi2Error. A longer step would hold, at the plant,
+a duty the controller never chose for it, or hide the duties of the samples inside it.
+
+Parameters: sample time, ADC, the law's gains and filter, and `model_*`: the controller's own copy
+of the plant data (start values from the FMU's controller.toml and the plant file it names), so
+model mismatch can be studied by changing them. For the triple-step controller, `variant` selects
+the law (0 default, 1 paper, 2 full, 3 filtered); the gain parameters a host does not set take the
+selected variant's values from controller.toml (their start values are the default variant's).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+from ..control.pid import PidController
+from ..control.sensors import SensorNoise
+from ..control.settings import GAIN_UNITS, VARIANTS, ControllerSettings, LawGains, load_controller
+from ..control.triple_step import TripleStepController
+from ..errors import ClutchFmuError
+from ..fmi_export.variables import Variable
+from ..plant.parameters import PLANT_SCHEMA, check_value, from_values, models_dir
+from .slave_base import INITIALIZING, STEPPING, SlaveBase
+
+GRID_TOLERANCE = 1e-6  # samples: a time within 1e-6 sample periods of an instant is on it
+INPUTS = ("position_ref", "position", "current", "battery_voltage")
+MODEL_PREFIX = "model_"
+
+
+def _settings_from_resources(resources: str | None) -> ControllerSettings:
+    shipped = Path(resources) / "models" if resources else None
+    folder = shipped if shipped is not None and shipped.is_dir() else models_dir()
+    return load_controller(folder / "controller.toml")
+
+
+def common_variables(settings: ControllerSettings, u_depends: tuple[str, ...]) -> list[Variable]:
+    """Inputs, the output u, sampling, ADC and the controller's plant-model parameters."""
+    adc = settings.adc
+    out = [
+        Variable("position_ref", "input", "reference position y*", "m", start=0.0, display_unit="mm"),
+        Variable(
+            "position", "input", "measured position x1 (before the ADC)", "m", start=0.0, display_unit="mm"
+        ),
+        Variable("current", "input", "measured armature current x3 (before the ADC)", "A", start=0.0),
+        Variable(
+            "battery_voltage",
+            "input",
+            "measured battery voltage (used in B and fs)",
+            "V",
+            start=settings.plant.battery_voltage,
+            min=0.0,
+        ),
+        Variable(
+            "u",
+            "output",
+            "PWM duty ratio in [-1, 1], held between samples",
+            "1",
+            variability="discrete",
+            min=-1.0,
+            max=1.0,
+            depends=u_depends,
+            initial_depends=None,
+        ),
+        Variable(
+            "sample_time",
+            "parameter",
+            "controller sample time; u changes only at its multiples",
+            "s",
+            start=settings.sample_time,
+            min=0.0,
+        ),
+        Variable(
+            "adc_enabled",
+            "parameter",
+            "quantize position and current like the 12-bit ADC",
+            None,
+            type="Boolean",
+            start=adc.enabled,
+        ),
+        Variable(
+            "adc_position_bits",
+            "parameter",
+            "ADC resolution for position",
+            None,
+            type="Integer",
+            start=adc.position_bits,
+            min=1,
+            max=24,
+        ),
+        Variable(
+            "adc_position_min",
+            "parameter",
+            "ADC range for position, low end",
+            "m",
+            start=adc.position_min,
+            display_unit="mm",
+        ),
+        Variable(
+            "adc_position_max",
+            "parameter",
+            "ADC range for position, high end",
+            "m",
+            start=adc.position_max,
+            display_unit="mm",
+        ),
+        Variable(
+            "adc_current_bits",
+            "parameter",
+            "ADC resolution for current",
+            None,
+            type="Integer",
+            start=adc.current_bits,
+            min=1,
+            max=24,
+        ),
+        Variable(
+            "adc_current_min", "parameter", "ADC range for current, low end", "A", start=adc.current_min
+        ),
+        Variable(
+            "adc_current_max", "parameter", "ADC range for current, high end", "A", start=adc.current_max
+        ),
+        Variable(
+            "sensor_position_noise",
+            "parameter",
+            "position sensor noise, rms (the observer's design value; "
+            "added to the input when sensor_noise is on)",
+            "m",
+            start=settings.observer.position_noise,
+            min=0.0,
+        ),
+        Variable(
+            "sensor_current_noise",
+            "parameter",
+            "current sensor noise, rms (as sensor_position_noise)",
+            "A",
+            start=settings.observer.current_noise,
+            min=0.0,
+        ),
+        Variable(
+            "sensor_noise",
+            "parameter",
+            "add seeded Gaussian sensor noise to position and current before the ADC (off: ideal sensors)",
+            None,
+            type="Boolean",
+            start=False,
+        ),
+        Variable(
+            "noise_seed",
+            "parameter",
+            "seed of the sensor noise (repeatable runs)",
+            None,
+            type="Integer",
+            start=1,
+            min=0,
+        ),
+    ]
+    values = settings.plant.values()
+    for spec in PLANT_SCHEMA:
+        out.append(
+            Variable(
+                MODEL_PREFIX + spec.key,
+                "parameter",
+                f"controller's plant model: {spec.description} ({spec.symbol})",
+                spec.unit,
+                start=values[spec.key],
+                min=0.0 if spec.rule != "any" else None,
+            )
+        )
+    return out
+
+
+def triple_step_variables(settings: ControllerSettings | None = None) -> list[Variable]:
+    settings = settings or load_controller()
+    gains = settings.variants["default"]
+    obs, sp = settings.observer, settings.setpoint
+    out = common_variables(settings, INPUTS)
+    out += [
+        Variable(
+            "velocity_estimate",
+            "output",
+            "speed the law uses: observer estimate (default) or filtered speed (paper, full, filtered)",
+            "m/s",
+            variability="discrete",
+            depends=INPUTS,
+            initial_depends=None,
+        ),
+        Variable(
+            "force_estimate",
+            "output",
+            "axial force estimated by the observer (default; 0 otherwise), pushing towards smaller positions",
+            "N",
+            variability="discrete",
+            depends=INPUTS,
+            initial_depends=None,
+        ),
+        Variable(
+            "variant",
+            "parameter",
+            "law: 0 default (observer, full law), 1 paper (39)-(40) as printed, "
+            "2 full (31)-(32), 3 filtered (omega_n 900)",
+            None,
+            type="Integer",
+            start=0,
+            min=0,
+            max=3,
+        ),
+    ]
+    descriptions = {
+        "k0": "gain k0 of (33)",
+        "k1": "gain k1 of (33)",
+        "k2": "gain k2 of (33)",
+        "k3": "gain k3 of (33), > 0.5",
+        "omega_n": "natural frequency of the shaping filter (34)",
+        "xi": "damping of the shaping filter (34)",
+        "anti_windup_time": "tracking time of the back-calculation anti-windup",
+    }
+    for name, unit in GAIN_UNITS.items():
+        out.append(
+            Variable(
+                name,
+                "parameter",
+                descriptions[name] + " (unset: the variant's value)",
+                unit,
+                start=getattr(gains, name),
+            )
+        )
+    out += [
+        Variable(
+            "setpoint_pole",
+            "parameter",
+            "pole of the rest-to-rest set-point generator (default)",
+            "rad/s",
+            start=sp.pole,
+            min=0.0,
+        ),
+        Variable(
+            "jump_threshold",
+            "parameter",
+            "reference change per sample treated as a set-point jump",
+            "m",
+            start=sp.jump_threshold,
+            min=0.0,
+            display_unit="mm",
+        ),
+        Variable(
+            "observer_substeps",
+            "parameter",
+            "explicit substeps of the observer's prediction",
+            None,
+            type="Integer",
+            start=obs.substeps,
+            min=1,
+        ),
+        Variable(
+            "observer_linearization_position",
+            "parameter",
+            "operating point of the Kalman gain",
+            "m",
+            start=obs.linearization_position,
+            display_unit="mm",
+        ),
+        Variable(
+            "observer_force_noise",
+            "parameter",
+            "process noise: force, rms per sample",
+            "N",
+            start=obs.force_noise,
+            min=0.0,
+        ),
+        Variable(
+            "observer_voltage_noise",
+            "parameter",
+            "process noise: winding voltage, rms per sample",
+            "V",
+            start=obs.voltage_noise,
+            min=0.0,
+        ),
+        Variable(
+            "observer_disturbance_noise",
+            "parameter",
+            "process noise: axial force random walk, rms per sample",
+            "N",
+            start=obs.disturbance_noise,
+            min=0.0,
+        ),
+    ]
+    return out
+
+
+def pid_variables(settings: ControllerSettings | None = None) -> list[Variable]:
+    settings = settings or load_controller()
+    pid = settings.pid
+    out = common_variables(settings, ("position_ref", "position"))
+    out += [
+        Variable(
+            "kp",
+            "parameter",
+            "proportional gain, duty per metre (paper: 70000 %/m)",
+            "1/m",
+            start=pid.kp,
+            min=0.0,
+        ),
+        Variable("ki", "parameter", "integral gain, duty per metre-second", "1/(m.s)", start=pid.ki, min=0.0),
+        Variable("kd", "parameter", "derivative gain, duty per metre/second", "s/m", start=pid.kd, min=0.0),
+        Variable(
+            "derivative_filter_time",
+            "parameter",
+            "time constant of the low-pass on the derivative",
+            "s",
+            start=pid.derivative_filter_time,
+            min=0.0,
+        ),
+        Variable(
+            "anti_windup_time",
+            "parameter",
+            "tracking time of the back-calculation anti-windup",
+            "s",
+            start=pid.anti_windup_time,
+            min=0.0,
+        ),
+        Variable(
+            "literal_gains",
+            "parameter",
+            "read kp, ki, kd as the paper prints them in duty (x100, "
+            "NOTES finding 6: a bang-bang limit cycle)",
+            None,
+            type="Boolean",
+            start=pid.literal_gains,
+        ),
+    ]
+    return out
+
+
+class SampledControllerSlave(SlaveBase):
+    """What both controller FMUs share: settings from the FMU's parameters, the sampling rule,
+    the lazily taken sample, and the FMU state. Subclasses build `self.controller`."""
+
+    def __init__(self, **kwargs):
+        self.nominal = _settings_from_resources(kwargs.get("resources"))
+        self.controller = None
+        self.model_time = 0.0
+        self.sample_due = False
+        self.host_set: set[str] = set()
+        super().__init__(**kwargs)
+
+    # -- parameters -> settings ---------------------------------------------------------------------
+    def check_parameter(self, name, value):
+        self.host_set.add(name)
+        if name.startswith(MODEL_PREFIX):
+            return check_value(name[len(MODEL_PREFIX) :], value, self.instance_name)
+        if name == "sample_time" and not value > 0.0:
+            raise self.fail(f"sample_time must be > 0 s, got {value}")
+        return value
+
+    def settings(self) -> ControllerSettings:
+        """ControllerSettings from the current parameter values (validated)."""
+        plant = from_values(
+            {spec.key: getattr(self, MODEL_PREFIX + spec.key) for spec in PLANT_SCHEMA},
+            self.nominal.plant.voltage_map,
+            self.instance_name,
+        )
+        adc = dataclasses.replace(
+            self.nominal.adc,
+            enabled=bool(self.adc_enabled),
+            position_bits=int(self.adc_position_bits),
+            position_min=self.adc_position_min,
+            position_max=self.adc_position_max,
+            current_bits=int(self.adc_current_bits),
+            current_min=self.adc_current_min,
+            current_max=self.adc_current_max,
+        )
+        if not (adc.position_max > adc.position_min and adc.current_max > adc.current_min):
+            raise self.fail("ADC ranges must have max > min")
+        if not (1 <= adc.position_bits <= 24 and 1 <= adc.current_bits <= 24):
+            raise self.fail("ADC resolution must be 1..24 bits")
+        return dataclasses.replace(self.nominal, plant=plant, sample_time=self.sample_time, adc=adc)
+
+    def build_controller(self, settings: ControllerSettings):
+        raise NotImplementedError
+
+    def sensor_noise_model(self) -> SensorNoise | None:
+        if not self.sensor_noise:
+            return None
+        if self.noise_seed < 0:
+            raise self.fail(f"noise_seed must be >= 0, got {self.noise_seed}")
+        return SensorNoise(self.sensor_position_noise, self.sensor_current_noise, int(self.noise_seed))
+
+    def configure(self) -> None:
+        self.controller = self.build_controller(self.settings())
+        self.controller.reset(self.position_ref, self.position, self.current)
+        self.model_time = self.start_time
+        self.sample_due = True
+        self.u = 0.0
+
+    # -- sampling -----------------------------------------------------------------------------------
+    def take_sample(self) -> None:
+        self.u = self.controller.sample(self.position_ref, self.position, self.current, self.battery_voltage)
+        self.sample_due = False
+        self.after_sample()
+
+    def after_sample(self) -> None:
+        """Hook: copy secondary outputs after a sample."""
+
+    def get_real(self, vrs):
+        if self.sample_due and self.phase is STEPPING:
+            self.take_sample()
+        elif self.phase == INITIALIZING and self.controller is not None:
+            self._preview_sample()
+        return SlaveBase.get_real(self, vrs)
+
+    def _preview_sample(self) -> None:
+        """During initialization, outputs show the first sample from the current inputs (not taken)."""
+        snap = self.controller.snapshot()
+        try:
+            self.controller.reset(self.position_ref, self.position, self.current)
+            self.take_sample()
+        finally:
+            self.controller.restore(snap)
+            self.sample_due = True
+
+    def refresh_outputs(self) -> None:
+        """Outputs wait for the first sample (taken at the first getReal or doStep)."""
+
+    def advance(self, current_time: float, step_size: float) -> None:
+        model_time = self.model_time
+        if not (self.phase is STEPPING and step_size > 0.0  # check_step's test, inline: the hot path
+                and abs(current_time - model_time) <= 1e-9 * max(1.0, abs(model_time))):
+            self.check_step(current_time, step_size, model_time)  # raises with the reason
+        if self.sample_due:
+            self.take_sample()
+        t0, ts = self.start_time, self.controller.sample_time
+        start, end = (current_time - t0) / ts, (current_time + step_size - t0) / ts  # in sample periods
+        inner = math.floor(start + GRID_TOLERANCE) + 1  # the first sample instant after `start`
+        if inner < end - GRID_TOLERANCE:
+            raise self.fail(
+                f"doStep from t = {current_time:.9g} s over {step_size:.9g} s spans the sample instant "
+                f"t = {self.start_time + inner * ts:.9g} s: communication points must include every sample "
+                f"instant (sample_time = {ts:g} s); use a step of sample_time or a divisor of it"
+            )
+        self.model_time = current_time + step_size
+        self.sample_due = abs(end - round(end)) <= GRID_TOLERANCE
+
+    # -- FMU state ----------------------------------------------------------------------------------
+    def snapshot(self) -> dict:
+        return {
+            "controller": self.controller.snapshot(),
+            "model_time": self.model_time,
+            "sample_due": self.sample_due,
+            "host_set": sorted(self.host_set),
+        }
+
+    def restore(self, snap: dict) -> None:
+        self.controller.restore(snap["controller"])
+        self.model_time = snap["model_time"]
+        self.sample_due = snap["sample_due"]
+        self.host_set = set(snap["host_set"])
+
+    def _restore_state(self, state: dict) -> None:
+        if state["model"] is not None:
+            self.host_set = set(state["model"]["host_set"])
+        super()._restore_state(state)
+
+
+class TripleStepSlave(SampledControllerSlave):
+    """pythonfmu slave of the triple-step controller (all four variants)."""
+
+    author = "clutch-fmu"
+    description = "Triple-step nonlinear position controller (Gao et al. 2014), sampled, with state observer"
+
+    def variables(self) -> list[Variable]:
+        return triple_step_variables(self.nominal)
+
+    def check_parameter(self, name, value):
+        value = super().check_parameter(name, value)
+        if name == "variant" and not 0 <= value < len(VARIANTS):
+            raise self.fail(f"variant must be 0..{len(VARIANTS) - 1} ({', '.join(VARIANTS)}), got {value}")
+        if name == "observer_substeps" and not value >= 1:
+            raise self.fail(f"observer_substeps must be >= 1, got {value}")
+        return value
+
+    def build_controller(self, settings: ControllerSettings) -> TripleStepController:
+        variant = VARIANTS[self.variant]
+        preset = settings.variants[variant]
+        for name in GAIN_UNITS:  # gains the host did not set follow the variant
+            if name not in self.host_set:
+                setattr(self, name, getattr(preset, name))
+        gains = LawGains(**{name: getattr(self, name) for name in GAIN_UNITS})
+        observer = dataclasses.replace(
+            settings.observer,
+            substeps=int(self.observer_substeps),
+            linearization_position=self.observer_linearization_position,
+            force_noise=self.observer_force_noise,
+            voltage_noise=self.observer_voltage_noise,
+            disturbance_noise=self.observer_disturbance_noise,
+            position_noise=self.sensor_position_noise,
+            current_noise=self.sensor_current_noise,
+        )
+        setpoint = dataclasses.replace(
+            settings.setpoint, pole=self.setpoint_pole, jump_threshold=self.jump_threshold
+        )
+        settings = dataclasses.replace(settings, observer=observer, setpoint=setpoint)
+        try:
+            return TripleStepController(settings, variant, gains, self.sensor_noise_model())
+        except ClutchFmuError as exc:
+            raise self.fail(str(exc)) from None
+
+    def after_sample(self) -> None:
+        ctrl = self.controller
+        if ctrl.uses_observer:
+            _, self.velocity_estimate, _, self.force_estimate = ctrl.observer.state
+        else:
+            self.velocity_estimate = ctrl.speed
+            self.force_estimate = 0.0
+
+
+class PidSlave(SampledControllerSlave):
+    """pythonfmu slave of the PID baseline."""
+
+    author = "clutch-fmu"
+    description = "PID baseline of Gao et al. 2014 (gains in percent duty), sampled"
+
+    def variables(self) -> list[Variable]:
+        return pid_variables(self.nominal)
+
+    def build_controller(self, settings: ControllerSettings) -> PidController:
+        pid = dataclasses.replace(
+            settings.pid,
+            kp=self.kp,
+            ki=self.ki,
+            kd=self.kd,
+            derivative_filter_time=self.derivative_filter_time,
+            anti_windup_time=self.anti_windup_time,
+            literal_gains=bool(self.literal_gains),
+        )
+        for name in ("derivative_filter_time", "anti_windup_time"):
+            if not getattr(pid, name) > 0.0:
+                raise self.fail(f"{name} must be > 0 s, got {getattr(pid, name)}")
+        return PidController(dataclasses.replace(settings, pid=pid), self.sensor_noise_model())

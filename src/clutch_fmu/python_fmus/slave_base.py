@@ -1,0 +1,257 @@
+"""What every clutch-fmu slave shares: variables from a `Variable` list, checked setters, the FMI
+phase, and an honest FMU state (every value plus the domain object's snapshot).
+
+Errors: bad input raises `ClutchFmuError` inside the slave; the FMI entry points here catch it, log
+its message with status fmi2Error and return normally (a rejected value is not stored, a failed
+step returns False). The FMU's status shim (`shim/status_shim.c`) turns that call's status into
+fmi2Error. Any other exception is a bug and stays fmi2Fatal: pythonfmu then discards the instance.
+
+Fast calls: right after pythonfmu constructs a slave (fmi2Instantiate, fmi2Reset) the shim takes
+`claim_fast_calls()` from this module and from then on calls `get_real`, `set_real` and `do_step`
+itself, without pythonfmu's per-call glue (the shim's docstring says why and how).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import weakref
+from typing import Any
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real
+
+from ..errors import ClutchFmuError
+from ..fmi_export.variables import Variable
+
+_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+INSTANTIATED, INITIALIZING, STEPPING, TERMINATED = "instantiated", "initialization", "stepping", "terminated"
+PHASES = {phase: phase for phase in (INSTANTIATED, INITIALIZING, STEPPING, TERMINATED)}
+_constructed = threading.local()  # .slave: weak reference to the slave constructed last on this thread
+
+
+def claim_fast_calls() -> tuple | None:
+    """(get_real, set_real, do_step, log_queue) of the slave constructed last on this thread, once;
+    None if there is none. The status shim calls this right after pythonfmu made the instance, on
+    the same thread, so it gets that instance's methods (a weak reference: never keeps one alive)."""
+    ref = getattr(_constructed, "slave", None)
+    _constructed.slave = None
+    slave = ref() if ref is not None else None
+    if slave is None:
+        return None
+    return slave.get_real, slave.set_real, slave.do_step, slave.log_queue
+
+
+class SlaveBase(Fmi2Slave):
+    """Base of the project's slaves. Subclasses provide `variables()`, `configure()`, `snapshot()`,
+    `restore()`, `refresh_outputs()` and `advance()`; attribute names equal variable names."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        _constructed.slave = weakref.ref(self)
+        self.phase = INSTANTIATED
+        self.start_time = 0.0
+        self.interface: tuple[Variable, ...] = tuple(self.variables())
+        self.by_name = {v.name: v for v in self.interface}
+        self._real_names: dict[int, str] = {}
+        self._real_setters: dict[int, Any] = {}
+        self._plain_inputs: dict[int, str] = {}  # Real inputs with no `on_input` hook
+        for v in self.interface:
+            setattr(self, v.name, v.start if v.start is not None else (0.0 if v.type == "Real" else 0))
+            if v.causality in ("input", "parameter"):
+                setter = self._setter(v)
+            else:
+                setter = self._refuse_setter(v)
+            variable = _TYPES[v.type](
+                v.name, causality=Fmi2Causality[v.causality],
+                variability=Fmi2Variability[v.resolved_variability], setter=setter)
+            self.register_variable(variable, nested=False)
+            if v.type == "Real":
+                self._real_names[variable.value_reference] = v.name
+                self._real_setters[variable.value_reference] = setter
+                if v.causality == "input" and v.name not in self.feedthrough_inputs:
+                    self._plain_inputs[variable.value_reference] = v.name
+
+    # -- the hot path: pythonfmu calls these at every communication step -----------------------
+    def get_real(self, vrs: list[int]) -> list[float]:
+        """Values by value reference; pythonfmu's version type-checks each one (3x slower)."""
+        names = self._real_names
+        try:
+            return [getattr(self, names[vr]) for vr in vrs]
+        except KeyError as exc:
+            self.report(self.fail(f"getReal: value reference {exc.args[0]} is not a Real variable"))
+            return [0.0] * len(vrs)
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        """Inputs without a hook and with a finite value are stored directly; everything else goes
+        through its variable's setter (checks, hooks, error reports)."""
+        plain, setters = self._plain_inputs, self._real_setters
+        for vr, value in zip(vrs, values, strict=True):
+            name = plain.get(vr)
+            if name is not None and value - value == 0.0:  # finite
+                setattr(self, name, value)
+                continue
+            setter = setters.get(vr)
+            if setter is None:
+                self.report(self.fail(f"setReal: value reference {vr} is not a Real variable"))
+            else:
+                setter(value)
+
+    # -- to be provided by subclasses ---------------------------------------------------------
+    def variables(self) -> list[Variable]:
+        raise NotImplementedError
+
+    def configure(self) -> None:
+        """Build the domain objects from the current parameter values; raise ClutchFmuError if invalid."""
+        raise NotImplementedError
+
+    def refresh_outputs(self) -> None:
+        raise NotImplementedError
+
+    def snapshot(self) -> dict:
+        raise NotImplementedError
+
+    def restore(self, snap: dict) -> None:
+        raise NotImplementedError
+
+    def advance(self, current_time: float, step_size: float) -> None:
+        """Integrate one communication step; raise ClutchFmuError if it cannot be taken."""
+        raise NotImplementedError
+
+    def check_parameter(self, name: str, value: Any) -> Any:
+        """Check one parameter value as it is set; return the value to store. Raise a
+        ClutchFmuError that names this instance (`self.fail`) if it is invalid."""
+        return value
+
+    # -- errors -------------------------------------------------------------------------------
+    def fail(self, message: str) -> ClutchFmuError:
+        """An error naming this instance; `raise self.fail(...)`."""
+        return ClutchFmuError(f"{self.instance_name}: {message}")
+
+    def report(self, exc: ClutchFmuError) -> None:
+        """Log the error with status fmi2Error (the shim then returns fmi2Error for this call)."""
+        message = str(exc)
+        if not message.startswith(f"{self.instance_name}:"):
+            message = f"{self.instance_name}: {message}"
+        self.log(message, Fmi2Status.error)
+
+    # -- setters ------------------------------------------------------------------------------
+    def _setter(self, v: Variable):
+        if v.causality == "input":
+            return self._input_setter(v)
+        name, is_real = v.name, v.type == "Real"
+
+        def set_parameter(value):
+            try:
+                if is_real and not math.isfinite(value):
+                    raise self.fail(f"{name} = {value} is not a finite number")
+                if self.phase not in (INSTANTIATED, INITIALIZING):
+                    raise self.fail(f"{name} is a fixed parameter: set it before or in initialization")
+                setattr(self, name, self.check_parameter(name, value))
+                if self.phase == INITIALIZING:
+                    self._try_configure()
+            except ClutchFmuError as exc:
+                self.report(exc)
+
+        return set_parameter
+
+    def _input_setter(self, v: Variable):
+        """Inputs are set at every communication step: check finiteness only, call `on_input` only
+        for the inputs listed in `feedthrough_inputs` (outputs that depend on them directly)."""
+        name, is_real = v.name, v.type == "Real"
+        hook = self.on_input if name in self.feedthrough_inputs else None
+
+        def set_input(value):
+            if is_real and value - value != 0.0:  # NaN or infinite
+                self.report(self.fail(f"{name} = {value} is not a finite number"))
+                return
+            setattr(self, name, value)
+            if hook is not None:
+                hook(name)
+
+        return set_input
+
+    def _refuse_setter(self, v: Variable):
+        def refuse(_value):
+            self.report(self.fail(f"{v.name} is an {v.causality} and cannot be set"))
+        return refuse
+
+    feedthrough_inputs: frozenset[str] = frozenset()
+
+    def on_input(self, name: str) -> None:
+        """Hook after an input named in `feedthrough_inputs` was set."""
+
+    # -- FMI phases ---------------------------------------------------------------------------
+    def setup_experiment(self, start_time: float = 0.0, *args) -> None:
+        self.start_time = float(start_time)
+
+    def enter_initialization_mode(self, *args) -> None:
+        self.phase = INITIALIZING
+        self._try_configure()
+
+    def exit_initialization_mode(self) -> None:
+        try:
+            self.configure()  # raises with the reason if the parameters are invalid
+        except ClutchFmuError as exc:
+            self.report(exc)
+            return
+        self.refresh_outputs()
+        self.phase = STEPPING
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            self.advance(current_time, step_size)
+        except ClutchFmuError as exc:
+            self.report(exc)
+            return False
+        return True
+
+    def terminate(self) -> None:
+        self.phase = TERMINATED
+
+    def _try_configure(self) -> None:
+        """Reconfigure during initialization so outputs follow parameters; errors wait for exit."""
+        try:
+            self.configure()
+            self.refresh_outputs()
+        except ClutchFmuError:
+            pass
+
+    def check_step(self, current_time: float, step_size: float, model_time: float) -> None:
+        """Refuse a step out of phase, of non-positive size, or from a time the model is not at."""
+        if (self.phase is STEPPING and step_size > 0.0
+                and abs(current_time - model_time) <= 1e-9 * max(1.0, abs(model_time))):
+            return
+        if self.phase != STEPPING:
+            raise self.fail(f"doStep called in phase '{self.phase}' (exit initialization mode first)")
+        if not step_size > 0.0:
+            raise self.fail(f"communication step size must be > 0 s, got {step_size}")
+        if abs(current_time - model_time) > 1e-9 * max(1.0, abs(model_time)):
+            raise self.fail(f"doStep from t = {current_time!r} s, but the model is at t = {model_time!r} s")
+
+    # -- FMU state ----------------------------------------------------------------------------
+    def _get_fmu_state(self) -> dict:
+        return {
+            "phase": self.phase,
+            "start_time": self.start_time,
+            "values": {v.name: getattr(self, v.name) for v in self.interface},
+            "model": self.snapshot() if self.phase in (INITIALIZING, STEPPING) else None,
+        }
+
+    def _set_fmu_state(self, state: dict) -> None:
+        try:
+            self._restore_state(state)
+        except (ClutchFmuError, KeyError, TypeError, ValueError) as exc:
+            self.report(self.fail(f"invalid FMU state: {exc}"))
+
+    def _restore_state(self, state: dict) -> None:
+        for name, value in state["values"].items():
+            setattr(self, name, value)
+        self.phase = PHASES[state["phase"]]  # the module's own string objects: hot paths compare with `is`
+        self.start_time = state["start_time"]
+        if state["model"] is not None:
+            self.configure()
+            self.restore(state["model"])
+        for name, value in state["values"].items():  # outputs exactly as saved
+            setattr(self, name, value)

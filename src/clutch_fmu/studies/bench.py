@@ -1,0 +1,381 @@
+"""`clutch-fmu bench`: wall seconds per simulated second of the step-0-10-11-0 clutch loop, five ways,
+in one run on one machine.
+
+    a  master     our cosim master, the Python plant and triple-step controller FMUs (models/systems/
+                  clutch_loop.ssd), Gauss-Seidel at 1 ms: the stepping, not the instantiation
+    b  libcosim   the same FMUs and connections in libcosimpy (fixed-step, Jacobi): initialization
+                  and stepping, not the loading
+    c  fmpy       a hand-written loop of fmpy FMU2Slave getReal/setReal/doStep on the same FMUs
+    d  plain      the monolithic plain-Python closed loop of the same model code, no FMI
+    e  c-plant    the master with the C plant ClutchActuatorC swapped in (--replace/--map)
+
+Each way runs in its own child process (a crash or a leak cannot touch the others, and its peak
+resident memory is its own); the children set up first (and run one warm-up repetition), then take
+their `repeat` repetitions in turn, a c d e a c d e ..., so a slow spell of this shared machine falls
+on every way alike instead of on one. The table shows the median, min and max, the ratios
+a/b, a/c, a/d, a/e against the aims, the plant's solver work per simulated second and each child's
+peak memory. `--scaling` adds the sweep's runs per second on 1 and 2 Dask workers. Nothing is
+asserted: the numbers are printed, and returned by `run_bench`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+SCENARIO = "step-0-10-11-0"
+WAYS = ("master", "libcosim", "fmpy", "plain", "c-plant")
+LETTER = dict(zip(WAYS, "abcde", strict=True))
+C_PLANT_MAP = {"duty_percent": "u", "pos_mm": "position", "current_A": "current"}
+AIMS = {"libcosim": 1.0, "fmpy": 1.1, "plain": 1.5}  # a/x at most
+REAL_TIME_FACTOR_AIM = 20.0  # the closed loop through the master at least this much faster than real time
+
+
+@dataclass
+class Way:
+    """One way's measurement: wall seconds per simulated second of each repetition, or why not."""
+
+    name: str
+    walls: list[float] = field(default_factory=list)
+    peak_mib: float | None = None
+    error: str | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def median(self) -> float | None:
+        return statistics.median(self.walls) if self.walls else None
+
+
+@dataclass
+class BenchResult:
+    scenario: str
+    stop_time: float
+    repeat: int
+    ways: dict[str, Way]
+
+    def ratio(self, way: str) -> float | None:
+        """a/x: the master's median over way x's median."""
+        a, x = self.ways["master"].median, self.ways[way].median
+        return a / x if a is not None and x else None
+
+    @property
+    def real_time_factor(self) -> float | None:
+        a = self.ways["master"].median
+        return 1.0 / a if a else None
+
+    def fastest_ratio(self, way: str) -> float | None:
+        """a/x of the fastest repetitions (timeit's estimate: noise only ever adds time)."""
+        a, x = self.ways["master"].walls, self.ways[way].walls
+        return min(a) / min(x) if a and x else None
+
+
+# -- the five ways (each runs in a child: `python -m clutch_fmu.studies.bench --child WAY ...`) -------
+def _loop(fmu_dir: Path, plant: str):
+    from cosim.master.system import System
+
+    from ..plant.parameters import models_dir
+
+    replace = {"Controller": fmu_dir / "TripleStepController.fmu",
+               "Plant": (fmu_dir / "ClutchActuatorC.fmu", C_PLANT_MAP) if plant == "c" else
+               fmu_dir / "ClutchActuator.fmu"}
+    return System.load(models_dir() / "systems" / "clutch_loop.ssd", replace=replace)
+
+
+def _reference_points(scenario) -> list[tuple[float, float]]:
+    return list(zip(scenario.times, scenario.values, strict=True))
+
+
+# Each way is a generator: it sets up (loads, instantiates), then yields (wall seconds per simulated
+# second, extra) once per repetition, as long as it is asked.
+Repetitions = Iterator[tuple[float, dict]]
+
+
+def way_master(fmu_dir: Path, plant: str = "python") -> Repetitions:
+    from .scenarios import load_scenario
+
+    scenario = load_scenario(SCENARIO)
+    with _loop(fmu_dir, plant) as system:
+        while True:
+            result = system.run(scenario.stop_time, inputs={"position_ref": scenario.reference},
+                                record=["position"])
+            final = float(result.data["position"][-1])
+            yield result.wall_time / scenario.stop_time, {"final_position": final}
+
+
+def way_libcosim(fmu_dir: Path) -> Repetitions:
+    from cosim.libcosim_timing import available, time_plan
+
+    from .scenarios import load_scenario
+
+    reason = available()
+    if reason:
+        raise RuntimeError(reason)
+    scenario = load_scenario(SCENARIO)
+    with _loop(fmu_dir, "python") as system:
+        while True:
+            wall = time_plan(system.plan, {"position_ref": _reference_points(scenario)}, scenario.stop_time)
+            yield wall / scenario.stop_time, {}
+
+
+def way_fmpy(fmu_dir: Path) -> Repetitions:
+    """Gauss-Seidel by hand with fmpy's FMU2Slave convenience calls (what a user would write); the
+    instances are made once and fmi2Reset between repetitions (pythonfmu finalizes its interpreter
+    when the last instance of a process is freed)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from .scenarios import load_scenario
+
+    scenario = load_scenario(SCENARIO)
+    step = 1e-3
+    n = round(scenario.stop_time / step)
+    slaves, vr = {}, {}
+    for name in ("ClutchActuator", "TripleStepController"):
+        path = str(fmu_dir / f"{name}.fmu")
+        md = read_model_description(path)
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        slave.instantiate()
+        slaves[name], vr[name] = slave, {v.name: v.valueReference for v in md.modelVariables}
+    plant, ctrl = slaves["ClutchActuator"], slaves["TripleStepController"]
+    pv, cv = vr["ClutchActuator"], vr["TripleStepController"]
+    p_out, c_in = [pv["position"], pv["current"]], [cv["position_ref"], cv["position"], cv["current"]]
+    u_ref, p_u = [cv["u"]], [pv["u"]]
+    for k in itertools.count():
+        for slave in slaves.values():
+            if k:
+                slave.reset()
+            slave.setupExperiment(startTime=0.0)
+            slave.enterInitializationMode()
+        ctrl.setReal([cv["position_ref"]], [scenario.reference(0.0)])
+        plant.exitInitializationMode()
+        ctrl.exitInitializationMode()
+        begin = time.perf_counter()
+        for i in range(n):
+            t = i * step
+            position, current = plant.getReal(p_out)
+            ctrl.setReal(c_in, [scenario.reference(t), position, current])
+            plant.setReal(p_u, ctrl.getReal(u_ref))
+            plant.doStep(t, step)
+            ctrl.doStep(t, step)
+        wall = (time.perf_counter() - begin) / scenario.stop_time
+        yield wall, {"final_position": float(plant.getReal([pv["position"]])[0])}
+
+
+def way_plain(_fmu_dir: Path) -> Repetitions:
+    from ..control.settings import load_controller
+    from ..plant.actuator import DEFAULT_TOLERANCES, REGULARIZED, ActuatorPlant
+    from .closed_loop import run_closed_loop
+    from .scenarios import load_scenario
+
+    scenario = load_scenario(SCENARIO)
+    settings = load_controller()
+    while True:
+        plant = ActuatorPlant(settings.plant, REGULARIZED, DEFAULT_TOLERANCES)
+        timing: dict = {}
+        data = run_closed_loop(scenario, "default", settings=settings, plant=plant, timing=timing)
+        wall = timing["stepping"] / scenario.stop_time  # the stepping, as (a): not the controller's setup
+        s = plant.stats
+        yield wall, {"solver_steps_per_s": s.steps / scenario.stop_time,
+                     "rejected_steps_per_s": s.rejected / scenario.stop_time,
+                     "rhs_evaluations_per_s": s.rhs_evaluations / scenario.stop_time,
+                     "jacobian_evaluations_per_s": s.jacobian_evaluations / scenario.stop_time,
+                     "final_position": float(data["position"][-1])}
+
+
+RUNNERS = {"master": way_master, "libcosim": way_libcosim, "fmpy": way_fmpy, "plain": way_plain,
+           "c-plant": lambda d: way_master(d, plant="c")}
+
+
+def _child(way: str, fmu_dir: str) -> None:
+    """One way in this process: set up, say `ready`, then one repetition per `go` line on stdin, each
+    answered by one JSON line; at end of input the peak memory. Every failure is one JSON line."""
+    def say(record: dict) -> None:
+        sys.stdout.write(json.dumps(record) + "\n")
+        sys.stdout.flush()
+
+    try:
+        repetitions = RUNNERS[way](Path(fmu_dir))
+        first = next(repetitions)  # the setup and a warm-up repetition, not counted
+        say({"ready": True, "extra": first[1]})
+        for _ in sys.stdin:
+            wall, extra = next(repetitions)
+            say({"wall": wall, "extra": extra})
+    except Exception as exc:  # noqa: BLE001 - reported by the parent, the other ways still run
+        say({"error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"})
+    say({"peak_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss})
+    os._exit(0)  # no interpreter teardown with FMUs and libcosim loaded: its crash is not a result
+
+
+class _Child:
+    """A way's child process, driven one repetition at a time."""
+
+    def __init__(self, way: str, fmu_dir: Path):
+        self.way = Way(way)
+        cmd = [sys.executable, "-m", "clutch_fmu.studies.bench", "--child", way, str(fmu_dir)]
+        self.stderr = tempfile.TemporaryFile(mode="w+")  # a file, not a pipe: it cannot fill up and block
+        self.process = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                        stderr=self.stderr, text=True)
+
+    def _answer(self) -> dict | None:
+        line = self.process.stdout.readline()
+        while line and not line.startswith("{"):  # something the way itself printed
+            line = self.process.stdout.readline()
+        if not line:
+            self.process.wait()
+            self.stderr.seek(0)
+            tail = " | ".join(self.stderr.read().strip().splitlines()[-3:])
+            self.way.error = f"the child process failed (exit {self.process.returncode}): {tail}"
+            return None
+        record = json.loads(line)
+        if "error" in record:
+            self.way.error = record["error"]
+            return None
+        return record
+
+    def ready(self) -> None:
+        record = self._answer()
+        if record is not None:
+            self.way.extra = record["extra"]
+
+    def repetition(self) -> None:
+        if self.way.error is not None:
+            return
+        self.process.stdin.write("go\n")
+        self.process.stdin.flush()
+        record = self._answer()
+        if record is not None:
+            self.way.walls.append(record["wall"])
+            self.way.extra = record["extra"]
+
+    def finish(self, timeout: float) -> Way:
+        """End of input: the child reports its peak memory and exits."""
+        self.process.stdin.close()
+        out = self.process.stdout.read()  # through the reader's buffer, which may hold the last line
+        try:
+            self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+            self.way.error = self.way.error or f"no end within {timeout:g} s"
+        self.stderr.close()
+        for line in out.splitlines():
+            if line.startswith('{"peak_kib"'):
+                self.way.peak_mib = json.loads(line)["peak_kib"] / 1024.0
+        return self.way
+
+
+def measure_ways(ways: tuple[str, ...], fmu_dir: Path, repeat: int, timeout: float = 600.0) -> dict[str, Way]:
+    """The ways in their own child processes, all set up first, then their repetitions interleaved
+    (a, c, d, ... a, c, d, ...) so that a slow spell of the machine falls on every way alike."""
+    children = [_Child(way, fmu_dir) for way in ways]
+    for child in children:
+        child.ready()
+    for _ in range(repeat):
+        for child in children:
+            child.repetition()
+    return {child.way.name: child.finish(timeout) for child in children}
+
+
+def run_bench(fmu_dir: Path | None = None, repeat: int = 5, ways: tuple[str, ...] = WAYS) -> BenchResult:
+    """Every way, measured in its own child process (the FMUs built first if stale)."""
+    from ..build import ensure_built
+    from ..plant.parameters import models_dir
+    from .scenarios import load_scenario
+
+    fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus").resolve()
+    results = measure_ways(tuple(w for w in WAYS if w in ways), fmu_dir, repeat)
+    for way in WAYS:
+        results.setdefault(way, Way(way, error="not asked for (--ways)"))
+    return BenchResult(SCENARIO, load_scenario(SCENARIO).stop_time, repeat, results)
+
+
+def bench_table(result: BenchResult) -> str:
+    lines = [f"clutch loop {result.scenario} ({result.stop_time:g} s simulated, 1 ms), {result.repeat} "
+             f"repetitions per way; wall seconds per simulated second",
+             f"  {'way':12} {'median':>8} {'min':>8} {'max':>8} {'peak MiB':>9}"]
+    for way in WAYS:
+        w = result.ways[way]
+        label = f"{LETTER[way]} {way}"
+        if w.error:
+            lines.append(f"  {label:12} not measured: {w.error}")
+            continue
+        peak = f"{w.peak_mib:9.0f}" if w.peak_mib is not None else " " * 9
+        lines.append(f"  {label:12} {w.median:8.4f} {min(w.walls):8.4f} {max(w.walls):8.4f} {peak}")
+    lines.append("  ratios (a/x: below 1 the master is faster)")
+    for way in WAYS[1:]:
+        r = result.ratio(way)
+        aim = AIMS.get(way)
+        verdict = "" if r is None or aim is None else f"  aim <= {aim:g}: {'met' if r <= aim else 'MISSED'}"
+        lines.append(f"    a/{LETTER[way]} {way:9} " + ("-" if r is None else f"{r:.3f}") + verdict)
+    fastest = [(way, result.fastest_ratio(way)) for way in WAYS[1:]]
+    if any(r is not None for _, r in fastest):
+        walls = result.ways["master"].walls
+        lines.append("  of the fastest repetitions: " + ", ".join(
+            f"a/{LETTER[way]} {r:.3f}" for way, r in fastest if r is not None)
+            + (f"; {1.0 / min(walls):.1f}x real time" if walls else ""))
+    rtf = result.real_time_factor
+    if rtf is not None:
+        lines.append(f"  the master's closed loop runs {rtf:.1f}x faster than real time (aim >= "
+                     f"{REAL_TIME_FACTOR_AIM:g}: {'met' if rtf >= REAL_TIME_FACTOR_AIM else 'MISSED'})")
+    work = result.ways["plain"].extra
+    if "solver_steps_per_s" in work:
+        lines.append(f"  plant solver per simulated second: {work['solver_steps_per_s']:.0f} accepted and "
+                     f"{work['rejected_steps_per_s']:.0f} rejected Rodas3 steps, "
+                     f"{work['rhs_evaluations_per_s']:.0f} RHS and "
+                     f"{work['jacobian_evaluations_per_s']:.0f} Jacobian evaluations")
+    return "\n".join(lines)
+
+
+def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--repeat", type=int, default=5, help="repetitions per way (default 5)")
+    parser.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/, built when stale)")
+    parser.add_argument("--ways", nargs="+", choices=WAYS, default=list(WAYS), help="the ways to measure")
+    parser.add_argument("--json", type=Path, metavar="FILE", help="also write the measurements as JSON")
+    parser.add_argument("--scaling", action="store_true",
+                        help="also the sweep's runs per second on a Dask LocalCluster of 1 and 2 workers, "
+                             "and the parallel efficiency (about 15 s)")
+
+
+def run_bench_command(args: argparse.Namespace) -> int:
+    if args.repeat < 1:
+        print("clutch-fmu: error: --repeat must be >= 1", file=sys.stderr)
+        return 2
+    result = run_bench(Path(args.fmus) if args.fmus else None, args.repeat, tuple(args.ways))
+    print(bench_table(result))
+    scaling = None
+    if args.scaling:
+        from .sweep import measure_scaling
+
+        scaling = measure_scaling(Path(args.fmus) if args.fmus else None, echo=False)
+        print(f"  {scaling.line()}")
+    if args.json:
+        args.json.write_text(json.dumps({
+            "scenario": result.scenario, "stop_time": result.stop_time, "repeat": result.repeat,
+            "ways": {w.name: {"walls": w.walls, "median": w.median, "peak_mib": w.peak_mib, "error": w.error,
+                              **w.extra} for w in result.ways.values()},
+            "ratios": {f"a/{LETTER[w]}": result.ratio(w) for w in WAYS[1:]},
+            "ratios_fastest": {f"a/{LETTER[w]}": result.fastest_ratio(w) for w in WAYS[1:]},
+            "real_time_factor": result.real_time_factor,
+            "scaling": None if scaling is None else {
+                "runs": scaling.runs, "runs_per_second_1": scaling.runs_per_second_1,
+                "runs_per_second_2": scaling.runs_per_second_2, "efficiency": scaling.efficiency}},
+            indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "--child":
+        _child(sys.argv[2], sys.argv[3])
+    sys.exit("usage: python -m clutch_fmu.studies.bench --child WAY FMU_DIR (run by clutch-fmu bench)")

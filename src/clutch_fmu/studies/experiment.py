@@ -1,0 +1,268 @@
+"""One scenario through the FMUs and the cosim master: `clutch-fmu run SCENARIO`.
+
+The clutch loop `models/systems/clutch_loop.ssd` is loaded with its two units pointed at the FMUs in
+`fmus/` (built first if missing or older than the code and data they are built from); the controller
+is the TripleStepController FMU with its `variant`, or the PIDController FMU swapped in. The plant
+starts at rest on the scenario's first reference with the current whose thrust balances the spring
+there. A mismatch perturbs only the plant's parameters (the controller keeps its nominal model); the
+battery voltage reaches the controller's `battery_voltage` input when it is measured, else the
+controller assumes the nominal 12 V.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..build import ensure_built
+from ..errors import ParameterError
+from ..plant.dynamics import ActuatorModel
+from ..plant.parameters import ActuatorParameters, load_actuator, models_dir
+from .closed_loop import CONTROLLERS, holding_current
+from .metrics import SegmentMetrics, SineMetrics, scenario_metrics
+from .scenarios import Scenario, load_scenario
+
+if TYPE_CHECKING:
+    from cosim.master.system import Result, System
+
+RESULT_COLUMNS = ("time", "reference", "position", "velocity", "current", "u")
+VARIANT_CODES = {"default": 0, "paper": 1, "full": 2, "filtered": 3}
+FRICTION_KEYS = ("coulomb_friction", "motor_friction_torque", "viscous_friction", "load_friction_slope")
+SPRING_KEYS = ("spring_c0", "spring_c1", "spring_c2", "spring_c3")
+_MISMATCH_KEYS = ("mass", "friction", "vbat", "spring", "inductance")
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    """Plant perturbations: relative mass, friction and inductance changes, a factor on the spring
+    polynomial, an absolute battery voltage [V]."""
+
+    mass: float = 0.0  # relative: +0.2 is +20 % (mass and rotor inertia)
+    friction: float = 0.0  # relative, on every friction parameter
+    battery_voltage: float | None = None  # V; None: the nominal
+    battery_measured: bool = True
+    spring_scale: float = 1.0  # factor on spring_c0..spring_c3 (the contact point, a root, stays)
+    inductance: float = 0.0  # relative
+
+    @classmethod
+    def parse(cls, text: str | None, battery_measured: bool = True) -> Mismatch:
+        """From `mass=+20%,friction=-50%,vbat=10,spring=x1.1,inductance=+20%`: mass, friction and
+        inductance in percent, vbat in volts, spring as a factor (`x1.1`) or in percent (`+10%`)."""
+        values: dict[str, float] = {}
+        for item in filter(None, (text or "").split(",")):
+            key, sep, value = item.partition("=")
+            key, value = key.strip(), value.strip()
+            if not sep or key not in _MISMATCH_KEYS:
+                raise ParameterError(
+                    f"--mismatch: '{item}' is not mass=..%, friction=..%, vbat=..V, spring=x.. "
+                    "or inductance=..%"
+                )
+            try:
+                if key == "vbat":
+                    values["battery_voltage"] = float(value.rstrip("V"))
+                elif key == "spring" and value[:1] in ("x", "*"):
+                    values["spring_scale"] = float(value[1:])
+                elif not value.endswith("%"):
+                    raise ValueError
+                elif key == "spring":
+                    values["spring_scale"] = 1.0 + float(value[:-1]) / 100.0
+                else:
+                    values[key] = float(value[:-1]) / 100.0
+            except ValueError:
+                raise ParameterError(
+                    f"--mismatch: '{item}': give mass, friction and inductance in percent (mass=+20%), "
+                    "vbat in volts (vbat=10), spring as a factor (spring=x1.1) or in percent"
+                ) from None
+        return cls(**values, battery_measured=battery_measured)
+
+    def apply(self, params: ActuatorParameters, origin: str = "--mismatch") -> ActuatorParameters:
+        """The perturbed, validated plant parameters (`origin` names the source in errors)."""
+        changes = {}
+        if self.mass:
+            changes.update(
+                mass=params.mass * (1 + self.mass), rotor_inertia=params.rotor_inertia * (1 + self.mass)
+            )
+        if self.friction:
+            changes.update({k: getattr(params, k) * (1 + self.friction) for k in FRICTION_KEYS})
+        if self.battery_voltage is not None:
+            changes["battery_voltage"] = self.battery_voltage
+        if self.spring_scale != 1.0:
+            changes.update({k: getattr(params, k) * self.spring_scale for k in SPRING_KEYS})
+        if self.inductance:
+            changes["inductance"] = params.inductance * (1 + self.inductance)
+        return params.replace(origin, **changes) if changes else params
+
+    def label(self) -> str:
+        parts = [
+            f"mass {self.mass:+.0%}" if self.mass else "",
+            f"friction {self.friction:+.0%}" if self.friction else "",
+            f"vbat {self.battery_voltage:g} V ({'measured' if self.battery_measured else 'unknown'})"
+            if self.battery_voltage is not None
+            else "",
+            f"spring x{self.spring_scale:g}" if self.spring_scale != 1.0 else "",
+            f"inductance {self.inductance:+.0%}" if self.inductance else "",
+        ]
+        return ", ".join(p for p in parts if p) or "nominal"
+
+
+@dataclass
+class Run:
+    scenario: Scenario
+    controller: str
+    mismatch: Mismatch
+    data: np.ndarray  # RESULT_COLUMNS, SI
+    metrics: list[SegmentMetrics] | SineMetrics = field(default_factory=list)
+
+    def metrics_json(self) -> dict:
+        body = (
+            [m.to_mm_dict() for m in self.metrics]
+            if isinstance(self.metrics, list)
+            else self.metrics.to_mm_dict()
+        )
+        return {
+            "scenario": self.scenario.name,
+            "controller": self.controller,
+            "mismatch": self.mismatch.label(),
+            "segments" if isinstance(self.metrics, list) else "sine": body,
+        }
+
+
+def loop_system_path() -> Path:
+    """The clutch loop's system file, `models/systems/clutch_loop.ssd`."""
+    return models_dir() / "systems" / "clutch_loop.ssd"
+
+
+def loop_replacements(controller: str, fmu_dir: Path) -> dict[str, Path]:
+    """The loop's units pointed at the FMUs in `fmu_dir` for `controller` (pid: the PIDController)."""
+    if controller not in CONTROLLERS:
+        raise ParameterError(f"unknown controller '{controller}': choose one of {', '.join(CONTROLLERS)}")
+    fmu_dir = Path(fmu_dir)
+    controller_fmu = "PIDController.fmu" if controller == "pid" else "TripleStepController.fmu"
+    return {"Plant": fmu_dir / "ClutchActuator.fmu", "Controller": fmu_dir / controller_fmu}
+
+
+def load_loop(controller: str, fmu_dir: Path, reuse_instances: bool = False) -> System:
+    """The clutch loop loaded with the FMUs for `controller` (no build); close it after use."""
+    from cosim.master.system import System
+
+    return System.load(
+        loop_system_path(), replace=loop_replacements(controller, fmu_dir), reuse_instances=reuse_instances
+    )
+
+
+def run_scenario(
+    name: str,
+    controller: str = "default",
+    mismatch: Mismatch | None = None,
+    fmu_dir: Path | None = None,
+    sensor_noise: bool = False,
+    system: System | None = None,
+    noise_seed: int | None = None,
+) -> Run:
+    """Simulate a scenario with a controller through the FMUs and the master at 1 ms; with
+    `sensor_noise` the controller's sensors add seeded noise (2 um, 50 mA rms) before its ADC
+    (`noise_seed`: its seed, default the FMU's). `system`: an already loaded clutch loop for this
+    controller (`load_loop`; kept open, not rebuilt: the same results as a fresh load)."""
+    if controller not in CONTROLLERS:
+        raise ParameterError(f"unknown controller '{controller}': choose one of {', '.join(CONTROLLERS)}")
+    scenario = load_scenario(name)
+    mismatch = mismatch or Mismatch()
+    nominal = load_actuator()
+    plant = mismatch.apply(nominal, f"plant mismatch {mismatch.label()}")
+    x0 = scenario.initial_position
+    plant_start = {"position_start": x0, "current_start": holding_current(ActuatorModel(plant), x0)}
+    plant_start.update({k: v for k, v in plant.values().items() if v != nominal.values()[k]})
+    controller_start: dict[str, object] = {}
+    if controller != "pid":
+        controller_start["variant"] = VARIANT_CODES[controller]
+    if sensor_noise:
+        controller_start["sensor_noise"] = True
+        if noise_seed is not None:
+            controller_start["noise_seed"] = int(noise_seed)
+    if mismatch.battery_measured:
+        controller_start["battery_voltage"] = plant.battery_voltage
+    if system is None:
+        fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus")
+        with load_loop(controller, fmu_dir) as loop:
+            result = _run_loop(loop, scenario, plant_start, controller_start)
+    else:
+        expected = {unit: path.name for unit, path in loop_replacements(controller, Path()).items()}
+        units = system.plan.units
+        loaded = {unit: units[unit].model.path.name for unit in expected if unit in units}
+        if loaded != expected:
+            raise ParameterError(f"run_scenario: the system given runs {loaded}, controller '{controller}' "
+                                 f"needs {expected}")
+        result = _run_loop(system, scenario, plant_start, controller_start)
+    raw = result.data
+    data = np.zeros(len(raw), dtype=[(c, float) for c in RESULT_COLUMNS])
+    for column, source in zip(RESULT_COLUMNS, raw.dtype.names, strict=True):
+        data[column] = raw[source]
+    metrics = scenario_metrics(scenario, data["time"], data["reference"], data["position"], data["u"])
+    return Run(scenario, controller, mismatch, data, metrics)
+
+
+def _run_loop(
+    system: System, scenario: Scenario, plant_start: dict[str, object], controller_start: dict[str, object]
+) -> Result:
+    return system.run(
+        scenario.stop_time,
+        inputs={"position_ref": scenario.reference},
+        record=[
+            "Controller.position_ref",
+            "Plant.position",
+            "Plant.velocity",
+            "Plant.current",
+            "Controller.u",
+        ],
+        start_values={"Plant": plant_start, "Controller": controller_start},
+    )
+
+
+def write_run(run: Run, out_dir: Path) -> None:
+    """results.csv (SI), metrics.json (mm, as people read), figure.png."""
+    from .figures import scenario_figure
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / "results.csv", "w", encoding="utf-8") as handle:
+        handle.write(
+            ",".join(
+                f"{c} [{u}]" for c, u in zip(RESULT_COLUMNS, ("s", "m", "m", "m/s", "A", "1"), strict=True)
+            )
+            + "\n"
+        )
+        for row in run.data:
+            handle.write(",".join(repr(float(v)) for v in row) + "\n")
+    (out_dir / "metrics.json").write_text(json.dumps(run.metrics_json(), indent=2) + "\n")
+    scenario_figure(run, out_dir / "figure.png")
+
+
+def read_results(path: Path) -> np.ndarray:
+    """results.csv back as a structured array with RESULT_COLUMNS."""
+    raw = np.genfromtxt(path, delimiter=",", skip_header=1)
+    return np.array([tuple(r) for r in raw], dtype=[(c, float) for c in RESULT_COLUMNS])
+
+
+def metrics_table(run: Run) -> str:
+    """The metrics in mm for the terminal."""
+    lines = [f"{run.scenario.name}, controller {run.controller}, plant {run.mismatch.label()}"]
+    if isinstance(run.metrics, SineMetrics):
+        lines.append(
+            f"  sine: peak error {run.metrics.peak_error * 1e3:.3f} mm, "
+            f"RMS error {run.metrics.rms_error * 1e3:.3f} mm"
+        )
+        return "\n".join(lines)
+    lines.append(
+        f"  {'step at [s]':>11} {'target [mm]':>11} {'settling [s]':>12} {'overshoot [mm]':>14} "
+        f"{'steady err [mm]':>15} {'dither [1/s]':>12}"
+    )
+    for m in run.metrics:
+        settle = "never" if m.settling_time is None else f"{m.settling_time:.3f}"
+        lines.append(
+            f"  {m.start:11.3f} {m.target * 1e3:11.2f} {settle:>12} {m.overshoot * 1e3:14.3f} "
+            f"{m.steady_state_error * 1e3:15.3f} {m.dither:12.1f}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,235 @@
+"""A vehicle launch through the FMUs and the master: `clutch-fmu run launch`.
+
+`models/systems/launch.ssd` links the triple-step controller, the actuator plant and the C vehicle
+driveline (its release force back as the plant's load, the plant's own spring left out). A launch
+file in `models/launches/` gives the clutch-position reference and the throttle (both linear
+between points, in mm and 1), the gear and the stop time; the actuator starts at rest on the first
+reference, the engine at idle, the vehicle at standstill.
+
+Metrics (SI; the table shows rpm, km/h, mm): lock-up time (the clutch slips no more from then on),
+slip energy dissipated in the clutch (the driveline's clutch_heat, checked against the recorded
+torque times slip), vehicle speed at 3 s, and whether and when the engine stalled (its speed fell
+below the driveline's stall speed).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..build import ensure_built
+from ..datafile import named_files, read_toml, resolve_named
+from ..errors import ParameterError
+from ..plant.dynamics import ActuatorModel
+from ..plant.parameters import load_actuator, models_dir
+from .closed_loop import holding_current
+from .scenarios import _check_keys, _number, _numbers, _string
+
+M_PER_MM = 1e-3
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
+LOCKED_SLIP = 1e-9  # rad/s: the driveline sets the slip to exactly 0 while locked
+SPEED_AT = 3.0  # s: the vehicle speed reported
+RECORD = {  # result column -> recorded variable
+    "clutch_ref": "Controller.position_ref",
+    "position": "Plant.position",
+    "current": "Plant.current",
+    "u": "Controller.u",
+    "throttle": "Driveline.throttle",
+    "engine_speed": "Driveline.engine_speed",
+    "vehicle_speed": "Driveline.vehicle_speed",
+    "slip_speed": "Driveline.clutch_slip_speed",
+    "clutch_torque": "Driveline.clutch_torque",
+    "clutch_capacity": "Driveline.clutch_capacity",
+    "release_force": "Driveline.release_force",
+    "clutch_heat": "Driveline.clutch_heat",
+}
+_KEYS = {"name", "description", "stop_time", "gear", "initial_position", "clutch_reference", "throttle"}
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Points joined linearly in time; the first value before the first time, the last after."""
+
+    times: tuple[float, ...]  # s
+    values: tuple[float, ...]  # SI
+
+    def __call__(self, t: float) -> float:
+        return float(np.interp(t, self.times, self.values))
+
+
+@dataclass(frozen=True)
+class Launch:
+    """A launch file in SI: clutch reference [m] and throttle [1] profiles, gear, stop time [s]."""
+
+    name: str
+    description: str
+    stop_time: float
+    gear: int
+    initial_position: float  # m
+    clutch_reference: Profile
+    throttle: Profile
+
+
+@dataclass(frozen=True)
+class LaunchMetrics:
+    """What a launch achieved, SI (speeds rad/s and m/s, energy J, times s)."""
+
+    lockup_time: float | None  # from then on the clutch did not slip; None: it never locked
+    slip_energy: float  # J, dissipated in the clutch (the driveline's own integral)
+    slip_energy_recorded: float  # J, the trapezoidal integral of |torque * slip| of the recording
+    vehicle_speed_at_3s: float | None  # m/s; None if the run is shorter than 3 s
+    engine_stalled: bool
+    stall_time: float | None  # s
+    min_engine_speed: float  # rad/s
+
+
+@dataclass
+class LaunchRun:
+    launch: Launch
+    data: np.ndarray  # columns time, then RECORD's
+    metrics: LaunchMetrics
+    stall_speed: float  # rad/s, the driveline's
+
+
+def launches_dir() -> Path:
+    return models_dir() / "launches"
+
+
+def launch_names() -> list[str]:
+    return named_files(launches_dir())
+
+
+def load_launch(name_or_path: str | Path) -> Launch:
+    """A launch by name (a file in models/launches/) or path, validated, in SI."""
+    path = resolve_named(name_or_path, launches_dir(), "launch")
+    data = read_toml(path, "launch")
+    _check_keys(path, data, _KEYS, "")
+    name = _string(path, data, "name")
+    if name != path.stem:
+        raise ParameterError(f"{path}: key 'name' must match the file name '{path.stem}', got '{name}'")
+    stop_time = _number(path, data, "stop_time")
+    if not stop_time > 0.0:
+        raise ParameterError(f"{path}: key 'stop_time' must be > 0 s, got {stop_time}")
+    gear = data.get("gear")
+    if isinstance(gear, bool) or not isinstance(gear, int) or gear < 0:
+        raise ParameterError(f"{path}: key 'gear' must be an integer >= 0, got {gear!r}")
+    reference = _profile(path, data, "clutch_reference", "mm", M_PER_MM)
+    return Launch(name, _string(path, data, "description"), stop_time, gear,
+                  _number(path, data, "initial_position") * M_PER_MM, reference,
+                  _profile(path, data, "throttle", "1", 1.0))
+
+
+def _profile(path: Path, data: dict[str, Any], key: str, unit: str, scale: float) -> Profile:
+    table = data.get(key)
+    if not isinstance(table, dict):
+        raise ParameterError(f"{path}: missing table [{key}]")
+    _check_keys(path, table, {"unit", "times", "values"}, f"{key}.")
+    if table.get("unit") != unit:
+        raise ParameterError(f"{path}: key '{key}.unit' must be '{unit}', got {table.get('unit')!r}")
+    times = _numbers(path, table, "times", f"{key}.")
+    values = _numbers(path, table, "values", f"{key}.")
+    if len(times) != len(values):
+        raise ParameterError(f"{path}: key '{key}.values' needs one value per time: {len(values)} values, "
+                             f"{len(times)} times")
+    if times[0] != 0.0 or any(b <= a for a, b in zip(times, times[1:], strict=False)):
+        raise ParameterError(f"{path}: key '{key}.times' must start at 0 s and increase strictly, "
+                             f"got {times}")
+    return Profile(tuple(times), tuple(v * scale for v in values))
+
+
+def run_launch(name: str, fmu_dir: Path | None = None, controller_start: dict | None = None) -> LaunchRun:
+    """Simulate a launch through the FMUs and the master at 1 ms (the FMUs built first if stale)."""
+    from cosim.master.system import System
+
+    from ..c_fmus.driveline import driveline_variables
+
+    launch = load_launch(name)
+    fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus")
+    plant = load_actuator()
+    x0 = launch.initial_position
+    # at rest on the first reference: the thrust balances the driveline's spring force there
+    plant_start = {"position_start": x0, "current_start": holding_current(ActuatorModel(plant), x0)}
+    stall_speed = next(v.start for v in driveline_variables() if v.name == "stall_speed")
+    with System.load(
+        models_dir() / "systems" / "launch.ssd",
+        replace={name: fmu_dir / f"{fmu}.fmu" for name, fmu in
+                 (("Controller", "TripleStepController"), ("Plant", "ClutchActuator"),
+                  ("Driveline", "VehicleDriveline"))},
+    ) as system:
+        result = system.run(
+            launch.stop_time,
+            inputs={"clutch_ref": launch.clutch_reference, "throttle": launch.throttle},
+            record=list(RECORD.values()),
+            start_values={"Plant": plant_start, "Controller": dict(controller_start or {}),
+                          "Driveline": {"gear": launch.gear}},
+        )
+    raw = result.data
+    data = np.zeros(len(raw), dtype=[("time", float), *((c, float) for c in RECORD)])
+    for column, source in zip(data.dtype.names, raw.dtype.names, strict=True):
+        data[column] = raw[source]
+    return LaunchRun(launch, data, launch_metrics(data, stall_speed), stall_speed)
+
+
+def launch_metrics(data: np.ndarray, stall_speed: float) -> LaunchMetrics:
+    """The metrics of a recorded launch (columns as `run_launch` gives them)."""
+    t, slip = data["time"], data["slip_speed"]
+    slipping = np.flatnonzero(np.abs(slip) > LOCKED_SLIP)
+    if len(slipping) == 0:
+        lockup = float(t[0])
+    elif slipping[-1] + 1 < len(t):
+        lockup = float(t[slipping[-1] + 1])
+    else:
+        lockup = None
+    power = np.abs(data["clutch_torque"] * slip)
+    recorded = float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(t)))
+    below = np.flatnonzero(data["engine_speed"] < stall_speed)
+    speed_3s = float(np.interp(SPEED_AT, t, data["vehicle_speed"])) if t[-1] >= SPEED_AT - 1e-9 else None
+    return LaunchMetrics(
+        lockup_time=lockup,
+        slip_energy=float(data["clutch_heat"][-1]),
+        slip_energy_recorded=recorded,
+        vehicle_speed_at_3s=speed_3s,
+        engine_stalled=bool(len(below)),
+        stall_time=float(t[below[0]]) if len(below) else None,
+        min_engine_speed=float(np.min(data["engine_speed"])),
+    )
+
+
+def launch_table(run: LaunchRun) -> str:
+    """The metrics as people read them (rpm, km/h, mm) for the terminal."""
+    m = run.metrics
+    lock = "never" if m.lockup_time is None else f"{m.lockup_time:.3f} s"
+    speed = "-" if m.vehicle_speed_at_3s is None else f"{m.vehicle_speed_at_3s * 3.6:.1f} km/h"
+    stall_rpm = run.stall_speed * RPM_PER_RAD_S
+    stall = f"STALLED at {m.stall_time:.3f} s (below {stall_rpm:.0f} rpm)" if m.engine_stalled else "no"
+    return "\n".join([
+        f"{run.launch.name}: {run.launch.description}",
+        f"  lock-up time        {lock}",
+        f"  slip energy         {m.slip_energy:.0f} J "
+        f"(recorded torque x slip {m.slip_energy_recorded:.0f} J)",
+        f"  vehicle speed 3 s   {speed}",
+        f"  lowest engine speed {m.min_engine_speed * RPM_PER_RAD_S:.0f} rpm",
+        f"  engine stall        {stall}",
+    ])
+
+
+def write_launch(run: LaunchRun, out_dir: Path) -> None:
+    """results.csv (SI), metrics.json (SI), figure.png (rpm, km/h, mm)."""
+    from .figures import launch_figure
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    names = run.data.dtype.names
+    units = {"time": "s", "clutch_ref": "m", "position": "m", "current": "A", "u": "1", "throttle": "1",
+             "engine_speed": "rad/s", "vehicle_speed": "m/s", "slip_speed": "rad/s", "clutch_torque": "N.m",
+             "clutch_capacity": "N.m", "release_force": "N", "clutch_heat": "J"}
+    header = ",".join(f"{n} [{units[n]}]" for n in names)
+    np.savetxt(out_dir / "results.csv", np.column_stack([run.data[n] for n in names]), delimiter=",",
+               header=header, comments="", fmt="%.17g")
+    metrics = {"launch": run.launch.name, "stall_speed": run.stall_speed, **asdict(run.metrics)}
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+    launch_figure(run, out_dir / "figure.png")

@@ -1,0 +1,436 @@
+"""`clutch-fmu sweep SPEC.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--serial]`.
+
+A grid or a Monte Carlo over plant parameters, controllers and scenarios (`sweep_spec.py`), each run
+through the FMUs and the cosim master (`experiment.run_scenario`), on Dask: a `LocalCluster` of N
+worker processes (one thread each), an existing scheduler (`--scheduler tcp://host:8786`, workers
+that see the FMU folder and the package at the same paths and run one task at a time), or, with
+`--serial`, in this process without Dask. Every process loads the clutch loop once per controller
+FMU (`System.load(..., reuse_instances=True)`, cached by system file and FMUs) and resets the
+instances between runs (fmi2Reset), which gives the results of fresh instances bit for bit.
+
+Written to DIR (default out/sweep-<name>/, by `sweep_output.py`): `results.csv` (one row per run,
+sorted by run index, SI; `results.parquet` with `--format parquet`, which needs pyarrow),
+`results.json` (the columns with units and meaning, the spec, counts) and `summary.png` (worst
+settling time and steady error against each swept parameter per controller, with the spec bounds; mm
+on the axes). A run that fails (the plant refuses its parameters, an FMU call fails) is a row with
+status "error" and its message; the sweep goes on. Same spec, same table, byte for byte: with any
+number of workers, or serially.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..errors import ClutchFmuError
+from ..plant.parameters import load_actuator, models_dir
+from .experiment import Mismatch, Run, loop_replacements, loop_system_path, run_scenario
+from .metrics import SineMetrics
+from .sweep_output import (
+    METRIC_COLUMNS,
+    SETTLING_SPEC,
+    STEADY_SPEC,
+    sidecar,
+    summary_figure,
+    write_csv,
+    write_parquet,
+)
+from .sweep_spec import PARAMETERS, SweepSpec, load_spec, mismatch_of
+
+if TYPE_CHECKING:
+    from distributed import Client
+
+    from cosim.master.system import System
+
+# ------------------------------------------------------------------------------------------------------
+# runs
+# ------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Job:
+    """One run of a sweep (pickled to the workers): parameter values in SI."""
+
+    index: int
+    scenario: str
+    controller: str
+    mismatch: Mismatch
+    values: dict[str, float] = field(hash=False)  # every PARAMETERS entry, nominal where not swept
+    fmu_dir: str
+    sensor_noise: bool = False
+    noise_seed: int | None = None
+
+
+def noise_seed(seed: int, index: int) -> int:
+    """The sensor-noise seed of run `index` of a sweep with `seed`: 31 bits of SeedSequence((seed, index))."""
+    return int(np.random.SeedSequence((seed, index)).generate_state(1)[0] & 0x7FFFFFFF)
+
+
+def plan_jobs(spec: SweepSpec, fmu_dir: Path) -> list[Job]:
+    """The sweep's runs in run-index order: plant point, then scenario, then controller."""
+    nominal = {"mass": 0.0, "friction": 0.0, "battery_voltage": load_actuator().battery_voltage,
+               "spring_scale": 1.0, "inductance": 0.0}
+    jobs: list[Job] = []
+    for point in spec.points():
+        mismatch = mismatch_of(point, spec.battery_measured)
+        values = {**nominal, **point}
+        for scenario in spec.scenarios:
+            for controller in spec.controllers:
+                index = len(jobs)
+                seed = noise_seed(spec.seed, index) if spec.sensor_noise and spec.seed is not None else None
+                jobs.append(Job(index, scenario, controller, mismatch, values, str(Path(fmu_dir).resolve()),
+                                spec.sensor_noise, seed))
+    return jobs
+
+
+# -- in each process (worker or --serial): the loaded systems, reused ------------------------------------
+_SYSTEMS: dict[tuple, System] = {}
+_LOCK = threading.Lock()  # one run at a time per process: a System's instances are not thread-safe
+
+
+def cached_loop(controller: str, fmu_dir: Path) -> System:
+    """This process's clutch loop for `controller` with the FMUs of `fmu_dir`, loaded on first use with
+    instance reuse; keyed by the system file and each FMU's path and modification time (a rebuilt FMU
+    is loaded again)."""
+    from cosim.master.system import System
+
+    replacements = loop_replacements(controller, fmu_dir)
+    files = tuple(sorted((unit, str(path.resolve())) for unit, path in replacements.items()))
+    stamps = tuple(Path(path).stat().st_mtime_ns for _, path in files)
+    key = (str(loop_system_path()), files, stamps)
+    system = _SYSTEMS.get(key)
+    if system is None:
+        for old in [k for k in _SYSTEMS if k[:2] == key[:2]]:  # an older build of the same files
+            _SYSTEMS.pop(old).close()
+        system = System.load(loop_system_path(), replace=replacements, reuse_instances=True)
+        _SYSTEMS[key] = system
+    return system
+
+
+def close_cached_systems() -> int:
+    """Free this process's cached systems (instances and extracted FMUs); returns how many."""
+    with _LOCK:
+        count = len(_SYSTEMS)
+        while _SYSTEMS:
+            _SYSTEMS.popitem()[1].close()
+    return count
+
+
+def _worker_plugin():
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class SystemCache(WorkerPlugin):
+        """Frees a worker's cached systems when the worker closes."""
+
+        name = "clutch-fmu-sweep-systems"
+
+        def teardown(self, worker) -> None:  # noqa: ARG002 - the WorkerPlugin interface
+            close_cached_systems()
+
+    return SystemCache()
+
+
+def execute(job: Job) -> dict[str, Any]:
+    """Run one job in this process on its cached system: {"status", "error", metrics...} (SI)."""
+    with _LOCK:
+        try:
+            system = cached_loop(job.controller, Path(job.fmu_dir))
+            run = run_scenario(job.scenario, job.controller, job.mismatch, sensor_noise=job.sensor_noise,
+                               system=system, noise_seed=job.noise_seed)
+            metrics = run_metrics(run)
+        except Exception as exc:  # noqa: BLE001 - a failed variant is a row, never the end of the sweep
+            return {"status": "error", "error": one_line(exc)}
+    return {"status": "ok", "error": "", **metrics}
+
+
+def one_line(exc: BaseException) -> str:
+    """`Type: message` on one line."""
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+
+
+def run_metrics(run: Run) -> dict[str, Any]:
+    """The row's metrics of a run: worst over the step segments, or the sine errors (SI)."""
+    if isinstance(run.metrics, SineMetrics):
+        return {"sine_peak_error": run.metrics.peak_error, "sine_rms_error": run.metrics.rms_error}
+    segments = run.metrics
+    if not segments:
+        return {}
+    settling = [math.inf if m.settling_time is None else m.settling_time for m in segments]
+    steady = [m.steady_state_error for m in segments]
+    return {
+        "settling_time": float(max(settling)),
+        "overshoot": float(max(m.overshoot for m in segments)),
+        "steady_state_error": float(np.max(steady)),
+        "dither": float(max(m.dither for m in segments)),
+        "meets_spec": all(s < SETTLING_SPEC for s in settling) and all(e < STEADY_SPEC for e in steady),
+    }
+
+
+def row_of(job: Job, outcome: dict[str, Any], noise: bool) -> dict[str, Any]:
+    """The table row of a job and its outcome."""
+    row: dict[str, Any] = {"run": job.index, "scenario": job.scenario, "controller": job.controller}
+    row.update({name: job.values[name] for name in PARAMETERS})
+    row["battery_measured"] = job.mismatch.battery_measured
+    if noise:
+        row["noise_seed"] = job.noise_seed
+    row["status"], row["error"] = outcome["status"], outcome.get("error", "")
+    row.update({name: outcome.get(name) for name in METRIC_COLUMNS})
+    return row
+
+
+# -- executing ----------------------------------------------------------------------------------------
+def run_serial(jobs: Sequence[Job], progress: Callable[[], None] | None = None) -> dict[int, dict[str, Any]]:
+    """Every job in this process, in order (no Dask); outcomes by run index. Frees the systems after."""
+    outcomes = {}
+    try:
+        for job in jobs:
+            outcomes[job.index] = execute(job)
+            if progress:
+                progress()
+    finally:
+        close_cached_systems()
+    return outcomes
+
+
+def run_dask(client: Client, jobs: Sequence[Job],
+             progress: Callable[[], None] | None = None) -> dict[int, dict[str, Any]]:
+    """Every job on the client's workers; outcomes by run index as the futures complete. A lost task
+    (its worker died) is an error row too."""
+    from distributed import as_completed
+
+    futures = client.map(execute, list(jobs), pure=False)
+    index_of = {future.key: job.index for future, job in zip(futures, jobs, strict=True)}
+    outcomes: dict[int, dict[str, Any]] = {}
+    for future in as_completed(futures):
+        try:
+            outcomes[index_of[future.key]] = future.result()
+        except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: the run is a failure, the sweep goes on
+            outcomes[index_of[future.key]] = {"status": "error", "error": one_line(exc)}
+        future.release()
+        if progress:
+            progress()
+    return outcomes
+
+
+class Cluster:
+    """A Dask client on a fresh LocalCluster of `workers` processes (1 thread each, no dashboard, quiet
+    logs) or on an existing scheduler; `with` closes what it started and frees the workers' systems."""
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None):
+        from distributed import Client, LocalCluster
+
+        self.cluster = None
+        if scheduler:
+            self.client = Client(scheduler, timeout="30s")
+            try:
+                self.client.wait_for_workers(1, timeout=60)
+            except BaseException:
+                self.client.close()
+                raise
+        else:
+            self.cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                        processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+            self.client = Client(self.cluster)
+        try:
+            self.client.register_plugin(_worker_plugin())
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def workers(self) -> int:
+        return len(self.client.scheduler_info().get("workers", {}))
+
+    def close(self) -> None:
+        try:
+            self.client.run(close_cached_systems)
+        except Exception:  # noqa: BLE001, S110 - workers already gone: nothing left to free
+            pass
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+    def __enter__(self) -> Cluster:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# ------------------------------------------------------------------------------------------------------
+# the command
+# ------------------------------------------------------------------------------------------------------
+def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of `clutch-fmu sweep`."""
+    parser.description = (
+        "Run a grid or Monte Carlo sweep of plant parameters x controllers x scenarios (a TOML file, see "
+        "models/sweeps/) on Dask and write one table row per run. Exit status 0 when the sweep ran, "
+        "even if some variants failed (their rows say status=error); 2 for a bad sweep file; 1 for "
+        "other errors (FMU build, scheduler).")
+    parser.add_argument("spec", help="sweep file (models/sweeps/NAME.toml) or a name in models/sweeps/")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="an existing Dask scheduler (tcp://host:8786); its workers must see the FMU "
+                             "folder and this package at the same paths; one thread per worker")
+    parser.add_argument("--workers", type=int, metavar="N",
+                        help="worker processes of the local cluster (default: the number of CPUs)")
+    parser.add_argument("--serial", action="store_true", help="run in this process, without Dask")
+    parser.add_argument("--out", metavar="DIR", help="output folder (default: out/sweep-<name>/)")
+    parser.add_argument("--fmus", metavar="DIR",
+                        help="folder of the built FMUs (default: fmus/, built if stale)")
+    parser.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                        help="table format (default csv; parquet needs pyarrow)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """A finished sweep: rows sorted by run index, wall seconds of the runs, workers used."""
+
+    rows: list[dict[str, Any]]
+    wall_time: float
+    workers: int
+    startup_time: float = 0.0
+
+    @property
+    def failures(self) -> int:
+        return sum(r["status"] != "ok" for r in self.rows)
+
+
+def sweep(spec: SweepSpec, fmu_dir: Path, *, serial: bool = False, workers: int | None = None,
+          scheduler: str | None = None, progress: bool = True, cluster: Cluster | None = None) -> SweepResult:
+    """Run every job of `spec` (serially, on `cluster`, or on a cluster started for it and closed)."""
+    from tqdm import tqdm
+
+    jobs = plan_jobs(spec, fmu_dir)
+    bar = tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="run", file=sys.stderr, disable=not progress,
+               dynamic_ncols=True)
+    startup = 0.0
+    try:
+        if serial:
+            start = time.perf_counter()
+            outcomes = run_serial(jobs, bar.update)
+            wall, used = time.perf_counter() - start, 1
+        else:
+            start = time.perf_counter()
+            own = cluster is None
+            active = cluster if cluster is not None else Cluster(workers, scheduler)
+            try:
+                used = active.workers
+                startup = time.perf_counter() - start if own else 0.0
+                start = time.perf_counter()
+                outcomes = run_dask(active.client, jobs, bar.update)
+                wall = time.perf_counter() - start
+            finally:
+                if own:
+                    active.close()
+    finally:
+        bar.close()
+    rows = [row_of(job, outcomes[job.index], spec.sensor_noise) for job in jobs]
+    return SweepResult(rows, wall, used, startup)
+
+
+def run_sweep(args: argparse.Namespace) -> int:
+    """`clutch-fmu sweep`: 0 if the sweep ran (failed variants included), 2 for a bad spec, 1 otherwise."""
+    from ..build import ensure_built
+
+    try:
+        spec = load_spec(args.spec)
+    except ClutchFmuError as exc:
+        print(f"clutch-fmu sweep: error: {exc}", file=sys.stderr)
+        return 2
+    if args.workers is not None and args.workers < 1:
+        print(f"clutch-fmu sweep: error: --workers must be >= 1, got {args.workers}", file=sys.stderr)
+        return 2
+    if args.format == "parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            print("clutch-fmu sweep: error: --format parquet needs pyarrow (pip install pyarrow)",
+                  file=sys.stderr)
+            return 2
+    out = Path(args.out or f"out/sweep-{spec.name}")
+    try:
+        fmu_dir = ensure_built(Path(args.fmus) if args.fmus else models_dir().parent / "fmus")
+        result = sweep(spec, fmu_dir, serial=args.serial, workers=args.workers, scheduler=args.scheduler,
+                       progress=not args.no_progress)
+        out.mkdir(parents=True, exist_ok=True)
+        table = out / f"results.{args.format}"
+        if args.format == "parquet":
+            write_parquet(result.rows, table, spec.sensor_noise)
+        else:
+            write_csv(result.rows, table, spec.sensor_noise)
+        (out / "results.json").write_text(json.dumps(sidecar(spec, result.rows), indent=2) + "\n",
+                                          encoding="utf-8")
+        summary_figure(spec, result.rows, out / "summary.png")
+    except (ClutchFmuError, RuntimeError, OSError) as exc:
+        print(f"clutch-fmu sweep: error: {exc}", file=sys.stderr)
+        return 1
+    runs = len(result.rows)
+    rate = runs / result.wall_time if result.wall_time > 0 else math.inf
+    where = "serial" if args.serial else f"{result.workers} worker{'s' if result.workers != 1 else ''}"
+    startup = f" (+{result.startup_time:.1f} s cluster setup)" if result.startup_time else ""
+    print(f"sweep {spec.name}: {runs} runs, {result.failures} failed, {result.wall_time:.1f} s wall"
+          f"{startup}, {rate:.2f} runs/s, {where}")
+    print(f"wrote {table}, {out / 'results.json'} and {out / 'summary.png'}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------------------
+# scaling
+# ------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Scaling:
+    """Runs per second of one small sweep on 1 and on 2 workers; efficiency = r2 / (2 r1)."""
+
+    runs: int
+    runs_per_second_1: float
+    runs_per_second_2: float
+
+    @property
+    def efficiency(self) -> float:
+        return self.runs_per_second_2 / (2.0 * self.runs_per_second_1)
+
+    def line(self) -> str:
+        return (f"sweep scaling ({self.runs} runs): {self.runs_per_second_1:.2f} runs/s on 1 worker, "
+                f"{self.runs_per_second_2:.2f} on 2, parallel efficiency {self.efficiency:.2f}")
+
+
+def measure_scaling(fmu_dir: Path | None = None, runs: int = 16, scenario: str = "step-11-12",
+                    controller: str = "default", repeats: int = 3, echo: bool = True) -> Scaling:
+    """Runs/s of `runs` runs (mass -20..+20 %) on a LocalCluster of 1, then 2 workers: each worker
+    warmed first (FMUs loaded, one run), then the best of `repeats` batches, so the rate is the
+    sweep's steady throughput."""
+    from ..build import ensure_built
+
+    fmu_dir = ensure_built(fmu_dir if fmu_dir is not None else models_dir().parent / "fmus")
+    values = {"mass": 0.0, "friction": 0.0, "battery_voltage": load_actuator().battery_voltage,
+              "spring_scale": 1.0, "inductance": 0.0}
+    jobs = [Job(i, scenario, controller, Mismatch(mass=float(m)), {**values, "mass": float(m)},
+                str(Path(fmu_dir).resolve())) for i, m in enumerate(np.linspace(-0.2, 0.2, runs))]
+    rates = []
+    for workers in (1, 2):
+        with Cluster(workers) as cluster:
+            cluster.client.run(execute, jobs[0])  # every worker: load the FMUs, one run
+            best = math.inf
+            for _ in range(max(repeats, 1)):
+                start = time.perf_counter()
+                outcomes = run_dask(cluster.client, jobs)
+                best = min(best, time.perf_counter() - start)
+                bad = [o["error"] for o in outcomes.values() if o["status"] != "ok"]
+                if bad:
+                    raise ClutchFmuError(f"sweep scaling: a run failed: {bad[0]}")
+            rates.append(runs / best)
+    scaling = Scaling(runs, rates[0], rates[1])
+    if echo:
+        print(scaling.line())
+    return scaling

@@ -1,0 +1,370 @@
+"""ClutchActuatorC: the Python actuator plant's equations and solver in C (cfmu layer), other names
+and units. Checked against the plain-Python plant (same equations, two implementations), its va map
+against scipy's PchipInterpolator, its interface against models/actuator.toml, and FMI conformance."""
+
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import math
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+from scipy.interpolate import PchipInterpolator
+
+from clutch_fmu.c_fmus import c_fmus
+from clutch_fmu.c_fmus.actuator_c import actuator_c_constants
+from clutch_fmu.c_fmus.build import build_c_fmu
+from clutch_fmu.plant.actuator import DEFAULT_TOLERANCES, ActuatorPlant, SolverTolerances
+from clutch_fmu.plant.open_loop import run_open_loop
+from clutch_fmu.plant.parameters import PLANT_KEYS, load_actuator
+from clutch_fmu.plant.rodas import IntegrationError
+from cosim.conformance.check import check_fmu, failures
+from cosim.master.fmilog import release, routed_callbacks
+
+STEP = 1e-3
+OUTPUTS = ("pos_mm", "speed_mm_s", "current_A", "spring_force_N", "friction_force_N")
+TOLERANCE_KEYS = ("rtol", "atol_position", "atol_velocity", "atol_current")
+
+
+@pytest.fixture(scope="module")
+def fmu(tmp_path_factory) -> Path:
+    return build_c_fmu(c_fmus()["ClutchActuatorC"], tmp_path_factory.mktemp("actc"))
+
+
+@pytest.fixture(scope="module")
+def unzipped(fmu, tmp_path_factory) -> str:
+    return extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp("actc_unzipped")))
+
+
+class CPlant:
+    """One ClutchActuatorC instance under fmpy's FMU2Slave, variables by name, its log kept."""
+
+    def __init__(self, unzipped: str, name: str = "plant"):
+        self.md = read_model_description(unzipped)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.messages: list[tuple] = []
+        self.callbacks, self.key = routed_callbacks(lambda *m: self.messages.append(m))
+        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipped,
+                               modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.slave.instantiate(callbacks=self.callbacks)
+        self.slave.setupExperiment(startTime=0.0)
+
+    def set(self, **values: float) -> None:
+        for name, value in values.items():
+            self.slave.setReal([self.vr[name]], [float(value)])
+
+    def get(self, *names: str) -> list[float]:
+        return self.slave.getReal([self.vr[n] for n in names])
+
+    def counters(self) -> dict[str, int]:
+        names = ("solver_steps", "solver_rejected", "rhs_evaluations")
+        return dict(zip(names, self.slave.getInteger([self.vr[n] for n in names]), strict=True))
+
+    def initialize(self, **parameters: float) -> None:
+        self.slave.enterInitializationMode()
+        self.set(**parameters)
+        self.slave.exitInitializationMode()
+
+    def errors(self) -> list[str]:
+        return [msg.decode() if isinstance(msg, bytes) else msg for status, _, msg in self.messages
+                if status == 3]
+
+    def close(self) -> None:
+        self.slave.freeInstance()
+        release(self.key)
+
+
+@pytest.fixture
+def c_plant(unzipped):
+    plant = CPlant(unzipped)
+    yield plant
+    plant.close()
+
+
+# -- a duty profile through the whole stroke and back (open loop: the spring's hump past ~10 mm
+#    makes a held duty run away, so the travel is driven and braked, then ramps and steps) -----------
+def duty(t: float) -> float:
+    if t < 0.12:
+        return 1.0                          # full duty: travel towards release
+    if t < 0.15:
+        return -1.0                         # brake near the end of the stroke (~17 mm)
+    if t < 0.30:
+        return 0.16 - 0.3 * (t - 0.14)      # ramp down while the spring holds it
+    if t < 0.40:
+        return 0.1                          # step
+    if t < 0.45:
+        return -0.5                         # drive back
+    if t < 0.60:
+        return 0.02 + 0.8 * (t - 0.45)      # ramp up again
+    if t < 0.80:
+        return 0.12 + 0.03 * math.sin(60.0 * t)
+    return -0.3 if t < 0.9 else 0.0         # back towards the engaged end, then free
+
+
+def load(t: float) -> float:
+    return 0.0 if t < 0.2 else 120.0 if t < 0.6 else -50.0
+
+
+def run_c(plant: CPlant, stop_time: float, duty=duty, load=load) -> np.ndarray:
+    """Step the C plant as reference.run_open_loop steps the Python one; rows of OUTPUTS in SI."""
+    n = int(round(stop_time / STEP))
+    rows = [plant.get(*OUTPUTS)]
+    for k in range(n):
+        t = k * STEP
+        plant.set(duty_percent=100.0 * duty(t), load_force_N=load(t))
+        plant.slave.doStep(t, STEP)
+        rows.append(plant.get(*OUTPUTS))
+    out = np.array(rows)
+    out[:, :2] *= 1e-3  # mm, mm/s -> m, m/s
+    return out
+
+
+def python_plant(params=None, tolerances: SolverTolerances = DEFAULT_TOLERANCES) -> ActuatorPlant:
+    return ActuatorPlant(params or load_actuator(), tolerances=tolerances)
+
+
+def compare(c: np.ndarray, ref: np.ndarray) -> dict[str, float]:
+    """Largest differences C - Python over the run, SI."""
+    names = ("position", "velocity", "current", "spring_force", "friction_force")
+    return {n: float(np.max(np.abs(c[:, j] - ref[n]))) for j, n in enumerate(names)}
+
+
+# Bound on the position difference. Both run the same Rodas3 with the same step control, so they agree
+# to rounding until a step-size decision (err <= 1 near 1) flips; from then on each is a solution of
+# the same equations whose local error per solver step is held below atol + rtol |x1|
+# (1e-8 m + 1e-5 * 17 mm = 1.8e-7 m with DEFAULT_TOLERANCES): 1 um leaves a factor of five for the
+# accumulation over a few flipped steps. The current's bound: 1e-3 of its range over the run.
+POSITION_BOUND = 1e-6  # m
+CURRENT_BOUND = 1e-3   # of the current's range
+
+
+def test_matches_the_python_plant_through_the_stroke_and_back(c_plant):
+    plant = python_plant()
+    ref = run_open_loop(plant, duty, 1.0, STEP, load)
+    c_plant.initialize()
+    c = run_c(c_plant, 1.0)
+    # the profile does what it is meant to: the whole stroke and back, current both ways
+    assert ref["position"].max() > 16.5e-3 and ref["position"][-1] < 2e-3
+    assert ref["current"].min() < -20.0 and ref["current"].max() > 20.0
+    diff = compare(c, ref)
+    assert diff["position"] <= POSITION_BOUND
+    assert diff["current"] <= CURRENT_BOUND * np.ptp(ref["current"])
+    assert diff["velocity"] <= 1e-3 * np.ptp(ref["velocity"])
+    assert diff["spring_force"] <= 1e-3 * np.ptp(ref["spring_force"])
+    assert diff["friction_force"] <= 1e-3 * np.ptp(ref["friction_force"])
+    # the same solver with the same control does the same work (within 10 %)
+    work = c_plant.counters()
+    assert abs(work["solver_steps"] - plant.stats.steps) <= 0.1 * plant.stats.steps
+    assert abs(work["rhs_evaluations"] - plant.stats.rhs_evaluations) <= 0.1 * plant.stats.rhs_evaluations
+    assert work["solver_steps"] > 1000  # more than one step per communication step: error-controlled
+
+
+def test_matches_with_other_parameters_tolerances_and_start(c_plant):
+    """A host's values, not the start values: another spring (the C model finds its contact point x0
+    itself), mass, supply voltage, tighter tolerances, a start position."""
+    changes = {"spring_c0": -20.0, "mass": 1.5, "battery_voltage": 13.0}
+    tol = SolverTolerances(rtol=1e-7, atol_position=1e-10, atol_velocity=1e-7, atol_current=1e-5)
+    plant = python_plant(load_actuator().replace(**changes), tol)
+    plant.reset(3e-3, 0.0, 0.0)
+    ref = run_open_loop(plant, duty, 0.5, STEP, load)
+    c_plant.initialize(**changes, pos_start_mm=3.0, **dataclasses.asdict(tol))
+    c = run_c(c_plant, 0.5)
+    diff = compare(c, ref)
+    assert diff["position"] <= 1e-8  # 100x tighter tolerances than the defaults: 100x tighter bound
+    assert diff["current"] <= 1e-5 * np.ptp(ref["current"])
+    assert diff["spring_force"] <= 1e-5 * np.ptp(ref["spring_force"])
+    default_steps = python_plant()
+    run_open_loop(default_steps, duty, 0.5, STEP, load)
+    assert c_plant.counters()["solver_steps"] > 2 * default_steps.stats.steps  # the tolerances arrived
+
+
+def test_initial_outputs_follow_the_start_position(c_plant):
+    c_plant.slave.enterInitializationMode()
+    c_plant.set(pos_start_mm=12.5)
+    pos, speed, current, fs, ff = c_plant.get(*OUTPUTS)  # in initialization mode
+    spring = python_plant().model.spring
+    assert (pos, speed, current, ff) == (12.5, 0.0, 0.0, 0.0)
+    assert fs == pytest.approx(spring.force(12.5e-3), rel=1e-14)
+    c_plant.slave.exitInitializationMode()
+    assert c_plant.get("pos_mm") == [12.5]
+
+
+@pytest.mark.parametrize("c0", [-20.0, 10.0])
+def test_the_contact_point_of_other_spring_coefficients(unzipped, c0):
+    """x0 found by the C model (bisection) where numpy's roots put it: no spring force just below,
+    a positive one just above."""
+    x0 = python_plant(load_actuator().replace(spring_c0=c0)).model.spring.x0
+    for factor, positive in ((1.0 - 1e-12, False), (1.0 + 1e-12, True)):
+        plant = CPlant(unzipped)
+        try:
+            plant.initialize(spring_c0=c0, pos_start_mm=x0 * 1e3 * factor)
+            (fs,) = plant.get("spring_force_N")
+        finally:
+            plant.close()
+        assert (fs > 0.0) if positive else (fs == 0.0)
+
+
+# -- va(x3): the C PCHIP against scipy's ------------------------------------------------------------
+def c_va(binary: Path):
+    lib = ctypes.CDLL(str(binary))
+    fn = lib.clutch_actuator_c_va
+    fn.restype = ctypes.c_double
+    fn.argtypes = [ctypes.c_double, ctypes.POINTER(ctypes.c_double)]
+
+    def va(i: float) -> tuple[float, float]:
+        slope = ctypes.c_double()
+        return fn(i, ctypes.byref(slope)), slope.value
+    return va
+
+
+def extract_binary(fmu: Path, dest: Path) -> Path:
+    with zipfile.ZipFile(fmu) as z:
+        name = next(n for n in z.namelist() if n.startswith("binaries/linux64/"))
+        path = dest / Path(name).name
+        path.write_bytes(z.read(name))
+    return path
+
+
+def expected_va(x: np.ndarray, y: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """scipy's PchipInterpolator inside the table; outside, the line through the end point with the
+    end slope (voltage_map.py's extrapolation, not scipy's cubic one)."""
+    pchip = PchipInterpolator(x, y)
+    slope = pchip.derivative()
+    value, deriv = pchip(points), slope(points)
+    end_slope = slope(np.array([x[0], x[-1]]))
+    below, above = points < x[0], points > x[-1]
+    value[below] = y[0] + end_slope[0] * (points[below] - x[0])
+    deriv[below] = end_slope[0]
+    value[above] = y[-1] + end_slope[1] * (points[above] - x[-1])
+    deriv[above] = end_slope[1]
+    return value, deriv
+
+
+def assert_va_matches(va, x, y) -> None:
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    span = x[-1] - x[0]
+    points = np.concatenate([np.linspace(x[0] - 0.5 * span, x[-1] + 0.5 * span, 4001), x,
+                             np.nextafter(x, np.inf), np.nextafter(x, -np.inf)])
+    value, deriv = expected_va(x, y, points)
+    got = np.array([va(p) for p in points])
+    scale = max(1.0, float(np.max(np.abs(y))))
+    assert np.max(np.abs(got[:, 0] - value)) <= 1e-12 * scale
+    slope_scale = max(1.0, float(np.max(np.abs(np.diff(y) / np.diff(x)))))
+    assert np.max(np.abs(got[:, 1] - deriv)) <= 1e-12 * slope_scale
+
+
+def test_va_map_is_scipys_pchip_in_and_outside_the_table(fmu, tmp_path):
+    va = c_va(extract_binary(fmu, tmp_path))
+    table = load_actuator().voltage_map
+    assert_va_matches(va, table.current, table.voltage)
+    # and the Python plant's VoltageMap, bit for bit (the same slopes, the same formula)
+    for i in np.linspace(-150.0, 150.0, 3001):
+        assert va(float(i)) == table(float(i))
+
+
+@pytest.mark.parametrize("x, y", [
+    # sign changes, flat pieces, zero slopes at the ends, uneven spacing: every branch of scipy's
+    # _find_derivatives and _edge_case
+    ([-3.0, -1.0, -0.5, 0.0, 0.2, 1.0, 2.5, 3.0, 4.5, 5.0],
+     [2.0, -1.0, -1.0, 0.5, 3.0, 2.9, -4.0, 1.0, 1.0, 0.0]),
+    ([0.0, 1.0, 1.1, 5.0], [0.0, 10.0, 10.5, 0.0]),   # the end rule's 3 m0 clamp
+    ([0.0, 1.0, 3.0], [1.0, 0.0, 5.0]),               # three points
+    ([-2.0, 4.0], [1.0, -2.0]),                       # two points: a line
+])
+def test_pchip_replicates_scipy_on_awkward_tables(x, y, tmp_path):
+    spec = c_fmus()["ClutchActuatorC"]
+    constants = {**actuator_c_constants(), "VA_CURRENT": x, "VA_VOLTAGE": y}
+    variant = dataclasses.replace(spec, constants=lambda: constants)
+    binary = extract_binary(build_c_fmu(variant, tmp_path), tmp_path)
+    assert_va_matches(c_va(binary), x, y)
+
+
+# -- interface and conformance ----------------------------------------------------------------------
+def test_interface_names_units_and_start_values_from_the_data(fmu):
+    md = read_model_description(str(fmu))
+    by_name = {v.name: v for v in md.modelVariables}
+    units = {"duty_percent": "%", "load_force_N": "N", "pos_mm": "mm", "speed_mm_s": "mm/s",
+             "current_A": "A", "spring_force_N": "N", "friction_force_N": "N", "pos_start_mm": "mm"}
+    assert {n: by_name[n].unit for n in units} == units
+    assert [o.variable.name for o in md.outputs] == list(OUTPUTS)
+    assert all(o.dependencies == [] for o in md.outputs)  # no direct feedthrough
+    assert (float(by_name["duty_percent"].min), float(by_name["duty_percent"].max)) == (-100.0, 100.0)
+    params = load_actuator()
+    for key in PLANT_KEYS:
+        assert by_name[key].causality == "parameter"
+        assert float(by_name[key].start) == getattr(params, key), key
+    for key in TOLERANCE_KEYS:
+        assert float(by_name[key].start) == getattr(DEFAULT_TOLERANCES, key)
+    initial = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.initialUnknowns}
+    assert initial["pos_mm"] == ["pos_start_mm"]
+    assert initial["spring_force_N"] == sorted(["pos_start_mm", "spring_c0", "spring_c1", "spring_c2",
+                                                "spring_c3"])
+    header = actuator_c_constants()
+    assert header["VA_CURRENT"] == list(params.voltage_map.current)
+    assert header["SPRING_X0"] == python_plant().model.spring.x0
+
+
+def test_conformance_check_passes(fmu):
+    assert failures(check_fmu(fmu)) == []
+
+
+# -- bad input -------------------------------------------------------------------------------------
+def test_a_duty_above_100_percent_is_refused(c_plant):
+    c_plant.initialize()
+    with pytest.raises(FMICallException):
+        c_plant.set(duty_percent=100.5)
+    assert any("duty_percent" in m and "outside" in m for m in c_plant.errors())
+    c_plant.set(duty_percent=100.0)  # the bound itself is fine, and the instance still steps
+    c_plant.slave.doStep(0.0, STEP)
+    assert c_plant.get("pos_mm")[0] > 0.0
+
+
+@pytest.mark.parametrize("name, value", [("mass", 0.0), ("inductance", 0.0), ("screw_lead", 0.0),
+                                         ("rtol", 0.0), ("atol_current", 0.0)])
+def test_a_non_positive_parameter_is_a_clear_error_at_initialization(c_plant, name, value):
+    c_plant.slave.enterInitializationMode()
+    c_plant.set(**{name: value})  # within min = 0: accepted by the set, refused by the model
+    with pytest.raises(FMICallException):
+        c_plant.slave.exitInitializationMode()
+    assert f"parameter {name} must be > 0, got 0" in c_plant.errors()[0]
+
+
+def test_a_negative_parameter_is_refused_when_set(c_plant):
+    c_plant.slave.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        c_plant.set(viscous_friction=-1.0)
+    assert any("viscous_friction" in m for m in c_plant.errors())
+
+
+def test_a_spring_without_contact_point_is_an_error(c_plant):
+    c_plant.slave.enterInitializationMode()
+    c_plant.set(spring_c0=1.0e4)  # positive over the whole stroke: never touches
+    with pytest.raises(FMICallException):
+        c_plant.slave.exitInitializationMode()
+    assert "no contact point" in c_plant.errors()[0]
+
+
+def test_a_runaway_fails_like_the_python_plant(c_plant):
+    """Full duty held: past the spring's hump nothing holds the actuator, the state runs away and the
+    step size control gives up, in both implementations at the same communication step."""
+    plant, k_python = python_plant(), None
+    for k in range(400):
+        try:
+            plant.advance(1.0, 0.0, STEP)
+        except IntegrationError:
+            k_python = k
+            break
+    assert k_python is not None
+    c_plant.initialize()
+    c_plant.set(duty_percent=100.0)
+    with pytest.raises(FMICallException):
+        for k in range(400):
+            c_plant.slave.doStep(k * STEP, STEP)
+    assert k == k_python
+    assert any("step size" in m and "below the minimum" in m for m in c_plant.errors())
