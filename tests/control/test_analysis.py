@@ -1,5 +1,6 @@
-"""Linear analysis of the sampled closed loop (control/analysis.py) against NOTES findings 2-4 and against
-small-signal simulations of the actual `TripleStepController` + `ActuatorPlant`.
+"""Linear analysis of the sampled closed loop (control/analysis.py) against docs/paper-findings.md
+(sections fourfold pole, dropping fDD, the printed law oscillates) and against small-signal simulations
+of the actual `TripleStepController` + `ActuatorPlant`.
 
 The simulations run without ADC and with every Coulomb term of the plant and of the controller's model
 zeroed (coulomb_friction, motor_friction_torque and load_friction_slope, which adds a Coulomb level of
@@ -51,7 +52,7 @@ def model_a1_a2(settings):
     return ctrl.model.a1(X, 0.0), ctrl.model.a2()
 
 
-# -- continuous nominal error dynamics (findings 2-3) ---------------------------------------------
+# -- continuous nominal error dynamics (docs/paper-findings.md#dropping-fdd) -----------------------
 def test_gains_45_with_fdd_place_the_error_dynamics_at_minus_100(settings):
     gains = settings.variants["paper"]
     a1, a2 = model_a1_a2(settings)
@@ -94,7 +95,8 @@ def test_paper_is_lightly_damped_near_the_simulated_52_rad_s(settings):
     pair = closed_loop_poles(settings, "paper", X).least_damped()
     assert pair.stable
     assert 0.03 < pair.damping < 0.08                            # measured 0.057
-    assert 48.0 < pair.frequency < 53.0                          # measured 50.6; NOTES finding 4: ~52
+    # measured 50.6 (docs/paper-findings.md#the-printed-law-oscillates)
+    assert 48.0 < pair.frequency < 53.0
 
 
 def test_filter_lag_decides(settings):

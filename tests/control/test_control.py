@@ -36,7 +36,7 @@ from conftest import ROOT
 
 MODELS = ROOT / "models"
 STEP_SCENARIOS = ("step-0-10-11-0", "step-1-11", "step-11-12", "full-stroke")
-SETTLING_SPEC = 0.15     # s, NOTES "Specification"
+SETTLING_SPEC = 0.15     # s, docs/specification.md#specification
 STEADY_SPEC = 1e-4       # m
 OVERSHOOT_SPEC = 2e-4    # m, the brief's bound for `default`
 
@@ -101,7 +101,8 @@ def assert_spec(scenario: Scenario, out: np.ndarray, settle: float = SETTLING_SP
 
 
 def va_formula(i: float) -> float:
-    """The map the CSV was generated from (NOTES): va(i) = 0.15 i + 0.6 tanh(i / 0.5) [V]."""
+    """The map the CSV was generated from (docs/specification.md#stand-in-parameters):
+    va(i) = 0.15 i + 0.6 tanh(i / 0.5) [V]."""
     return 0.15 * i + 0.6 * math.tanh(i / 0.5)
 
 
@@ -142,7 +143,7 @@ def test_law_terms_match_hand_computed_values(settings, actuator_toml, controlle
     a3 = -lead * p["back_emf_constant"] / p["inductance"]
     b3 = vbat / p["inductance"]
     big_b = b2 * b3
-    assert big_b == pytest.approx(3.41e4, rel=1e-3)                          # NOTES' parameter table
+    assert big_b == pytest.approx(3.41e4, rel=1e-3)   # docs/specification.md#stand-in-parameters
     # spring contact point: the rising root of the polynomial (in mm: 1.956 mm)
     roots_mm = np.roots([p["spring_c3"] * 1e-9, p["spring_c2"] * 1e-6, p["spring_c1"] * 1e-3, p["spring_c0"]])
     x0 = min(r.real for r in roots_mm if abs(r.imag) < 1e-9 and 1.0 < r.real < 3.0) * 1e-3
@@ -200,8 +201,8 @@ def test_law_terms_match_hand_computed_values(settings, actuator_toml, controlle
 
 def error_dynamics_polynomial(f: tuple[float, float, float, float], a1: float, a2: float, b: float,
                               with_fdd: bool = True) -> np.ndarray:
-    """Characteristic polynomial of e1''' = A1 e1' + A2 e1'' - B u2 (NOTES finding 1), chi' = e1,
-    u2 = fP e1 + fI chi + fD e1' + fDD e1'' (fDD dropped if not with_fdd), times s."""
+    """Characteristic polynomial of e1''' = A1 e1' + A2 e1'' - B u2 (docs/paper-findings.md#error-dynamics),
+    chi' = e1, u2 = fP e1 + fI chi + fD e1' + fDD e1'' (fDD dropped if not with_fdd), times s."""
     f_p, f_i, f_d, f_dd = f
     return np.array([1.0, -a2 + (b * f_dd if with_fdd else 0.0), -a1 + b * f_d, b * f_p, b * f_i])
 
@@ -218,7 +219,7 @@ def test_gains_place_the_error_dynamics_at_a_fourfold_pole(settings, variant, po
 
 
 def test_printed_law_without_fdd_is_unstable_nominally(settings):
-    """NOTES finding 3: s^4 - A2 s^3 + 6e4 s^2 + 4e6 s + 1e8, poles near +32 +- 248j."""
+    """docs/paper-findings.md#dropping-fdd: s^4 - A2 s^3 + 6e4 s^2 + 4e6 s + 1e8, poles near +32 +- 248j."""
     model = ControllerModel(settings.plant)
     a1, a2, b = model.a1(8e-3, 0.05), model.a2(), model.gain(12.0)
     poly = error_dynamics_polynomial(coefficients(settings.variants["paper"], a1, a2, b), a1, a2, b, False)
@@ -546,7 +547,8 @@ def test_measured_battery_voltage_makes_the_unsaturated_loop_voltage_invariant(r
 
 
 def test_unknown_low_battery_voltage_breaks_the_overshoot(run, scenarios, settings):
-    """NOTES finding 8: 10 V unknown to the controller gives ~0.54 mm overshoot (measured 0.37, 0.54 mm)."""
+    """docs/paper-findings.md#battery-voltage: 10 V unknown to the controller gives ~0.54 mm overshoot
+    (measured 0.37, 0.54 mm)."""
     sc = scenarios["full-stroke"]
     out = run(sc.name, "default", "vbat10-unknown", plant_params=settings.plant.replace(battery_voltage=10.0),
               measured_battery=False)
@@ -585,8 +587,9 @@ def dominant_frequency(t: np.ndarray, e: np.ndarray) -> float:
 
 
 def test_paper_law_misses_the_spec_with_a_52_rad_per_s_oscillation(run, scenarios):
-    """NOTES finding 4. Measured (zero crossings, last 300 ms): 50.6, 48.9, 51.0 rad/s on step-0-10-11-0
-    (FFT peaks 49.7-49.9 rad/s), half peak-to-peak 1.39, 0.87, 1.57 mm; 48.4-51.5 rad/s on all four."""
+    """docs/paper-findings.md#the-printed-law-oscillates. Measured (zero crossings, last 300 ms): 50.6,
+    48.9, 51.0 rad/s on step-0-10-11-0 (FFT peaks 49.7-49.9 rad/s), half peak-to-peak 1.39, 0.87,
+    1.57 mm; 48.4-51.5 rad/s on all four."""
     sc = scenarios["step-0-10-11-0"]
     out = run(sc.name, "paper")
     t, e = out["time"], out["reference"] - out["position"]
@@ -670,8 +673,9 @@ def test_snapshot_restore_mid_run_continues_bit_identically(run, scenarios, sett
 
 
 def test_pid_gains_read_literally_give_a_bang_bang_limit_cycle(run, scenarios, settings):
-    """NOTES finding 6: the paper's Kp = 70000 read as duty per metre saturates almost always,
-    with ~+-100 A currents and ~0.25 mm steady error that happens to mimic the paper's numbers."""
+    """docs/paper-findings.md#pid-gain-units: the paper's Kp = 70000 read as duty per metre saturates
+    almost always, with ~+-100 A currents and ~0.25 mm steady error that happens to mimic the paper's
+    numbers."""
     literal = dataclasses.replace(settings, pid=dataclasses.replace(settings.pid, literal_gains=True))
     sc = scenarios["step-0-10-11-0"]
     out = run(sc.name, "pid", "literal", settings=literal)
@@ -686,8 +690,9 @@ def test_pid_gains_read_literally_give_a_bang_bang_limit_cycle(run, scenarios, s
 
 @pytest.mark.parametrize("variant", ["filtered", "default"])
 def test_without_anti_windup_the_integral_winds_up(scenarios, settings, variant):
-    """NOTES finding 5: with back-calculation effectively off (tracking time 1e9 s) the k0 = -1e6
-    integral winds up during the saturated travel: millimetres of overshoot instead of < 0.5 mm."""
+    """docs/paper-findings.md#anti-windup: with back-calculation effectively off (tracking time 1e9 s)
+    the k0 = -1e6 integral winds up during the saturated travel: millimetres of overshoot instead of
+    < 0.5 mm."""
     sc = scenarios["step-0-10-11-0"]
     off = dataclasses.replace(settings.variants[variant], anti_windup_time=1e9)
     windup = dataclasses.replace(settings, variants={**settings.variants, variant: off})

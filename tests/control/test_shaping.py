@@ -1,4 +1,5 @@
-"""Input-shaping filter (34) and set-point generator (finding 8) against their continuous models.
+"""Input-shaping filter (34) and set-point generator (docs/paper-findings.md#observer-based-default)
+against their continuous models.
 
 The continuous references are the transfer functions themselves, simulated by scipy.signal.step /
 lsim on a fine grid (10 points per sample, sample instants on the grid): G (position) and s G, s^2 G
@@ -110,7 +111,7 @@ def test_shaping_group_delay_is_low_frequency_phase_slope():
     w = np.array([1e-3, 2e-3])
     phase = np.unwrap(np.angle(sig.freqs(num, den, worN=w)[1]))
     assert f.group_delay == pytest.approx(-(phase[1] - phase[0]) / (w[1] - w[0]), rel=1e-6)
-    assert f.group_delay == pytest.approx(6.43e-3, abs=1e-5)  # NOTES finding 3
+    assert f.group_delay == pytest.approx(6.43e-3, abs=1e-5)  # docs/paper-findings.md#dropping-fdd
 
 
 def test_shaping_snapshot_restore_is_bit_identical():

@@ -20,7 +20,8 @@ def spring_mm(x_mm: float) -> float:
 
 
 def va_formula(i: float) -> float:
-    """NOTES.md: va(i) = 0.15 Ohm i + 0.6 V tanh(i / 0.5 A), which the shipped table samples."""
+    """docs/specification.md#stand-in-parameters: va(i) = 0.15 Ohm i + 0.6 V tanh(i / 0.5 A), which the
+    shipped table samples."""
     return 0.15 * i + 0.6 * math.tanh(i / 0.5)
 
 

@@ -84,7 +84,7 @@ def test_step_size_independence(params, tolerances, bound):
 
 def test_regularized_friction_agrees_with_exact_stick_slip(params):
     """A duty profile that creeps, sticks, breaks away backwards and forwards. Positions agree to
-    8 um (measured 5.1 um, NOTES finding 7 quotes +-0.005 mm in closed-loop metrics): the
+    8 um (measured 5.1 um; docs/paper-findings.md#regularized-friction): the
     regularized model cannot stick, it creeps at about F/(Fc/v_eps) while the exact one holds."""
     duty = lambda t: 0.15 if t < 1.5 else 0.13 if t < 1.8 else 0.02 if t < 2.1 else 0.3  # noqa: E731
     regularized = run_open_loop(ActuatorPlant(params, tolerances=DEFAULT_TOLERANCES), duty, 2.4, 1e-3)

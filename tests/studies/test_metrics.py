@@ -1,4 +1,4 @@
-"""Metrics on synthetic signals whose answers are known by hand (NOTES.md definitions, SI)."""
+"""Metrics on synthetic signals whose answers are known by hand (docs/specification.md#metrics, SI)."""
 
 from __future__ import annotations
 

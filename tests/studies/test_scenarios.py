@@ -1,4 +1,5 @@
-"""Scenario files: the five of NOTES.md load in SI, references switch at the right samples, bad files fail."""
+"""Scenario files: the five of docs/specification.md#scenarios load in SI, references switch at the right
+samples, bad files fail."""
 
 from __future__ import annotations
 

@@ -39,7 +39,8 @@ def pid_c_variables(settings: ControllerSettings | None = None) -> list[Variable
         Variable("t_tracking", "parameter", "tracking time of the back-calculation anti-windup (> 0)", "s",
                  start=pid.anti_windup_time, min=0.0),
         Variable("literal_gains", "parameter", "read kp, ki, kd as the paper prints them, in duty "
-                 "(x100, NOTES finding 6)", None, type="Boolean", start=pid.literal_gains),
+                 "(x100, docs/paper-findings.md#pid-gain-units)", None, type="Boolean",
+                 start=pid.literal_gains),
         Variable("adc_enabled", "parameter", "quantize the position like the 12-bit ADC", None,
                  type="Boolean", start=adc.enabled),
         Variable("adc_bits", "parameter", "ADC resolution for the position", None, type="Integer",

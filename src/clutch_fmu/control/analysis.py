@@ -18,7 +18,7 @@ and the duty u0 = va(I0) / vbat, and written at the sample time Ts as s(k+1) = A
   the least damped pair at 8 mm from 91.8 to 93.0 rad/s (damping 0.62 both). The full law on the
   estimates with e1'' = -(linearized model acceleration).
 The nominal (unsampled, unfiltered) error dynamics e1''' = A1 e1' + A2 e1'' - B u2 with u2 from (33)
-give the continuous view (NOTES findings 2-3).
+give the continuous view (docs/paper-findings.md#fourfold-pole, docs/paper-findings.md#dropping-fdd).
 """
 
 from __future__ import annotations
@@ -99,12 +99,13 @@ def least_damped_pair(poles: tuple[Pole, ...]) -> Pole:
     return min(oscillatory or poles, key=lambda p: p.damping)
 
 
-# -- continuous nominal error dynamics (NOTES findings 2-3) ----------------------------------------
+# -- continuous nominal error dynamics (docs/paper-findings.md#dropping-fdd) -----------------------
 def nominal_error_polynomial(gains: LawGains, a1: float, a2: float, full: bool) -> np.ndarray:
     """Characteristic polynomial (s^4 ... s^0) of e1''' = A1 e1' + A2 e1'' - B u2, chi' = e1, u2 of (33).
 
     With fDD: s^4 - (k2 - k3) s^3 - (k1 + k2 k3) s^2 - (k0 + k1 k3) s - k0 k3 (A1, A2 cancel; (s + p)^4 for
-    the gains (45)); without fDD (39): s^4 - A2 s^3 + ... (finding 3). B cancels: it is set to 1.
+    the gains (45)); without fDD (39): s^4 - A2 s^3 + ... (docs/paper-findings.md#dropping-fdd). B
+    cancels: it is set to 1.
     """
     fp, fi, fd, fdd = coefficients(gains, a1, a2, 1.0)
     if not full:

@@ -9,8 +9,8 @@
 The implemented law (39)-(40) drops y*''' from ff and the fDD e1'' term (`full=False`). Units: u is
 the duty ratio [1]; e1 [m], e1' [m/s], e1'' [m/s^2], chi [m s]; B [m/s^3].
 
-Anti-windup (not in the paper, NOTES finding 5): back-calculation. The integral part fI chi is
-driven back towards what the saturation lets through with tracking time Tt:
+Anti-windup (not in the paper, docs/paper-findings.md#anti-windup): back-calculation. The integral
+part fI chi is driven back towards what the saturation lets through with tracking time Tt:
     d(fI chi)/dt = fI e1 + (sat(u) - u) / Tt   =>   chi' = e1 + (sat(u) - u) / (fI Tt)
 integrated by forward Euler at the sample time.
 """

@@ -1,5 +1,6 @@
-"""Model-based state observer of x1 [m], x2 [m/s], x3 [A] and an unknown axial force d [N] (NOTES
-finding 8), run once per sample from the measured position and current and the applied duty.
+"""Model-based state observer of x1 [m], x2 [m/s], x3 [A] and an unknown axial force d [N]
+(docs/paper-findings.md#observer-based-default), run once per sample from the measured position and
+current and the applied duty.
 
 Correct, then predict (a predictor-corrector Kalman filter with a constant gain):
     x_hat(k) = x_prior(k) + K (z(k) - C x_prior(k)),   z = (position, current), C picks x1 and x3

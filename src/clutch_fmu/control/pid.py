@@ -2,7 +2,8 @@
 
     u = kp e + ki chi + D,   e = y* - y [m],  chi = int e dt,  D = kd s / (Tf s + 1) e
 in unit duty (gains per unit duty and metre: the paper's Kp = 70000, Ki = 28000, Kd = 2000 are in
-percent duty, NOTES finding 6; `literal_gains` reads them as duty instead, x100, for the record).
+percent duty, docs/paper-findings.md#pid-gain-units; `literal_gains` reads them as duty instead, x100,
+for the record).
 D is discretized by backward Euler: D_k = (Tf D_(k-1) + kd (e_k - e_(k-1))) / (Tf + Ts). Anti-windup
 by back-calculation with tracking time Tt: chi_(k+1) = chi_k + Ts (e_k + (sat(u) - u) / (ki Tt)).
 The measured position goes through the same sensors (noise, ADC) as the triple-step controller's.

@@ -24,7 +24,7 @@ class SensorNoise:
     seed: int = 0
 
 
-PAPER_NOISE = SensorNoise(position=2e-6, current=0.05, seed=1)  # NOTES: 2 um, 50 mA
+PAPER_NOISE = SensorNoise(position=2e-6, current=0.05, seed=1)  # docs/specification.md#sensors: 2 um, 50 mA
 
 
 class Sensors:

@@ -1,4 +1,5 @@
-"""Set-point generator: y*, y*', y*'', y*''' for the control law (NOTES finding 8).
+"""Set-point generator: y*, y*', y*'', y*''' for the control law
+(docs/paper-findings.md#observer-based-default).
 
 The reference r is split into a jump part J and a smooth part S, r = J + S. At each sample the change
 d = r_k - r_(k-1) goes to J if |d| > jump_threshold [m] (a set-point jump), otherwise to S.

@@ -333,7 +333,7 @@ def pid_variables(settings: ControllerSettings | None = None) -> list[Variable]:
             "literal_gains",
             "parameter",
             "read kp, ki, kd as the paper prints them in duty (x100, "
-            "NOTES finding 6: a bang-bang limit cycle)",
+            "a bang-bang limit cycle: docs/paper-findings.md#pid-gain-units)",
             None,
             type="Boolean",
             start=pid.literal_gains,

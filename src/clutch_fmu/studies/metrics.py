@@ -1,4 +1,4 @@
-"""Closed-loop metrics of NOTES.md on sampled signals, all SI (metres, seconds).
+"""Closed-loop metrics (docs/specification.md#metrics) on sampled signals, all SI (metres, seconds).
 
 Per step segment: settling time, overshoot, steady-state error and control dither; for a sine: the
 peak and RMS tracking error. Arrays are 1-D and sampled at the same times t [s].

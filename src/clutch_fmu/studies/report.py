@@ -4,7 +4,7 @@ Every scenario with every controller through the FMUs and the cosim master (`exp
 each run written by `experiment.write_run` into DIR/<scenario>/<controller>/, the robustness runs
 (plant mismatch, paper Sec. IV) into DIR/robustness/<mismatch>/<scenario>/<controller>/, and
 DIR/report.md: per scenario the metrics per controller beside the paper's claims, the robustness
-table, and a reading generated from the numbers (which claims hold, and why, citing NOTES.md).
+table, and a reading generated from the numbers (which claims hold, and why, citing docs/paper-findings.md).
 Everything is SI inside; the report shows millimetres, seconds and 1/s.
 """
 
@@ -26,7 +26,7 @@ from .experiment import Mismatch, Run, run_scenario, write_run
 from .metrics import SegmentMetrics, SineMetrics
 from .scenarios import Scenario, scenario_names
 
-SETTLING_SPEC = 0.15  # s: full engage/disengage (NOTES, "Specification")
+SETTLING_SPEC = 0.15  # s: full engage/disengage (docs/specification.md#specification)
 STEADY_SPEC = 0.1e-3  # m: steady-state error
 QUICK_SCENARIOS = ("step-0-10-11-0",)
 QUICK_CONTROLLERS = ("default", "pid")
@@ -38,7 +38,7 @@ NL_VARIANTS = tuple(c for c in CONTROLLERS if c != "pid")
 # the order of the report's sections: the paper's figures first; any other scenario file after them
 PAPER_ORDER = ("step-0-10-11-0", "step-1-11", "step-11-12", "full-stroke", "sine-4rad")
 
-# the paper's numbers (NOTES "Specification"), SI
+# the paper's numbers (docs/specification.md#reported-results), SI
 PAPER_PID_STEADY = 0.25e-3     # m
 PAPER_PID_SETTLING = 0.3       # s, "settling > 0.3 s"
 PAPER_PID_SINE_PEAK = 0.6e-3   # m, on the 4 rad/s sine
@@ -55,13 +55,15 @@ def controller_notes() -> dict[str, str]:
     v = load_controller().variants
     return {
         "default": f"full law (31)-(32) on a model-based observer, (s + {v['default'].k3:g})⁴, rest-to-rest "
-                   "set-point shaping (NOTES finding 8)",
+                   "set-point shaping (`docs/paper-findings.md#observer-based-default`)",
         "paper": f"law (39)-(40) exactly as printed, filter (34) at {v['paper'].omega_n:g} rad/s",
         "full": f"full law (31)-(32) with fDD e1'' and the reference jerk, filter (34) at "
                 f"{v['full'].omega_n:g} rad/s",
         "filtered": f"law (39)-(40), filter (34) at {v['filtered'].omega_n:g} rad/s, "
-                    f"{v['filtered'].anti_windup_time * 1e3:g} ms anti-windup tracking (NOTES finding 4)",
-        "pid": "the paper's PID baseline, gains read as percent duty (NOTES finding 6)",
+                    f"{v['filtered'].anti_windup_time * 1e3:g} ms anti-windup tracking "
+                    "(`docs/paper-findings.md#the-printed-law-oscillates`)",
+        "pid": "the paper's PID baseline, gains read as percent duty "
+               "(`docs/paper-findings.md#pid-gain-units`)",
     }
 
 
@@ -312,8 +314,8 @@ def render(results: Results, quick: bool, elapsed: float, count: int) -> str:
         "`<scenario>/<controller>/`. Positions in mm, times in s, dither in 1/s (the sum of |Δu| per second "
         "over each step's last 100 ms, u as duty ratio). Settling: time after the step until |y* − y| "
         "stays within 0.1 mm; steady error: mean |y* − y| over each step's last 50 ms. **spec**: settling "
-        "< 0.15 s and steady error < 0.1 mm on every step (NOTES.md, \"Specification\"). The plant is "
-        "nominal unless a mismatch is named.",
+        "< 0.15 s and steady error < 0.1 mm on every step (`docs/specification.md#specification`). The "
+        "plant is nominal unless a mismatch is named.",
         "",
         "Controllers: " + "; ".join(f"`{c}`: {notes[c]}" for c in results.controllers()) + ".",
         "",
@@ -527,8 +529,9 @@ def reading_section(results: Results) -> list[str]:
         _reading_dither(results),
         _reading_robustness(results),
         "Anti-windup: every variant and the PID saturate u to ±1 and use back-calculation anti-windup, which "
-        "the paper does not mention; NOTES finding 5 reports that without it the k0 = −1e6 integral winds up "
-        "during the ~60 ms of saturated travel (6-7 mm overshoot, a run-away on 11 → 0 mm). The FMUs "
+        "the paper does not mention; the design study (`docs/paper-findings.md#anti-windup`) found that "
+        "without it the k0 = −1e6 integral winds up during the ~60 ms of saturated travel (6-7 mm "
+        "overshoot, a run-away on 11 → 0 mm). The FMUs "
         "always run with it (the tracking time must be > 0); the plain-Python test "
         "`test_without_anti_windup_the_integral_winds_up` confirms the finding (tracking time 1e9 s: "
         "millimetres of overshoot for `filtered` and `default` on step-0-10-11-0).",
@@ -593,9 +596,10 @@ def _reading_printed_law(results: Results) -> str:
     if unstable:
         p = unstable[0]
         text += (f"; without fDD·e1'' the nominal error dynamics have roots at {p.real:+.0f} ± {p.imag:.0f}j "
-                 "(unstable: NOTES finding 3)")
+                 "(unstable: `docs/paper-findings.md#dropping-fdd`)")
     text += (". Dropping fDD·e1'' is not harmless: the printed law survives only through the lag of the "
-             "filter (34) and the sampling, which the design ignores (NOTES findings 3-4; confirmed by the "
+             "filter (34) and the sampling, which the design ignores (`docs/paper-findings.md#dropping-fdd`, "
+             "`docs/paper-findings.md#the-printed-law-oscillates`; confirmed by the "
              "tests `test_dropping_fdd_makes_the_nominal_error_dynamics_unstable`, "
              "`test_paper_is_lightly_damped_near_the_simulated_52_rad_s` and "
              "`test_paper_law_misses_the_spec_with_a_52_rad_per_s_oscillation`).")
@@ -613,10 +617,13 @@ def _reading_observer(results: Results) -> str:
         f = summarize(have["filtered"])
         text += (f", the filter design (`filtered`: {notes['filtered']}) {mm(f.overshoot)} mm")
         if d.overshoot < 0.5 * f.overshoot:
-            text += ("; the observer removes the overshoot, as finding 8 says, which points at the lag of "
-                     "the filtered speed inside fs, A1 and A2 as its cause (finding 4's suspicion)")
+            text += ("; the observer removes the overshoot, as "
+                     "`docs/paper-findings.md#observer-based-default` says, which points at the lag of the "
+                     "filtered speed inside fs, A1 and A2 as its cause "
+                     "(the suspicion of `docs/paper-findings.md#the-printed-law-oscillates`)")
         else:
-            text += "; here the observer does not remove most of the overshoot, contrary to finding 8"
+            text += ("; here the observer does not remove most of the overshoot, contrary to "
+                     "`docs/paper-findings.md#observer-based-default`")
     if "full" in have:
         u = summarize(have["full"])
         text += (". Keeping fDD·e1'' on the filtered signals (`full`) "
@@ -639,7 +646,7 @@ def _reading_pid(results: Results) -> str:
     segment = min(m.end - m.start for m in pid)
     text = (f"The PID (Kp = {gains.kp:g} /m, Ki = {gains.ki:g} /(m·s), Kd = {gains.kd:g} s/m on the duty "
             f"ratio: the paper's {gains.kp * 100:g}, {gains.ki * 100:g}, {gains.kd * 100:g} read as percent "
-            f"duty, NOTES finding 6) leaves "
+            f"duty, `docs/paper-findings.md#pid-gain-units`) leaves "
             f"{mm(min(steady))} … {mm(max(steady))} mm of steady error (paper: 0.25 mm) and never enters "
             f"the 0.1 mm band on {never} of {len(pid)} steps")
     if settled:
@@ -648,7 +655,8 @@ def _reading_pid(results: Results) -> str:
              f"{segment:.2f} s a step lasts, so the residual error is still creeping in when the next step "
              "comes (see the error panel of its figures). Read literally (duty per metre) the same numbers "
              "make a ±1 bang-bang limit cycle with about ±100 A that only happens to mimic the paper's "
-             "0.25 mm (NOTES finding 6, `test_pid_gains_read_literally_give_a_bang_bang_limit_cycle`), so "
+             "0.25 mm (`docs/paper-findings.md#pid-gain-units`, "
+             "`test_pid_gains_read_literally_give_a_bang_bang_limit_cycle`), so "
              "the PID FMU uses the percent reading.")
     return text
 
@@ -706,10 +714,11 @@ def _reading_dither(results: Results) -> str:
     if noisy:
         text += (f"; with it, on {NOISE_SCENARIO}, the median dither is "
                  + ", ".join(f"`{c}` {d:.1f} /s" for c, d in noisy.items())
-                 + " (figures in `sensor-noise/`). NOTES finding 8 puts the observer design's price at about "
-                 "12 /s against 5 /s.")
+                 + " (figures in `sensor-noise/`). The design study expected the observer design's price "
+                 "to be about 12 /s against 5 /s (`docs/paper-findings.md#control-dither`).")
     else:
-        text += ". NOTES finding 8 puts the observer design's price at about 12 /s against 5 /s."
+        text += (". The design study expected the observer design's price to be about 12 /s against 5 /s "
+                 "(`docs/paper-findings.md#control-dither`).")
     if "default" in medians and "default" not in lower:
         with_noise = (" nor with noise (" + ("less" if noisy["default"] < noisy["pid"] else "more")
                       + f": {noisy['default']:.1f} against {noisy['pid']:.1f} /s)") if noisy else ""
@@ -749,6 +758,7 @@ def _reading_robustness(results: Results) -> str:
         vbat = unknown[0][0].battery_voltage
         text += (f" The battery voltage matters through B = b2·vbat/La and fs: at {vbat:g} V the observer "
                  f"design overshoots {mm(du.overshoot)} mm when the controller assumes 12 V and "
-                 f"{mm(dm.overshoot)} mm when it measures the voltage (NOTES finding 8; "
+                 f"{mm(dm.overshoot)} mm when it measures the voltage "
+                 "(`docs/paper-findings.md#battery-voltage`; "
                  "`test_unknown_low_battery_voltage_breaks_the_overshoot`).")
     return text

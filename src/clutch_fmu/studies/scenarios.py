@@ -1,4 +1,4 @@
-"""Test scenarios of the paper (NOTES.md, "Scenarios"): the loader of `models/scenarios/*.toml`.
+"""Test scenarios of the paper (docs/specification.md#scenarios): the loader of `models/scenarios/*.toml`.
 
 The files give positions in millimetres (as the paper plots them) and times in seconds; a `Scenario`
 holds everything in SI (metres, seconds). The plant starts at rest on the reference's value at t = 0.

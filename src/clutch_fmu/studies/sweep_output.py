@@ -13,7 +13,7 @@ import numpy as np
 
 from .sweep_spec import PARAMETERS, SweepSpec
 
-SETTLING_SPEC = 0.15  # s, the spec bound drawn in the figure (NOTES "Specification")
+SETTLING_SPEC = 0.15  # s, the spec bound drawn in the figure (docs/specification.md#specification)
 STEADY_SPEC = 0.1e-3  # m
 
 # (name, SI unit, meaning) of the table's columns, in order; `noise_seed` only with sensor noise
