@@ -136,7 +136,8 @@ def _check_unit_order(units, depends, feeders) -> None:
 
 
 class Master:
-    """Runs a plan: `initialize()`, then `step_to(t_ns)` repeatedly, reading values in between."""
+    """Runs a plan: `initialize()`, then `exchange()` (the values at the current communication point)
+    and `step(stop_ns)` (every unit due there, then on to the next base step) in turn."""
 
     def __init__(
         self,

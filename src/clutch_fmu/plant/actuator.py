@@ -38,7 +38,7 @@ class SolverTolerances:
 
 # The FMU's defaults (and the closed loop's), against what the controller's 12-bit ADC resolves:
 # position to 10 nm (the step is 4.9 um), current to 3 mA (the step is 39 mA). Global errors over
-# 0.3 s of duty steps: 0.65 um, 1.2e-5 m/s, 5 mA (tests/test_solver.py bounds them at 1 um, 1e-4 m/s,
+# 0.3 s of duty steps: 0.65 um, 1.2e-5 m/s, 5 mA (tests/plant/test_solver.py bounds them at 1 um, 1e-4 m/s,
 # 0.05 A). A current tolerance of 1 mA (until 2026-12-14) gave the same errors with 1.7x the steps
 # in the closed loop (2.9 instead of 1.7 Rodas3 steps per millisecond, 0.5 of them rejected).
 DEFAULT_TOLERANCES = SolverTolerances(rtol=1e-5, atol_position=1e-8, atol_velocity=1e-5, atol_current=3e-3)

@@ -1,4 +1,5 @@
-"""Build the project's FMUs: `clutch-fmu build [--out DIR]`.
+"""Build the pythonfmu FMUs (ClutchActuator, TripleStepController, PIDController); `clutch_fmu.build`
+runs this and the C FMUs' build for `clutch-fmu build [--out DIR]`.
 
 Each FMU is assembled here rather than by pythonfmu's FmuBuilder, for three reasons: the
 modelDescription.xml must be complete (units, dependencies, InitialUnknowns: `model_description.py`),

@@ -11,7 +11,7 @@ in one run on one machine.
 
 Each way runs in its own child process (a crash or a leak cannot touch the others, and its peak
 resident memory is its own); the children set up first (and run one warm-up repetition), then take
-their `repeat` repetitions in turn, a c d e a c d e ..., so a slow spell of this shared machine falls
+their `repeat` repetitions in turn, a b c d e a b c d e ..., so a slow spell of this shared machine falls
 on every way alike instead of on one. The table shows the median, min and max, the ratios
 a/b, a/c, a/d, a/e against the aims, the plant's solver work per simulated second and each child's
 peak memory. `--scaling` adds the sweep's runs per second on 1 and 2 Dask workers. Nothing is
@@ -278,7 +278,8 @@ class _Child:
 
 def measure_ways(ways: tuple[str, ...], fmu_dir: Path, repeat: int, timeout: float = 600.0) -> dict[str, Way]:
     """The ways in their own child processes, all set up first, then their repetitions interleaved
-    (a, c, d, ... a, c, d, ...) so that a slow spell of the machine falls on every way alike."""
+    (a, b, c, d, e, a, b, c, ... in the order of WAYS; `--ways` leaves some out) so that a slow spell of
+    the machine falls on every way alike."""
     children = [_Child(way, fmu_dir) for way in ways]
     for child in children:
         child.ready()

@@ -1,8 +1,12 @@
 /*
  * cfmu.c: every FMI 2.0 co-simulation function for a model written against cfmu.h.
  *
- * Phases (FMI 2.0 section 4.2.4): instantiated -> initialization mode -> step mode -> terminated;
- * any error moves the instance to the error phase, where only get, reset and free are allowed.
+ * Phases (FMI 2.0 section 4.2.4): instantiated -> initialization mode -> step mode -> terminated.
+ * A refused call (a failed check, a call out of phase, a bad step size or start time) logs and returns
+ * fmi2Error and leaves the instance where it was: it stays usable. Only a failure of the model itself
+ * (its setup, step or outputs function returned non-zero: `fail_model`) moves the instance to the
+ * error phase. There only the get functions, fmi2Reset, fmi2FreeInstance and the FMU-state functions
+ * other than fmi2GetFMUstate are allowed (fmi2SetFMUstate returns to the phase of a saved state).
  * Every set is checked: the variable exists and has the type of the call, its causality may be set
  * in the current phase (parameters before step mode unless tunable, inputs after instantiation),
  * the value is finite and within [min, max]. A failed check logs one line naming the function, the
@@ -57,8 +61,8 @@ void cfmu_info(CfmuInstance *c, const char *fmt, ...)
 static fmi2Status fail(CfmuInstance *c, const char *function, const char *fmt, ...)
     __attribute__((format(printf, 3, 4)));
 
-/* Log "function: reason" and return fmi2Error; a failure in step mode or initialization puts the
- * instance into the error phase (its state is no longer meaningful). */
+/* Log "function: reason" and return fmi2Error; the phase does not change (`fail_model` is what puts
+ * the instance into the error phase, when its state is no longer meaningful). */
 static fmi2Status fail(CfmuInstance *c, const char *function, const char *fmt, ...)
 {
     char reason[500];

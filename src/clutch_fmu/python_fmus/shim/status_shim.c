@@ -34,7 +34,7 @@
  * Python exception is fmi2Fatal with its text logged, as in pythonfmu; the instance then answers
  * fmi2Fatal to every further fast call. fmi2DoStep keeps the last successful time for
  * fmi2GetRealStatus. The Python C API is found with dlsym in the process (never linked: a C host
- * provides libpython, see tests/test_c_host.py); without it, with more than FAST_MAX_VR value
+ * provides libpython, see tests/python_fmus/test_c_host.py); without it, with more than FAST_MAX_VR value
  * references, or with CLUTCH_FMU_FAST_CALLS=0 in the environment, every call goes through pythonfmu.
  */
 #define _GNU_SOURCE
