@@ -1,38 +1,51 @@
 """Recording chosen variables at a fixed interval: in memory (numpy structured array) and streamed
-to CSV, flushed every `FLUSH_ROWS` rows and when closed, so a run that fails keeps what it computed."""
+to CSV through `cosim.results` (header `time` and the recorded names, the units in the JSON beside it),
+flushed every `FLUSH_ROWS` rows and when closed, so a run that fails keeps what it computed."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-FLUSH_ROWS = 200
+from ..results import FLUSH_ROWS, Column, TableWriter
+from ..ssp.units import Unit
+
+__all__ = ["FLUSH_ROWS", "Recorder"]
+
+TIME = Column("time", "s", "simulation time")
+SECOND = Unit.from_attributes("s", {"s": 1})
 
 
 class Recorder:
-    def __init__(self, names: list[str], path: Path | None = None):
+    """`names` recorded; `units`: per name (unit name or "" , its definition or None); `path`: the CSV."""
+
+    def __init__(self, names: list[str], path: Path | None = None,
+                 units: Sequence[tuple[str, Unit | None]] | None = None,
+                 descriptions: Sequence[str] | None = None):
         self.names = names
         self.dtype = [("time", float)] + [(n, float) for n in names]
         self.rows: list[tuple] = []
         self.count = 0
         self.path = path
-        self._file = None
+        self._table: TableWriter | None = None
         if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(path, "w", encoding="utf-8", newline="\n")  # noqa: SIM115 - closed in close()
-            self._file.write(",".join(["time", *names]) + "\n")
+            units = list(units) if units is not None else [("", None)] * len(names)
+            descriptions = list(descriptions) if descriptions is not None else [""] * len(names)
+            columns = [TIME, *(Column(n, u, d)
+                               for n, (u, _), d in zip(names, units, descriptions, strict=True))]
+            definitions = {"s": SECOND, **{u: d for u, d in units if u and d is not None}}
+            self._table = TableWriter(path, columns, definitions)
 
     def write(self, time: float, values: list[float]) -> None:
         self.rows.append((time, *values))
         self.count += 1
-        if self._file is not None:
-            self._file.write(",".join(repr(float(v)) for v in (time, *values)) + "\n")
-            if self.count % FLUSH_ROWS == 0:
-                self._file.flush()
+        if self._table is not None:
+            self._table.write_numbers((time, *values))
 
     def close(self) -> np.ndarray:
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        if self._table is not None:
+            self._table.close()
+            self._table = None
         return np.array(self.rows, dtype=self.dtype)

@@ -23,6 +23,7 @@ import time as clock
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,6 +34,9 @@ from .fmu import FmuInstance, FmuModel
 from .plan import NS_PER_S, Plan, build_plan
 from .recorder import Recorder
 from .signals import Signal, as_signal
+
+if TYPE_CHECKING:
+    from ..ssp.units import Unit
 
 # an FMU path, or (path, {inner: outer}), or (path, {inner: outer}, input connectors it does not serve)
 Replacement = (
@@ -145,6 +149,28 @@ class System:
             scale, offset = conversion(info.unit, target, info.unit_name, decl.unit)
         return unit.name, info.name, scale, offset
 
+    def _record_column(self, name: str) -> tuple[str, Unit | None, str]:
+        """(unit name or "", its definition or None, description) of a record name's values."""
+        from .plan import _lookup_unit
+
+        if name in self.plan.outputs:
+            link = next(lk for lk in self.plan.links if lk.target.unit is None and lk.target.variable == name)
+            unit = self.plan.units[link.source.unit]
+            declared = self.plan.outputs[name].unit
+            source = unit.model.variables.get(link.source.variable)
+            unit_name = declared or (source.unit_name if link.identity and source is not None else None)
+            description = f"system output (from {unit.name}.{link.source.variable})"
+        else:
+            unit_name_, _, var = name.rpartition(".")
+            unit = self.plan.units[unit_name_]
+            info = unit.variable(var)
+            decl = unit.component.connectors.get(var)
+            unit_name = decl.unit if decl is not None and decl.unit else info.unit_name
+            description = _description(unit.model, info.name)
+        if not unit_name:
+            return "", None, description
+        return unit_name, _lookup_unit(unit_name, self.structure, unit.model), description
+
     # -- running --------------------------------------------------------------------------------
     def run(
         self,
@@ -192,7 +218,10 @@ class System:
         if self._workdir is None:
             raise CosimError("the system is closed")
         instances: dict[str, FmuInstance] = {}
-        recorder = Recorder(names, Path(out) if out is not None else None)
+        columns = [self._record_column(n) for n in names] if out is not None else None
+        recorder = Recorder(names, Path(out) if out is not None else None,
+                            units=[c[:2] for c in columns] if columns else None,
+                            descriptions=[c[2] for c in columns] if columns else None)
         completed, failed_unit = False, None
         try:
             for name, unit in plan.units.items():
@@ -280,3 +309,9 @@ def _terminated(instance: FmuInstance) -> bool:
         return False
     instance.initialized = False
     return True
+
+
+def _description(model: FmuModel, variable: str) -> str:
+    """The description of an FMU variable in its model description ("" if none)."""
+    found = next((v for v in model.description.modelVariables if v.name == variable), None)
+    return (found.description or "") if found is not None else ""

@@ -130,6 +130,8 @@ def driveline_constants() -> dict:
     }
 
 
+# the display units of the parameters where people read them (FMI displayUnit; values stay SI)
+DISPLAY = {"idle_speed": "rpm", "stall_speed": "rpm", "vehicle_speed_start": "km/h", "kiss_point": "mm"}
 MECHANICAL = ("engine_inertia", "input_inertia", "vehicle_mass", "wheel_radius", "wheel_inertia",
               "final_drive_ratio")
 CLUTCH = ("clutch_friction_coefficient", "clutch_mean_radius", "clutch_clamp_force", "kiss_point")
@@ -149,13 +151,14 @@ def driveline_variables() -> list[Variable]:
         Variable("throttle", "input", "accelerator pedal: throttle 0..1", "1", start=0.0, min=0.0, max=1.0),
         Variable(gear, "input", "gear: 0 = neutral, 1..5", None, type="Integer", start=0, min=0,
                  max=len(data.gear_ratios)),
-        Variable("engine_speed", "output", "engine speed", "rad/s", depends=(),
+        Variable("engine_speed", "output", "engine speed", "rad/s", display_unit="rpm", depends=(),
                  initial_depends=("engine_speed_start",)),
-        Variable("vehicle_speed", "output", "vehicle speed", "m/s", depends=(gear,),
+        Variable("vehicle_speed", "output", "vehicle speed", "m/s", display_unit="km/h", depends=(gear,),
                  initial_depends=("vehicle_speed_start",)),
         Variable("clutch_slip_speed", "output", "engine speed minus gearbox input shaft speed", "rad/s",
-                 depends=(gear,), initial_depends=("engine_speed_start", "vehicle_speed_start", gear,
-                                                   "final_drive_ratio", "wheel_radius")),
+                 display_unit="rpm", depends=(gear,),
+                 initial_depends=("engine_speed_start", "vehicle_speed_start", gear, "final_drive_ratio",
+                                  "wheel_radius")),
         Variable("clutch_torque", "output", "transmitted clutch torque, positive engine to wheels", "N.m",
                  depends=torque_inputs, initial_depends=None),
         Variable("clutch_capacity", "output", "dynamic clutch torque capacity 2 mu r F_clamp(x)", "N.m",
@@ -179,8 +182,9 @@ def driveline_variables() -> list[Variable]:
                  depends=(gear,), initial_depends=("engine_speed_start", "vehicle_speed_start", gear,
                                                    *MECHANICAL)),
         Variable("engine_speed_start", "parameter", "initial engine speed (below stall_speed: the engine "
-                 "is off)", "rad/s", start=data.values["idle_speed"]),
+                 "is off)", "rad/s", start=data.values["idle_speed"], display_unit="rpm"),
     ]
-    variables += [Variable(name, "parameter", description, unit, start=data.values[name])
+    variables += [Variable(name, "parameter", description, unit, start=data.values[name],
+                           display_unit=DISPLAY.get(name))
                   for _, _, name, unit, _, description in SCALARS]
     return variables

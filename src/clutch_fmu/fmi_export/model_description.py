@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from xml.dom import minidom
 from xml.etree.ElementTree import Element, SubElement, tostring
 
-from .units import BASE_UNITS, DISPLAY_UNITS, UNIT_FACTORS
+from .units import DISPLAY_UNITS, base_unit, display_unit
 from .variables import Variable
 
 LOG_CATEGORIES = {
@@ -82,17 +82,27 @@ def model_description_xml(info: ModelInfo, variables: Sequence[Variable], conten
             SubElement(files, "File", {"name": name})
 
     used_units = sorted({v.unit for v in variables if v.type == "Real" and v.unit is not None})
+    shown: dict[str, set[str]] = {}  # unit -> the display units its variables name
+    for v in variables:
+        if v.display_unit is not None:
+            if v.type != "Real" or v.unit is None:
+                raise ValueError(f"variable '{v.name}': a display unit needs a Real with a unit")
+            try:
+                display_unit(v.display_unit, v.unit)
+            except ValueError as exc:
+                raise ValueError(f"variable '{v.name}': {exc}") from None
+            shown.setdefault(v.unit, set()).add(v.display_unit)
     units = SubElement(root, "UnitDefinitions")
     for name in used_units:
-        if name not in BASE_UNITS:
-            raise ValueError(f"unit '{name}' has no BaseUnit definition in units.py")
         unit = SubElement(units, "Unit", {"name": name})
-        base = {k: str(e) for k, e in BASE_UNITS[name].items()}
-        if name in UNIT_FACTORS:
-            base["factor"] = _number(UNIT_FACTORS[name])
-        SubElement(unit, "BaseUnit", base)
-        for display, factor in DISPLAY_UNITS.get(name, ()):
-            SubElement(unit, "DisplayUnit", {"name": display, "factor": _number(factor)})
+        SubElement(unit, "BaseUnit", {k: _number(e) if k == "factor" else str(e)
+                                      for k, e in base_unit(name).items()})
+        for display in (d for d in DISPLAY_UNITS if d in shown.get(name, ())):
+            factor, offset = display_unit(display, name)
+            attrs = {"name": display, "factor": _number(factor)}
+            if offset:
+                attrs["offset"] = _number(offset)
+            SubElement(unit, "DisplayUnit", attrs)
 
     categories = SubElement(root, "LogCategories")
     for name, text in LOG_CATEGORIES.items():

@@ -6,6 +6,8 @@ for people; values cross the FMI boundary in the base unit.
 
 from __future__ import annotations
 
+import math
+
 BASE_UNITS: dict[str, dict[str, int]] = {
     "1": {},
     "s": {"s": 1},
@@ -48,8 +50,32 @@ BASE_UNITS: dict[str, dict[str, int]] = {
 UNIT_FACTORS: dict[str, float] = {"mm": 1e-3, "mm/s": 1e-3, "%": 1e-2}
 """Units that are not SI: value in the base unit = factor * value (the BaseUnit `factor`)."""
 
-DISPLAY_UNITS: dict[str, tuple[tuple[str, float], ...]] = {
-    "m": (("mm", 1000.0),),
-    "m/s": (("mm/s", 1000.0),),
+DISPLAY_UNITS: dict[str, tuple[str, float, float]] = {
+    "mm": ("m", 1000.0, 0.0),
+    "mm/s": ("m/s", 1000.0, 0.0),
+    "rpm": ("rad/s", 60.0 / (2.0 * math.pi), 0.0),
+    "km/h": ("m/s", 3.6, 0.0),
 }
-"""Per unit: (display unit name, factor) with display value = factor * value."""
+"""Display units (FMI 2.0 DisplayUnit): name -> (its unit, factor, offset) with display value =
+factor * value + offset. A variable names one as its `displayUnit`; a Unit of an FMU's
+UnitDefinitions lists only the display units its variables name."""
+
+
+def base_unit(name: str) -> dict[str, float]:
+    """The FMI 2.0 BaseUnit of a unit name: its non-zero exponents and `factor` if not 1."""
+    if name not in BASE_UNITS:
+        raise ValueError(f"unit '{name}' has no BaseUnit definition in units.py")
+    out: dict[str, float] = dict(BASE_UNITS[name])
+    if name in UNIT_FACTORS:
+        out["factor"] = UNIT_FACTORS[name]
+    return out
+
+
+def display_unit(name: str, unit: str) -> tuple[float, float]:
+    """(factor, offset) of display unit `name` for a variable in `unit`; ValueError if it is not one."""
+    if name not in DISPLAY_UNITS:
+        raise ValueError(f"display unit '{name}' is not defined in units.py ({', '.join(DISPLAY_UNITS)})")
+    of, factor, offset = DISPLAY_UNITS[name]
+    if of != unit:
+        raise ValueError(f"display unit '{name}' is for '{of}', not '{unit}'")
+    return factor, offset

@@ -39,7 +39,7 @@ def actuator_variables(params: ActuatorParameters) -> list[Variable]:
                  "towards smaller positions, like the spring", "N", start=0.0),
         Variable("position", "output", "clutch actuator position x1 (0 = engaged end, grows when releasing)",
                  "m", display_unit="mm", depends=(), initial_depends=("position_start",)),
-        Variable("velocity", "output", "actuator speed x2", "m/s", depends=(),
+        Variable("velocity", "output", "actuator speed x2", "m/s", display_unit="mm/s", depends=(),
                  initial_depends=("velocity_start",)),
         Variable("current", "output", "armature current x3", "A", depends=(),
                  initial_depends=("current_start",)),
@@ -55,7 +55,7 @@ def actuator_variables(params: ActuatorParameters) -> list[Variable]:
                             start=values[spec.key], min=0.0 if spec.rule != "any" else None))
     out += [
         Variable("position_start", "parameter", "initial position x1(0)", "m", start=0.0, display_unit="mm"),
-        Variable("velocity_start", "parameter", "initial speed x2(0)", "m/s", start=0.0),
+        Variable("velocity_start", "parameter", "initial speed x2(0)", "m/s", start=0.0, display_unit="mm/s"),
         Variable("current_start", "parameter", "initial current x3(0)", "A", start=0.0),
         Variable("friction_model", "parameter", "0 = regularized tanh friction (default, fast), "
                  "1 = exact stick/slip with events (reference)", None, type="Integer", start=0, min=0, max=1),

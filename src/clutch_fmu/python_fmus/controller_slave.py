@@ -191,6 +191,7 @@ def triple_step_variables(settings: ControllerSettings | None = None) -> list[Va
             "output",
             "speed the law uses: observer estimate (default) or filtered speed (paper, full, filtered)",
             "m/s",
+            display_unit="mm/s",
             variability="discrete",
             depends=INPUTS,
             initial_depends=None,
