@@ -7,10 +7,10 @@ further line is one row: floats by `repr` (the shortest text that reads back to 
 only where it holds a comma, a quote or a line break). Values in SI. A numeric time series reads with
 `fmpy.util.read_csv` (and plots with `fmpy.util.plot_result`), with numpy or pandas.
 
-`X.json` beside it (same name, `.json` for `.csv`; another name N gets `N.json`), written when the CSV
-is opened, so a run that fails midway leaves both:
+`X.json` beside it (the table's name with `.json` for its extension), written when the CSV is opened,
+so a run that fails midway leaves both:
 
-    {"csv": "X.csv",
+    {"table": "X.csv",
      "columns": [{"name": "time", "unit": "s", "description": "..."}, ...],   # in the CSV's order
      "units": {"s": {"s": 1}, "N.m": {"kg": 1, "m": 2, "s": -2}, "mm": {"m": 1, "factor": 0.001}, ...}}
 
@@ -48,9 +48,9 @@ class Column:
 
 
 def sidecar_path(path: str | Path) -> Path:
-    """The units file beside a table: X.csv -> X.json, any other name N -> N.json."""
+    """The units file beside a table: X.csv -> X.json (X.parquet -> X.json; X.json -> X.json.json)."""
     path = Path(path)
-    return path.with_suffix(".json") if path.suffix == ".csv" else path.with_name(path.name + ".json")
+    return path.with_name(path.name + ".json") if path.suffix == ".json" else path.with_suffix(".json")
 
 
 def base_unit(unit: Unit) -> dict[str, float]:
@@ -96,7 +96,7 @@ def sidecar_json(csv_name: str, columns: Sequence[Column], units: Units,
         if known is not None and c.unit not in definitions:
             definitions[c.unit] = base_unit(known) if isinstance(known, Unit) else dict(known)
     return {
-        "csv": csv_name,
+        "table": csv_name,
         "columns": [{"name": c.name, "unit": c.unit, "description": c.description} for c in columns],
         "units": dict(sorted(definitions.items())),
         **(extra or {}),

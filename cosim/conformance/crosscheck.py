@@ -14,8 +14,8 @@ and appendix B), one folder per model, DIR/<Model>/ with <Model> the FMU's file 
                    (passed as the tolerance of fmi2SetupExperiment).
 
 CSV: comma-separated, the header's names in double quotes, numbers unquoted (C float literals),
-time non-decreasing, at most 1 MB. Written and read with fmpy's cross-check helpers
-(`fmpy.util.write_csv`, `fmpy.util.read_csv`, `fmpy.util.read_ref_opt_file`).
+time non-decreasing, at most 1 MB. Written by `cosim.results` in fmpy's layout, read with fmpy's
+cross-check helpers (`fmpy.util.read_csv`, `fmpy.util.read_ref_opt_file`).
 
 Comparison: fmpy's `fmpy.cross_check.validate_signal`, the band the cross-check repository's own
 validator (`fmpy.cross_check.validate_vendor_repo`, through `fmpy.cross_check.validate_result`) applies.
@@ -44,6 +44,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from ..results import Column, write_array
 
 RULE = "cross-check-reference"
 MAX_CSV_BYTES = 1_000_000  # cross-check rules, appendix B
@@ -179,9 +181,9 @@ def read_signals(path: str | Path, what: str = "signals") -> np.ndarray:
 
 
 def write_signals(path: Path, data: np.ndarray) -> None:
-    """`fmpy.util.write_csv` (quoted names, shortest round-trip numbers), within the 1 MB limit;
-    Booleans as 0 and 1 (the cross-check CSV holds numbers only)."""
-    from fmpy.util import write_csv
+    """The cross-check CSV (quoted names, shortest round-trip numbers, as `fmpy.util.write_csv`) through
+    `cosim.results`, without a units file (the rules fix the folder's files; the units are the FMU's),
+    within the 1 MB limit; Booleans as 0 and 1 (the cross-check CSV holds numbers only)."""
 
     if any(data.dtype[n] == np.bool_ for n in data.dtype.names):
         as_numbers = np.empty(data.shape, dtype=[(n, int if data.dtype[n] == np.bool_ else data.dtype[n])
@@ -193,7 +195,7 @@ def write_signals(path: Path, data: np.ndarray) -> None:
         if not np.all(np.isfinite(data[name])):
             raise CrossCheckError(f"{path}: column \"{name}\" has a value that is not a finite number")
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_csv(str(path), data)
+    write_array(path, data, [Column(n) for n in data.dtype.names], sidecar=False, quote_names=True)
     size = path.stat().st_size
     if size > MAX_CSV_BYTES:
         raise CrossCheckError(f"{path}: {size} bytes, the cross-check rules allow at most {MAX_CSV_BYTES}: "

@@ -87,9 +87,14 @@ def test_run_launch_from_the_command_line(fmu_dir, tmp_path, capsys):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["engine_stalled"] is True and metrics["launch"] == "launch-stall"
     header = (out / "results.csv").read_text().splitlines()[0]
-    assert header.startswith("time [s],clutch_ref [m],position [m]") and "engine_speed [rad/s]" in header
+    assert header.split(",") == ["time", *RECORD]  # plain names; the units beside, in results.json
+    columns = {c["name"]: c["unit"] for c in json.loads((out / "results.json").read_text())["columns"]}
+    assert (columns["time"], columns["clutch_ref"], columns["position"]) == ("s", "m", "m")
+    assert columns["engine_speed"] == "rad/s" and columns["vehicle_speed"] == "m/s"
     data = np.genfromtxt(out / "results.csv", delimiter=",", skip_header=1)
     assert data.shape == (3001, 1 + len(RECORD))
+    engine = data[:, 1 + list(RECORD).index("engine_speed")]
+    assert metrics["stall_time_s"] == data[np.argmax(engine < metrics["stall_speed_rad_per_s"]), 0]
     assert (out / "figure.png").stat().st_size > 10_000
     # a launch runs the default controller on the nominal plant: other options are refused
     with pytest.raises(SystemExit):

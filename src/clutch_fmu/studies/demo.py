@@ -9,10 +9,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .tables import Column, write_series
+
 
 def run_demo(fmu: Path, out_dir: Path, duty: float = 0.15, step_time: float = 0.02,
              stop_time: float = 1.5) -> np.ndarray:
-    """Simulate the duty step on the FMU at 1 ms; write demo.csv and demo.png to out_dir."""
+    """Simulate the duty step on the FMU at 1 ms; write demo.csv (SI), demo.json (its columns' units)
+    and demo.png to out_dir."""
     import fmpy
 
     points = [(0.0, 0.0, 0.0), (step_time, 0.0, 0.0), (step_time, duty, 0.0), (stop_time, duty, 0.0)]
@@ -21,7 +24,10 @@ def run_demo(fmu: Path, out_dir: Path, duty: float = 0.15, step_time: float = 0.
     result = fmpy.simulate_fmu(str(fmu), stop_time=stop_time, step_size=1e-3, output_interval=1e-3,
                                input=signal, output=outputs)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fmpy.write_csv(str(out_dir / "demo.csv"), result)
+    declared = {v.name: v for v in fmpy.read_model_description(str(fmu)).modelVariables}
+    columns = [Column("time", "s", "simulation time"),
+               *(Column(n, declared[n].unit or "", declared[n].description or "") for n in outputs)]
+    write_series(out_dir / "demo.csv", result, columns)
     _print_table(result, duty, step_time)
     _plot(result, signal, out_dir / "demo.png")
     return result

@@ -25,11 +25,21 @@ from ..plant.parameters import ActuatorParameters, load_actuator, models_dir
 from .closed_loop import CONTROLLERS, holding_current
 from .metrics import SegmentMetrics, SineMetrics, scenario_metrics
 from .scenarios import Scenario, load_scenario
+from .tables import Column, read_series, write_series
 
 if TYPE_CHECKING:
     from cosim.master.system import Result, System
 
-RESULT_COLUMNS = ("time", "reference", "position", "velocity", "current", "u")
+RESULT_TABLE = (
+    Column("time", "s", "simulation time"),
+    Column("reference", "m", "reference position y* (Controller.position_ref)"),
+    Column("position", "m", "actuator position x1 (Plant.position)"),
+    Column("velocity", "m/s", "actuator speed x2 (Plant.velocity)"),
+    Column("current", "A", "armature current x3 (Plant.current)"),
+    Column("u", "1", "PWM duty ratio in [-1, 1] (Controller.u)"),
+)
+"""results.csv's columns (SI) with their units and meanings, as results.json names them."""
+RESULT_COLUMNS = tuple(c.name for c in RESULT_TABLE)
 VARIANT_CODES = {"default": 0, "paper": 1, "full": 2, "filtered": 3}
 FRICTION_KEYS = ("coulomb_friction", "motor_friction_torque", "viscous_friction", "load_friction_slope")
 SPRING_KEYS = ("spring_c0", "spring_c1", "spring_c2", "spring_c3")
@@ -223,27 +233,19 @@ def _run_loop(
 
 
 def write_run(run: Run, out_dir: Path) -> None:
-    """results.csv (SI), metrics.json (mm, as people read), figure.png."""
+    """results.csv (SI) and results.json (its columns' units), metrics.json (mm, as people read),
+    figure.png."""
     from .figures import scenario_figure
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    with open(out_dir / "results.csv", "w", encoding="utf-8") as handle:
-        handle.write(
-            ",".join(
-                f"{c} [{u}]" for c, u in zip(RESULT_COLUMNS, ("s", "m", "m", "m/s", "A", "1"), strict=True)
-            )
-            + "\n"
-        )
-        for row in run.data:
-            handle.write(",".join(repr(float(v)) for v in row) + "\n")
+    write_series(out_dir / "results.csv", run.data, RESULT_TABLE)
     (out_dir / "metrics.json").write_text(json.dumps(run.metrics_json(), indent=2) + "\n")
     scenario_figure(run, out_dir / "figure.png")
 
 
 def read_results(path: Path) -> np.ndarray:
-    """results.csv back as a structured array with RESULT_COLUMNS."""
-    raw = np.genfromtxt(path, delimiter=",", skip_header=1)
-    return np.array([tuple(r) for r in raw], dtype=[(c, float) for c in RESULT_COLUMNS])
+    """results.csv back as a structured array with RESULT_COLUMNS (SI)."""
+    return read_series(path, RESULT_COLUMNS)
 
 
 def metrics_table(run: Run) -> str:

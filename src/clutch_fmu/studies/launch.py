@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +29,7 @@ from ..plant.dynamics import ActuatorModel
 from ..plant.parameters import load_actuator, models_dir
 from .closed_loop import holding_current
 from .scenarios import _check_keys, _number, _numbers, _string
+from .tables import Column, write_series
 
 M_PER_MM = 1e-3
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
@@ -48,6 +49,14 @@ RECORD = {  # result column -> recorded variable
     "release_force": "Driveline.release_force",
     "clutch_heat": "Driveline.clutch_heat",
 }
+UNITS = {  # SI unit of each result column
+    "clutch_ref": "m", "position": "m", "current": "A", "u": "1", "throttle": "1", "engine_speed": "rad/s",
+    "vehicle_speed": "m/s", "slip_speed": "rad/s", "clutch_torque": "N.m", "clutch_capacity": "N.m",
+    "release_force": "N", "clutch_heat": "J",
+}
+RESULT_TABLE = (Column("time", "s", "simulation time"),
+                *(Column(name, UNITS[name], f"recorded {variable}") for name, variable in RECORD.items()))
+"""results.csv's columns (SI) with their units, as results.json names them."""
 _KEYS = {"name", "description", "stop_time", "gear", "initial_position", "clutch_reference", "throttle"}
 
 
@@ -86,6 +95,20 @@ class LaunchMetrics:
     engine_stalled: bool
     stall_time: float | None  # s
     min_engine_speed: float  # rad/s
+
+    def to_json_dict(self, stall_speed: float) -> dict[str, float | bool | None]:
+        """JSON-ready values, SI, each key ending in its unit (`_s`, `_J`, `_m_per_s`, `_rad_per_s`);
+        `stall_speed` [rad/s]: the driveline's, the threshold of `engine_stalled`."""
+        return {
+            "lockup_time_s": self.lockup_time,
+            "slip_energy_J": self.slip_energy,
+            "slip_energy_recorded_J": self.slip_energy_recorded,
+            "vehicle_speed_at_3s_m_per_s": self.vehicle_speed_at_3s,
+            "engine_stalled": self.engine_stalled,
+            "stall_time_s": self.stall_time,
+            "min_engine_speed_rad_per_s": self.min_engine_speed,
+            "stall_speed_rad_per_s": stall_speed,
+        }
 
 
 @dataclass
@@ -219,17 +242,12 @@ def launch_table(run: LaunchRun) -> str:
 
 
 def write_launch(run: LaunchRun, out_dir: Path) -> None:
-    """results.csv (SI), metrics.json (SI), figure.png (rpm, km/h, mm)."""
+    """results.csv (SI) and results.json (its columns' units), metrics.json (SI, keys named with their
+    units), figure.png (rpm, km/h, mm)."""
     from .figures import launch_figure
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    names = run.data.dtype.names
-    units = {"time": "s", "clutch_ref": "m", "position": "m", "current": "A", "u": "1", "throttle": "1",
-             "engine_speed": "rad/s", "vehicle_speed": "m/s", "slip_speed": "rad/s", "clutch_torque": "N.m",
-             "clutch_capacity": "N.m", "release_force": "N", "clutch_heat": "J"}
-    header = ",".join(f"{n} [{units[n]}]" for n in names)
-    np.savetxt(out_dir / "results.csv", np.column_stack([run.data[n] for n in names]), delimiter=",",
-               header=header, comments="", fmt="%.17g")
-    metrics = {"launch": run.launch.name, "stall_speed": run.stall_speed, **asdict(run.metrics)}
+    write_series(out_dir / "results.csv", run.data, RESULT_TABLE)
+    metrics = {"launch": run.launch.name, **run.metrics.to_json_dict(run.stall_speed)}
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
     launch_figure(run, out_dir / "figure.png")

@@ -20,7 +20,6 @@ number of workers, or serially.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
 import os
@@ -42,7 +41,6 @@ from .sweep_output import (
     METRIC_COLUMNS,
     SETTLING_SPEC,
     STEADY_SPEC,
-    sidecar,
     summary_figure,
     write_csv,
     write_parquet,
@@ -366,11 +364,9 @@ def run_sweep(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         table = out / f"results.{args.format}"
         if args.format == "parquet":
-            write_parquet(result.rows, table, spec.sensor_noise)
+            write_parquet(result.rows, table, spec)
         else:
-            write_csv(result.rows, table, spec.sensor_noise)
-        (out / "results.json").write_text(json.dumps(sidecar(spec, result.rows), indent=2) + "\n",
-                                          encoding="utf-8")
+            write_csv(result.rows, table, spec)
         summary_figure(spec, result.rows, out / "summary.png")
     except (ClutchFmuError, RuntimeError, OSError) as exc:
         print(f"clutch-fmu sweep: error: {exc}", file=sys.stderr)

@@ -1,17 +1,19 @@
-"""The outputs of `clutch-fmu sweep`: the table (CSV, or Parquet with pyarrow), its sidecar JSON of
-units and meanings, and the summary figure. Values are SI in the files; mm and % on the axes."""
+"""The outputs of `clutch-fmu sweep`: the table (CSV through `cosim.results`, or Parquet with pyarrow),
+results.json beside it (the columns' units and meanings, the sweep), and the summary figure. Values are
+SI in the files; mm and % on the axes."""
 
 from __future__ import annotations
 
-import csv
+import json
 import math
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from cosim.results import Column, sidecar_json, sidecar_path
 
 from .sweep_spec import PARAMETERS, SweepSpec
+from .tables import si_units, write_rows
 
 SETTLING_SPEC = 0.15  # s, the spec bound drawn in the figure (NOTES "Specification")
 STEADY_SPEC = 0.1e-3  # m
@@ -42,36 +44,32 @@ def columns(noise: bool) -> list[tuple[str, str, str]]:
     return [c for c in COLUMNS if noise or c[0] != "noise_seed"]
 
 
-def cell(value: Any) -> str:
-    """A CSV cell: floats by repr (round trip, inf, nan), booleans true/false, None empty."""
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float | np.floating):
-        return repr(float(value))
-    return str(value)
+def table_columns(noise: bool) -> list[Column]:
+    """The table's columns with their SI units and meanings, as results.json names them."""
+    return [Column(n, u, d) for n, u, d in columns(noise)]
 
 
-def write_csv(rows: Iterable[dict[str, Any]], path: Path, noise: bool) -> None:
-    names = [c[0] for c in columns(noise)]
-    with open(path, "w", encoding="utf-8", newline="") as handle:
-        writer = csv.writer(handle, lineterminator="\n")
-        writer.writerow(names)
-        for row in rows:
-            writer.writerow([cell(row.get(n)) for n in names])
+def write_csv(rows: Iterable[dict[str, Any]], path: Path, spec: SweepSpec) -> None:
+    """results.csv (one row per run, in COLUMNS' order) and results.json beside it (`cosim.results`)."""
+    rows = list(rows)
+    write_rows(path, table_columns(spec.sensor_noise), rows, extra=sidecar(spec, rows))
 
 
-def write_parquet(rows: list[dict[str, Any]], path: Path, noise: bool) -> None:
+def write_parquet(rows: list[dict[str, Any]], path: Path, spec: SweepSpec) -> None:
+    """results.parquet and the same results.json beside it."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    names = [c[0] for c in columns(noise)]
+    table = table_columns(spec.sensor_noise)
+    names = [c.name for c in table]
     pq.write_table(pa.Table.from_pylist([{n: r.get(n) for n in names} for r in rows]), path)
+    info = sidecar_json(path.name, table, si_units(table), sidecar(spec, rows))
+    sidecar_path(path).write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
 
 
 def sidecar(spec: SweepSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """results.json: what the table holds (no timings: the folder is reproducible)."""
+    """What results.json says of the sweep beside the table's columns and units (no timings: the folder
+    is reproducible)."""
     return {
         "sweep": spec.name,
         "description": spec.description,
@@ -84,7 +82,6 @@ def sidecar(spec: SweepSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
         "runs": len(rows),
         "failures": sum(r["status"] != "ok" for r in rows),
         "spec_bounds": {"settling_time_s": SETTLING_SPEC, "steady_state_error_m": STEADY_SPEC},
-        "columns": [{"name": n, "unit": u, "description": d} for n, u, d in columns(spec.sensor_noise)],
     }
 
 
