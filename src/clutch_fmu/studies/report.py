@@ -308,7 +308,8 @@ def render(results: Results, quick: bool, elapsed: float, count: int) -> str:
         f"and the cosim master at 1 ms, {elapsed:.0f} s in all"
         + (" (**quick**: one scenario, two controllers, one mismatch)." if quick else "."),
         "",
-        "Each run's `results.csv` (SI), `metrics.json` (mm) and `figure.png` sit in "
+        "Each run's `results.csv` (SI; `results.json` names each column's unit), `metrics.json` (mm) and "
+        "`figure.png` sit in "
         "`<scenario>/<controller>/`. Positions in mm, times in s, dither in 1/s (the sum of |Δu| per second "
         "over each step's last 100 ms, u as duty ratio). Settling: time after the step until |y* − y| "
         "stays within 0.1 mm; steady error: mean |y* − y| over each step's last 50 ms. **spec**: settling "
