@@ -25,7 +25,7 @@ from clutch_fmu.fmi_export.units import BASE_UNITS, base_unit
 from clutch_fmu.studies.demo import run_demo
 from clutch_fmu.studies.experiment import RESULT_COLUMNS
 from clutch_fmu.studies.launch import RECORD
-from cosim.results import parse_base_unit, read_array, read_columns, sidecar_path
+from cosim.results import parse_base_unit, read_array, read_columns, read_units, sidecar_path
 from cosim.ssp.units import BASE
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -153,6 +153,8 @@ def check_units_file(csv_path: Path, names: list[str]) -> dict[str, str]:
         expected = parse_base_unit(column.unit, base_unit(column.unit))
         assert (unit.exponents, unit.factor, unit.offset) == (expected.exponents, expected.factor,
                                                               expected.offset), column.unit
+    parsed = read_units(csv_path)
+    assert all((parsed[c.name].name if parsed[c.name] else "") == c.unit for c in columns)
     return {c.name: c.unit for c in columns}
 
 
@@ -180,6 +182,26 @@ def test_fmpy_reads_and_plots_every_time_series_we_write(written, writer, tmp_pa
     assert traces == names[1:20]  # fmpy plots up to 19 signals over time
     for trace in figure["data"]:
         assert np.array_equal(_values(trace["y"]), data[trace["name"]]), trace["name"]
+
+
+def test_the_master_names_the_unit_of_what_it_records(fmu_dir, tmp_path):
+    """A swapped-in C plant in mm: `Plant.position` (its connector in m) is recorded converted, and the
+    units file says m; the FMU's own variable `Plant.pos_mm` is recorded as it is, in mm."""
+    from cosim.master.system import System
+
+    out = tmp_path / "c_plant.csv"
+    replace = {"Plant": (fmu_dir / "ClutchActuatorC.fmu",
+                         {"duty_percent": "u", "pos_mm": "position", "current_A": "current"}),
+               "Controller": fmu_dir / "TripleStepController.fmu"}
+    with System.load(ROOT / "models" / "systems" / "clutch_loop.ssd", replace=replace) as system:
+        system.run(0.1, inputs={"position_ref": lambda t: 0.005}, record=["Plant.position", "Plant.pos_mm"],
+                   out=out)
+    data, units = read_array(out), read_units(out)
+    assert (units["Plant.position"].name, units["Plant.pos_mm"].name) == ("m", "mm")
+    assert units["Plant.pos_mm"].factor == 1e-3 and units["Plant.position"].factor == 1.0
+    assert np.max(data["Plant.position"]) > 1e-4  # it moved
+    in_m = data["Plant.pos_mm"] * units["Plant.pos_mm"].factor
+    assert np.allclose(in_m, data["Plant.position"], rtol=1e-12, atol=0.0)
 
 
 def test_the_run_results_are_si_and_read_back(written):
