@@ -21,7 +21,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from clutch_fmu.build import build_all
 from clutch_fmu.control.settings import load_controller
-from clutch_fmu.plant.dynamics import ActuatorModel
+from clutch_fmu.plant.dynamics import ActuatorDynamics
 from clutch_fmu.studies.closed_loop import CONTROLLERS, holding_current, make_controller, run_closed_loop
 from clutch_fmu.studies.scenarios import load_scenario
 from cosim.master.step_calls import StepCalls
@@ -65,7 +65,7 @@ def prebuilt_steps(plant, pvr: dict, ctrl, cvr: dict, reference, n: int) -> floa
 def fmu_loop(fmus: dict[str, tuple[Path, str]], scenario, prebuilt: bool) -> float:
     """Wall seconds of one scenario through the two FMUs (default variant; Gauss-Seidel, plant first)."""
     x0 = scenario.initial_position
-    i0 = holding_current(ActuatorModel(load_controller().plant), x0)
+    i0 = holding_current(ActuatorDynamics(load_controller().plant), x0)
     plant, pvr = _instance(*fmus["ClutchActuator"], "plant", {"position_start": x0, "current_start": i0})
     ctrl, cvr = _instance(*fmus["TripleStepController"], "ctrl",
                           {"position_ref": scenario.reference(0.0), "position": x0, "current": i0})

@@ -9,7 +9,7 @@ import pytest
 from scipy.optimize import brentq
 
 from clutch_fmu.plant.actuator import EXACT, ActuatorPlant
-from clutch_fmu.plant.dynamics import ActuatorModel
+from clutch_fmu.plant.dynamics import ActuatorDynamics
 from clutch_fmu.plant.open_loop import run_open_loop
 from clutch_fmu.plant.stickslip import STICK
 
@@ -25,7 +25,7 @@ def va_formula(i: float) -> float:
 
 
 def test_spring_contact_point_continuity_and_peak(params):
-    spring = ActuatorModel(params).spring
+    spring = ActuatorDynamics(params).spring
     x0_mm = brentq(spring_mm, 1.0, 3.0)
     assert spring.x0 == pytest.approx(x0_mm * 1e-3, abs=1e-12)
     assert x0_mm == pytest.approx(1.956, abs=1e-3)
@@ -40,7 +40,7 @@ def test_spring_contact_point_continuity_and_peak(params):
 
 
 def test_friction_sign_and_level(params):
-    model = ActuatorModel(params)
+    model = ActuatorDynamics(params)
     fr = model.friction
     coulomb = 16.0 + 2 * math.pi / 0.004 * 0.015  # nut + motor share (6b): 39.56 N
     assert fr.level(1e-3) == pytest.approx(coulomb, rel=1e-12)
@@ -56,7 +56,7 @@ def test_friction_sign_and_level(params):
 
 
 def test_jacobian_matches_finite_differences(params):
-    model = ActuatorModel(params)
+    model = ActuatorDynamics(params)
     y = (8e-3, 2e-4, 6.0)
     j21, j22, j23, j32, j33 = model.jacobian(y)
     eps = (1e-8, 1e-8, 1e-6)
@@ -123,7 +123,7 @@ def test_an_external_spring_arrives_through_the_load(params):
     with the spring's force given as load_force (a driveline's release force, held per 0.1 ms step)
     it follows the internal-spring plant to within a few micrometres over a duty pulse."""
     x = 8e-3
-    own = ActuatorModel(params)
+    own = ActuatorDynamics(params)
     hold = own.spring.force(x) / own.thrust_per_ampere
     u_hold = (params.voltage_map(hold)[0]) / params.battery_voltage
     internal = ActuatorPlant(params)

@@ -11,7 +11,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from clutch_fmu.plant.dynamics import ActuatorModel
+from clutch_fmu.plant.dynamics import ActuatorDynamics
 from clutch_fmu.studies.closed_loop import holding_current, run_closed_loop
 from clutch_fmu.studies.scenarios import load_scenario
 
@@ -55,7 +55,7 @@ def test_fmu_loop_equals_plain_python_loop(fmu_dir, params, controller, scenario
     """Bit for bit: the same code behind FMI, the same order of operations, no sensor noise."""
     sc = load_scenario(scenario)
     x0 = sc.initial_position
-    i0 = holding_current(ActuatorModel(params), x0)
+    i0 = holding_current(ActuatorDynamics(params), x0)
     fmu = fmu_dir / ("PIDController.fmu" if controller == "pid" else "TripleStepController.fmu")
     parameters = {} if controller == "pid" else {"variant": VARIANT_CODES[controller]}
     rows = np.array(run_fmu_loop(fmu_dir / "ClutchActuator.fmu", fmu, sc.reference, sc.stop_time,
@@ -203,7 +203,7 @@ def test_fmu_sensor_noise_equals_the_plain_loop_noise(fmu_dir, params, controlle
 
     sc = load_scenario("step-1-11")
     x0 = sc.initial_position
-    i0 = holding_current(ActuatorModel(params), x0)
+    i0 = holding_current(ActuatorDynamics(params), x0)
     fmu = fmu_dir / ("PIDController.fmu" if controller == "pid" else "TripleStepController.fmu")
     noisy = {"sensor_noise": True, "noise_seed": 1}
     rows = np.array(run_fmu_loop(fmu_dir / "ClutchActuator.fmu", fmu, sc.reference, 0.3, start_position=x0,

@@ -11,7 +11,7 @@ The battery voltage is an argument: the controller uses the measured one.
 
 from __future__ import annotations
 
-from ..plant.dynamics import ActuatorModel
+from ..plant.dynamics import ActuatorDynamics
 from ..plant.parameters import ActuatorParameters
 
 
@@ -19,7 +19,7 @@ class ControllerModel:
     """A1, A2, B, fs and the model acceleration for one (controller-side) parameter set."""
 
     def __init__(self, params: ActuatorParameters):
-        self.plant = ActuatorModel(params)
+        self.plant = ActuatorDynamics(params)
         p = self.plant
         self.mass = p.equivalent_mass                            # kg, m_bar (6a)
         self.b2 = p.thrust_per_ampere / p.equivalent_mass         # m/(A s^2)

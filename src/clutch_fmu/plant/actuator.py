@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 from ..errors import ClutchFmuError
-from .dynamics import ActuatorModel, clip_duty
+from .dynamics import ActuatorDynamics, clip_duty
 from .parameters import ActuatorParameters
 from .rodas import IntegrationError, Rodas3, RodasState, RodasStats
 from .stickslip import STICK, advance_exact, choose_mode, holding_force
@@ -51,7 +51,7 @@ class ActuatorPlant:
                  tolerances: SolverTolerances | None = None, external_spring: bool = False):
         if friction_model not in FRICTION_MODELS:
             raise ClutchFmuError(f"friction model must be one of {FRICTION_MODELS}, got {friction_model!r}")
-        self.model = ActuatorModel(params, external_spring)
+        self.model = ActuatorDynamics(params, external_spring)
         self.friction_model = friction_model
         self.tolerances = tolerances or SolverTolerances()
         self.solver = Rodas3(rtol=self.tolerances.rtol, atol=self.tolerances.atol)

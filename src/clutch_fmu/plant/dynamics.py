@@ -9,7 +9,7 @@ spring, pushes towards smaller positions).
     x3' = (-(2 pi/h) Kv x2 - va(x3) + vbat u) / La                          (5c)
     m_bar = m + (2 pi/h)^2 Jm                                             (6a)
 
-`ActuatorModel` gives the right-hand side with regularized friction, its Jacobian and a solver for
+`ActuatorDynamics` gives the right-hand side with regularized friction, its Jacobian and a solver for
 the Rosenbrock matrix (I/(h gamma) - J), which is tridiagonal here. It knows nothing of FMI.
 With `external_spring` the plant leaves Fs(x1) out of (5b): the diaphragm spring belongs to a clutch
 model that delivers its force through F_load (a vehicle driveline's release force); the contact
@@ -48,8 +48,10 @@ class DrivingForces:
         return self.motor - self.spring - self.load
 
 
-class ActuatorModel:
-    """The plant equations for one parameter set; all methods are scalar and FMI-free."""
+class ActuatorDynamics:
+    """The state equations (5)-(6) for one parameter set: right-hand side, Jacobian, Rosenbrock solve;
+    no state of their own (`plant.actuator.ActuatorPlant` holds the state and steps it). All methods
+    are scalar and FMI-free."""
 
     def __init__(self, params: ActuatorParameters, external_spring: bool = False):
         self.params = params

@@ -12,14 +12,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .dynamics import ActuatorModel
+from .dynamics import ActuatorDynamics
 from .rodas import IntegrationError
 
 STICK, FORWARD, BACKWARD = 0, 1, -1
 MAX_SWITCHES = 10_000  # per call: more means the mode logic chatters (Zeno), which is a bug
 
 
-def choose_mode(model: ActuatorModel, x1: float, x3: float, load: float) -> int:
+def choose_mode(model: ActuatorDynamics, x1: float, x3: float, load: float) -> int:
     """Mode at zero speed: slip in the direction of the driving force if it exceeds Fc, else stick."""
     net = model.thrust_per_ampere * x3 - model.spring.force(x1) - load
     level = model.friction.level(x1)
@@ -30,13 +30,13 @@ def choose_mode(model: ActuatorModel, x1: float, x3: float, load: float) -> int:
     return STICK
 
 
-def holding_force(model: ActuatorModel, y, load: float) -> float:
+def holding_force(model: ActuatorDynamics, y, load: float) -> float:
     """Friction force [N] that holds a sticking mechanism: it balances the driving force."""
     return model.thrust_per_ampere * y[2] - model.spring.force(y[0]) - load
 
 
 def advance_exact(
-    model: ActuatorModel,
+    model: ActuatorDynamics,
     y: tuple[float, float, float],
     mode: int,
     u: float,

@@ -19,7 +19,7 @@ from ..control.settings import VARIANTS, ControllerSettings, load_controller
 from ..control.triple_step import TripleStepController
 from ..errors import ParameterError
 from ..plant.actuator import DEFAULT_TOLERANCES, REGULARIZED, ActuatorPlant, SolverTolerances
-from ..plant.dynamics import ActuatorModel
+from ..plant.dynamics import ActuatorDynamics
 from ..plant.parameters import ActuatorParameters
 from .scenarios import Scenario
 
@@ -36,7 +36,7 @@ def make_controller(settings: ControllerSettings, name: str, noise: SensorNoise 
     return TripleStepController(settings, name, noise=noise)
 
 
-def holding_current(model: ActuatorModel, position: float) -> float:
+def holding_current(model: ActuatorDynamics, position: float) -> float:
     """Current [A] whose thrust equals the spring force at `position` [m] (at rest, no load)."""
     return model.spring.force(position) / model.thrust_per_ampere
 

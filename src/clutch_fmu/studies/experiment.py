@@ -20,7 +20,7 @@ import numpy as np
 
 from ..build import ensure_built
 from ..errors import ParameterError
-from ..plant.dynamics import ActuatorModel
+from ..plant.dynamics import ActuatorDynamics
 from ..plant.parameters import ActuatorParameters, load_actuator, models_dir
 from .closed_loop import CONTROLLERS, holding_current
 from .metrics import SegmentMetrics, SineMetrics, scenario_metrics
@@ -174,7 +174,7 @@ def run_scenario(
     nominal = load_actuator()
     plant = mismatch.apply(nominal, f"plant mismatch {mismatch.label()}")
     x0 = scenario.initial_position
-    plant_start = {"position_start": x0, "current_start": holding_current(ActuatorModel(plant), x0)}
+    plant_start = {"position_start": x0, "current_start": holding_current(ActuatorDynamics(plant), x0)}
     plant_start.update({k: v for k, v in plant.values().items() if v != nominal.values()[k]})
     controller_start: dict[str, object] = {}
     if controller != "pid":

@@ -25,7 +25,7 @@ import numpy as np
 from ..build import ensure_built
 from ..datafile import named_files, read_toml, resolve_named
 from ..errors import ParameterError
-from ..plant.dynamics import ActuatorModel
+from ..plant.dynamics import ActuatorDynamics
 from ..plant.parameters import load_actuator, models_dir
 from .closed_loop import holding_current
 from .scenarios import _check_keys, _number, _numbers, _string
@@ -153,7 +153,7 @@ def run_launch(name: str, fmu_dir: Path | None = None, controller_start: dict | 
     plant = load_actuator()
     x0 = launch.initial_position
     # at rest on the first reference: the thrust balances the driveline's spring force there
-    plant_start = {"position_start": x0, "current_start": holding_current(ActuatorModel(plant), x0)}
+    plant_start = {"position_start": x0, "current_start": holding_current(ActuatorDynamics(plant), x0)}
     stall_speed = next(v.start for v in driveline_variables() if v.name == "stall_speed")
     with System.load(
         models_dir() / "systems" / "launch.ssd",

@@ -32,7 +32,7 @@ from cosim.cli import replacements
 
 from ..datafile import check_number, read_toml, resolve_named
 from ..errors import ClutchFmuError, ParameterError
-from ..plant.dynamics import ActuatorModel
+from ..plant.dynamics import ActuatorDynamics
 from ..plant.parameters import load_actuator, models_dir
 from .closed_loop import CONTROLLERS, holding_current
 from .metrics import SETTLING_TOLERANCE, SegmentMetrics, SineMetrics, scenario_metrics
@@ -316,7 +316,7 @@ def _run_replaced(scenario: Scenario, controller: str, fmu_dir: Path | None, rep
     plant = load_actuator()
     x0 = scenario.initial_position
     wanted: dict[str, dict[str, object]] = {
-        "Plant": {"position_start": x0, "current_start": holding_current(ActuatorModel(plant), x0)},
+        "Plant": {"position_start": x0, "current_start": holding_current(ActuatorDynamics(plant), x0)},
         "Controller": {} if controller == "pid" else {"variant": VARIANT_CODES[controller]},
     }
     wanted["Controller"]["battery_voltage"] = plant.battery_voltage
