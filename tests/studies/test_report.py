@@ -15,7 +15,7 @@ from clutch_fmu import cli
 from clutch_fmu.studies.closed_loop import CONTROLLERS
 from clutch_fmu.studies.experiment import RESULT_COLUMNS, Mismatch, Run, read_results
 from clutch_fmu.studies.metrics import SegmentMetrics, scenario_metrics
-from clutch_fmu.studies.report import Job, Results, render, summarize, write_report
+from clutch_fmu.studies.report import ReportJob, Results, render, summarize, write_report
 from clutch_fmu.studies.scenarios import load_scenario, scenario_names
 
 SCENARIO = "step-0-10-11-0"
@@ -184,7 +184,7 @@ def test_the_reading_follows_the_numbers_not_a_script():
     results = Results()
     for controller, seg in (("default", segment(None, 0.5e-3, 30.0)), ("pid", segment(0.05, 0.01e-3, 2.0))):
         run = Run(scenario, controller, Mismatch(), data, [seg] * 3)
-        results.add(Job(SCENARIO, controller, Mismatch(), f"{SCENARIO}/{controller}"), run)
+        results.add(ReportJob(SCENARIO, controller, Mismatch(), f"{SCENARIO}/{controller}"), run)
     text = render(results, quick=True, elapsed=0.0, count=2)
     assert row(section(text, SCENARIO), "`pid`")[5] == "yes"
     assert "holds for `pid`; it fails for `default`" in text

@@ -72,7 +72,7 @@ NOISE_SCENARIO = "step-0-10-11-0"  # the dither comparison with sensor noise run
 
 
 @dataclass(frozen=True)
-class Job:
+class ReportJob:
     """One run of the report: a scenario, a controller, a plant mismatch, and its folder under DIR."""
 
     scenario: str
@@ -107,19 +107,20 @@ def robustness_mismatches(quick: bool) -> list[Mismatch]:
     return [Mismatch.parse(text, battery_measured=measured) for text, measured in chosen]
 
 
-def plan_jobs(quick: bool = False) -> list[Job]:
+def plan_jobs(quick: bool = False) -> list[ReportJob]:
     """The nominal runs (every scenario x controller; quick: one scenario, two controllers), then the
     robustness runs (every controller on the bounded step scenarios under each mismatch)."""
     scenarios = list(QUICK_SCENARIOS) if quick else sorted(
         scenario_names(), key=lambda n: PAPER_ORDER.index(n) if n in PAPER_ORDER else len(PAPER_ORDER))
     controllers = list(QUICK_CONTROLLERS) if quick else list(CONTROLLERS)
     nominal = Mismatch()
-    jobs = [Job(s, c, nominal, f"{s}/{c}") for s in scenarios for c in controllers]
+    jobs = [ReportJob(s, c, nominal, f"{s}/{c}") for s in scenarios for c in controllers]
     bounded = [s for s in ROBUSTNESS_SCENARIOS if s in scenarios]
     for mismatch in robustness_mismatches(quick):
         slug = mismatch_slug(mismatch)
-        jobs += [Job(s, c, mismatch, f"robustness/{slug}/{s}/{c}") for c in controllers for s in bounded]
-    jobs += [Job(NOISE_SCENARIO, c, nominal, f"sensor-noise/{NOISE_SCENARIO}/{c}", sensor_noise=True)
+        jobs += [ReportJob(s, c, mismatch, f"robustness/{slug}/{s}/{c}")
+                 for c in controllers for s in bounded]
+    jobs += [ReportJob(NOISE_SCENARIO, c, nominal, f"sensor-noise/{NOISE_SCENARIO}/{c}", sensor_noise=True)
              for c in ("default", "pid")]  # dither with realistic sensors (the paper measured hardware)
     return jobs
 
@@ -240,7 +241,7 @@ class Results:
         self.folders: dict[tuple[str, str, Mismatch], str] = {}
         self.noisy_dither: dict[str, float] = {}  # controller -> median dither with sensor noise
 
-    def add(self, job: Job, run: Run) -> None:
+    def add(self, job: ReportJob, run: Run) -> None:
         if job.sensor_noise:
             self.noisy_dither[job.controller] = statistics.median(m.dither for m in run.metrics)
             return

@@ -58,7 +58,7 @@ if TYPE_CHECKING:
 # runs
 # ------------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class Job:
+class SweepJob:
     """One run of a sweep (pickled to the workers): parameter values in SI."""
 
     index: int
@@ -76,11 +76,11 @@ def noise_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence((seed, index)).generate_state(1)[0] & 0x7FFFFFFF)
 
 
-def plan_jobs(spec: SweepSpec, fmu_dir: Path) -> list[Job]:
+def plan_jobs(spec: SweepSpec, fmu_dir: Path) -> list[SweepJob]:
     """The sweep's runs in run-index order: plant point, then scenario, then controller."""
     nominal = {"mass": 0.0, "friction": 0.0, "battery_voltage": load_actuator().battery_voltage,
                "spring_scale": 1.0, "inductance": 0.0}
-    jobs: list[Job] = []
+    jobs: list[SweepJob] = []
     for point in spec.points():
         mismatch = mismatch_of(point, spec.battery_measured)
         values = {**nominal, **point}
@@ -88,8 +88,8 @@ def plan_jobs(spec: SweepSpec, fmu_dir: Path) -> list[Job]:
             for controller in spec.controllers:
                 index = len(jobs)
                 seed = noise_seed(spec.seed, index) if spec.sensor_noise and spec.seed is not None else None
-                jobs.append(Job(index, scenario, controller, mismatch, values, str(Path(fmu_dir).resolve()),
-                                spec.sensor_noise, seed))
+                jobs.append(SweepJob(index, scenario, controller, mismatch, values,
+                                     str(Path(fmu_dir).resolve()), spec.sensor_noise, seed))
     return jobs
 
 
@@ -140,7 +140,7 @@ def _worker_plugin():
     return SystemCache()
 
 
-def execute(job: Job) -> dict[str, Any]:
+def execute(job: SweepJob) -> dict[str, Any]:
     """Run one job in this process on its cached system: {"status", "error", metrics...} (SI)."""
     with _LOCK:
         try:
@@ -176,7 +176,7 @@ def run_metrics(run: Run) -> dict[str, Any]:
     }
 
 
-def row_of(job: Job, outcome: dict[str, Any], noise: bool) -> dict[str, Any]:
+def row_of(job: SweepJob, outcome: dict[str, Any], noise: bool) -> dict[str, Any]:
     """The table row of a job and its outcome."""
     row: dict[str, Any] = {"run": job.index, "scenario": job.scenario, "controller": job.controller}
     row.update({name: job.values[name] for name in PARAMETERS})
@@ -189,7 +189,8 @@ def row_of(job: Job, outcome: dict[str, Any], noise: bool) -> dict[str, Any]:
 
 
 # -- executing ----------------------------------------------------------------------------------------
-def run_serial(jobs: Sequence[Job], progress: Callable[[], None] | None = None) -> dict[int, dict[str, Any]]:
+def run_serial(jobs: Sequence[SweepJob],
+               progress: Callable[[], None] | None = None) -> dict[int, dict[str, Any]]:
     """Every job in this process, in order (no Dask); outcomes by run index. Frees the systems after."""
     outcomes = {}
     try:
@@ -202,7 +203,7 @@ def run_serial(jobs: Sequence[Job], progress: Callable[[], None] | None = None) 
     return outcomes
 
 
-def run_dask(client: Client, jobs: Sequence[Job],
+def run_dask(client: Client, jobs: Sequence[SweepJob],
              progress: Callable[[], None] | None = None) -> dict[int, dict[str, Any]]:
     """Every job on the client's workers; outcomes by run index as the futures complete. A lost task
     (its worker died) is an error row too."""
@@ -415,7 +416,7 @@ def measure_scaling(fmu_dir: Path | None = None, runs: int = 16, scenario: str =
     fmu_dir = ensure_built(fmu_dir if fmu_dir is not None else models_dir().parent / "fmus")
     values = {"mass": 0.0, "friction": 0.0, "battery_voltage": load_actuator().battery_voltage,
               "spring_scale": 1.0, "inductance": 0.0}
-    jobs = [Job(i, scenario, controller, Mismatch(mass=float(m)), {**values, "mass": float(m)},
+    jobs = [SweepJob(i, scenario, controller, Mismatch(mass=float(m)), {**values, "mass": float(m)},
                 str(Path(fmu_dir).resolve())) for i, m in enumerate(np.linspace(-0.2, 0.2, runs))]
     rates = []
     for workers in (1, 2):
