@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .c_fmus import c_fmus
-from .fmi_export.toolchain import BuildError
+from .errors import BuildError
 from .plant.parameters import models_dir
 from .python_fmus.build import FMUS, PACKAGE_DIR, SHIM_SOURCE, python_files
 

@@ -20,10 +20,10 @@ from scipy.interpolate import PchipInterpolator
 from clutch_fmu.c_fmus import c_fmus
 from clutch_fmu.c_fmus.actuator_c import actuator_c_constants
 from clutch_fmu.c_fmus.build import build_c_fmu
+from clutch_fmu.errors import IntegrationError
 from clutch_fmu.plant.actuator import DEFAULT_TOLERANCES, ActuatorPlant, SolverTolerances
 from clutch_fmu.plant.open_loop import run_open_loop
 from clutch_fmu.plant.parameters import PLANT_KEYS, load_actuator
-from clutch_fmu.plant.rodas import IntegrationError
 from cosim.conformance.check import check_fmu, failures
 from cosim.master.fmilog import release, routed_callbacks
 

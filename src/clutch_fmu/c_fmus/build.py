@@ -16,9 +16,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
+from ..errors import BuildError
 from ..fmi_export.archive import content_digest, write_archive
 from ..fmi_export.model_description import ModelInfo, model_description_xml
-from ..fmi_export.toolchain import FMI2_HEADERS, BuildError, c_compiler
+from ..fmi_export.toolchain import FMI2_HEADERS, c_compiler
 from ..fmi_export.variables import Variable
 
 CFMU_DIR = Path(__file__).resolve().parent  # the C FMUs: common/ and a folder per model

@@ -1,4 +1,4 @@
-"""The C toolchain both kinds of FMU are built with: the compiler, fmpy's FMI 2.0 headers, BuildError."""
+"""The C toolchain both kinds of FMU are built with: the compiler and fmpy's FMI 2.0 headers."""
 
 from __future__ import annotations
 
@@ -7,11 +7,9 @@ from pathlib import Path
 
 import fmpy
 
+from ..errors import BuildError
+
 FMI2_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"  # fmi2Functions.h and the rest
-
-
-class BuildError(RuntimeError):
-    """The FMU could not be built; the message says which and why."""
 
 
 def c_compiler(purpose: str) -> str:

@@ -12,10 +12,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..errors import ClutchFmuError
+from ..errors import ClutchFmuError, IntegrationError
 from .dynamics import ActuatorDynamics, clip_duty
 from .parameters import ActuatorParameters
-from .rodas import IntegrationError, Rodas3, RodasState, RodasStats
+from .rodas import Rodas3, RodasState, RodasStats
 from .stickslip import STICK, advance_exact, choose_mode, holding_force
 
 REGULARIZED, EXACT = "regularized", "exact"

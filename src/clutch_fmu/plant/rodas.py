@@ -18,6 +18,8 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+from ..errors import IntegrationError
+
 Vector = tuple[float, ...]
 
 # Rodas3 coefficients in the form (I/(h g) - J) k_i = f(y + sum a_ij k_j) + sum (c_ij/h) k_j
@@ -26,10 +28,6 @@ A31, A41, A43 = 2.0, 2.0, 1.0          # a21 = a32 = a42 = 0
 C21, C31, C32 = 4.0, 1.0, -1.0
 C41, C42, C43 = 1.0, -1.0, -8.0 / 3.0
 # y_new = y + 2 k1 + k3 + k4 (= stage 4 point + k4: stiffly accurate); error estimate = k4
-
-
-class IntegrationError(RuntimeError):
-    """The solver could not meet the tolerance (step size underflow or non-finite state)."""
 
 
 @dataclass

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ..errors import IntegrationError
 from .dynamics import ActuatorDynamics
-from .rodas import IntegrationError
 
 STICK, FORWARD, BACKWARD = 0, 1, -1
 MAX_SWITCHES = 10_000  # per call: more means the mode logic chatters (Zeno), which is a bug

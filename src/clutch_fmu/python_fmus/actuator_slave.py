@@ -21,7 +21,6 @@ from ..plant.parameters import (
     load_actuator,
     models_dir,
 )
-from ..plant.rodas import IntegrationError
 from .slave_base import STEPPING, SlaveBase
 
 FRICTION_MODEL_CODES = {0: REGULARIZED, 1: EXACT}
@@ -162,7 +161,7 @@ class ActuatorSlave(SlaveBase):
         plant.time = current_time
         try:
             plant.advance(self.u, self.load_force, step_size)
-        except (IntegrationError, ClutchFmuError) as exc:
+        except ClutchFmuError as exc:  # IntegrationError included
             plant.time = current_time
             raise self.fail(f"step from t = {current_time:.9g} s failed: {exc}") from None
         self.position, self.velocity, self.current = plant.y  # refresh_outputs, inline

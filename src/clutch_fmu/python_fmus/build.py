@@ -20,9 +20,10 @@ from pathlib import Path
 import pythonfmu
 
 from .. import __version__
+from ..errors import BuildError
 from ..fmi_export.archive import content_digest, write_archive
 from ..fmi_export.model_description import ModelInfo, model_description_xml
-from ..fmi_export.toolchain import FMI2_HEADERS, BuildError, c_compiler
+from ..fmi_export.toolchain import FMI2_HEADERS, c_compiler
 from ..fmi_export.variables import Variable
 from ..plant.parameters import load_actuator, models_dir
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from cosim.conformance.crosscheck import Artefacts, Experiment, write_artefacts
 
-from ..fmi_export.toolchain import BuildError
+from ..errors import BuildError
 from ..plant.actuator import DEFAULT_TOLERANCES
 
 STEP = 1e-3  # the FMUs' default step and the controllers' sample time
