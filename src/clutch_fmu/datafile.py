@@ -89,10 +89,13 @@ def entry(table: dict[str, Any], key: str, unit: str, where: str, kind: type = f
     return check_number(value, rule, f"{where} {key}", unit)
 
 
-def reject_unknown(table: dict[str, Any], known: set[str], where: str) -> None:
-    unknown = sorted(set(table) - known)
+def reject_unknown(table: dict[str, Any], known: set[str], where: str, prefix: str = "") -> None:
+    """A ParameterError if `table` has a key not in `known`: `WHERE: unknown key(s) ...; valid: ...`,
+    every key shown with `prefix` (the dotted path of a nested table, `reference.`)."""
+    unknown = sorted(set(table) - set(known))
     if unknown:
-        raise ParameterError(f"{where}: unknown key(s) {', '.join(unknown)}")
+        raise ParameterError(f"{where}: unknown key(s) {', '.join(prefix + k for k in unknown)}; "
+                             f"valid: {', '.join(prefix + k for k in sorted(known))}")
 
 
 def _value(table: dict[str, Any], key: str, unit: str, where: str) -> Any:

@@ -174,3 +174,35 @@ def test_initial_position_from_the_file(tmp_path):
     path.write_text(text.replace("initial_position = 1.0", 'initial_position = "one"'))
     with pytest.raises(ParameterError, match="initial_position"):
         load_scenario(path)
+
+
+LOADERS = {  # a shipped file (under models/) and its loader, each through datafile.reject_unknown
+    "scenario": ("scenarios/step-1-11.toml", "clutch_fmu.studies.scenarios:load_scenario"),
+    "launch": ("launches/launch.toml", "clutch_fmu.studies.launch:load_launch"),
+    "sweep": ("sweeps/robustness.toml", "clutch_fmu.studies.sweep_spec:load_spec"),
+    "requirements": ("requirements/paper-spec.toml", "clutch_fmu.studies.verify:load_requirements"),
+    "actuator": ("actuator.toml", "clutch_fmu.plant.parameters:load_actuator"),
+    "controller": ("controller.toml", "clutch_fmu.control.settings:load_controller"),
+    "driveline": ("driveline.toml", "clutch_fmu.c_fmus.driveline:load_driveline"),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(LOADERS))
+def test_an_unknown_key_is_named_with_the_valid_ones_in_every_data_file(tmp_path, kind):
+    import importlib
+    import shutil
+
+    relative, loader = LOADERS[kind]
+    module, function = loader.split(":")
+    path = tmp_path / relative.rsplit("/", 1)[-1]
+    path.write_text("colour = 1\n" + (ROOT / "models" / relative).read_text())
+    for data in ("actuator.toml", "va_map.csv"):  # what the plant and controller files point at
+        if not (tmp_path / data).exists():
+            shutil.copy(ROOT / "models" / data, tmp_path / data)
+    with pytest.raises(ParameterError) as info:
+        getattr(importlib.import_module(module), function)(path)
+    message = str(info.value)
+    head = f"{path}: unknown key(s) colour; valid: "
+    assert message.startswith(head) and "\n" not in message, message
+    valid = message[len(head):].split(", ")
+    assert valid == sorted(valid) and "colour" not in valid and len(valid) >= 2

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from ..datafile import read_toml
+from ..datafile import read_toml, reject_unknown
 from ..errors import ParameterError
 from .voltage_map import VoltageMap, load_voltage_map
 
@@ -137,9 +137,7 @@ def load_actuator(path: str | Path | None = None) -> ActuatorParameters:
         if entry["unit"] != spec.unit:
             raise ParameterError(f"{path}: [{key}] unit must be '{spec.unit}', got '{entry['unit']}'")
         values[key] = check_value(key, entry["value"], str(path))
-    unknown = sorted(k for k in data if k not in _SPEC_BY_KEY and k != "voltage_map")
-    if unknown:
-        raise ParameterError(f"{path}: unknown key(s) {', '.join(unknown)}")
+    reject_unknown(data, {*_SPEC_BY_KEY, "voltage_map"}, str(path))
     map_name = data.get("voltage_map")
     if not isinstance(map_name, str):
         raise ParameterError(f"{path}: 'voltage_map' must name the va(x3) table file")

@@ -23,12 +23,12 @@ from typing import Any
 import numpy as np
 
 from ..build import ensure_built
-from ..datafile import named_files, read_toml, resolve_named
+from ..datafile import named_files, read_toml, reject_unknown, resolve_named
 from ..errors import ParameterError
 from ..plant.dynamics import ActuatorDynamics
 from ..plant.parameters import load_actuator, models_dir
 from .closed_loop import holding_current
-from .scenarios import _check_keys, _number, _numbers, _string
+from .scenarios import _number, _numbers, _string
 
 M_PER_MM = 1e-3
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
@@ -108,7 +108,7 @@ def load_launch(name_or_path: str | Path) -> Launch:
     """A launch by name (a file in models/launches/) or path, validated, in SI."""
     path = resolve_named(name_or_path, launches_dir(), "launch")
     data = read_toml(path, "launch")
-    _check_keys(path, data, _KEYS, "")
+    reject_unknown(data, _KEYS, str(path))
     name = _string(path, data, "name")
     if name != path.stem:
         raise ParameterError(f"{path}: key 'name' must match the file name '{path.stem}', got '{name}'")
@@ -128,7 +128,7 @@ def _profile(path: Path, data: dict[str, Any], key: str, unit: str, scale: float
     table = data.get(key)
     if not isinstance(table, dict):
         raise ParameterError(f"{path}: missing table [{key}]")
-    _check_keys(path, table, {"unit", "times", "values"}, f"{key}.")
+    reject_unknown(table, {"unit", "times", "values"}, str(path), f"{key}.")
     if table.get("unit") != unit:
         raise ParameterError(f"{path}: key '{key}.unit' must be '{unit}', got {table.get('unit')!r}")
     times = _numbers(path, table, "times", f"{key}.")

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..datafile import named_files, read_toml, resolve_named
+from ..datafile import named_files, read_toml, reject_unknown, resolve_named
 from ..errors import ParameterError
 from ..plant.parameters import models_dir
 
@@ -129,8 +129,8 @@ def _parse(path: Path, data: dict[str, Any]) -> Scenario:
     unit = _string(path, ref, "unit", "reference.")
     if unit != "mm":
         raise ParameterError(f"{path}: key 'reference.unit' must be 'mm', got '{unit}'")
-    _check_keys(path, data, _COMMON_KEYS | ({"metrics_from"} if kind == "sine" else set()), "")
-    _check_keys(path, ref, _REFERENCE_KEYS[kind], "reference.")
+    reject_unknown(data, _COMMON_KEYS | ({"metrics_from"} if kind == "sine" else set()), str(path))
+    reject_unknown(ref, _REFERENCE_KEYS[kind], str(path), "reference.")
     common = {"name": name, "description": description, "stop_time": stop_time, "kind": kind,
               "start_position": _number(path, data, "initial_position") * _M_PER_MM
               if "initial_position" in data else None}
@@ -167,12 +167,6 @@ def _require(path: Path, table: dict[str, Any], key: str, prefix: str = "") -> A
     if key not in table:
         raise ParameterError(f"{path}: missing key '{prefix}{key}'")
     return table[key]
-
-
-def _check_keys(path: Path, table: dict[str, Any], allowed: set[str], prefix: str) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise ParameterError(f"{path}: unknown key(s) {', '.join(prefix + k for k in unknown)}")
 
 
 def _string(path: Path, table: dict[str, Any], key: str, prefix: str = "") -> str:

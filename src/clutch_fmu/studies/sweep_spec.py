@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from ..datafile import read_toml, resolve_named
+from ..datafile import read_toml, reject_unknown, resolve_named
 from ..errors import ParameterError
 from ..plant.parameters import models_dir
 from .closed_loop import CONTROLLERS
@@ -156,7 +156,7 @@ def load_spec(name_or_path: str | Path) -> SweepSpec:
     """Load and validate a sweep file (a path, or a name in `sweeps_dir()`); ParameterError if bad."""
     path = resolve_named(name_or_path, sweeps_dir(), "sweep")
     data = read_toml(path, "sweep")
-    _check_keys(path, data, _TOP_KEYS, "")
+    reject_unknown(data, _TOP_KEYS, str(path))
     name = _string(path, data, "name") if "name" in data else path.stem
     description = _string(path, data, "description") if "description" in data else ""
     kind = _string(path, data, "kind")
@@ -201,7 +201,7 @@ def load_spec(name_or_path: str | Path) -> SweepSpec:
         if unit != info.unit:
             raise ParameterError(f"{path}: key '{where}.unit' must be '{info.unit}', got '{unit}'")
         if kind == "grid":
-            _check_keys(path, table, {"unit", "values"}, where + ".")
+            reject_unknown(table, {"unit", "values"}, str(path), where + ".")
             values = table.get("values")
             if not isinstance(values, list) or not values:
                 raise ParameterError(f"{path}: key '{where}.values' must be a non-empty list of numbers "
@@ -222,20 +222,13 @@ def _distribution(path: Path, table: dict[str, Any], where: str, info: Parameter
         raise ParameterError(f"{path}: key '{where}.distribution' must be one of {', '.join(DISTRIBUTIONS)}, "
                              f"got '{kind}'")
     first, second = DISTRIBUTIONS[kind]
-    _check_keys(path, table, {"unit", "distribution", first, second}, where + ".")
+    reject_unknown(table, {"unit", "distribution", first, second}, str(path), where + ".")
     a, b = (_as_number(path, _require(path, table, k, where + "."), f"{where}.{k}") for k in (first, second))
     if kind == "uniform" and not a < b:
         raise ParameterError(f"{path}: key '{where}.high' must be > low = {a:g} {info.unit}, got {b:g}")
     if kind == "normal" and not b > 0.0:
         raise ParameterError(f"{path}: key '{where}.std' must be > 0 {info.unit}, got {b:g}")
     return Distribution(kind, a * info.to_si, b * info.to_si)
-
-
-def _check_keys(path: Path, table: dict[str, Any], allowed: set[str], prefix: str) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise ParameterError(f"{path}: unknown key(s) {', '.join(prefix + k for k in unknown)}; "
-                             f"allowed: {', '.join(prefix + k for k in sorted(allowed))}")
 
 
 def _integer(path: Path, table: dict[str, Any], key: str, minimum: int) -> int:

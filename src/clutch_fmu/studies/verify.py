@@ -30,7 +30,7 @@ from typing import Any
 
 from cosim.cli import replacements
 
-from ..datafile import check_number, read_toml, resolve_named
+from ..datafile import check_number, read_toml, reject_unknown, resolve_named
 from ..errors import ClutchFmuError, ParameterError
 from ..plant.dynamics import ActuatorDynamics
 from ..plant.parameters import load_actuator, models_dir
@@ -153,7 +153,7 @@ def load_requirements(name_or_path: str | Path | None = None) -> Requirements:
     path = resolve_named(DEFAULT_REQUIREMENTS if name_or_path is None else name_or_path, requirements_dir(),
                          "requirements file")
     data = read_toml(path, "requirements")
-    _reject_unknown(data, _TOP_KEYS, f"{path}")
+    reject_unknown(data, _TOP_KEYS, f"{path}")
     description = _string(data, "description", f"{path}")
     controller = data.get("controller", "default")
     if controller not in CONTROLLERS:
@@ -179,7 +179,7 @@ def _requirement(path: Path, name: str, item: Any, kinds: dict[str, str]) -> Req
     where = f"{path}: [requirements.{name}]"
     if not isinstance(item, dict):
         raise ParameterError(f"{where} must be a table (metric, bound, unit, source)")
-    _reject_unknown(item, _REQUIREMENT_KEYS, where)
+    reject_unknown(item, _REQUIREMENT_KEYS, where)
     metric_name = _string(item, "metric", where)
     metric = METRICS.get(metric_name)
     if metric is None:
@@ -203,13 +203,6 @@ def _requirement(path: Path, name: str, item: Any, kinds: dict[str, str]) -> Req
         raise ParameterError(f"{where} scenarios: {metric.name} is measured on {metric.kind} scenarios, "
                              f"not on {', '.join(wrong)}")
     return Requirement(name, metric.name, bound, unit, source, chosen)
-
-
-def _reject_unknown(table: dict[str, Any], known: set[str], where: str) -> None:
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise ParameterError(f"{where}: unknown key(s) {', '.join(unknown)}; valid: "
-                             f"{', '.join(sorted(known))}")
 
 
 def _key(where: str, key: str) -> str:
