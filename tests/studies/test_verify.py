@@ -320,3 +320,30 @@ def test_the_c_pid_swapped_in_misses_what_our_pid_misses(fmu_dir, capsys):
         assert (a.measured is None and b.measured is None) or abs(a.measured - b.measured) < 1e-9
     assert run_verify(args) == 1
     assert f"Controller swapped for {fmu_dir / 'PIDControllerC.fmu'}" in capsys.readouterr().out
+
+
+def test_the_report_and_the_sweep_read_the_spec_bounds_from_paper_spec(tmp_path, monkeypatch):
+    """One home for the bounds: tighten settling in a copy of models/ and every user follows."""
+    import shutil
+
+    from clutch_fmu.studies.experiment import Mismatch, Run
+    from clutch_fmu.studies.metrics import SegmentMetrics
+    from clutch_fmu.studies.report import summarize
+    from clutch_fmu.studies.requirements import paper_spec
+    from clutch_fmu.studies.scenarios import load_scenario
+    from clutch_fmu.studies.sweep import run_metrics
+    from clutch_fmu.studies.sweep_output import columns
+
+    step = SegmentMetrics(0.0, 0.4, 0.01, 0.12, 0.0, 0.05e-3, 1.0)  # settles in 0.12 s
+    run = Run(load_scenario("step-1-11"), "default", Mismatch(), None, [step, step])
+    assert paper_spec().settling_time == 0.15 and paper_spec().steady_state_error == pytest.approx(0.1e-3)
+    assert paper_spec().met_by(step) and summarize([step]).spec and run_metrics(run)["meets_spec"]
+    models = tmp_path / "models"
+    shutil.copytree(ROOT / "models", models)
+    spec = models / "requirements" / "paper-spec.toml"
+    spec.write_text(spec.read_text().replace("bound = 0.15", "bound = 0.1"))
+    monkeypatch.setenv("CLUTCH_FMU_MODELS", str(models))
+    assert paper_spec().settling_time == 0.1 and not paper_spec().met_by(step)
+    assert not summarize([step]).spec and not run_metrics(run)["meets_spec"]
+    assert dict((n, d) for n, _, d in columns(False))["meets_spec"] == (
+        "every step settles < 0.1 s with steady error < 0.1 mm")

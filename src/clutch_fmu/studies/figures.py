@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-TOLERANCE_MM = 0.1  # the specification's steady-state band
+from .requirements import paper_spec
 
 
 def scenario_figure(run, png: Path) -> None:
@@ -14,6 +14,7 @@ def scenario_figure(run, png: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    band = paper_spec().steady_state_error * 1e3  # mm: the specification's steady-state band
     d = run.data
     t = d["time"]
     error_mm = (d["reference"] - d["position"]) * 1e3
@@ -25,10 +26,10 @@ def scenario_figure(run, png: Path) -> None:
     axes[1].set_ylabel("position [mm]")
     axes[1].legend(loc="best")
     axes[2].plot(t, error_mm, color="tab:purple", linewidth=0.8)
-    for bound in (-TOLERANCE_MM, TOLERANCE_MM):
+    for bound in (-band, band):
         axes[2].axhline(bound, color="tab:green", linestyle=":", linewidth=0.8)
-    axes[2].set_ylim(-5 * TOLERANCE_MM, 5 * TOLERANCE_MM)
-    axes[2].set_ylabel("error y* - y [mm]\n(zoomed, band +-0.1)")
+    axes[2].set_ylim(-5 * band, 5 * band)
+    axes[2].set_ylabel(f"error y* - y [mm]\n(zoomed, band +-{band:g})")
     axes[3].plot(t, d["current"], color="tab:red", linewidth=0.8)
     axes[3].set_ylabel("current [A]")
     axes[3].set_xlabel("time [s]")

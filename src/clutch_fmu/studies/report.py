@@ -24,10 +24,9 @@ from ..plant.parameters import models_dir
 from .closed_loop import CONTROLLERS
 from .experiment import Mismatch, Run, run_scenario, write_run
 from .metrics import SegmentMetrics, SineMetrics
+from .requirements import paper_spec
 from .scenarios import Scenario, scenario_names
 
-SETTLING_SPEC = 0.15  # s: full engage/disengage (NOTES, "Specification")
-STEADY_SPEC = 0.1e-3  # m: steady-state error
 QUICK_SCENARIOS = ("step-0-10-11-0",)
 QUICK_CONTROLLERS = ("default", "pid")
 ROBUSTNESS_SCENARIOS = ("step-0-10-11-0", "full-stroke")
@@ -138,21 +137,17 @@ class StepSummary:
     overshoot: float
     steady: float
     dither: float
-    spec_steps: int  # steps meeting settling < 0.15 s and steady error < 0.1 mm
+    spec_steps: int  # steps meeting the specification (`requirements.paper_spec`)
 
     @property
     def spec(self) -> bool:
         return self.spec_steps == self.steps
 
 
-def meets_spec(m: SegmentMetrics) -> bool:
-    settled = m.settling_time is not None and m.settling_time < SETTLING_SPEC
-    return settled and m.steady_state_error < STEADY_SPEC
-
-
 def summarize(segments: Sequence[SegmentMetrics]) -> StepSummary:
     if not segments:
         raise ValueError("no step segments to summarize")
+    spec = paper_spec()
     settle = [m.settling_time for m in segments]
     return StepSummary(
         steps=len(segments),
@@ -160,7 +155,7 @@ def summarize(segments: Sequence[SegmentMetrics]) -> StepSummary:
         overshoot=max(m.overshoot for m in segments),
         steady=max(m.steady_state_error for m in segments),
         dither=statistics.median(m.dither for m in segments),
-        spec_steps=sum(meets_spec(m) for m in segments),
+        spec_steps=sum(spec.met_by(m) for m in segments),
     )
 
 
@@ -302,6 +297,7 @@ def write_report(out_dir: Path, fmu_dir: Path | None = None, quick: bool = False
 
 def render(results: Results, quick: bool, elapsed: float, count: int) -> str:
     notes = controller_notes()
+    spec = paper_spec()
     lines = [
         "# Scenario report: the triple-step controller and the PID against the paper",
         "",
@@ -313,8 +309,8 @@ def render(results: Results, quick: bool, elapsed: float, count: int) -> str:
         "`<scenario>/<controller>/`. Positions in mm, times in s, dither in 1/s (the sum of |Δu| per second "
         "over each step's last 100 ms, u as duty ratio). Settling: time after the step until |y* − y| "
         "stays within 0.1 mm; steady error: mean |y* − y| over each step's last 50 ms. **spec**: settling "
-        "< 0.15 s and steady error < 0.1 mm on every step (NOTES.md, \"Specification\"). The plant is "
-        "nominal unless a mismatch is named.",
+        f"< {spec.settling_text} and steady error < {spec.steady_text} on every step (NOTES.md, "
+        "\"Specification\"). The plant is nominal unless a mismatch is named.",
         "",
         "Controllers: " + "; ".join(f"`{c}`: {notes[c]}" for c in results.controllers()) + ".",
         "",
@@ -328,8 +324,10 @@ def render(results: Results, quick: bool, elapsed: float, count: int) -> str:
 
 
 def paper_step_rows() -> list[list[str]]:
+    spec = paper_spec()
     return [
-        ["*paper's claim: NL*", "< 0.150", "", "< 0.100", "far less than PID", "yes", "Figs. 7, 9, 10"],
+        ["*paper's claim: NL*", f"< {spec.settling_time:.3f}", "", f"< {spec.steady_state_error * 1e3:.3f}",
+         "far less than PID", "yes", "Figs. 7, 9, 10"],
         ["*paper's claim: PID*", "> 0.300", "", "0.250", "", "no", "Figs. 7, 9, 10"],
     ]
 
@@ -382,6 +380,8 @@ def claim_verdicts(results: Results) -> list[Verdict]:
     nl = [c for c in NL_VARIANTS if results.nominal_steps(c)]
     step_names = results.step_scenarios()
     scope = f"every step of {names(step_names)}"
+    spec = paper_spec()
+    claim = f"NL settles < {spec.settling_text} with steady error < {spec.steady_text}"
 
     # 1. NL meets the spec
     if nl:
@@ -392,23 +392,23 @@ def claim_verdicts(results: Results) -> list[Verdict]:
             parts.append(f"`{c}` {seconds_unit(s.settling)}, {mm(s.steady)} mm "
                          f"({s.spec_steps}/{s.steps} steps)")
         verdicts.append(Verdict(
-            "NL settles < 0.15 s with steady error < 0.1 mm", f"yes, on {scope}",
+            claim, f"yes, on {scope}",
             "worst settling, worst steady error: " + "; ".join(parts),
             _variant_verdict(meeting, nl)))
     else:
-        verdicts.append(Verdict("NL settles < 0.15 s with steady error < 0.1 mm", "yes", "", "not run"))
+        verdicts.append(Verdict(claim, "yes", "", "not run"))
 
     # 2., 3. the PID's steady error and settling
     pid = results.nominal_steps("pid")
     if pid:
         steady = [m.steady_state_error for m in pid]
-        missed = sum(e >= STEADY_SPEC for e in steady)
+        missed = sum(e >= spec.steady_state_error for e in steady)
         close = PAPER_PID_STEADY / 2 <= max(steady) <= 2 * PAPER_PID_STEADY
         holds = "yes" if missed == len(pid) and close else "partly" if missed else "no"
         verdicts.append(Verdict(
             "PID steady-state error", "0.25 mm",
-            f"{mm(min(steady))} … {mm(max(steady))} mm; ≥ 0.1 mm on {missed} of {len(pid)} steps",
-            f"{holds}; criterion: every step ≥ 0.1 mm, the worst within a factor 2 of 0.25 mm"))
+            f"{mm(min(steady))} … {mm(max(steady))} mm; ≥ {spec.steady_text} on {missed} of {len(pid)} steps",
+            f"{holds}; criterion: every step ≥ {spec.steady_text}, the worst within a factor 2 of 0.25 mm"))
         slow = sum(m.settling_time is None or m.settling_time > PAPER_PID_SETTLING for m in pid)
         never = sum(m.settling_time is None for m in pid)
         holds = "yes" if slow == len(pid) else "partly" if slow else "no"
@@ -555,8 +555,9 @@ def _reading_spec(results: Results) -> str:
         else:
             missing.append(f"`{c}` (met on {s.spec_steps} of {s.steps} steps; worst settling "
                            f"{seconds_unit(s.settling)}, worst steady error {mm(s.steady)} mm)")
+    spec = paper_spec()
     text = (f"On the nominal plant, over every step of {names(step_names)}, the specification (settling "
-            f"< 0.15 s, steady error < 0.1 mm) holds for {names(meeting)}")
+            f"< {spec.settling_text}, steady error < {spec.steady_text}) holds for {names(meeting)}")
     return text + ("; it fails for " + "; ".join(missing) + "." if missing else ": every controller run.")
 
 

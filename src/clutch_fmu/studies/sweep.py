@@ -38,10 +38,9 @@ from ..errors import ClutchFmuError
 from ..plant.parameters import load_actuator, models_dir
 from .experiment import Mismatch, Run, loop_replacements, loop_system_path, run_scenario
 from .metrics import SineMetrics
+from .requirements import paper_spec
 from .sweep_output import (
     METRIC_COLUMNS,
-    SETTLING_SPEC,
-    STEADY_SPEC,
     sidecar,
     summary_figure,
     write_csv,
@@ -165,6 +164,7 @@ def run_metrics(run: Run) -> dict[str, Any]:
     segments = run.metrics
     if not segments:
         return {}
+    spec = paper_spec()
     settling = [math.inf if m.settling_time is None else m.settling_time for m in segments]
     steady = [m.steady_state_error for m in segments]
     return {
@@ -172,7 +172,7 @@ def run_metrics(run: Run) -> dict[str, Any]:
         "overshoot": float(max(m.overshoot for m in segments)),
         "steady_state_error": float(np.max(steady)),
         "dither": float(max(m.dither for m in segments)),
-        "meets_spec": all(s < SETTLING_SPEC for s in settling) and all(e < STEADY_SPEC for e in steady),
+        "meets_spec": all(spec.met_by(m) for m in segments),
     }
 
 

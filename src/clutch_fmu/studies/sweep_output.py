@@ -11,10 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from .requirements import paper_spec
 from .sweep_spec import PARAMETERS, SweepSpec
-
-SETTLING_SPEC = 0.15  # s, the spec bound drawn in the figure (NOTES "Specification")
-STEADY_SPEC = 0.1e-3  # m
 
 # (name, SI unit, meaning) of the table's columns, in order; `noise_seed` only with sensor noise
 COLUMNS: tuple[tuple[str, str, str], ...] = (
@@ -30,7 +28,7 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("overshoot", "m", "largest overshoot over the step segments"),
     ("steady_state_error", "m", "largest steady-state error over the step segments"),
     ("dither", "1/s", "largest control dither over the step segments"),
-    ("meets_spec", "", "every step settles < 0.15 s with steady error < 0.1 mm"),
+    ("meets_spec", "", "every step settles < {settling} with steady error < {steady}"),  # paper_spec()
     ("sine_peak_error", "m", "sine scenario: peak |r - y|"),
     ("sine_rms_error", "m", "sine scenario: RMS of r - y"),
 )
@@ -39,7 +37,10 @@ METRIC_COLUMNS = ("settling_time", "overshoot", "steady_state_error", "dither", 
 
 
 def columns(noise: bool) -> list[tuple[str, str, str]]:
-    return [c for c in COLUMNS if noise or c[0] != "noise_seed"]
+    """The table's columns (name, SI unit, meaning); the spec's bounds from `requirements.paper_spec`."""
+    spec = paper_spec()
+    return [(n, u, d.format(settling=spec.settling_text, steady=spec.steady_text) if n == "meets_spec" else d)
+            for n, u, d in COLUMNS if noise or n != "noise_seed"]
 
 
 def cell(value: Any) -> str:
@@ -72,6 +73,7 @@ def write_parquet(rows: list[dict[str, Any]], path: Path, noise: bool) -> None:
 
 def sidecar(spec: SweepSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
     """results.json: what the table holds (no timings: the folder is reproducible)."""
+    bounds = paper_spec()
     return {
         "sweep": spec.name,
         "description": spec.description,
@@ -83,7 +85,8 @@ def sidecar(spec: SweepSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
         "sensor_noise": spec.sensor_noise,
         "runs": len(rows),
         "failures": sum(r["status"] != "ok" for r in rows),
-        "spec_bounds": {"settling_time_s": SETTLING_SPEC, "steady_state_error_m": STEADY_SPEC},
+        "spec_bounds": {"settling_time_s": bounds.settling_time,
+                        "steady_state_error_m": bounds.steady_state_error},
         "columns": [{"name": n, "unit": u, "description": d} for n, u, d in columns(spec.sensor_noise)],
     }
 
@@ -104,11 +107,13 @@ def summary_figure(spec: SweepSpec, rows: list[dict[str, Any]], path: Path) -> N
     steps = [r for r in ok if r.get("settling_time") is not None]
     sines = [r for r in ok if r.get("sine_peak_error") is not None]
     swept = [p for p in spec.swept if len({r[p] for r in rows}) > 1] or ["run"]
+    bounds = paper_spec()
     panels: list[tuple[str, list[dict[str, Any]], Callable[[dict], float], float | None, str]] = []
     if steps or not sines:
-        panels += [("worst settling time [s]", steps, lambda r: r["settling_time"], SETTLING_SPEC, "0.15 s"),
+        panels += [("worst settling time [s]", steps, lambda r: r["settling_time"], bounds.settling_time,
+                    bounds.settling_text),
                    ("max steady error [mm]", steps, lambda r: r["steady_state_error"] * 1e3,
-                    STEADY_SPEC * 1e3, "0.1 mm")]
+                    bounds.steady_state_error * 1e3, bounds.steady_text)]
     if sines:
         panels.append(("sine peak error [mm]", sines, lambda r: r["sine_peak_error"] * 1e3, None, ""))
     size = (max(6.5, 3.6 * len(swept) + 1.2), 2.8 * len(panels) + 0.4)

@@ -1,14 +1,14 @@
 """Requirement checks for CI: `clutch-fmu verify [REQUIREMENTS.toml] [--controller NAME] [--junit FILE]`.
 
-A requirements file (`models/requirements/*.toml`, see paper-spec.toml) names the scenarios to run,
-the controller and the requirements: each a metric of `metrics.py` with an upper bound, its unit and
-a source. Positions are in mm there, as people read them; `load_requirements` checks the file and
-holds everything in SI. `verify` runs every scenario through the FMUs and the cosim master
-(`experiment.run_scenario`) and checks each requirement on every step segment of every scenario it
-applies to: one `Outcome` per (requirement, scenario, segment); a requirement passes when the
-measured value is strictly below the bound (a step that never settles fails a settling bound).
-`run_verify` prints the checks as a table and exits 0 if all pass, 1 if any is missed, 2 if it cannot
-verify (bad file, failed run); `--junit FILE` writes a test case per check (`cosim/junit.py`).
+A requirements file (`models/requirements/*.toml`, see paper-spec.toml; read by
+`requirements.load_requirements`, all SI) names the scenarios to run, the controller and the
+requirements: each a metric of `metrics.py` with an upper bound, its unit and a source. `verify`
+runs every scenario through the FMUs and the cosim master (`experiment.run_scenario`) and checks
+each requirement on every step segment of every scenario it applies to: one `Outcome` per
+(requirement, scenario, segment); a requirement passes when the measured value is strictly below
+the bound (a step that never settles fails a settling bound). `run_verify` prints the checks as a
+table and exits 0 if all pass, 1 if any is missed, 2 if it cannot verify (bad file, failed run);
+`--junit FILE` writes a test case per check (`cosim/junit.py`).
 
 `--replace NAME=FMU [--map INNER=OUTER ...]` swaps a unit of `models/systems/clutch_loop.ssd`
 (Plant or Controller) for someone's FMU, as `python -m cosim run` does. `run_scenario` has no such
@@ -26,80 +26,24 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from cosim.cli import replacements
 
-from ..datafile import check_number, read_toml, reject_unknown, resolve_named
 from ..errors import ClutchFmuError, ParameterError
 from ..plant.dynamics import ActuatorDynamics
 from ..plant.parameters import load_actuator, models_dir
 from .closed_loop import CONTROLLERS, holding_current
 from .metrics import SETTLING_TOLERANCE, SegmentMetrics, SineMetrics, scenario_metrics
-from .scenarios import Scenario, load_scenario, scenario_names
+from .requirements import (  # noqa: F401 - DEFAULT_REQUIREMENTS, requirements_dir: verify's API as before
+    DEFAULT_REQUIREMENTS,
+    METRICS,
+    Requirement,
+    load_requirements,
+    requirements_dir,
+)
+from .scenarios import Scenario, load_scenario
 
-DEFAULT_REQUIREMENTS = "paper-spec"
 EXIT_PASSED, EXIT_MISSED, EXIT_ERROR = 0, 1, 2
-_TOP_KEYS = {"description", "controller", "scenarios", "requirements"}
-_REQUIREMENT_KEYS = {"metric", "bound", "unit", "source", "scenarios"}
-
-
-@dataclass(frozen=True)
-class Metric:
-    """A metric of `metrics.py`: the unit of requirement files, how many of it make one SI unit
-    (`scale`, 1e3 for mm), and the kind of scenario it is measured on."""
-
-    name: str
-    unit: str
-    scale: float
-    kind: str  # "steps": per segment (SegmentMetrics), "sine": per scenario (SineMetrics)
-    digits: int = 3
-
-
-METRICS = {
-    m.name: m
-    for m in (
-        Metric("settling_time", "s", 1.0, "steps"),
-        Metric("overshoot", "mm", 1e3, "steps"),
-        Metric("steady_state_error", "mm", 1e3, "steps"),
-        Metric("dither", "1/s", 1.0, "steps", digits=1),
-        Metric("peak_error", "mm", 1e3, "sine"),
-        Metric("rms_error", "mm", 1e3, "sine"),
-    )
-}
-
-
-@dataclass(frozen=True)
-class Requirement:
-    """`metric` < `bound` [SI] on each of `scenarios`; `unit` is the file's (for display)."""
-
-    name: str
-    metric: str
-    bound: float
-    unit: str
-    source: str
-    scenarios: tuple[str, ...]
-
-    def shown(self, value: float | None) -> str:
-        """A value [SI] of this requirement's metric as people read it: `0.108 s`, `0.004 mm`."""
-        metric = METRICS[self.metric]
-        if value is None:
-            return "never"
-        if not math.isfinite(value):
-            return "n/a"
-        return f"{value * metric.scale:.{metric.digits}f} {self.unit}"
-
-
-@dataclass(frozen=True)
-class Requirements:
-    """A checked requirements file: scenarios run in this order with `controller`, all SI."""
-
-    path: Path
-    name: str  # the file's stem
-    description: str
-    controller: str
-    scenarios: tuple[str, ...]
-    requirements: tuple[Requirement, ...]
 
 
 @dataclass(frozen=True)
@@ -139,102 +83,6 @@ class Outcome:
                  if self.measured is None else r.shown(self.measured))
         return (f"{r.metric} = {value}, required < {r.shown(r.bound)}\n"
                 f"requirement {r.name}: {r.source}\n{where}, controller {self.controller}")
-
-
-# -- the requirements file -----------------------------------------------------------------------------
-def requirements_dir() -> Path:
-    """The folder of the shipped requirements files: `models_dir() / "requirements"`."""
-    return models_dir() / "requirements"
-
-
-def load_requirements(name_or_path: str | Path | None = None) -> Requirements:
-    """Load and check a requirements file, by path or by name in `requirements_dir()` (default
-    paper-spec); one-line ParameterErrors name the file and the key."""
-    path = resolve_named(DEFAULT_REQUIREMENTS if name_or_path is None else name_or_path, requirements_dir(),
-                         "requirements file")
-    data = read_toml(path, "requirements")
-    reject_unknown(data, _TOP_KEYS, f"{path}")
-    description = _string(data, "description", f"{path}")
-    controller = data.get("controller", "default")
-    if controller not in CONTROLLERS:
-        raise ParameterError(f"{path}: controller: unknown controller {controller!r}; choose one of "
-                             f"{', '.join(CONTROLLERS)}")
-    scenarios = _names(data, "scenarios", f"{path}", scenario_names(), "scenario")
-    if scenarios is None:
-        raise ParameterError(f"{path}: missing key 'scenarios'")
-    kinds = {}
-    for name in scenarios:
-        scenario = load_scenario(name)
-        if scenario.kind == "steps" and not scenario.segments():
-            raise ParameterError(f"{path}: scenarios: {name} has no step to check")
-        kinds[name] = scenario.kind
-    table = data.get("requirements")
-    if not isinstance(table, dict) or not table:
-        raise ParameterError(f"{path}: needs [requirements.NAME] tables (metric, bound, unit, source)")
-    requirements = tuple(_requirement(path, name, item, kinds) for name, item in table.items())
-    return Requirements(path, path.stem, description, controller, scenarios, requirements)
-
-
-def _requirement(path: Path, name: str, item: Any, kinds: dict[str, str]) -> Requirement:
-    where = f"{path}: [requirements.{name}]"
-    if not isinstance(item, dict):
-        raise ParameterError(f"{where} must be a table (metric, bound, unit, source)")
-    reject_unknown(item, _REQUIREMENT_KEYS, where)
-    metric_name = _string(item, "metric", where)
-    metric = METRICS.get(metric_name)
-    if metric is None:
-        raise ParameterError(f"{where} metric: unknown metric '{metric_name}'; choose one of "
-                             f"{', '.join(METRICS)}")
-    if "bound" not in item:
-        raise ParameterError(f"{where}: missing key 'bound'")
-    unit = _string(item, "unit", where)
-    if unit != metric.unit:
-        raise ParameterError(f"{where} unit: must be '{metric.unit}' for {metric.name}, got '{unit}'")
-    bound = check_number(item["bound"], "positive", f"{where} bound", unit) / metric.scale
-    source = _string(item, "source", where)
-    chosen = _names(item, "scenarios", where, list(kinds), "scenario of the file's 'scenarios'")
-    if chosen is None:
-        chosen = tuple(s for s in kinds if kinds[s] == metric.kind)
-        if not chosen:
-            raise ParameterError(f"{where} metric: {metric.name} is measured on {metric.kind} scenarios; "
-                                 "the file's 'scenarios' has none")
-    wrong = [s for s in chosen if kinds[s] != metric.kind]
-    if wrong:
-        raise ParameterError(f"{where} scenarios: {metric.name} is measured on {metric.kind} scenarios, "
-                             f"not on {', '.join(wrong)}")
-    return Requirement(name, metric.name, bound, unit, source, chosen)
-
-
-def _key(where: str, key: str) -> str:
-    """`FILE: key` at the top of the file, `FILE: [requirements.NAME] key` in a table (as datafile.py)."""
-    return f"{where} {key}" if where.endswith("]") else f"{where}: {key}"
-
-
-def _string(table: dict[str, Any], key: str, where: str) -> str:
-    if key not in table:
-        raise ParameterError(f"{where}: missing key '{key}'")
-    value = table[key]
-    if not isinstance(value, str) or not value.strip():
-        raise ParameterError(f"{_key(where, key)}: must be a non-empty string, got {value!r}")
-    return value
-
-
-def _names(table: dict[str, Any], key: str, where: str, valid: list[str],
-           what: str) -> tuple[str, ...] | None:
-    """The optional list of names `table[key]`, each in `valid`, none twice; None if absent."""
-    if key not in table:
-        return None
-    value = table[key]
-    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
-        raise ParameterError(f"{_key(where, key)}: must be a non-empty list of names, got {value!r}")
-    unknown = [v for v in value if v not in valid]
-    if unknown:
-        raise ParameterError(f"{_key(where, key)}: unknown {what} {', '.join(map(repr, unknown))}; valid: "
-                             f"{', '.join(valid)}")
-    twice = sorted({v for v in value if value.count(v) > 1})
-    if twice:
-        raise ParameterError(f"{_key(where, key)}: listed twice: {', '.join(twice)}")
-    return tuple(value)
 
 
 # -- running and checking --------------------------------------------------------------------------------
