@@ -347,3 +347,39 @@ def test_the_report_and_the_sweep_read_the_spec_bounds_from_paper_spec(tmp_path,
     assert not summarize([step]).spec and not run_metrics(run)["meets_spec"]
     assert dict((n, d) for n, _, d in columns(False))["meets_spec"] == (
         "every step settles < 0.1 s with steady error < 0.1 mm")
+
+
+def test_run_scenario_swaps_the_plant_for_the_c_plant(fmu_dir):
+    """run_scenario's `replace` (what `verify --replace` uses): the C plant through its map follows the
+    Python plant's position; the start values it has no variable for are noted, once each, and the
+    column it has no variable for (the speed) is NaN."""
+    import numpy as np
+
+    from clutch_fmu.studies.bench import C_PLANT_MAP
+    from clutch_fmu.studies.experiment import run_scenario
+
+    ours = run_scenario("step-0-10-11-0", fmu_dir=fmu_dir)
+    notes: list[str] = []
+    replace = {"Plant": (fmu_dir / "ClutchActuatorC.fmu", C_PLANT_MAP)}
+    for _ in range(2):
+        theirs = run_scenario("step-0-10-11-0", fmu_dir=fmu_dir, replace=replace, notes=notes)
+    assert notes == [f"--replace Plant: ClutchActuatorC.fmu has no variable '{name}'; its start value "
+                     f"({name} = {value!r}) is not set"
+                     for name, value in (("position_start", 0.0), ("current_start", 0.0))]
+    assert np.isnan(theirs.data["velocity"]).all() and not np.isnan(ours.data["velocity"]).any()
+    assert np.abs(theirs.data["position"] - ours.data["position"]).max() < 1e-9  # m
+    assert np.abs(theirs.data["current"] - ours.data["current"]).max() < 1e-6  # A
+    assert [m.settling_time for m in theirs.metrics] == pytest.approx([m.settling_time for m in ours.metrics])
+
+
+def test_the_controller_names_map_to_fmus_and_start_values_in_one_place():
+    from clutch_fmu.control.settings import VARIANTS
+    from clutch_fmu.studies.experiment import controller_fmu, controller_start_values, loop_replacements
+
+    assert [controller_start_values(c) for c in VARIANTS] == [{"variant": k} for k in range(4)]
+    assert controller_start_values("pid") == {} and controller_fmu("pid") == "PIDController.fmu"
+    assert {controller_fmu(c) for c in VARIANTS} == {"TripleStepController.fmu"}
+    assert loop_replacements("full", ROOT) == {"Plant": ROOT / "ClutchActuator.fmu",
+                                               "Controller": ROOT / "TripleStepController.fmu"}
+    with pytest.raises(ParameterError, match="unknown controller 'lqr'"):
+        controller_fmu("lqr")

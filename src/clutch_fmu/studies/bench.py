@@ -82,14 +82,10 @@ class BenchResult:
 
 # -- the five ways (each runs in a child: `python -m clutch_fmu.studies.bench --child WAY ...`) -------
 def _loop(fmu_dir: Path, plant: str):
-    from cosim.master.system import System
+    from .experiment import load_loop
 
-    from ..plant.parameters import models_dir
-
-    replace = {"Controller": fmu_dir / "TripleStepController.fmu",
-               "Plant": (fmu_dir / "ClutchActuatorC.fmu", C_PLANT_MAP) if plant == "c" else
-               fmu_dir / "ClutchActuator.fmu"}
-    return System.load(models_dir() / "systems" / "clutch_loop.ssd", replace=replace)
+    replace = {"Plant": (fmu_dir / "ClutchActuatorC.fmu", C_PLANT_MAP)} if plant == "c" else None
+    return load_loop("default", fmu_dir, replace=replace)
 
 
 def _reference_points(scenario) -> list[tuple[float, float]]:
@@ -135,21 +131,22 @@ def way_fmpy(fmu_dir: Path) -> Repetitions:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
+    from .experiment import loop_replacements
     from .scenarios import load_scenario
 
     scenario = load_scenario(SCENARIO)
     step = 1e-3
     n = round(scenario.stop_time / step)
     slaves, vr = {}, {}
-    for name in ("ClutchActuator", "TripleStepController"):
-        path = str(fmu_dir / f"{name}.fmu")
+    for unit, fmu in loop_replacements("default", fmu_dir).items():  # Plant, Controller
+        path = str(fmu)
         md = read_model_description(path)
         slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
-                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=fmu.stem)
         slave.instantiate()
-        slaves[name], vr[name] = slave, {v.name: v.valueReference for v in md.modelVariables}
-    plant, ctrl = slaves["ClutchActuator"], slaves["TripleStepController"]
-    pv, cv = vr["ClutchActuator"], vr["TripleStepController"]
+        slaves[unit], vr[unit] = slave, {v.name: v.valueReference for v in md.modelVariables}
+    plant, ctrl = slaves["Plant"], slaves["Controller"]
+    pv, cv = vr["Plant"], vr["Controller"]
     p_out, c_in = [pv["position"], pv["current"]], [cv["position_ref"], cv["position"], cv["current"]]
     u_ref, p_u = [cv["u"]], [pv["u"]]
     for k in itertools.count():

@@ -2,7 +2,9 @@
 
 The clutch loop `models/systems/clutch_loop.ssd` is loaded with its two units pointed at the FMUs in
 `fmus/` (built first if missing or older than the code and data they are built from); the controller
-is the TripleStepController FMU with its `variant`, or the PIDController FMU swapped in. The plant
+is the TripleStepController FMU with its `variant`, or the PIDController FMU swapped in (the one
+home of that mapping: `controller_fmu`, `controller_start_values`, `loop_replacements`). Either unit
+may be swapped for another FMU (`run_scenario(replace=...)`, verify's `--replace`). The plant
 starts at rest on the scenario's first reference with the current whose thrust balances the spring
 there. A mismatch perturbs only the plant's parameters (the controller keeps its nominal model); the
 battery voltage reaches the controller's `battery_voltage` input when it is measured, else the
@@ -12,6 +14,7 @@ controller assumes the nominal 12 V.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -19,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..build import ensure_built
+from ..control.settings import VARIANTS
 from ..errors import ParameterError
 from ..plant.dynamics import ActuatorDynamics
 from ..plant.parameters import ActuatorParameters, load_actuator, models_dir
@@ -30,7 +34,11 @@ if TYPE_CHECKING:
     from cosim.master.system import Result, System
 
 RESULT_COLUMNS = ("time", "reference", "position", "velocity", "current", "u")
-VARIANT_CODES = {"default": 0, "paper": 1, "full": 2, "filtered": 3}
+# the loop's variable behind each result column but time (a swapped unit may lack one: NaN)
+RECORDED = {"reference": "Controller.position_ref", "position": "Plant.position",
+            "velocity": "Plant.velocity", "current": "Plant.current", "u": "Controller.u"}
+PLANT_FMU = "ClutchActuator.fmu"
+VARIANT_CODES = {name: code for code, name in enumerate(VARIANTS)}  # the FMU's `variant` parameter
 FRICTION_KEYS = ("coulomb_friction", "motor_friction_torque", "viscous_friction", "load_friction_slope")
 SPRING_KEYS = ("spring_c0", "spring_c1", "spring_c2", "spring_c3")
 _MISMATCH_KEYS = ("mass", "friction", "vbat", "spring", "inductance")
@@ -136,22 +144,45 @@ def loop_system_path() -> Path:
     return models_dir() / "systems" / "clutch_loop.ssd"
 
 
-def loop_replacements(controller: str, fmu_dir: Path) -> dict[str, Path]:
-    """The loop's units pointed at the FMUs in `fmu_dir` for `controller` (pid: the PIDController)."""
+def check_controller(controller: str) -> None:
+    """A ParameterError unless `controller` is one of CONTROLLERS."""
     if controller not in CONTROLLERS:
         raise ParameterError(f"unknown controller '{controller}': choose one of {', '.join(CONTROLLERS)}")
+
+
+def controller_fmu(controller: str) -> str:
+    """The FMU file that runs `controller`: PIDController.fmu for pid, else TripleStepController.fmu
+    (which variant: a start value, `controller_start_values`)."""
+    check_controller(controller)
+    return "PIDController.fmu" if controller == "pid" else "TripleStepController.fmu"
+
+
+def controller_start_values(controller: str) -> dict[str, object]:
+    """The start values that select `controller` in its FMU: the `variant` of a triple-step law, none for
+    pid."""
+    check_controller(controller)
+    return {} if controller == "pid" else {"variant": VARIANT_CODES[controller]}
+
+
+def loop_replacements(controller: str, fmu_dir: Path) -> dict[str, Path]:
+    """The loop's units pointed at the FMUs in `fmu_dir` for `controller` (pid: the PIDController)."""
     fmu_dir = Path(fmu_dir)
-    controller_fmu = "PIDController.fmu" if controller == "pid" else "TripleStepController.fmu"
-    return {"Plant": fmu_dir / "ClutchActuator.fmu", "Controller": fmu_dir / controller_fmu}
+    return {"Plant": fmu_dir / PLANT_FMU, "Controller": fmu_dir / controller_fmu(controller)}
 
 
-def load_loop(controller: str, fmu_dir: Path, reuse_instances: bool = False) -> System:
-    """The clutch loop loaded with the FMUs for `controller` (no build); close it after use."""
+# a unit swapped for another FMU, as `System.load(replace=...)` takes it: the FMU, or (FMU, {inner: outer}
+# [, the input connectors it does not serve])
+Replacement = str | Path | tuple
+
+
+def load_loop(controller: str, fmu_dir: Path, reuse_instances: bool = False,
+              replace: Mapping[str, Replacement] | None = None) -> System:
+    """The clutch loop loaded with the FMUs for `controller` (no build), units in `replace` swapped for
+    other FMUs; close it after use."""
     from cosim.master.system import System
 
-    return System.load(
-        loop_system_path(), replace=loop_replacements(controller, fmu_dir), reuse_instances=reuse_instances
-    )
+    units: dict[str, Replacement] = {**loop_replacements(controller, fmu_dir), **(replace or {})}
+    return System.load(loop_system_path(), replace=units, reuse_instances=reuse_instances)
 
 
 def run_scenario(
@@ -162,13 +193,20 @@ def run_scenario(
     sensor_noise: bool = False,
     system: System | None = None,
     noise_seed: int | None = None,
+    replace: Mapping[str, Replacement] | None = None,
+    notes: list[str] | None = None,
 ) -> Run:
     """Simulate a scenario with a controller through the FMUs and the master at 1 ms; with
     `sensor_noise` the controller's sensors add seeded noise (2 um, 50 mA rms) before its ADC
     (`noise_seed`: its seed, default the FMU's). `system`: an already loaded clutch loop for this
-    controller (`load_loop`; kept open, not rebuilt: the same results as a fresh load)."""
-    if controller not in CONTROLLERS:
-        raise ParameterError(f"unknown controller '{controller}': choose one of {', '.join(CONTROLLERS)}")
+    controller (`load_loop`; kept open, not rebuilt: the same results as a fresh load).
+
+    `replace`: {unit: Replacement} swaps the Plant or the Controller for another FMU (as
+    `System.load`). A start value the swapped FMU has no variable for (after its map) is not set and
+    described in `notes` (if given, each once); a result column it has no variable for is NaN."""
+    check_controller(controller)
+    if system is not None and replace:
+        raise ParameterError("run_scenario: swap units (replace) in a fresh load, not in a loaded system")
     scenario = load_scenario(name)
     mismatch = mismatch or Mismatch()
     nominal = load_actuator()
@@ -176,19 +214,23 @@ def run_scenario(
     x0 = scenario.initial_position
     plant_start = {"position_start": x0, "current_start": holding_current(ActuatorDynamics(plant), x0)}
     plant_start.update({k: v for k, v in plant.values().items() if v != nominal.values()[k]})
-    controller_start: dict[str, object] = {}
-    if controller != "pid":
-        controller_start["variant"] = VARIANT_CODES[controller]
+    controller_start = controller_start_values(controller)
     if sensor_noise:
         controller_start["sensor_noise"] = True
         if noise_seed is not None:
             controller_start["noise_seed"] = int(noise_seed)
     if mismatch.battery_measured:
         controller_start["battery_voltage"] = plant.battery_voltage
+    start_values = {"Plant": plant_start, "Controller": controller_start}
     if system is None:
         fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus")
-        with load_loop(controller, fmu_dir) as loop:
-            result = _run_loop(loop, scenario, plant_start, controller_start)
+        with load_loop(controller, fmu_dir, replace=replace) as loop:
+            record = list(RECORDED.values())
+            if replace:
+                start_values = _swapped_start_values(loop, start_values, replace, notes)
+                recordable = set(loop.recordable())
+                record = [name for name in record if name in recordable]
+            result = _run_loop(loop, scenario, start_values, record)
     else:
         expected = {unit: path.name for unit, path in loop_replacements(controller, Path()).items()}
         units = system.plan.units
@@ -196,30 +238,44 @@ def run_scenario(
         if loaded != expected:
             raise ParameterError(f"run_scenario: the system given runs {loaded}, controller '{controller}' "
                                  f"needs {expected}")
-        result = _run_loop(system, scenario, plant_start, controller_start)
+        result = _run_loop(system, scenario, start_values, list(RECORDED.values()))
     raw = result.data
-    data = np.zeros(len(raw), dtype=[(c, float) for c in RESULT_COLUMNS])
-    for column, source in zip(RESULT_COLUMNS, raw.dtype.names, strict=True):
-        data[column] = raw[source]
+    data = np.full(len(raw), np.nan, dtype=[(c, float) for c in RESULT_COLUMNS])
+    data["time"] = raw["time"]
+    for column, source in RECORDED.items():
+        if source in raw.dtype.names:
+            data[column] = raw[source]
     metrics = scenario_metrics(scenario, data["time"], data["reference"], data["position"], data["u"])
     return Run(scenario, controller, mismatch, data, metrics)
 
 
-def _run_loop(
-    system: System, scenario: Scenario, plant_start: dict[str, object], controller_start: dict[str, object]
-) -> Result:
-    return system.run(
-        scenario.stop_time,
-        inputs={"position_ref": scenario.reference},
-        record=[
-            "Controller.position_ref",
-            "Plant.position",
-            "Plant.velocity",
-            "Plant.current",
-            "Controller.u",
-        ],
-        start_values={"Plant": plant_start, "Controller": controller_start},
-    )
+def _swapped_start_values(system: System, start_values: dict[str, dict[str, object]],
+                          replace: Mapping[str, Replacement], notes: list[str] | None) -> dict:
+    """`start_values` for the loaded units; a swapped unit's under its FMU's names (its map), those it
+    has no variable for left out and described in `notes`."""
+    out = {}
+    for unit, values in start_values.items():
+        if unit not in replace:
+            out[unit] = values
+            continue
+        plan = system.plan.units[unit]
+        out[unit] = {}
+        for variable, value in values.items():
+            inner = plan.variable_of.get(variable, variable)
+            if inner in plan.model.variables:
+                out[unit][inner] = value
+                continue
+            note = (f"--replace {unit}: {plan.model.path.name} has no variable '{inner}'; its start "
+                    f"value ({variable} = {value!r}) is not set")
+            if notes is not None and note not in notes:
+                notes.append(note)
+    return out
+
+
+def _run_loop(system: System, scenario: Scenario, start_values: dict[str, dict[str, object]],
+              record: list[str]) -> Result:
+    return system.run(scenario.stop_time, inputs={"position_ref": scenario.reference}, record=record,
+                      start_values=start_values)
 
 
 def write_run(run: Run, out_dir: Path) -> None:

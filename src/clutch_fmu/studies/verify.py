@@ -11,10 +11,10 @@ table and exits 0 if all pass, 1 if any is missed, 2 if it cannot verify (bad fi
 `--junit FILE` writes a test case per check (`cosim/junit.py`).
 
 `--replace NAME=FMU [--map INNER=OUTER ...]` swaps a unit of `models/systems/clutch_loop.ssd`
-(Plant or Controller) for someone's FMU, as `python -m cosim run` does. `run_scenario` has no such
-hook, so that run is made here with `cosim.master.system.System` the way `run_scenario` makes it (nominal
-plant, battery voltage measured): the start values `run_scenario` gives the swapped unit are set
-where its FMU has the variable (after `--map`), and reported as skipped where it has not.
+(Plant or Controller) for someone's FMU, as `python -m cosim run` does, through `run_scenario`'s
+`replace` (nominal plant, battery voltage measured): the start values `run_scenario` gives the
+swapped unit are set where its FMU has the variable (after `--map`), and reported as skipped where it
+has not.
 """
 
 from __future__ import annotations
@@ -26,22 +26,22 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from cosim.cli import replacements
 
 from ..errors import ClutchFmuError, ParameterError
-from ..plant.dynamics import ActuatorDynamics
-from ..plant.parameters import load_actuator, models_dir
-from .closed_loop import CONTROLLERS, holding_current
-from .metrics import SETTLING_TOLERANCE, SegmentMetrics, SineMetrics, scenario_metrics
-from .requirements import (  # noqa: F401 - DEFAULT_REQUIREMENTS, requirements_dir: verify's API as before
+from .closed_loop import CONTROLLERS
+from .metrics import SETTLING_TOLERANCE, SegmentMetrics, SineMetrics
+from .requirements import (  # noqa: F401 - requirements_dir: verify's API as before
     DEFAULT_REQUIREMENTS,
-    METRICS,
     Requirement,
     load_requirements,
     requirements_dir,
 )
-from .scenarios import Scenario, load_scenario
+
+if TYPE_CHECKING:
+    from .experiment import Replacement
 
 EXIT_PASSED, EXIT_MISSED, EXIT_ERROR = 0, 1, 2
 
@@ -86,9 +86,6 @@ class Outcome:
 
 
 # -- running and checking --------------------------------------------------------------------------------
-Replacement = str | Path | tuple[str | Path, Mapping[str, str]]
-
-
 def verify(requirements_path: str | Path | None = None, controller: str | None = None,
            fmu_dir: Path | None = None, replace: Mapping[str, Replacement] | None = None, *,
            notes: list[str] | None = None) -> list[Outcome]:
@@ -96,9 +93,9 @@ def verify(requirements_path: str | Path | None = None, controller: str | None =
     every step segment: the outcomes in the order requirement, scenario, segment.
 
     `fmu_dir`: the built FMUs (default fmus/, built when stale). `replace`: {unit: FMU} or
-    {unit: (FMU, {inner: outer}[, dropped input connectors])} swaps units of the clutch loop (as
-    `cosim.master.system.System.load`); start values the swapped FMU lacks
-    are skipped and described in `notes` (if given).
+    {unit: (FMU, {inner: outer}[, dropped input connectors])} swaps units of the clutch loop
+    (`experiment.run_scenario`'s `replace`); start values the swapped FMU lacks are skipped and
+    described in `notes` (if given).
     """
     spec = load_requirements(requirements_path)
     controller = spec.controller if controller is None else controller
@@ -138,60 +135,9 @@ def _passes(value: float | None, bound: float) -> bool:
 
 def _run(name: str, controller: str, fmu_dir: Path | None, replace: dict[str, Replacement],
          notes: list[str]) -> list[SegmentMetrics] | SineMetrics:
-    if not replace:
-        from .experiment import run_scenario
+    from .experiment import run_scenario
 
-        return run_scenario(name, controller, fmu_dir=fmu_dir).metrics
-    return _run_replaced(load_scenario(name), controller, fmu_dir, replace, notes)
-
-
-def _run_replaced(scenario: Scenario, controller: str, fmu_dir: Path | None, replace: dict[str, Replacement],
-                  notes: list[str]) -> list[SegmentMetrics] | SineMetrics:
-    """`experiment.run_scenario` (nominal plant, battery measured) with units of the loop swapped."""
-    from cosim.master.system import System
-
-    from ..build import ensure_built
-    from .experiment import VARIANT_CODES
-
-    fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus")
-    plant = load_actuator()
-    x0 = scenario.initial_position
-    wanted: dict[str, dict[str, object]] = {
-        "Plant": {"position_start": x0, "current_start": holding_current(ActuatorDynamics(plant), x0)},
-        "Controller": {} if controller == "pid" else {"variant": VARIANT_CODES[controller]},
-    }
-    wanted["Controller"]["battery_voltage"] = plant.battery_voltage
-    units: dict[str, Replacement] = {
-        "Plant": fmu_dir / "ClutchActuator.fmu",
-        "Controller": fmu_dir / ("PIDController.fmu" if controller == "pid" else "TripleStepController.fmu"),
-    }
-    units.update(replace)
-    with System.load(models_dir() / "systems" / "clutch_loop.ssd", replace=units) as system:
-        start_values = {}
-        for unit, values in wanted.items():
-            if unit not in replace:
-                start_values[unit] = values
-                continue
-            plan = system.plan.units[unit]
-            start_values[unit] = {}
-            for variable, value in values.items():
-                inner = plan.variable_of.get(variable, variable)
-                if inner in plan.model.variables:
-                    start_values[unit][inner] = value
-                    continue
-                note = (f"--replace {unit}: {plan.model.path.name} has no variable '{inner}'; its start "
-                        f"value ({variable} = {value!r}) is not set")
-                if note not in notes:
-                    notes.append(note)
-        result = system.run(
-            scenario.stop_time,
-            inputs={"position_ref": scenario.reference},
-            record=["Controller.position_ref", "Plant.position", "Controller.u"],
-            start_values=start_values,
-        )
-    data = result.data
-    return scenario_metrics(scenario, data["time"], data["Controller.position_ref"],
-                            data["Plant.position"], data["Controller.u"])
+    return run_scenario(name, controller, fmu_dir=fmu_dir, replace=replace or None, notes=notes).metrics
 
 
 # -- reporting -----------------------------------------------------------------------------------------------
