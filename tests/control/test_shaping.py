@@ -245,3 +245,19 @@ def test_setpoint_rejects_invalid_arguments(args):
 def test_setpoint_restore_rejects_wrong_length():
     with pytest.raises(ClutchFmuError):
         SetpointGenerator(POLE, TS, 1e-3).restore((0.0,) * 6)
+
+
+@pytest.mark.parametrize(("coefficients", "rate"), [((1.0, 2.0 * XI), 280.0), ((1.0, 2.0 * XI), 900.0),
+                                                    ((1.0, 4.0, 6.0, 4.0), 130.0)])
+def test_the_scaled_companion_zoh_is_the_plain_exact_zoh(coefficients, rate):
+    """The one ZOH home: the filters' scaled transition (zoh.companion_zoh) is the exact discretization
+    of their unscaled chain (zoh.zoh), entry by entry."""
+    from clutch_fmu.control.zoh import companion_zoh, zoh
+
+    n = len(coefficients)
+    a = np.diag(np.ones(n - 1), 1)
+    a[n - 1] = [-c * rate ** (n - i) for i, c in enumerate(coefficients)]
+    plain, _ = zoh(a, np.zeros(n), TS)
+    scaled = np.array(companion_zoh(coefficients, rate, TS))
+    np.testing.assert_allclose(scaled, plain, rtol=1e-9, atol=0.0)
+    assert np.abs(np.linalg.eigvals(scaled)).max() < 1.0  # a stable filter

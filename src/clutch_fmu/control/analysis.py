@@ -4,7 +4,7 @@ The loop is linearized at rest at a position X [m] with the holding current I0 =
 and the duty u0 = va(I0) / vbat, and written at the sample time Ts as s(k+1) = Acl s(k):
 - plant (5)-(6) linearized: spring stiffness dFs/dx (35) and viscous friction (38) kept, va slope at
   I0; Coulomb friction (36)-(37), a sign(x2), has no linearization and is LEFT OUT. Discretized
-  exactly under zero-order hold (scipy.linalg.expm): u is computed at t_k from the samples at t_k
+  exactly under zero-order hold (`zoh.zoh`): u is computed at t_k from the samples at t_k
   (no extra delay) and held over [t_k, t_k+1).
 - controller, exactly as `TripleStepController.sample` computes it, linearized, no saturation (small
   signals), no ADC. The reference is constant, so the reference filter / set-point generator drops
@@ -28,13 +28,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from ..errors import ParameterError
 from .law import coefficients
 from .model import ControllerModel
 from .settings import VARIANTS, ControllerSettings, LawGains
 from .triple_step import TripleStepController
+from .zoh import companion_zoh, zoh
 
 LIGHT_DAMPING = 0.1  # poles with damping below this are marked "lightly damped"
 
@@ -120,15 +120,6 @@ def continuous_error_poles(gains: LawGains, a1: float, a2: float, full: bool) ->
 
 
 # -- the sampled loop -------------------------------------------------------------------------------
-def zoh(a: np.ndarray, b: np.ndarray, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretization (Ad, Bd) of x' = A x + b u (b a column vector)."""
-    n = a.shape[0]
-    aug = np.zeros((n + 1, n + 1))
-    aug[:n, :n], aug[:n, n] = a, b
-    e = expm(aug * sample_time)
-    return e[:n, :n], e[:n, n]
-
-
 def plant_model(model: ControllerModel, position: float, vbat: float) -> tuple[np.ndarray, np.ndarray]:
     """(A, b) of (5) linearized at rest at `position` [m], holding current, no Coulomb friction."""
     p = model.plant
@@ -156,8 +147,8 @@ def _filter_controller(ctrl: TripleStepController, model: ControllerModel, posit
     g, ts = ctrl.gains, ctrl.sample_time
     wn, xi = g.omega_n, g.xi
     w2, c1 = wn * wn, 2.0 * xi * wn
-    # (34) in error coordinates e = y - r with r held: exact ZOH, as `InputShapingFilter`
-    ad = expm(np.array([[0.0, 1.0], [-w2, -c1]]) * ts)
+    # (34) in error coordinates e = y - r with r held: exact ZOH, the matrix of `InputShapingFilter`
+    ad = np.array(companion_zoh((1.0, 2.0 * xi), wn, ts))
     a1, a2, b = model.a1(position, 0.0), model.a2(), model.gain(vbat)
     fp, fi, fd, fdd = coefficients(g, a1, a2, b)
     if not ctrl.law.full:

@@ -24,10 +24,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from scipy.linalg import expm
-
 from ..errors import ClutchFmuError
+from .zoh import companion_zoh
 
 _REST = (0.0, 0.0, 0.0, 0.0)
 # Deviations below this (in SI units) are flushed to exactly 0: otherwise the decaying state ends in a
@@ -56,13 +54,9 @@ class SetpointGenerator:
         self.sample_time = _check("sample_time", sample_time)  # Ts [s]
         self.jump_threshold = _check("jump_threshold", jump_threshold, allow_zero=True)  # [m]
         p, ts = self.pole, self.sample_time
-        # z'''' = p^4 (J - z) - 4 p^3 z' - 6 p^2 z'' - 4 p z''', (s + p)^4 expanded. In the scaled state
-        # q_i = w^(i) / p^i the matrix is p * companion((s + 1)^4), well conditioned for expm; unscaled
-        # Ad_ij = Ad_scaled_ij * p^(i - j). Exact ZOH with J held: w_(k+1) = Ad w_k (Ad e1 + Bd = e1).
-        companion = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
-                              [-1.0, -4.0, -6.0, -4.0]])
-        ad = expm(p * ts * companion)
-        self._ad = tuple(float(ad[i, j]) * p ** (i - j) for i in range(4) for j in range(4))
+        # z'''' = p^4 (J - z) - 4 p^3 z' - 6 p^2 z'' - 4 p z''', (s + p)^4 expanded: q = (sigma + 1)^4 at
+        # sigma = s / p. Exact ZOH with J held: w_(k+1) = Ad w_k (Ad e1 + Bd = e1).
+        self._ad = tuple(x for row in companion_zoh((1.0, 4.0, 6.0, 4.0), p, ts) for x in row)
         self.reset(0.0)
 
     def reset(self, value: float = 0.0) -> None:

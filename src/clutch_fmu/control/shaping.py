@@ -3,7 +3,7 @@
 Discretized exactly under zero-order hold of its input: the input r_k is held constant on
 [t_k, t_(k+1)), t_k = k * Ts, so the sampled state equals the continuous filter's state at the sample
 instants for a sampled-and-held input (the signal a 1 ms controller actually applies). The transition
-matrix is computed once at construction (scipy.linalg.expm); `update` is plain-float arithmetic.
+matrix is computed once at construction (`zoh.companion_zoh`); `update` is plain-float arithmetic.
 
 Units: r and y in the input's unit (metres for a position), derivatives per second^n, times in
 seconds, wn in rad/s.
@@ -13,10 +13,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from scipy.linalg import expm
-
 from ..errors import ClutchFmuError
+from .zoh import companion_zoh
 
 # Deviations below this (in SI units) are flushed to exactly 0: otherwise the decaying state ends in a
 # subnormal fixed point (e.g. 5e-324) on which every float operation is several times slower.
@@ -50,14 +48,10 @@ class InputShapingFilter:
         wn, ts = self.omega_n, self.sample_time
         self._w2 = wn * wn
         self._c1 = 2.0 * self.xi * wn
-        # Error coordinates e = y - r (r held): e' = A e with A the (34) companion matrix. Computed in the
-        # scaled state (e, y'/wn), where A = wn [[0, 1], [-1, -2 xi]] is well conditioned, then unscaled.
-        # Exact ZOH: x_(k+1) = Ad x_k + Bd r_k with Ad e1 + Bd = e1 (DC gain 1), hence the update below.
-        ad = expm(wn * ts * np.array([[0.0, 1.0], [-1.0, -2.0 * self.xi]]))
-        self._a00 = float(ad[0, 0])
-        self._a01 = float(ad[0, 1]) / wn
-        self._a10 = float(ad[1, 0]) * wn
-        self._a11 = float(ad[1, 1])
+        # Error coordinates e = y - r (r held): e' = A e with A the (34) companion matrix, wn^2 times
+        # sigma^2 + 2 xi sigma + 1 at sigma = s / wn. Exact ZOH: x_(k+1) = Ad x_k + Bd r_k with
+        # Ad e1 + Bd = e1 (DC gain 1), hence the update below.
+        (self._a00, self._a01), (self._a10, self._a11) = companion_zoh((1.0, 2.0 * self.xi), wn, ts)
         self._y = 0.0
         self._v = 0.0
 
