@@ -368,3 +368,18 @@ def test_a_runaway_fails_like_the_python_plant(c_plant):
             c_plant.slave.doStep(k * STEP, STEP)
     assert k == k_python
     assert any("step size" in m and "below the minimum" in m for m in c_plant.errors())
+
+
+def test_the_c_and_the_python_plant_describe_each_quantity_alike():
+    """One source of the descriptions (fmi_export/descriptions.py): the same quantity under the C FMU's
+    name says what the Python FMU's says (the spring force adds external_spring's case there)."""
+    from clutch_fmu.c_fmus.actuator_c import actuator_c_variables
+    from clutch_fmu.python_fmus.actuator_slave import actuator_variables
+
+    python = {v.name: v.description for v in actuator_variables(load_actuator())}
+    c = {v.name: v.description for v in actuator_c_variables()}
+    pairs = {"load_force": "load_force_N", "position": "pos_mm", "velocity": "speed_mm_s",
+             "current": "current_A", **{key: key for key in PLANT_KEYS}}
+    for ours, theirs in pairs.items():
+        assert c[theirs] == python[ours], ours
+    assert python["spring_force"] == c["spring_force_N"] + " (0 with external_spring)"

@@ -280,3 +280,14 @@ def test_clutch_fmu_check_passes(fmu):
     from cosim.conformance.check import check_fmu, failures
 
     assert failures(check_fmu(fmu)) == []
+
+
+def test_the_c_and_the_python_pid_describe_each_gain_alike():
+    from clutch_fmu.c_fmus.pid_c import pid_c_variables
+    from clutch_fmu.python_fmus.controller_slave import pid_variables
+
+    python = {v.name: v.description for v in pid_variables()}
+    c = {v.name: v.description for v in pid_c_variables()}
+    assert all(c[name] == python[name] for name in ("kp", "ki", "kd"))
+    assert c["t_filter"] == python["derivative_filter_time"] + " (> 0)"
+    assert c["t_tracking"] == python["anti_windup_time"] + " (> 0)"

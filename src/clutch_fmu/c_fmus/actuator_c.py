@@ -10,7 +10,8 @@ x0 of the shipped parameters go into the generated header as constants (`actuato
 
 from __future__ import annotations
 
-from ..fmi_export.variables import Variable, solver_variables
+from ..fmi_export import descriptions as text
+from ..fmi_export.variables import Variable, plant_parameter_variables, solver_variables
 from ..plant.actuator import DEFAULT_TOLERANCES
 from ..plant.parameters import PLANT_SCHEMA, load_actuator
 from ..plant.spring import MAX_CONTACT_POSITION, SpringLoad
@@ -27,22 +28,18 @@ def actuator_c_variables() -> list[Variable]:
     out = [
         Variable("duty_percent", "input", "PWM duty ratio x 100, clipped to [-100, 100] %; positive "
                  "drives towards release", "%", start=0.0, min=-100.0, max=100.0),
-        Variable("load_force_N", "input", "external axial load on the release bearing; positive pushes "
-                 "towards smaller positions, like the spring", "N", start=0.0),
-        Variable("pos_mm", "output", "clutch actuator position x1 (0 = engaged end, grows when releasing)",
-                 "mm", depends=(), initial_depends=("pos_start_mm",)),
-        Variable("speed_mm_s", "output", "actuator speed x2", "mm/s", depends=(), initial_depends=()),
-        Variable("current_A", "output", "armature current x3", "A", depends=(), initial_depends=()),
-        Variable("spring_force_N", "output", "diaphragm spring load Fs(x1), pushing towards smaller "
-                 "positions", "N", depends=(), initial_depends=("pos_start_mm", *SPRING_KEYS)),
+        Variable("load_force_N", "input", text.LOAD_FORCE, "N", start=0.0),
+        Variable("pos_mm", "output", text.POSITION, "mm", depends=(), initial_depends=("pos_start_mm",)),
+        Variable("speed_mm_s", "output", text.SPEED, "mm/s", depends=(), initial_depends=()),
+        Variable("current_A", "output", text.CURRENT, "A", depends=(), initial_depends=()),
+        Variable("spring_force_N", "output", text.SPRING_FORCE, "N", depends=(),
+                 initial_depends=("pos_start_mm", *SPRING_KEYS)),
         # regularized friction only: a function of the state, not of the load (no direct feedthrough);
         # at initialization the speed is 0, so Ff = 0 whatever the parameters
         Variable("friction_force_N", "output", "regularized friction force Ff, positive opposing "
                  "positive speed", "N", depends=(), initial_depends=()),
     ]
-    for spec in PLANT_SCHEMA:
-        out.append(Variable(spec.key, "parameter", f"{spec.description} ({spec.symbol})", spec.unit,
-                            start=values[spec.key], min=0.0 if spec.rule != "any" else None))
+    out += plant_parameter_variables(values)
     out += [
         Variable("pos_start_mm", "parameter", "initial position x1(0); the speed and current start at 0",
                  "mm", start=0.0),

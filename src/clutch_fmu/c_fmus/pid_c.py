@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from ..control.pid import PERCENT as LITERAL_GAIN_SCALE
 from ..control.settings import ControllerSettings, load_controller
+from ..fmi_export import descriptions as text
 from ..fmi_export.units import UNIT_FACTORS
 from ..fmi_export.variables import Variable
 from ..python_fmus.controller_slave import GRID_TOLERANCE
@@ -30,13 +31,12 @@ def pid_c_variables(settings: ControllerSettings | None = None) -> list[Variable
                  "%", variability="discrete", min=-100.0, max=100.0, depends=INPUTS, initial_depends=None),
         Variable("t_sample", "parameter", "sample time; duty_percent changes only at its multiples from "
                  "the start time", "s", start=settings.sample_time, min=0.0),
-        Variable("kp", "parameter", "proportional gain, duty per metre (paper: 70000 %/m)", "1/m",
-                 start=pid.kp, min=0.0),
-        Variable("ki", "parameter", "integral gain, duty per metre-second", "1/(m.s)", start=pid.ki, min=0.0),
-        Variable("kd", "parameter", "derivative gain, duty per metre/second", "s/m", start=pid.kd, min=0.0),
-        Variable("t_filter", "parameter", "time constant of the low-pass on the derivative (> 0)", "s",
+        Variable("kp", "parameter", text.PID_KP, "1/m", start=pid.kp, min=0.0),
+        Variable("ki", "parameter", text.PID_KI, "1/(m.s)", start=pid.ki, min=0.0),
+        Variable("kd", "parameter", text.PID_KD, "s/m", start=pid.kd, min=0.0),
+        Variable("t_filter", "parameter", text.DERIVATIVE_FILTER_TIME + " (> 0)", "s",
                  start=pid.derivative_filter_time, min=0.0),
-        Variable("t_tracking", "parameter", "tracking time of the back-calculation anti-windup (> 0)", "s",
+        Variable("t_tracking", "parameter", text.ANTI_WINDUP_TIME + " (> 0)", "s",
                  start=pid.anti_windup_time, min=0.0),
         Variable("literal_gains", "parameter", "read kp, ki, kd as the paper prints them, in duty "
                  "(x100, NOTES finding 6)", None, type="Boolean", start=pid.literal_gains),

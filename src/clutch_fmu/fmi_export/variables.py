@@ -3,8 +3,12 @@ modelDescription.xml writer, so the two cannot disagree."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
+
+from ..plant.parameters import PLANT_SCHEMA
+from .descriptions import plant_parameter
 
 if TYPE_CHECKING:
     from ..plant.actuator import SolverTolerances
@@ -69,3 +73,13 @@ def solver_variables(tol: SolverTolerances, rejected: bool = False) -> list[Vari
         Variable("rhs_evaluations", "local", "right-hand-side evaluations since initialization", None,
                  type="Integer"),
     ]
+
+
+def plant_parameter_variables(values: Mapping[str, float], prefix: str = "",
+                              described_as: str = "") -> list[Variable]:
+    """One parameter per entry of `PLANT_SCHEMA` (SI, start values from `values`, min 0 unless the
+    sign is free): named `prefix` + key, described `described_as` + the schema's text and symbol."""
+    return [Variable(prefix + spec.key, "parameter",
+                     described_as + plant_parameter(spec.description, spec.symbol), spec.unit,
+                     start=values[spec.key], min=0.0 if spec.rule != "any" else None)
+            for spec in PLANT_SCHEMA]

@@ -11,10 +11,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import ClutchFmuError
-from ..fmi_export.variables import Variable, solver_variables
+from ..fmi_export import descriptions as text
+from ..fmi_export.variables import Variable, plant_parameter_variables, solver_variables
 from ..plant.actuator import DEFAULT_TOLERANCES, EXACT, REGULARIZED, ActuatorPlant, SolverTolerances
 from ..plant.parameters import (
-    PLANT_SCHEMA,
     ActuatorParameters,
     check_value,
     from_values,
@@ -34,24 +34,18 @@ def actuator_variables(params: ActuatorParameters) -> list[Variable]:
     out = [
         Variable("u", "input", "PWM duty ratio, clipped to [-1, 1]; positive drives towards release",
                  "1", start=0.0, min=-1.0, max=1.0),
-        Variable("load_force", "input", "external axial load on the release bearing; positive pushes "
-                 "towards smaller positions, like the spring", "N", start=0.0),
-        Variable("position", "output", "clutch actuator position x1 (0 = engaged end, grows when releasing)",
-                 "m", display_unit="mm", depends=(), initial_depends=("position_start",)),
-        Variable("velocity", "output", "actuator speed x2", "m/s", depends=(),
-                 initial_depends=("velocity_start",)),
-        Variable("current", "output", "armature current x3", "A", depends=(),
-                 initial_depends=("current_start",)),
-        Variable("spring_force", "output", "diaphragm spring load Fs(x1), pushing towards smaller positions "
-                 "(0 with external_spring)",
+        Variable("load_force", "input", text.LOAD_FORCE, "N", start=0.0),
+        Variable("position", "output", text.POSITION, "m", display_unit="mm", depends=(),
+                 initial_depends=("position_start",)),
+        Variable("velocity", "output", text.SPEED, "m/s", depends=(), initial_depends=("velocity_start",)),
+        Variable("current", "output", text.CURRENT, "A", depends=(), initial_depends=("current_start",)),
+        Variable("spring_force", "output", text.SPRING_FORCE + " (0 with external_spring)",
                  "N", depends=(), initial_depends=("position_start", *spring_keys)),
         Variable("friction_force", "output", "friction force Ff, positive opposing positive speed; while "
                  "sticking (exact model) the force that holds", "N", depends=("load_force",),
                  initial_depends=None),
     ]
-    for spec in PLANT_SCHEMA:
-        out.append(Variable(spec.key, "parameter", f"{spec.description} ({spec.symbol})", spec.unit,
-                            start=values[spec.key], min=0.0 if spec.rule != "any" else None))
+    out += plant_parameter_variables(values)
     out += [
         Variable("position_start", "parameter", "initial position x1(0)", "m", start=0.0, display_unit="mm"),
         Variable("velocity_start", "parameter", "initial speed x2(0)", "m/s", start=0.0),

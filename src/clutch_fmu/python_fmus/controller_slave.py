@@ -29,7 +29,8 @@ from ..control.sensors import SensorNoise
 from ..control.settings import GAIN_UNITS, VARIANTS, ControllerSettings, LawGains, load_controller
 from ..control.triple_step import TripleStepController
 from ..errors import ClutchFmuError
-from ..fmi_export.variables import Variable
+from ..fmi_export import descriptions as text
+from ..fmi_export.variables import Variable, plant_parameter_variables
 from ..plant.parameters import PLANT_SCHEMA, check_value, from_values, models_dir
 from .slave_base import INITIALIZING, STEPPING, SlaveBase
 
@@ -165,18 +166,7 @@ def common_variables(settings: ControllerSettings, u_depends: tuple[str, ...]) -
             min=0,
         ),
     ]
-    values = settings.plant.values()
-    for spec in PLANT_SCHEMA:
-        out.append(
-            Variable(
-                MODEL_PREFIX + spec.key,
-                "parameter",
-                f"controller's plant model: {spec.description} ({spec.symbol})",
-                spec.unit,
-                start=values[spec.key],
-                min=0.0 if spec.rule != "any" else None,
-            )
-        )
+    out += plant_parameter_variables(settings.plant.values(), MODEL_PREFIX, "controller's plant model: ")
     return out
 
 
@@ -223,7 +213,7 @@ def triple_step_variables(settings: ControllerSettings | None = None) -> list[Va
         "k3": "gain k3 of (33), > 0.5",
         "omega_n": "natural frequency of the shaping filter (34)",
         "xi": "damping of the shaping filter (34)",
-        "anti_windup_time": "tracking time of the back-calculation anti-windup",
+        "anti_windup_time": text.ANTI_WINDUP_TIME,
     }
     for name, unit in GAIN_UNITS.items():
         out.append(
@@ -303,32 +293,13 @@ def pid_variables(settings: ControllerSettings | None = None) -> list[Variable]:
     pid = settings.pid
     out = common_variables(settings, ("position_ref", "position"))
     out += [
-        Variable(
-            "kp",
-            "parameter",
-            "proportional gain, duty per metre (paper: 70000 %/m)",
-            "1/m",
-            start=pid.kp,
-            min=0.0,
-        ),
-        Variable("ki", "parameter", "integral gain, duty per metre-second", "1/(m.s)", start=pid.ki, min=0.0),
-        Variable("kd", "parameter", "derivative gain, duty per metre/second", "s/m", start=pid.kd, min=0.0),
-        Variable(
-            "derivative_filter_time",
-            "parameter",
-            "time constant of the low-pass on the derivative",
-            "s",
-            start=pid.derivative_filter_time,
-            min=0.0,
-        ),
-        Variable(
-            "anti_windup_time",
-            "parameter",
-            "tracking time of the back-calculation anti-windup",
-            "s",
-            start=pid.anti_windup_time,
-            min=0.0,
-        ),
+        Variable("kp", "parameter", text.PID_KP, "1/m", start=pid.kp, min=0.0),
+        Variable("ki", "parameter", text.PID_KI, "1/(m.s)", start=pid.ki, min=0.0),
+        Variable("kd", "parameter", text.PID_KD, "s/m", start=pid.kd, min=0.0),
+        Variable("derivative_filter_time", "parameter", text.DERIVATIVE_FILTER_TIME, "s",
+                 start=pid.derivative_filter_time, min=0.0),
+        Variable("anti_windup_time", "parameter", text.ANTI_WINDUP_TIME, "s", start=pid.anti_windup_time,
+                 min=0.0),
         Variable(
             "literal_gains",
             "parameter",
