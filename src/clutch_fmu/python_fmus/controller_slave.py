@@ -45,272 +45,129 @@ def _settings_from_resources(resources: str | None) -> ControllerSettings:
     return load_controller(folder / "controller.toml")
 
 
+# -- the interfaces, as data ----------------------------------------------------------------------------
+# One row per variable: (name, causality, unit, start, description, options). `start` is a constant or
+# the dotted path of its value in the ControllerSettings ("adc.position_bits", "variants.default.k0");
+# `options` are the other `Variable` fields. The rows' order is the FMUs' value-reference order.
+Row = tuple[str, str, "str | None", object, str, dict]
+BOOLEAN = {"type": "Boolean"}
+SAMPLED = {"variability": "discrete", "depends": INPUTS, "initial_depends": None}  # set at each sample
+
+COMMON_ROWS: tuple[Row, ...] = (
+    ("position_ref", "input", "m", 0.0, "reference position y*", {"display_unit": "mm"}),
+    ("position", "input", "m", 0.0, "measured position x1 (before the ADC)", {"display_unit": "mm"}),
+    ("current", "input", "A", 0.0, "measured armature current x3 (before the ADC)", {}),
+    ("battery_voltage", "input", "V", "plant.battery_voltage", "measured battery voltage (used in B and fs)",
+     {"min": 0.0}),
+    ("u", "output", "1", None, "PWM duty ratio in [-1, 1], held between samples",  # depends: per FMU
+     {"variability": "discrete", "min": -1.0, "max": 1.0, "initial_depends": None}),
+    ("sample_time", "parameter", "s", "sample_time",
+     "controller sample time; u changes only at its multiples", {"min": 0.0}),
+    ("adc_enabled", "parameter", None, "adc.enabled", "quantize position and current like the 12-bit ADC",
+     BOOLEAN),
+    ("adc_position_bits", "parameter", None, "adc.position_bits", "ADC resolution for position",
+     {"type": "Integer", "min": 1, "max": 24}),
+    ("adc_position_min", "parameter", "m", "adc.position_min", "ADC range for position, low end",
+     {"display_unit": "mm"}),
+    ("adc_position_max", "parameter", "m", "adc.position_max", "ADC range for position, high end",
+     {"display_unit": "mm"}),
+    ("adc_current_bits", "parameter", None, "adc.current_bits", "ADC resolution for current",
+     {"type": "Integer", "min": 1, "max": 24}),
+    ("adc_current_min", "parameter", "A", "adc.current_min", "ADC range for current, low end", {}),
+    ("adc_current_max", "parameter", "A", "adc.current_max", "ADC range for current, high end", {}),
+    ("sensor_position_noise", "parameter", "m", "observer.position_noise",
+     "position sensor noise, rms (the observer's design value; added to the input when sensor_noise is on)",
+     {"min": 0.0}),
+    ("sensor_current_noise", "parameter", "A", "observer.current_noise",
+     "current sensor noise, rms (as sensor_position_noise)", {"min": 0.0}),
+    ("sensor_noise", "parameter", None, False,
+     "add seeded Gaussian sensor noise to position and current before the ADC (off: ideal sensors)", BOOLEAN),
+    ("noise_seed", "parameter", None, 1, "seed of the sensor noise (repeatable runs)",
+     {"type": "Integer", "min": 0}),
+)  # then the controller's plant model: `model_` + every PLANT_SCHEMA key
+
+GAIN_DESCRIPTIONS = {  # GAIN_UNITS' order; the start values are the default variant's
+    "k0": "gain k0 of (33)",
+    "k1": "gain k1 of (33)",
+    "k2": "gain k2 of (33)",
+    "k3": "gain k3 of (33), > 0.5",
+    "omega_n": "natural frequency of the shaping filter (34)",
+    "xi": "damping of the shaping filter (34)",
+    "anti_windup_time": text.ANTI_WINDUP_TIME,
+}
+
+TRIPLE_STEP_ROWS: tuple[Row, ...] = (
+    ("velocity_estimate", "output", "m/s", None,
+     "speed the law uses: observer estimate (default) or filtered speed (paper, full, filtered)", SAMPLED),
+    ("force_estimate", "output", "N", None,
+     "axial force estimated by the observer (default; 0 otherwise), pushing towards smaller positions",
+     SAMPLED),
+    ("variant", "parameter", None, 0,
+     "law: 0 default (observer, full law), 1 paper (39)-(40) as printed, 2 full (31)-(32), 3 filtered "
+     "(omega_n 900)", {"type": "Integer", "min": 0, "max": 3}),
+    *((name, "parameter", unit, f"variants.default.{name}",
+       GAIN_DESCRIPTIONS[name] + " (unset: the variant's value)", {}) for name, unit in GAIN_UNITS.items()),
+    ("setpoint_pole", "parameter", "rad/s", "setpoint.pole",
+     "pole of the rest-to-rest set-point generator (default)", {"min": 0.0}),
+    ("jump_threshold", "parameter", "m", "setpoint.jump_threshold",
+     "reference change per sample treated as a set-point jump", {"min": 0.0, "display_unit": "mm"}),
+    ("observer_substeps", "parameter", None, "observer.substeps",
+     "explicit substeps of the observer's prediction", {"type": "Integer", "min": 1}),
+    ("observer_linearization_position", "parameter", "m", "observer.linearization_position",
+     "operating point of the Kalman gain", {"display_unit": "mm"}),
+    ("observer_force_noise", "parameter", "N", "observer.force_noise", "process noise: force, rms per sample",
+     {"min": 0.0}),
+    ("observer_voltage_noise", "parameter", "V", "observer.voltage_noise",
+     "process noise: winding voltage, rms per sample", {"min": 0.0}),
+    ("observer_disturbance_noise", "parameter", "N", "observer.disturbance_noise",
+     "process noise: axial force random walk, rms per sample", {"min": 0.0}),
+)
+
+PID_ROWS: tuple[Row, ...] = (
+    ("kp", "parameter", "1/m", "pid.kp", text.PID_KP, {"min": 0.0}),
+    ("ki", "parameter", "1/(m.s)", "pid.ki", text.PID_KI, {"min": 0.0}),
+    ("kd", "parameter", "s/m", "pid.kd", text.PID_KD, {"min": 0.0}),
+    ("derivative_filter_time", "parameter", "s", "pid.derivative_filter_time", text.DERIVATIVE_FILTER_TIME,
+     {"min": 0.0}),
+    ("anti_windup_time", "parameter", "s", "pid.anti_windup_time", text.ANTI_WINDUP_TIME, {"min": 0.0}),
+    ("literal_gains", "parameter", None, "pid.literal_gains",
+     "read kp, ki, kd as the paper prints them in duty (x100, NOTES finding 6: a bang-bang limit cycle)",
+     BOOLEAN),
+)
+
+
+def _setting(settings: ControllerSettings, path: str) -> object:
+    """The value at a dotted path of the settings (attributes, or keys of the variants table)."""
+    value: object = settings
+    for part in path.split("."):
+        value = value[part] if isinstance(value, dict) else getattr(value, part)
+    return value
+
+
+def variables_of(rows: tuple[Row, ...], settings: ControllerSettings, **more: dict) -> list[Variable]:
+    """The `Variable`s of `rows` with their start values from `settings`; `more[name]`: further options
+    of one row."""
+    return [Variable(name, causality, description, unit,
+                     start=_setting(settings, start) if isinstance(start, str) else start,
+                     **options, **more.get(name, {}))
+            for name, causality, unit, start, description, options in rows]
+
+
 def common_variables(settings: ControllerSettings, u_depends: tuple[str, ...]) -> list[Variable]:
-    """Inputs, the output u, sampling, ADC and the controller's plant-model parameters."""
-    adc = settings.adc
-    out = [
-        Variable("position_ref", "input", "reference position y*", "m", start=0.0, display_unit="mm"),
-        Variable(
-            "position", "input", "measured position x1 (before the ADC)", "m", start=0.0, display_unit="mm"
-        ),
-        Variable("current", "input", "measured armature current x3 (before the ADC)", "A", start=0.0),
-        Variable(
-            "battery_voltage",
-            "input",
-            "measured battery voltage (used in B and fs)",
-            "V",
-            start=settings.plant.battery_voltage,
-            min=0.0,
-        ),
-        Variable(
-            "u",
-            "output",
-            "PWM duty ratio in [-1, 1], held between samples",
-            "1",
-            variability="discrete",
-            min=-1.0,
-            max=1.0,
-            depends=u_depends,
-            initial_depends=None,
-        ),
-        Variable(
-            "sample_time",
-            "parameter",
-            "controller sample time; u changes only at its multiples",
-            "s",
-            start=settings.sample_time,
-            min=0.0,
-        ),
-        Variable(
-            "adc_enabled",
-            "parameter",
-            "quantize position and current like the 12-bit ADC",
-            None,
-            type="Boolean",
-            start=adc.enabled,
-        ),
-        Variable(
-            "adc_position_bits",
-            "parameter",
-            "ADC resolution for position",
-            None,
-            type="Integer",
-            start=adc.position_bits,
-            min=1,
-            max=24,
-        ),
-        Variable(
-            "adc_position_min",
-            "parameter",
-            "ADC range for position, low end",
-            "m",
-            start=adc.position_min,
-            display_unit="mm",
-        ),
-        Variable(
-            "adc_position_max",
-            "parameter",
-            "ADC range for position, high end",
-            "m",
-            start=adc.position_max,
-            display_unit="mm",
-        ),
-        Variable(
-            "adc_current_bits",
-            "parameter",
-            "ADC resolution for current",
-            None,
-            type="Integer",
-            start=adc.current_bits,
-            min=1,
-            max=24,
-        ),
-        Variable(
-            "adc_current_min", "parameter", "ADC range for current, low end", "A", start=adc.current_min
-        ),
-        Variable(
-            "adc_current_max", "parameter", "ADC range for current, high end", "A", start=adc.current_max
-        ),
-        Variable(
-            "sensor_position_noise",
-            "parameter",
-            "position sensor noise, rms (the observer's design value; "
-            "added to the input when sensor_noise is on)",
-            "m",
-            start=settings.observer.position_noise,
-            min=0.0,
-        ),
-        Variable(
-            "sensor_current_noise",
-            "parameter",
-            "current sensor noise, rms (as sensor_position_noise)",
-            "A",
-            start=settings.observer.current_noise,
-            min=0.0,
-        ),
-        Variable(
-            "sensor_noise",
-            "parameter",
-            "add seeded Gaussian sensor noise to position and current before the ADC (off: ideal sensors)",
-            None,
-            type="Boolean",
-            start=False,
-        ),
-        Variable(
-            "noise_seed",
-            "parameter",
-            "seed of the sensor noise (repeatable runs)",
-            None,
-            type="Integer",
-            start=1,
-            min=0,
-        ),
-    ]
-    out += plant_parameter_variables(settings.plant.values(), MODEL_PREFIX, "controller's plant model: ")
-    return out
+    """Inputs, the output u (depending directly on `u_depends`), sampling, ADC, sensor noise and the
+    controller's plant-model parameters."""
+    return (variables_of(COMMON_ROWS, settings, u={"depends": u_depends})
+            + plant_parameter_variables(settings.plant.values(), MODEL_PREFIX, "controller's plant model: "))
 
 
 def triple_step_variables(settings: ControllerSettings | None = None) -> list[Variable]:
     settings = settings or load_controller()
-    gains = settings.variants["default"]
-    obs, sp = settings.observer, settings.setpoint
-    out = common_variables(settings, INPUTS)
-    out += [
-        Variable(
-            "velocity_estimate",
-            "output",
-            "speed the law uses: observer estimate (default) or filtered speed (paper, full, filtered)",
-            "m/s",
-            variability="discrete",
-            depends=INPUTS,
-            initial_depends=None,
-        ),
-        Variable(
-            "force_estimate",
-            "output",
-            "axial force estimated by the observer (default; 0 otherwise), pushing towards smaller positions",
-            "N",
-            variability="discrete",
-            depends=INPUTS,
-            initial_depends=None,
-        ),
-        Variable(
-            "variant",
-            "parameter",
-            "law: 0 default (observer, full law), 1 paper (39)-(40) as printed, "
-            "2 full (31)-(32), 3 filtered (omega_n 900)",
-            None,
-            type="Integer",
-            start=0,
-            min=0,
-            max=3,
-        ),
-    ]
-    descriptions = {
-        "k0": "gain k0 of (33)",
-        "k1": "gain k1 of (33)",
-        "k2": "gain k2 of (33)",
-        "k3": "gain k3 of (33), > 0.5",
-        "omega_n": "natural frequency of the shaping filter (34)",
-        "xi": "damping of the shaping filter (34)",
-        "anti_windup_time": text.ANTI_WINDUP_TIME,
-    }
-    for name, unit in GAIN_UNITS.items():
-        out.append(
-            Variable(
-                name,
-                "parameter",
-                descriptions[name] + " (unset: the variant's value)",
-                unit,
-                start=getattr(gains, name),
-            )
-        )
-    out += [
-        Variable(
-            "setpoint_pole",
-            "parameter",
-            "pole of the rest-to-rest set-point generator (default)",
-            "rad/s",
-            start=sp.pole,
-            min=0.0,
-        ),
-        Variable(
-            "jump_threshold",
-            "parameter",
-            "reference change per sample treated as a set-point jump",
-            "m",
-            start=sp.jump_threshold,
-            min=0.0,
-            display_unit="mm",
-        ),
-        Variable(
-            "observer_substeps",
-            "parameter",
-            "explicit substeps of the observer's prediction",
-            None,
-            type="Integer",
-            start=obs.substeps,
-            min=1,
-        ),
-        Variable(
-            "observer_linearization_position",
-            "parameter",
-            "operating point of the Kalman gain",
-            "m",
-            start=obs.linearization_position,
-            display_unit="mm",
-        ),
-        Variable(
-            "observer_force_noise",
-            "parameter",
-            "process noise: force, rms per sample",
-            "N",
-            start=obs.force_noise,
-            min=0.0,
-        ),
-        Variable(
-            "observer_voltage_noise",
-            "parameter",
-            "process noise: winding voltage, rms per sample",
-            "V",
-            start=obs.voltage_noise,
-            min=0.0,
-        ),
-        Variable(
-            "observer_disturbance_noise",
-            "parameter",
-            "process noise: axial force random walk, rms per sample",
-            "N",
-            start=obs.disturbance_noise,
-            min=0.0,
-        ),
-    ]
-    return out
+    return common_variables(settings, INPUTS) + variables_of(TRIPLE_STEP_ROWS, settings)
 
 
 def pid_variables(settings: ControllerSettings | None = None) -> list[Variable]:
     settings = settings or load_controller()
-    pid = settings.pid
-    out = common_variables(settings, ("position_ref", "position"))
-    out += [
-        Variable("kp", "parameter", text.PID_KP, "1/m", start=pid.kp, min=0.0),
-        Variable("ki", "parameter", text.PID_KI, "1/(m.s)", start=pid.ki, min=0.0),
-        Variable("kd", "parameter", text.PID_KD, "s/m", start=pid.kd, min=0.0),
-        Variable("derivative_filter_time", "parameter", text.DERIVATIVE_FILTER_TIME, "s",
-                 start=pid.derivative_filter_time, min=0.0),
-        Variable("anti_windup_time", "parameter", text.ANTI_WINDUP_TIME, "s", start=pid.anti_windup_time,
-                 min=0.0),
-        Variable(
-            "literal_gains",
-            "parameter",
-            "read kp, ki, kd as the paper prints them in duty (x100, "
-            "NOTES finding 6: a bang-bang limit cycle)",
-            None,
-            type="Boolean",
-            start=pid.literal_gains,
-        ),
-    ]
-    return out
+    return common_variables(settings, ("position_ref", "position")) + variables_of(PID_ROWS, settings)
 
 
 class SampledControllerSlave(SlaveBase):
