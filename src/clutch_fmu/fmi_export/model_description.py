@@ -52,8 +52,19 @@ def model_description_xml(info: ModelInfo, variables: Sequence[Variable], conten
     index = {v.name: i + 1 for i, v in enumerate(variables)}
     if len(index) != len(variables):
         raise ValueError("duplicate variable names")
+    root = _root(info)
+    _co_simulation(root, info)
+    _unit_definitions(root, variables)
+    _log_categories(root)
+    _default_experiment(root, info)
+    _model_variables(root, variables, index)
+    _model_structure(root, variables, index)
+    return _with_guid(root, content_hash)
 
-    root = Element("fmiModelDescription", {
+
+def _root(info: ModelInfo) -> Element:
+    """fmiModelDescription with the model's attributes; the GUID a placeholder until `_with_guid`."""
+    return Element("fmiModelDescription", {
         "fmiVersion": "2.0",
         "modelName": info.model_name,
         "guid": "{GUID}",
@@ -63,7 +74,11 @@ def model_description_xml(info: ModelInfo, variables: Sequence[Variable], conten
         "variableNamingConvention": "structured",
         "numberOfEventIndicators": "0",
     })
-    SubElement(root, "CoSimulation", {
+
+
+def _co_simulation(root: Element, info: ModelInfo) -> None:
+    """CoSimulation: the capabilities, and the C sources of a source FMU."""
+    cosim = SubElement(root, "CoSimulation", {
         "modelIdentifier": info.model_name,
         "needsExecutionTool": str(info.needs_execution_tool).lower(),
         "canHandleVariableCommunicationStepSize": "true",
@@ -77,10 +92,13 @@ def model_description_xml(info: ModelInfo, variables: Sequence[Variable], conten
         "providesDirectionalDerivative": "false",
     })
     if info.source_files:
-        files = SubElement(root.find("CoSimulation"), "SourceFiles")
+        files = SubElement(cosim, "SourceFiles")
         for name in info.source_files:
             SubElement(files, "File", {"name": name})
 
+
+def _unit_definitions(root: Element, variables: Sequence[Variable]) -> None:
+    """UnitDefinitions: every unit a Real variable uses, its BaseUnit (`units.py`) and display units."""
     used_units = sorted({v.unit for v in variables if v.type == "Real" and v.unit is not None})
     units = SubElement(root, "UnitDefinitions")
     for name in used_units:
@@ -94,10 +112,15 @@ def model_description_xml(info: ModelInfo, variables: Sequence[Variable], conten
         for display, factor in DISPLAY_UNITS.get(name, ()):
             SubElement(unit, "DisplayUnit", {"name": display, "factor": _number(factor)})
 
+
+def _log_categories(root: Element) -> None:
     categories = SubElement(root, "LogCategories")
     for name, text in LOG_CATEGORIES.items():
         SubElement(categories, "Category", {"name": name, "description": text})
 
+
+def _default_experiment(root: Element, info: ModelInfo) -> None:
+    """DefaultExperiment, if the model gives a stop time, a step size or a tolerance."""
     experiment = {}
     if info.default_stop is not None:
         experiment["startTime"] = "0.0"
@@ -109,6 +132,9 @@ def model_description_xml(info: ModelInfo, variables: Sequence[Variable], conten
     if experiment:
         SubElement(root, "DefaultExperiment", experiment)
 
+
+def _model_variables(root: Element, variables: Sequence[Variable], index: dict[str, int]) -> None:
+    """ModelVariables: one ScalarVariable per variable, value reference = its position."""
     model_variables = SubElement(root, "ModelVariables")
     for v in variables:
         attrs = {"name": v.name, "valueReference": str(index[v.name] - 1), "description": v.description,
@@ -116,26 +142,36 @@ def model_description_xml(info: ModelInfo, variables: Sequence[Variable], conten
         if v.initial is not None:
             attrs["initial"] = v.initial
         sv = SubElement(model_variables, "ScalarVariable", attrs)
-        type_attrs: dict[str, str] = {}
-        if v.type == "Real":
-            if v.unit is None:
-                raise ValueError(f"Real variable '{v.name}' needs a unit")
-            type_attrs["unit"] = v.unit
-            if v.display_unit:
-                type_attrs["displayUnit"] = v.display_unit
-        for key in ("min", "max"):
-            value = getattr(v, key)
-            if value is not None:
-                type_attrs[key] = _number(value) if v.type == "Real" else str(int(value))
-        if v.start is not None:
-            if v.type == "Real":
-                type_attrs["start"] = _number(v.start)
-            elif v.type == "Boolean":
-                type_attrs["start"] = str(bool(v.start)).lower()
-            else:
-                type_attrs["start"] = str(int(v.start))
-        SubElement(sv, v.type, type_attrs)
+        SubElement(sv, v.type, _type_attributes(v))
 
+
+def _type_attributes(v: Variable) -> dict[str, str]:
+    """The attributes of a variable's Real, Integer or Boolean element: unit, display unit, min, max,
+    start."""
+    type_attrs: dict[str, str] = {}
+    if v.type == "Real":
+        if v.unit is None:
+            raise ValueError(f"Real variable '{v.name}' needs a unit")
+        type_attrs["unit"] = v.unit
+        if v.display_unit:
+            type_attrs["displayUnit"] = v.display_unit
+    for key in ("min", "max"):
+        value = getattr(v, key)
+        if value is not None:
+            type_attrs[key] = _number(value) if v.type == "Real" else str(int(value))
+    if v.start is not None:
+        if v.type == "Real":
+            type_attrs["start"] = _number(v.start)
+        elif v.type == "Boolean":
+            type_attrs["start"] = str(bool(v.start)).lower()
+        else:
+            type_attrs["start"] = str(int(v.start))
+    return type_attrs
+
+
+def _model_structure(root: Element, variables: Sequence[Variable], index: dict[str, int]) -> None:
+    """ModelStructure: the outputs with their direct dependencies on inputs, the initial unknowns with
+    theirs on inputs and exact parameters."""
     structure = SubElement(root, "ModelStructure")
     outputs = [v for v in variables if v.causality == "output"]
     knowns = [v.name for v in variables if v.causality == "input"
@@ -151,6 +187,9 @@ def model_description_xml(info: ModelInfo, variables: Sequence[Variable], conten
         for v in sorted(initial_unknowns, key=lambda x: index[x.name]):
             _unknown(node, index, v.name, v.initial_depends, knowns)
 
+
+def _with_guid(root: Element, content_hash: str) -> bytes:
+    """The pretty-printed document with its GUID: a hash of the document and `content_hash`."""
     text = minidom.parseString(tostring(root, "utf-8")).toprettyxml(indent="  ", encoding="UTF-8")
     guid = "{" + str(uuid.UUID(hashlib.sha256(text + content_hash.encode()).hexdigest()[:32])) + "}"
     return text.replace(b"{GUID}", guid.encode())
