@@ -105,7 +105,9 @@ def variables_header(spec: CFmuSpec, variables: list[Variable], guid: str) -> st
 
 
 def build_description(spec: CFmuSpec) -> str:
-    """sources/buildDescription.xml (FMI 2.0.4 / 3.0 layout): one configuration, its C files."""
+    """sources/buildDescription.xml (FMI 2.0.4 / 3.0 layout): one configuration, its C files, and the
+    optional FMI2_FUNCTION_PREFIX (`<modelIdentifier>_`) under which several of our FMUs compile into
+    one program (cfmu.h)."""
     files = "\n".join(f'      <SourceFile name="{name}"/>' for name in (*COMMON[1:], *spec.sources))
     libraries = "\n".join(f'    <Library name="{name}"/>' for name in spec.libraries)
     return (
@@ -113,6 +115,8 @@ def build_description(spec: CFmuSpec) -> str:
         f'  <BuildConfiguration modelIdentifier="{spec.name}">\n'
         '    <SourceFileSet language="C11">\n'
         f"{files}\n"
+        f'      <PreprocessorDefinition name="FMI2_FUNCTION_PREFIX" value="{spec.name}_" optional="true" '
+        'description="prefix of every exported function, to link several FMUs into one program"/>\n'
         "    </SourceFileSet>\n"
         f"{libraries}\n"
         "  </BuildConfiguration>\n</fmiBuildDescription>\n"

@@ -161,7 +161,9 @@ static double va(const struct CfmuModel *m, double i, double *dva)
 }
 
 /* va(i) [V] and its slope [V/A] with this binary's table, outside any instance: exported for the
- * tests (they compare it with scipy's PchipInterpolator through ctypes); no FMI function uses it. */
+ * tests (they compare it with scipy's PchipInterpolator through ctypes); no FMI function uses it.
+ * Prefixed like the FMI functions when FMI2_FUNCTION_PREFIX is defined (cfmu.h). */
+#define clutch_actuator_c_va CFMU_NAME(clutch_actuator_c_va)
 double clutch_actuator_c_va(double i, double *dva);
 double clutch_actuator_c_va(double i, double *dva)
 {

@@ -23,6 +23,15 @@
  * VR_<name>, the table of variables with their start, min, max, causality). cfmu.c checks every set
  * (type, causality and phase, finite, within min/max) and every call's phase, so a model only
  * computes.
+ *
+ * Several C FMUs in one program (FMI 2.0 section 2.1.1, as the Modelica Reference FMUs do it): compile
+ * each FMU's sources with -DFMI2_FUNCTION_PREFIX=<modelIdentifier>_ (and its own model_variables.h;
+ * buildDescription.xml says so) and every function it exports gets the prefix: the fmi2 functions
+ * (<modelIdentifier>_fmi2Instantiate, ...), cfmu_error and cfmu_info, the model's cfmu_model_* and
+ * whatever a model exports through CFMU_NAME; all else is static. Without the definition, or with
+ * FMI2_OVERRIDE_FUNCTION_PREFIX (FMI 2.0.4), the names are the standard ones (the FMU's own binary).
+ * fmpy's copy of fmi2Functions.h adds no prefix (its fmi2FullName is the plain name), so the prefix is
+ * applied here, whichever fmi2Functions.h the importer compiles with.
  */
 
 #ifndef CFMU_H
@@ -31,6 +40,22 @@
 #include <stddef.h>
 
 #include "fmi2Functions.h"
+
+#if defined(FMI2_FUNCTION_PREFIX) && !defined(FMI2_OVERRIDE_FUNCTION_PREFIX)
+#undef fmi2FullName
+#define CFMU_PASTE(a, b) a##b
+#define CFMU_PASTE_EXPANDED(a, b) CFMU_PASTE(a, b)
+#define fmi2FullName(name) CFMU_PASTE_EXPANDED(FMI2_FUNCTION_PREFIX, name)
+#define CFMU_NAME(name) fmi2FullName(name)
+#define cfmu_model_setup CFMU_NAME(cfmu_model_setup)
+#define cfmu_model_step CFMU_NAME(cfmu_model_step)
+#define cfmu_model_outputs CFMU_NAME(cfmu_model_outputs)
+#define cfmu_model_size CFMU_NAME(cfmu_model_size)
+#define cfmu_error CFMU_NAME(cfmu_error)
+#define cfmu_info CFMU_NAME(cfmu_info)
+#else
+#define CFMU_NAME(name) name
+#endif
 
 typedef enum { CFMU_REAL, CFMU_INTEGER, CFMU_BOOLEAN } CfmuType;
 typedef enum { CFMU_PARAMETER, CFMU_INPUT, CFMU_OUTPUT, CFMU_LOCAL, CFMU_CALCULATED } CfmuCausality;
