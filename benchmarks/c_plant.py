@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 
 from clutch_fmu.build import build_all
-from clutch_fmu.plant.parameters import models_dir
+from clutch_fmu.datafile import models_dir
 from clutch_fmu.studies.scenarios import load_scenario
 from cosim.master.system import System
 

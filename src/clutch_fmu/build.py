@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from .c_fmus import c_fmus
+from .datafile import models_dir
 from .fmi_export.toolchain import BuildError
-from .plant.parameters import models_dir
 from .python_fmus.build import FMUS, PACKAGE_DIR, SHIM_SOURCE, python_files
 
 

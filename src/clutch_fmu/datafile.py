@@ -5,14 +5,54 @@ One-line errors name the file, the entry (`[section] key`) and the reason, as `P
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import tomllib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from .errors import ParameterError
 
 RULES = ("any", "positive", "nonnegative", "negative")
+MODELS_ENV = "CLUTCH_FMU_MODELS"  # a folder laid out as models/: the user's own copy of the data
+PACKAGE_DIR = Path(__file__).resolve().parent  # the clutch_fmu package
+
+
+def shipped_models_dir() -> Path:
+    """The data that came with the package: `clutch_fmu/models/` of an installed wheel (copied there
+    from the repository's `models/` when the wheel is built), else the source checkout's `models/`."""
+    packaged = PACKAGE_DIR / "models"
+    return packaged if packaged.is_dir() else PACKAGE_DIR.parents[1] / "models"
+
+
+def models_dir() -> Path:
+    """The folder of parameter and system files: `$CLUTCH_FMU_MODELS` (`clutch-fmu --models DIR`
+    sets it), else the shipped data (`shipped_models_dir`)."""
+    override = os.environ.get(MODELS_ENV)
+    return Path(override) if override else shipped_models_dir()
+
+
+@contextlib.contextmanager
+def using_models_dir(folder: str | Path | None) -> Iterator[None]:
+    """Within the block, `models_dir()` is `folder` (None: unchanged), here and in the child processes
+    started meanwhile (the variable is inherited); a folder that does not exist is a ParameterError."""
+    if folder is None:
+        yield
+        return
+    path = Path(folder)
+    if not path.is_dir():
+        raise ParameterError(f"{path}: models folder not found")
+    before = os.environ.get(MODELS_ENV)
+    os.environ[MODELS_ENV] = str(path.resolve())
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(MODELS_ENV, None)
+        else:
+            os.environ[MODELS_ENV] = before
 
 
 def read_toml(path: Path, kind: str = "parameter") -> dict[str, Any]:

@@ -15,8 +15,8 @@ from lxml import etree
 from clutch_fmu.control.adc import Quantizer
 from clutch_fmu.control.pid import PidController
 from clutch_fmu.control.settings import load_controller
+from clutch_fmu.datafile import models_dir
 from clutch_fmu.fmi_export.units import UNIT_FACTORS
-from clutch_fmu.plant.parameters import models_dir
 from clutch_fmu.studies.scenarios import load_scenario
 from cosim.master.system import System
 

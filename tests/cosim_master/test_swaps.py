@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from clutch_fmu.plant.parameters import models_dir
+from clutch_fmu.datafile import models_dir
 from clutch_fmu.studies.scenarios import load_scenario
 from cosim import cli
 

@@ -83,7 +83,7 @@ def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path
 def test_libcosim_refuses_a_plan_that_needs_unit_conversion(fmu_dir):
     """libcosim converts no units: a link with a scale (the C plant's mm and percent) is refused with
     the link named, before anything runs."""
-    from clutch_fmu.plant.parameters import models_dir
+    from clutch_fmu.datafile import models_dir
     from clutch_fmu.studies.bench import C_PLANT_MAP
     from cosim.libcosim_timing import time_plan
     from cosim.master.system import System

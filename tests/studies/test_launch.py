@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from clutch_fmu import cli
+from clutch_fmu.datafile import models_dir
 from clutch_fmu.errors import ParameterError
-from clutch_fmu.plant.parameters import load_actuator, models_dir
+from clutch_fmu.plant.parameters import load_actuator
 from clutch_fmu.plant.spring import SpringLoad
 from clutch_fmu.studies.launch import RECORD, launch_table, load_launch, run_launch
 

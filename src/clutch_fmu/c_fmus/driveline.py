@@ -11,10 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..datafile import entry, entry_list, read_toml, reject_unknown, section
+from ..datafile import entry, entry_list, models_dir, read_toml, reject_unknown, section
 from ..errors import ParameterError
 from ..fmi_export.variables import Variable
-from ..plant.parameters import load_actuator, models_dir
+from ..plant.parameters import load_actuator
 from ..plant.spring import SpringLoad
 
 N_GEARS = 5  # the interface: gear 0 = neutral, 1..5

@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
-from ..datafile import entry, read_toml, reject_unknown, section
+from ..datafile import entry, models_dir, read_toml, reject_unknown, section
 from ..errors import ParameterError
-from ..plant.parameters import ActuatorParameters, load_actuator, models_dir
+from ..plant.parameters import ActuatorParameters, load_actuator
 
 VARIANTS = ("default", "paper", "full", "filtered")
 

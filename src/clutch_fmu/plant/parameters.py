@@ -8,20 +8,13 @@ loader and an FMU whose parameters a host has changed, so both fail with the sam
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from ..datafile import read_toml
+from ..datafile import models_dir, read_toml
 from ..errors import ParameterError
 from .voltage_map import VoltageMap, load_voltage_map
-
-
-def models_dir() -> Path:
-    """The folder of parameter and system files: `$CLUTCH_FMU_MODELS`, else the project's `models/`."""
-    override = os.environ.get("CLUTCH_FMU_MODELS")
-    return Path(override) if override else Path(__file__).resolve().parents[3] / "models"
 
 
 @dataclass(frozen=True)

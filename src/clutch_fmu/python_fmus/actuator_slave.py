@@ -10,17 +10,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..datafile import models_dir
 from ..errors import ClutchFmuError
 from ..fmi_export.variables import Variable, solver_variables
 from ..plant.actuator import DEFAULT_TOLERANCES, EXACT, REGULARIZED, ActuatorPlant, SolverTolerances
-from ..plant.parameters import (
-    PLANT_SCHEMA,
-    ActuatorParameters,
-    check_value,
-    from_values,
-    load_actuator,
-    models_dir,
-)
+from ..plant.parameters import PLANT_SCHEMA, ActuatorParameters, check_value, from_values, load_actuator
 from ..plant.rodas import IntegrationError
 from .slave_base import STEPPING, SlaveBase
 

@@ -20,11 +20,12 @@ from pathlib import Path
 import pythonfmu
 
 from .. import __version__
+from ..datafile import models_dir
 from ..fmi_export.archive import content_digest, write_archive
 from ..fmi_export.model_description import ModelInfo, model_description_xml
 from ..fmi_export.toolchain import FMI2_HEADERS, BuildError, c_compiler
 from ..fmi_export.variables import Variable
-from ..plant.parameters import load_actuator, models_dir
+from ..plant.parameters import load_actuator
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]  # the clutch_fmu package
 PYTHONFMU_DIR = Path(pythonfmu.__file__).resolve().parent

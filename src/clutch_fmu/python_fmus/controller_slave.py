@@ -28,9 +28,10 @@ from ..control.pid import PidController
 from ..control.sensors import SensorNoise
 from ..control.settings import GAIN_UNITS, VARIANTS, ControllerSettings, LawGains, load_controller
 from ..control.triple_step import TripleStepController
+from ..datafile import models_dir
 from ..errors import ClutchFmuError
 from ..fmi_export.variables import Variable
-from ..plant.parameters import PLANT_SCHEMA, check_value, from_values, models_dir
+from ..plant.parameters import PLANT_SCHEMA, check_value, from_values
 from .slave_base import INITIALIZING, STEPPING, SlaveBase
 
 GRID_TOLERANCE = 1e-6  # samples: a time within 1e-6 sample periods of an instant is on it

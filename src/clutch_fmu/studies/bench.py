@@ -84,7 +84,7 @@ class BenchResult:
 def _loop(fmu_dir: Path, plant: str):
     from cosim.master.system import System
 
-    from ..plant.parameters import models_dir
+    from ..datafile import models_dir
 
     replace = {"Controller": fmu_dir / "TripleStepController.fmu",
                "Plant": (fmu_dir / "ClutchActuatorC.fmu", C_PLANT_MAP) if plant == "c" else
@@ -291,7 +291,7 @@ def measure_ways(ways: tuple[str, ...], fmu_dir: Path, repeat: int, timeout: flo
 def run_bench(fmu_dir: Path | None = None, repeat: int = 5, ways: tuple[str, ...] = WAYS) -> BenchResult:
     """Every way, measured in its own child process (the FMUs built first if stale)."""
     from ..build import ensure_built
-    from ..plant.parameters import models_dir
+    from ..datafile import models_dir
     from .scenarios import load_scenario
 
     fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus").resolve()

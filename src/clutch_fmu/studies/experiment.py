@@ -19,9 +19,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..build import ensure_built
+from ..datafile import models_dir
 from ..errors import ParameterError
 from ..plant.dynamics import ActuatorModel
-from ..plant.parameters import ActuatorParameters, load_actuator, models_dir
+from ..plant.parameters import ActuatorParameters, load_actuator
 from .closed_loop import CONTROLLERS, holding_current
 from .metrics import SegmentMetrics, SineMetrics, scenario_metrics
 from .scenarios import Scenario, load_scenario

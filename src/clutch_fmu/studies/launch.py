@@ -23,10 +23,10 @@ from typing import Any
 import numpy as np
 
 from ..build import ensure_built
-from ..datafile import named_files, read_toml, resolve_named
+from ..datafile import models_dir, named_files, read_toml, resolve_named
 from ..errors import ParameterError
 from ..plant.dynamics import ActuatorModel
-from ..plant.parameters import load_actuator, models_dir
+from ..plant.parameters import load_actuator
 from .closed_loop import holding_current
 from .scenarios import _check_keys, _number, _numbers, _string
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..plant.parameters import models_dir
+from ..datafile import models_dir
 from .closed_loop import CONTROLLERS
 from .experiment import Mismatch, Run, run_scenario, write_run
 from .metrics import SegmentMetrics, SineMetrics

@@ -14,9 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from ..datafile import named_files, read_toml, resolve_named
+from ..datafile import models_dir, named_files, read_toml, resolve_named
 from ..errors import ParameterError
-from ..plant.parameters import models_dir
 
 TIME_TOLERANCE = 1e-12  # s: a jump at time T applies to every t >= T - TIME_TOLERANCE
 KINDS = ("steps", "sine")

@@ -34,8 +34,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..datafile import models_dir
 from ..errors import ClutchFmuError
-from ..plant.parameters import load_actuator, models_dir
+from ..plant.parameters import load_actuator
 from .experiment import Mismatch, Run, loop_replacements, loop_system_path, run_scenario
 from .metrics import SineMetrics
 from .sweep_output import (

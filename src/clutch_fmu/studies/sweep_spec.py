@@ -44,9 +44,8 @@ from typing import Any
 
 import numpy as np
 
-from ..datafile import read_toml, resolve_named
+from ..datafile import models_dir, read_toml, resolve_named
 from ..errors import ParameterError
-from ..plant.parameters import models_dir
 from .closed_loop import CONTROLLERS
 from .experiment import Mismatch
 from .scenarios import _as_number, _require, _string, scenario_names

@@ -30,10 +30,10 @@ from typing import Any
 
 from cosim.cli import replacements
 
-from ..datafile import check_number, read_toml, resolve_named
+from ..datafile import check_number, models_dir, read_toml, resolve_named
 from ..errors import ClutchFmuError, ParameterError
 from ..plant.dynamics import ActuatorModel
-from ..plant.parameters import load_actuator, models_dir
+from ..plant.parameters import load_actuator
 from .closed_loop import CONTROLLERS, holding_current
 from .metrics import SETTLING_TOLERANCE, SegmentMetrics, SineMetrics, scenario_metrics
 from .scenarios import Scenario, load_scenario, scenario_names
