@@ -94,7 +94,7 @@ def test_the_finder_sees_a_cycle():
 
 def test_the_graph_is_read():
     graph = import_graph()
-    assert "clutch_fmu.plant.parameters" in graph["clutch_fmu.studies.scenarios"]
+    assert "clutch_fmu.plant.parameters" in graph["clutch_fmu.studies.experiment"]
     assert "cosim.master.plan" in graph["cosim.master.algorithm"]
 
 
