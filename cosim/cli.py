@@ -1,8 +1,13 @@
-"""`python -m cosim run SYSTEM --stop-time T [--step H] [--input CSV] [--record VAR ...]
-[--replace NAME=FMU [--map INNER=OUTER ...]] [--algorithm gauss-seidel|jacobi] --out results.csv`
+"""The `cosim` command line (also `python -m cosim`):
 
-Exit status 0 on success; 1 with one line `cosim: <reason>` on any refused input or failed run (the
-CSV then holds the rows computed so far); 2 for bad command-line usage.
+    cosim run SYSTEM [--stop-time T] [--step H] [--input CSV [--interpolation hold|linear]]
+        [--record VAR ...] [--record-interval DT] [--algorithm gauss-seidel|jacobi]
+        [--replace NAME=FMU [--map INNER=OUTER ...] [--drop CONNECTOR ...]] ... --out results.csv
+    cosim --version
+
+The convention of `cosim.exits`: exit status 0 on success; 1 when an FMU fails during the run (the CSV
+then holds the rows computed so far); 2 for a refused system, input or option. The summary goes to
+stdout; notes and the one-line error `cosim: error: REASON` to stderr.
 """
 
 from __future__ import annotations
@@ -11,29 +16,51 @@ import argparse
 import sys
 from pathlib import Path
 
+from . import exits
 from .errors import CosimError
 from .master.algorithm import ALGORITHMS
 from .master.signals import INTERPOLATIONS, read_csv
 from .master.system import System
 
-
-def _pairs(values: list[str], option: str, parser: argparse.ArgumentParser) -> list[tuple[str, str]]:
-    out = []
-    for value in values:
-        name, sep, target = value.partition("=")
-        if not sep or not name or not target:
-            parser.error(f"{option} expects NAME=VALUE, got '{value}'")
-        out.append((name, target))
-    return out
+PROG = "cosim"
 
 
-def replacements(argv_pairs: list[tuple[str, str, str]]) -> dict:
+class SwapAction(argparse.Action):
+    """--replace NAME=FMU, --map INNER=OUTER and --drop CONNECTOR into one list of (option, name,
+    value) in command-line order (each --map and --drop belongs to the --replace before it;
+    `replacements` reads the list). Give the three options the same `dest`."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        name, sep, value = str(values).partition("=")
+        if option_string == "--drop":
+            name, sep, value = str(values), "", ""
+        elif not sep or not name or not value:
+            parser.error(f"{option_string} expects {self.metavar}, got '{values}'")
+        swaps = list(getattr(namespace, self.dest) or [])
+        if option_string in ("--map", "--drop") and not swaps:
+            parser.error(f"{option_string} {values} must follow the --replace it belongs to")
+        swaps.append((option_string, name, value))
+        setattr(namespace, self.dest, swaps)
+
+
+def add_swap_arguments(parser: argparse.ArgumentParser, unit_help: str = "swap a unit's FMU") -> None:
+    """--replace, --map and --drop on `parser`, collected by SwapAction into `args.swaps`."""
+    parser.add_argument("--replace", dest="swaps", action=SwapAction, default=None, metavar="NAME=FMU",
+                        help=unit_help)
+    parser.add_argument("--map", dest="swaps", action=SwapAction, default=None, metavar="INNER=OUTER",
+                        help="the new FMU's variable INNER serves the system's connector OUTER")
+    parser.add_argument("--drop", dest="swaps", action=SwapAction, default=None, metavar="CONNECTOR",
+                        help="an input connector of the replaced unit the new FMU does not serve: "
+                             "its connections end")
+
+
+def replacements(swaps: list[tuple[str, str, str]]) -> dict:
     """{unit: (FMU, {inner: outer}, {dropped connectors})} from (option, name, value) triples of
     --replace NAME=FMU, --map INNER=OUTER and --drop CONNECTOR (value "") in command-line order:
     each --map and --drop belongs to the --replace before it."""
     replace: dict[str, tuple[str, dict[str, str], set[str]]] = {}
     current = None
-    for option, name, value in argv_pairs:
+    for option, name, value in swaps:
         if option == "--replace":
             replace[name] = (value, {}, set())
             current = name
@@ -47,82 +74,54 @@ def replacements(argv_pairs: list[tuple[str, str, str]]) -> dict:
     return replace
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m cosim", description="FMI 2.0 co-simulation of SSP systems"
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="simulate a system (.ssd or .ssp)")
+def build_parser() -> argparse.ArgumentParser:
+    parser = exits.Parser(prog=PROG, description="FMI 2.0 co-simulation of SSP systems")
+    parser.add_argument("--version", action="version", version=f"{PROG} {exits.version()}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    run = sub.add_parser("run", help="simulate a system (.ssd or .ssp)", description="simulate a system")
     run.add_argument("system", type=Path)
     run.add_argument("--stop-time", type=float, help="seconds (default: the DefaultExperiment's)")
     run.add_argument("--step", type=float, help="step of units without an osp:StepSizeHint [s]")
     run.add_argument("--input", type=Path, help="CSV with a time column and one column per system input")
-    run.add_argument(
-        "--interpolation",
-        choices=INTERPOLATIONS,
-        default="hold",
-        help="between input samples: hold (piecewise constant, default) or linear",
-    )
-    run.add_argument(
-        "--record",
-        nargs="+",
-        default=None,
-        metavar="VAR",
-        help="system outputs or Unit.variable (default: the system's outputs)",
-    )
+    run.add_argument("--interpolation", choices=INTERPOLATIONS, default="hold",
+                     help="between input samples: hold (piecewise constant, default) or linear")
+    run.add_argument("--record", nargs="+", default=None, metavar="VAR",
+                     help="system outputs or Unit.variable (default: the system's outputs)")
     run.add_argument("--record-interval", type=float, help="seconds, a multiple of the base step")
-    run.add_argument("--replace", action="append", default=[], metavar="NAME=FMU", help="swap a unit's FMU")
-    run.add_argument(
-        "--map",
-        action="append",
-        default=[],
-        metavar="INNER=OUTER",
-        help="the new FMU's variable INNER serves the system's connector OUTER",
-    )
-    run.add_argument(
-        "--drop",
-        action="append",
-        default=[],
-        metavar="CONNECTOR",
-        help="an input connector of the replaced unit the new FMU does not serve: its connections end",
-    )
+    add_swap_arguments(run)
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     run.add_argument("--out", type=Path, required=True, help="results CSV (streamed while it runs)")
-    args = parser.parse_args(argv)
+    run.set_defaults(handler=run_command)
+    return parser
 
-    ordered = []
-    raw = list(sys.argv[1:] if argv is None else argv)
-    for i, token in enumerate(raw):
-        for option in ("--replace", "--map", "--drop"):
-            if token == option and i + 1 < len(raw):
-                ordered.append((option, raw[i + 1]))
-            elif token.startswith(option + "="):
-                ordered.append((option, token[len(option) + 1 :]))
+
+def run_command(args: argparse.Namespace) -> int:
+    """`cosim run`: simulate, stream the CSV, print one summary line."""
+    replace = replacements(args.swaps or [])
+    inputs = read_csv(args.input, args.interpolation) if args.input else None
+    with System.load(args.system, replace=replace, step=args.step) as system:
+        for name, (fmu, _, dropped) in replace.items():
+            for connector in sorted(dropped):
+                print(f"note: --replace {name}={fmu}: connector '{connector}' dropped, its connections end",
+                      file=sys.stderr)
+        result = system.run(args.stop_time, inputs=inputs, record=args.record,
+                            record_interval=args.record_interval, out=args.out, algorithm=args.algorithm)
+    print(f"{args.system}: {result.steps} steps to t = {result.data['time'][-1]:g} s "
+          f"in {result.wall_time:.3f} s; {len(result.data)} rows -> {args.out}")
+    return exits.OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse, run, and map a refusal or failure to its exit status (`cosim.exits`)."""
     try:
-        pairs = [
-            (option, value, "") if option == "--drop" else (option, *_pairs([value], option, parser)[0])
-            for option, value in ordered
-        ]
-        replace = replacements(pairs)
-        inputs = read_csv(args.input, args.interpolation) if args.input else None
-        with System.load(args.system, replace=replace, step=args.step) as system:
-            for name, (fmu, _, dropped) in replace.items():
-                for connector in sorted(dropped):
-                    print(f"note: --replace {name}={fmu}: connector '{connector}' dropped, "
-                          "its connections end")
-            result = system.run(
-                args.stop_time,
-                inputs=inputs,
-                record=args.record,
-                record_interval=args.record_interval,
-                out=args.out,
-                algorithm=args.algorithm,
-            )
-    except CosimError as exc:
-        print(f"cosim: {exc}", file=sys.stderr)
-        return 1
-    print(
-        f"{args.system}: {result.steps} steps to t = {result.data['time'][-1]:g} s "
-        f"in {result.wall_time:.3f} s; {len(result.data)} rows -> {args.out}"
-    )
-    return 0
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help, --version, a usage error
+        return exc.code if isinstance(exc.code, int) else exits.USAGE
+    try:
+        return args.handler(args)
+    except (CosimError, OSError, ValueError) as exc:
+        return exits.fail(PROG, exc)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

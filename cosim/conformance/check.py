@@ -38,18 +38,21 @@ option   cross-check-reference        --reference DIR: each output of a run on D
                                       and _ref.opt within fmpy's cross-check band of _ref.csv (crosscheck.py)
 
 `run_check(args)` is the command line (`add_check_arguments` declares it): one line per finding
-`FILE: element: rule: ok|WAIVED|FAILED: message`, a summary table, exit status 1 on any failure.
+`FILE: element: rule: ok|WAIVED|FAILED: message`, a summary table, exit status 1 on any failure,
+2 when there is nothing to check or an input is wrong.
 `--waivers FILE` accepts the known failures a file lists, each within its bound (conformance_waivers).
 """
 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, tostring
 
+from .. import exits
+from ..errors import CosimError
 from .dynamic import CHILD_TIMEOUT, check_dynamic
 from .findings import Finding, failures
 from .static import check_static
@@ -151,9 +154,18 @@ def summary_table(findings: list[Finding], paths: list[Path]) -> str:
     return "\n".join(lines)
 
 
-def add_check_arguments(parser: argparse.ArgumentParser, default_waivers: Path | None = None) -> None:
-    """The command's options; `default_waivers`: the waiver file used unless --waivers or --no-waivers."""
-    parser.add_argument("fmus", nargs="*", type=Path, help="FMU files (default: every *.fmu in ./fmus/)")
+def add_check_arguments(
+    parser: argparse.ArgumentParser,
+    default_waivers: Callable[[], Path] | None = None,
+    default_fmus: Callable[[], list[Path]] | None = None,
+) -> None:
+    """The command's options. `default_waivers`: the waiver file used unless --waivers or --no-waivers;
+    `default_fmus`: the FMUs checked when none is given (default: every *.fmu in ./fmus/). Both are
+    called only when needed, after the command line is read."""
+    parser.set_defaults(default_waivers=default_waivers, default_fmus=default_fmus)
+    parser.add_argument("fmus", nargs="*", type=Path,
+                        help="FMU files (default: " + ("the project's FMUs" if default_fmus else
+                                                       "every *.fmu in ./fmus/") + ")")
     parser.add_argument("--static-only", action="store_true", help="only the rules on the archive and XML")
     parser.add_argument("--failures-only", action="store_true", help="print failed findings only")
     parser.add_argument("--junit", type=Path, metavar="FILE", help="also write a JUnit XML report")
@@ -168,9 +180,8 @@ def add_check_arguments(parser: argparse.ArgumentParser, default_waivers: Path |
         "--waivers",
         type=Path,
         metavar="FILE",
-        default=default_waivers,
         help="accept the known failures this TOML file lists, each within its bound, printed as WAIVED "
-        + (f"(default {default_waivers})" if default_waivers else "(conformance_waivers.py)"),
+        + ("(default: the project's list)" if default_waivers else "(cosim/conformance/waivers.py)"),
     )
     parser.add_argument(
         "--no-waivers", action="store_true", help="waive nothing: every failure fails"
@@ -184,27 +195,34 @@ def add_check_arguments(parser: argparse.ArgumentParser, default_waivers: Path |
     )
 
 
-def run_check(args: argparse.Namespace) -> int:
-    """The command: findings, a summary table; 0 if every rule passed on every FMU, 1 otherwise, 2 if
-    there is nothing to check."""
-    paths = list(getattr(args, "fmus", None) or sorted(Path("fmus").glob("*.fmu")))
+def run_check(args: argparse.Namespace, prog: str = "check") -> int:
+    """The command: findings and a summary table on stdout; 0 if every rule passed on every FMU, 1
+    otherwise, 2 if there is nothing to check or an input is wrong (one line `PROG: error: ...` on
+    stderr; the statuses of `cosim.exits`)."""
+    default_fmus = getattr(args, "default_fmus", None)
+    try:
+        paths = list(getattr(args, "fmus", None) or
+                     (default_fmus() if default_fmus else sorted(Path("fmus").glob("*.fmu"))))
+    except (CosimError, RuntimeError, OSError, ValueError) as exc:  # the caller's FMUs could not be built
+        return exits.fail(prog, exc)
     if not paths:
-        print("check: no FMU given and no *.fmu in ./fmus/")
-        return 2
+        return exits.error(prog, "no FMU given and no *.fmu in ./fmus/")
     missing = [p for p in paths if not Path(p).is_file()]
     if missing:
-        print(f"check: not found: {', '.join(map(str, missing))}")
-        return 2
+        return exits.error(prog, f"FMU not found: {', '.join(map(str, missing))}")
     waivers = []
-    waiver_file = None if getattr(args, "no_waivers", False) else getattr(args, "waivers", None)
+    waiver_file = getattr(args, "waivers", None)
+    if waiver_file is None and getattr(args, "default_waivers", None) is not None:
+        waiver_file = args.default_waivers()
+    if getattr(args, "no_waivers", False):
+        waiver_file = None
     if waiver_file is not None:
         from .waivers import WaiverError, load_waivers
 
         try:
             waivers = load_waivers(waiver_file)
         except WaiverError as exc:
-            print(f"check: {exc}")
-            return 2
+            return exits.error(prog, exc)
     compared = []
     if getattr(args, "reference", None) is not None:
         from .crosscheck import CrossCheckError, reference_findings
@@ -213,8 +231,7 @@ def run_check(args: argparse.Namespace) -> int:
             jobs, timeout = getattr(args, "jobs", 4), getattr(args, "timeout", CHILD_TIMEOUT)
             compared = reference_findings(paths, args.reference, jobs=jobs, timeout=timeout)
         except CrossCheckError as exc:
-            print(f"check: {exc}")
-            return 2
+            return exits.error(prog, exc)
     findings = check_fmus(
         paths,
         jobs=getattr(args, "jobs", 4),
@@ -242,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m cosim.conformance.check", description="FMI 2.0 co-simulation conformance of FMUs"
     )
     add_check_arguments(parser)
-    return run_check(parser.parse_args(argv))
+    return run_check(parser.parse_args(argv), prog=parser.prog)
 
 
 if __name__ == "__main__":

@@ -1,155 +1,282 @@
-"""The `clutch-fmu` command line."""
+"""The `clutch-fmu` command line: a table of subcommands, each a small function of its parsed arguments.
+
+Every subcommand follows `cosim.exits`: exit status 0 on success, 1 when a simulation, check or
+requirement failed, 2 for a usage or input error; results on stdout; progress, notes, warnings and
+the one-line error `clutch-fmu: error: REASON` on stderr. Without `--fmus DIR` the FMUs come from the
+project's own build folder (`build.default_fmu_dir`), built there when missing or stale; a folder the
+user names is used as it is. `--models DIR` (or `$CLUTCH_FMU_MODELS`) reads a copy of the data.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
+from cosim import exits
+from cosim.errors import CosimError
+
+from .build import FMUS_HELP
+from .datafile import MODELS_ENV, using_models_dir
 from .errors import ClutchFmuError
+
+PROG = "clutch-fmu"
+DESCRIPTION = "FMI 2.0 co-simulation FMUs of an electric clutch actuator (Gao et al. 2014), and studies of them"
+EPILOG = ("Exit status: 0 success, 1 a simulation, check or requirement failed, 2 a usage or input error. "
+          "FMUs are built into the project's build folder ($CLUTCH_FMU_FMUS, else fmus/ of a source "
+          "checkout, else ~/.cache/clutch-fmu/VERSION/fmus) unless --fmus DIR names one.")
+DEFAULT_SCENARIO = "step-0-10-11-0"
+
+
+# -- the subcommands: arguments, then what they do ----------------------------------------------------------
+def _build_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("names", nargs="*", help="FMUs to build (default: all)")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder (default: the project's build folder, where the other commands look)")
+    p.add_argument("--cross-check", metavar="DIR", type=Path,
+                   help="also write the FMI cross-check files DIR/<Model>/<Model>_in.csv, _ref.csv, _ref.opt "
+                        "from a reference run of each built FMU")
+
+
+def _build(args: argparse.Namespace) -> int:
+    from .build import build_all, default_fmu_dir
+
+    out = args.out or default_fmu_dir()
+    print(f"building into {out}/", file=sys.stderr, flush=True)
+    paths = build_all(out, args.names or None)
+    for path in paths:
+        print(f"built {path}")
+    if args.cross_check:
+        from .studies.crosscheck_inputs import write_cross_check
+
+        for files in write_cross_check(paths, args.cross_check):
+            print(f"wrote {files.in_csv}, {files.ref_csv.name}, {files.ref_opt.name}")
+    return exits.OK
+
+
+def _demo_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
+    p.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR",
+                   help="folder for demo.csv and demo.png (default out/demo)")
+    p.add_argument("--duty", type=float, default=0.15, help="duty after the step (default 0.15)")
+    p.add_argument("--stop-time", type=float, default=1.5, help="simulated time [s] (default 1.5)")
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from .build import ensure_built
+    from .studies.demo import run_demo
+
+    fmu = ensure_built(args.fmus, ["ClutchActuator"]) / "ClutchActuator.fmu"
+    run_demo(fmu, args.out, duty=args.duty, stop_time=args.stop_time)
+    print(f"wrote {args.out / 'demo.csv'} and {args.out / 'demo.png'}")
+    return exits.OK
+
+
+def _analyze_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--variant", action="extend", nargs="+", metavar="NAME",
+                   help="triple-step variant(s) to analyze (default: all four)")
+    p.add_argument("--position", type=float, default=8.0, metavar="MM",
+                   help="operating point at rest [mm] (default 8)")
+    p.add_argument("--controller", metavar="PATH", help="controller file (default: models/controller.toml)")
+
+
+def _analyze(args: argparse.Namespace) -> int:
+    from .control.analysis import closed_loop_poles, format_report
+    from .control.settings import VARIANTS, load_controller
+
+    unknown = [v for v in args.variant or () if v not in VARIANTS]
+    if unknown:
+        return exits.error(PROG, f"analyze: unknown variant(s) {', '.join(unknown)}: choose from "
+                                 f"{', '.join(VARIANTS)}")
+    settings = load_controller(args.controller)
+    reports = [format_report(closed_loop_poles(settings, v, args.position * 1e-3))  # mm -> m
+               for v in args.variant or VARIANTS]
+    print("\n\n".join(reports))
+    return exits.OK
+
+
+def _run_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
+                   help=f"scenario name from models/scenarios/ (default {DEFAULT_SCENARIO}), or a vehicle "
+                        "launch from models/launches/ (launch, launch-stall) through "
+                        "models/systems/launch.ssd")
+    p.add_argument("--controller", default="default",
+                   help="default, paper, full, filtered (triple-step variants) or pid")
+    p.add_argument("--mismatch", metavar="SPEC",
+                   help="plant perturbation, e.g. mass=+20%%,friction=-50%%,vbat=10,spring=x1.1,"
+                        "inductance=+20%%")
+    p.add_argument("--battery", choices=("measured", "unknown"), default="measured",
+                   help="whether the controller measures the battery voltage (default measured)")
+    p.add_argument("--sensor-noise", action="store_true",
+                   help="seeded sensor noise (2 um, 50 mA rms) before the controller's ADC")
+    p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default out/SCENARIO-CONTROLLER)")
+    p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .studies.launch import launch_names
+
+    if args.scenario in launch_names():
+        return _run_launch(args)
+    from .studies.experiment import Mismatch, metrics_table, run_scenario, write_run
+
+    mismatch = Mismatch.parse(args.mismatch, battery_measured=args.battery == "measured")
+    result = run_scenario(args.scenario, args.controller, mismatch, args.fmus, args.sensor_noise)
+    out = args.out or Path(f"out/{args.scenario}-{args.controller}")
+    write_run(result, out)
+    print(metrics_table(result))
+    print(f"wrote {out / 'results.csv'}, {out / 'metrics.json'} and {out / 'figure.png'}")
+    return exits.OK
+
+
+def _run_launch(args: argparse.Namespace) -> int:
+    from .studies.launch import launch_table, run_launch, write_launch
+
+    if args.controller != "default" or args.mismatch or args.sensor_noise:
+        return exits.error(PROG, "run: a launch runs the default controller on the nominal plant: "
+                                 "--controller, --mismatch and --sensor-noise are for the clutch-loop "
+                                 "scenarios")
+    result = run_launch(args.scenario, args.fmus)
+    out = args.out or Path(f"out/{args.scenario}")
+    write_launch(result, out)
+    print(launch_table(result))
+    print(f"wrote {out / 'results.csv'}, {out / 'metrics.json'} and {out / 'figure.png'}")
+    return exits.OK
+
+
+def _report_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=Path("out/report"), metavar="DIR",
+                   help="output folder (default out/report)")
+    p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
+    p.add_argument("--quick", action="store_true",
+                   help="only step-0-10-11-0 with default and pid and one mismatch (seconds)")
+
+
+def _report(args: argparse.Namespace) -> int:
+    from .studies.report import write_report
+
+    print(f"wrote {write_report(args.out, args.fmus, quick=args.quick)}")
+    return exits.OK
+
+
+def _check_arguments(p: argparse.ArgumentParser) -> None:
+    from cosim.conformance.check import add_check_arguments
+
+    add_check_arguments(p, default_waivers=_default_waivers, default_fmus=_default_fmus)
+
+
+def _default_waivers() -> Path:
+    from .datafile import models_dir
+
+    return models_dir() / "conformance-waivers.toml"
+
+
+def _default_fmus() -> list[Path]:
+    from .build import all_specs, ensure_built
+
+    folder = ensure_built()
+    return [folder / f"{name}.fmu" for name in all_specs()]
+
+
+def _check(args: argparse.Namespace) -> int:
+    from cosim.conformance.check import run_check
+
+    return run_check(args, prog=PROG)
+
+
+def _bench_arguments(p: argparse.ArgumentParser) -> None:
+    from .studies.bench import add_bench_arguments
+
+    add_bench_arguments(p)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from .studies.bench import run_bench_command
+
+    return run_bench_command(args)
+
+
+def _sweep_arguments(p: argparse.ArgumentParser) -> None:
+    from .studies.sweep import add_sweep_arguments
+
+    add_sweep_arguments(p)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .studies.sweep import run_sweep
+
+    return run_sweep(args)
+
+
+def _verify_arguments(p: argparse.ArgumentParser) -> None:
+    from .studies.verify import add_verify_arguments
+
+    add_verify_arguments(p)
+
+
+def _verify(args: argparse.Namespace) -> int:
+    from .studies.verify import run_verify
+
+    return run_verify(args)
+
+
+@dataclass(frozen=True)
+class Command:
+    """One subcommand: its name, its one-line help, what declares its arguments and what runs it."""
+
+    name: str
+    help: str
+    arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+COMMANDS = (
+    Command("build", "build the FMUs", _build_arguments, _build),
+    Command("demo", "open-loop duty step on the ClutchActuator FMU", _demo_arguments, _demo),
+    Command("analyze", "poles of the linearized sampled closed loop, per variant", _analyze_arguments,
+            _analyze),
+    Command("run", "a scenario (or a vehicle launch) through the FMUs and the cosim master", _run_arguments,
+            _run),
+    Command("report", "every scenario with every controller through the FMUs, plant mismatches, and "
+            "report.md against the paper's claims", _report_arguments, _report),
+    Command("check", "FMI 2.0 conformance of FMUs (default: the project's FMUs), static and dynamic",
+            _check_arguments, _check),
+    Command("bench", "wall time per simulated second of the clutch loop: our master, libcosimpy, a plain "
+            "fmpy loop, plain Python, the C plant; ratios and peak memory", _bench_arguments, _bench),
+    Command("sweep", "a grid or Monte Carlo of plant mismatches, controllers and scenarios on Dask: one "
+            "results table and a summary figure (exit 0 even when variants fail)", _sweep_arguments, _sweep),
+    Command("verify", "check a requirements file (default paper-spec) through the FMUs and the master",
+            _verify_arguments, _verify),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = exits.Parser(prog=PROG, description=DESCRIPTION, epilog=EPILOG)
+    parser.add_argument("--version", action="version", version=f"{PROG} {exits.version()}")
+    parser.add_argument("--models", metavar="DIR", type=Path,
+                        help=f"read the data (parameters, scenarios, systems, ...) from DIR, laid out as "
+                             f"models/ (default: ${MODELS_ENV}, else the shipped models/)")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for command in COMMANDS:
+        p = sub.add_parser(command.name, help=command.help, description=command.help)
+        command.arguments(p)
+        p.set_defaults(handler=command.run)
+    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="clutch-fmu", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-
-    build = sub.add_parser("build", help="build the FMUs")
-    build.add_argument("--out", default="fmus", help="output folder (default: fmus/)")
-    build.add_argument("names", nargs="*", help="FMUs to build (default: all)")
-    build.add_argument("--cross-check", metavar="DIR", type=Path,
-                       help="also write the FMI cross-check files DIR/<Model>/<Model>_in.csv, _ref.csv, "
-                       "_ref.opt from a reference run of each built FMU")
-
-    demo = sub.add_parser("demo", help="open-loop duty step on the ClutchActuator FMU (builds it if missing)")
-    demo.add_argument("--fmus", default="fmus", help="folder of the built FMUs (default: fmus/)")
-    demo.add_argument("--out", default="out/demo", help="folder for demo.csv and demo.png")
-    demo.add_argument("--duty", type=float, default=0.15, help="duty after the step (default 0.15)")
-    demo.add_argument("--stop-time", type=float, default=1.5, help="simulated time [s]")
-
-    analyze = sub.add_parser("analyze", help="poles of the linearized sampled closed loop, per variant")
-    analyze.add_argument("--variant", action="extend", nargs="+", metavar="NAME",
-                         help="triple-step variant(s) to analyze (default: all four)")
-    analyze.add_argument("--position", type=float, default=8.0, metavar="MM",
-                         help="operating point at rest [mm] (default 8)")
-    analyze.add_argument("--controller", metavar="PATH",
-                         help="controller file (default: models/controller.toml)")
-
-    run = sub.add_parser("run", help="a scenario through the FMUs and the cosim master (builds stale FMUs)")
-    run.add_argument("scenario", nargs="?", default="step-0-10-11-0",
-                     help="scenario name from models/scenarios/ (default step-0-10-11-0), or a vehicle "
-                     "launch from models/launches/ (launch, launch-stall) through models/systems/launch.ssd")
-    run.add_argument("--controller", default="default",
-                     help="default, paper, full, filtered (triple-step variants) or pid")
-    run.add_argument("--mismatch", metavar="SPEC",
-                     help="plant perturbation, e.g. mass=+20%%,friction=-50%%,vbat=10,spring=x1.1,"
-                     "inductance=+20%%")
-    run.add_argument("--battery", choices=("measured", "unknown"), default="measured",
-                     help="whether the controller measures the battery voltage (default measured)")
-    run.add_argument("--sensor-noise", action="store_true",
-                     help="seeded sensor noise (2 um, 50 mA rms) before the controller's ADC")
-    run.add_argument("--out", default=None, help="output folder (default out/SCENARIO-CONTROLLER)")
-    run.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/)")
-
-    report = sub.add_parser("report", help="every scenario with every controller through the FMUs, "
-                            "plant mismatches, and report.md against the paper's claims")
-    report.add_argument("--out", default="out/report", help="output folder (default out/report)")
-    report.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/)")
-    report.add_argument("--quick", action="store_true",
-                        help="only step-0-10-11-0 with default and pid and one mismatch (seconds)")
-
-    from cosim.conformance.check import add_check_arguments
-
-    from .plant.parameters import models_dir
-    add_check_arguments(sub.add_parser(
-        "check", help="FMI 2.0 conformance of FMUs (default: every FMU in fmus/), static and dynamic"),
-        default_waivers=models_dir() / "conformance-waivers.toml")
-    from .studies.bench import add_bench_arguments
-    add_bench_arguments(sub.add_parser(
-        "bench", help="wall time per simulated second of the clutch loop: our master, libcosimpy, a plain "
-                      "fmpy loop, plain Python, the C plant; ratios and peak memory"))
-    from .studies.sweep import add_sweep_arguments
-    add_sweep_arguments(sub.add_parser(
-        "sweep", help="a grid or Monte Carlo of plant mismatches, controllers and scenarios on Dask: one "
-                      "results table and a summary figure (exit 0 even when variants fail)"))
-    from .studies.verify import add_verify_arguments
-    add_verify_arguments(sub.add_parser(
-        "verify", help="check a requirements file (default paper-spec) through the FMUs and the master"))
-
-    args = parser.parse_args(argv)
-    if args.command == "bench":
-        from .studies.bench import run_bench_command
-        return run_bench_command(args)
-    if args.command == "sweep":
-        from .studies.sweep import run_sweep
-        return run_sweep(args)
-    if args.command == "check":
-        from cosim.conformance.check import run_check
-        return run_check(args)
-    if args.command == "verify":
-        from .studies.verify import run_verify
-        return run_verify(args)
-    if args.command == "analyze":
-        from .control.settings import VARIANTS
-        unknown = [v for v in args.variant or () if v not in VARIANTS]
-        if unknown:
-            analyze.error(f"unknown variant(s) {', '.join(unknown)}: choose from {', '.join(VARIANTS)}")
+    """Parse, run the subcommand, and map a refusal or failure to its exit status (`cosim.exits`)."""
     try:
-        if args.command == "build":
-            from .build import build_all
-            paths = build_all(args.out, args.names or None)
-            for path in paths:
-                print(f"built {path}")
-            if args.cross_check:
-                from .studies.crosscheck_inputs import write_cross_check
-                for files in write_cross_check(paths, args.cross_check):
-                    print(f"wrote {files.in_csv}, {files.ref_csv.name}, {files.ref_opt.name}")
-        elif args.command == "demo":
-            from .build import build_all
-            from .studies.demo import run_demo
-            fmu = Path(args.fmus) / "ClutchActuator.fmu"
-            if not fmu.is_file():
-                build_all(args.fmus, ["ClutchActuator"])
-            run_demo(fmu, Path(args.out), duty=args.duty, stop_time=args.stop_time)
-            print(f"wrote {Path(args.out) / 'demo.csv'} and {Path(args.out) / 'demo.png'}")
-        elif args.command == "run" and args.scenario in _launch_names():
-            from .studies.launch import launch_table, run_launch, write_launch
-            if args.controller != "default" or args.mismatch or args.sensor_noise:
-                run.error("a launch runs the default controller on the nominal plant: "
-                          "--controller, --mismatch and --sensor-noise are for the clutch-loop scenarios")
-            result = run_launch(args.scenario, Path(args.fmus) if args.fmus else None)
-            out = Path(args.out or f"out/{args.scenario}")
-            write_launch(result, out)
-            print(launch_table(result))
-            print(f"wrote {out / 'results.csv'}, {out / 'metrics.json'} and {out / 'figure.png'}")
-        elif args.command == "run":
-            from .studies.experiment import Mismatch, metrics_table, run_scenario, write_run
-            mismatch = Mismatch.parse(args.mismatch, battery_measured=args.battery == "measured")
-            fmus = Path(args.fmus) if args.fmus else None
-            result = run_scenario(args.scenario, args.controller, mismatch, fmus, args.sensor_noise)
-            out = Path(args.out or f"out/{args.scenario}-{args.controller}")
-            write_run(result, out)
-            print(metrics_table(result))
-            print(f"wrote {out / 'results.csv'}, {out / 'metrics.json'} and {out / 'figure.png'}")
-        elif args.command == "report":
-            from .studies.report import write_report
-            path = write_report(Path(args.out), Path(args.fmus) if args.fmus else None, quick=args.quick)
-            print(f"wrote {path}")
-        elif args.command == "analyze":
-            from .control.analysis import closed_loop_poles, format_report
-            from .control.settings import load_controller
-            settings = load_controller(args.controller)
-            reports = [format_report(closed_loop_poles(settings, v, args.position * 1e-3))  # mm -> m
-                       for v in args.variant or VARIANTS]
-            print("\n\n".join(reports))
-    except (ClutchFmuError, RuntimeError, OSError) as exc:
-        print(f"clutch-fmu: error: {exc}", file=sys.stderr)
-        return 1
-    return 0
-
-
-def _launch_names() -> list[str]:
-    from .studies.launch import launch_names
-    return launch_names()
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help, --version, a usage error (printed already)
+        return exc.code if isinstance(exc.code, int) else exits.USAGE
+    try:
+        with using_models_dir(args.models):
+            return args.handler(args)
+    except (ClutchFmuError, CosimError, RuntimeError, OSError) as exc:
+        return exits.fail(PROG, exc)
 
 
 if __name__ == "__main__":

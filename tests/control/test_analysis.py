@@ -204,8 +204,6 @@ def test_cli_defaults_to_all_variants(capsys):
 
 
 def test_cli_rejects_an_unknown_variant(capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["analyze", "--variant", "paper", "bogus"])
-    assert exc.value.code != 0
+    assert main(["analyze", "--variant", "paper", "bogus"]) == 2
     err = capsys.readouterr().err
     assert "unknown variant(s) bogus" in err and "default, paper, full, filtered" in err

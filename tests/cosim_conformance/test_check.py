@@ -332,7 +332,8 @@ def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys, monkeyp
 
     names = sorted(all_specs())
     assert len(names) == 6 and set(OUR_FMUS) < set(names)
-    monkeypatch.chdir(tmp_path)  # `clutch-fmu check` without FMUs checks ./fmus/*.fmu
+    # `clutch-fmu check` without FMUs checks the project's FMUs in its build folder ($CLUTCH_FMU_FMUS)
+    monkeypatch.setenv("CLUTCH_FMU_FMUS", str(tmp_path / "fmus"))
     (tmp_path / "fmus").mkdir()
     for name in names:
         (tmp_path / "fmus" / f"{name}.fmu").symlink_to(fmu_dir / f"{name}.fmu")
@@ -430,4 +431,5 @@ def test_a_bad_waiver_file_is_one_line_naming_it(tmp_path, capsys, text, reason)
     parser = argparse.ArgumentParser()
     add_check_arguments(parser)
     assert run_check(parser.parse_args([str(path), "--waivers", str(path)])) == 2
-    assert capsys.readouterr().out.strip() == f"check: {info.value}"
+    captured = capsys.readouterr()
+    assert captured.err == f"check: error: {info.value}\n" and captured.out == ""

@@ -167,7 +167,9 @@ def test_a_missing_file_is_a_clear_error(fmu_dir, reference_dir, tmp_path, capsy
     with pytest.raises(CrossCheckError, match=f"{path}: cross-check file not found"):
         reference_findings([fmu_dir / f"{model}.fmu"], tmp_path)
     assert run_check(check_args("--reference", tmp_path, fmu_dir / f"{model}.fmu")) == 2
-    assert f"check: {path}: cross-check file not found" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert captured.err.startswith(f"check: error: {path}: cross-check file not found") and captured.out == ""
+    assert len(captured.err.splitlines()) == 1
 
 
 def test_a_missing_folder_or_column_is_a_clear_error(fmu_dir, reference_dir, tmp_path):

@@ -77,15 +77,16 @@ def one_line(exc: BaseException) -> str:
 
 
 def cli_error(capsys, argv: list[str]) -> str:
-    """Run the CLI expecting exit status 1; its one stderr line without the `cosim: ` prefix."""
+    """Run the CLI expecting exit status 2 (a refused input); its one stderr line without the
+    `cosim: error: ` prefix."""
     capsys.readouterr()
-    assert cli.main(argv) == 1
+    assert cli.main(argv) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
     lines = captured.err.splitlines()
     assert len(lines) == 1 and captured.err.endswith("\n"), repr(captured.err)
-    assert lines[0].startswith("cosim: ")
-    return lines[0][len("cosim: ") :]
+    assert lines[0].startswith("cosim: error: ")
+    return lines[0][len("cosim: error: ") :]
 
 
 def loop_text(fmu_dir: Path) -> str:

@@ -39,7 +39,7 @@ def run(capsys, tmp_path: Path, name: str, *options: str) -> tuple[np.ndarray, s
     status = cli.main(["run", str(CLUTCH_LOOP), *options, "--out", str(out)])
     captured = capsys.readouterr()
     assert status == 0, captured.err
-    return np.genfromtxt(out, delimiter=",", names=True), captured.out
+    return np.genfromtxt(out, delimiter=",", names=True), captured.err  # the notes
 
 
 def swap(unit: str, fmu: Path, mapping: dict[str, str], *drops: str) -> list[str]:
@@ -56,9 +56,9 @@ def test_the_c_pid_replaces_the_controller_from_the_command_line(fmu_dir, tmp_pa
     common += ours(fmu_dir, "Plant")
     python, _ = run(capsys, tmp_path, "pid", *common,
                     "--replace", f"Controller={fmu_dir / 'PIDController.fmu'}")
-    c, out = run(capsys, tmp_path, "pid_c", *common,
+    c, notes = run(capsys, tmp_path, "pid_c", *common,
                  *swap("Controller", fmu_dir / "PIDControllerC.fmu", PID_MAP, "current"))
-    assert "connector 'current' dropped" in out
+    assert "connector 'current' dropped" in notes
     assert len(python) == len(c) == round(stop / 1e-3) + 1
     assert np.ptp(python["position"]) > 5e-3  # it moved: 1 -> 11 mm
     assert np.max(np.abs(python["position"] - c["position"])) < 1e-9
@@ -70,7 +70,7 @@ def test_without_the_drop_the_missing_input_is_named(fmu_dir, tmp_path, capsys):
     status = cli.main(["run", str(CLUTCH_LOOP), "--stop-time", "0.01", "--out", str(out),
                        *ours(fmu_dir, "Plant"), *swap("Controller", fmu_dir / "PIDControllerC.fmu", PID_MAP)])
     err = capsys.readouterr().err
-    assert status == 1 and "unit 'Controller' (PIDControllerC.fmu) has no variable 'current'" in err
+    assert status == 2 and "unit 'Controller' (PIDControllerC.fmu) has no variable 'current'" in err
     assert len(err.splitlines()) == 1
 
 
@@ -88,7 +88,7 @@ def test_a_bad_drop_is_one_line(fmu_dir, tmp_path, capsys, drop, reason):
                        *ours(fmu_dir, "Plant"),
                        *swap("Controller", fmu_dir / "PIDControllerC.fmu", mapping, "current", drop)])
     err = capsys.readouterr().err
-    assert status == 1 and reason in err and len(err.splitlines()) == 1, err
+    assert status == 2 and reason in err and len(err.splitlines()) == 1, err
 
 
 def test_the_c_actuator_replaces_the_plant_from_the_command_line(fmu_dir, tmp_path, capsys):

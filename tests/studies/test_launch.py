@@ -93,8 +93,7 @@ def test_run_launch_from_the_command_line(fmu_dir, tmp_path, capsys):
     assert data.shape == (3001, 1 + len(RECORD))
     assert (out / "figure.png").stat().st_size > 10_000
     # a launch runs the default controller on the nominal plant: other options are refused
-    with pytest.raises(SystemExit):
-        cli.main(["run", "launch", "--controller", "pid"])
+    assert cli.main(["run", "launch", "--controller", "pid"]) == 2
     assert "--controller, --mismatch and --sensor-noise are for the clutch-loop" in capsys.readouterr().err
 
 

@@ -153,11 +153,11 @@ def test_cli_report_writes_the_quick_report(fmu_dir, tmp_path, capsys):
 
 def test_cli_rejects_an_unknown_scenario_or_controller_listing_the_valid_names(fmu_dir, tmp_path, capsys):
     out = ["--out", str(tmp_path / "x"), "--fmus", str(fmu_dir)]
-    assert cli.main(["run", "no-such-scenario", *out]) == 1
+    assert cli.main(["run", "no-such-scenario", *out]) == 2
     err = capsys.readouterr().err
     assert "unknown scenario 'no-such-scenario'" in err
     assert all(name in err for name in scenario_names())
-    assert cli.main(["run", SCENARIO, "--controller", "bang-bang", *out]) == 1
+    assert cli.main(["run", SCENARIO, "--controller", "bang-bang", *out]) == 2
     err = capsys.readouterr().err
     assert "unknown controller 'bang-bang'" in err
     assert all(c in err for c in CONTROLLERS)

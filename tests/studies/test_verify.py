@@ -262,8 +262,9 @@ def test_a_swapped_fmu_without_a_start_variable_is_noted(fmu_dir, tmp_path, caps
     args = parse_args(str(spec), "--fmus", str(fmu_dir), "--controller", "paper",
                       "--replace", f"Controller={fmu_dir / 'PIDController.fmu'}")
     assert run_verify(args) == 1  # the PID controller is too slow for a 0.1 s settling bound
-    out = capsys.readouterr().out
-    assert "note: --replace Controller: PIDController.fmu has no variable 'variant'" in out
+    captured = capsys.readouterr()
+    out = captured.out
+    assert "note: --replace Controller: PIDController.fmu has no variable 'variant'" in captured.err
     assert f"Controller swapped for {fmu_dir / 'PIDController.fmu'}" in out
 
 

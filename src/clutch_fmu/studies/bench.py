@@ -36,6 +36,7 @@ from pathlib import Path
 
 SCENARIO = "step-0-10-11-0"
 WAYS = ("master", "libcosim", "fmpy", "plain", "c-plant")
+BENCH_FMUS = ("ClutchActuator", "TripleStepController", "ClutchActuatorC")  # what the ways run
 LETTER = dict(zip(WAYS, "abcde", strict=True))
 C_PLANT_MAP = {"duty_percent": "u", "pos_mm": "position", "current_A": "current"}
 AIMS = {"libcosim": 1.0, "fmpy": 1.1, "plain": 1.5}  # a/x at most
@@ -291,10 +292,9 @@ def measure_ways(ways: tuple[str, ...], fmu_dir: Path, repeat: int, timeout: flo
 def run_bench(fmu_dir: Path | None = None, repeat: int = 5, ways: tuple[str, ...] = WAYS) -> BenchResult:
     """Every way, measured in its own child process (the FMUs built first if stale)."""
     from ..build import ensure_built
-    from ..datafile import models_dir
     from .scenarios import load_scenario
 
-    fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus").resolve()
+    fmu_dir = ensure_built(fmu_dir, BENCH_FMUS).resolve()
     results = measure_ways(tuple(w for w in WAYS if w in ways), fmu_dir, repeat)
     for way in WAYS:
         results.setdefault(way, Way(way, error="not asked for (--ways)"))
@@ -340,7 +340,9 @@ def bench_table(result: BenchResult) -> str:
 
 def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeat", type=int, default=5, help="repetitions per way (default 5)")
-    parser.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/, built when stale)")
+    from ..build import FMUS_HELP
+
+    parser.add_argument("--fmus", default=None, metavar="DIR", help=FMUS_HELP)
     parser.add_argument("--ways", nargs="+", choices=WAYS, default=list(WAYS), help="the ways to measure")
     parser.add_argument("--json", type=Path, metavar="FILE", help="also write the measurements as JSON")
     parser.add_argument("--scaling", action="store_true",
@@ -349,16 +351,25 @@ def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_bench_command(args: argparse.Namespace) -> int:
+    """`clutch-fmu bench`: the table on stdout; 0 when measured (ways that could not be measured are
+    rows saying why), 2 for a bad option or FMU folder (the statuses of `cosim.exits`)."""
+    from cosim import exits
+
+    from ..errors import ClutchFmuError
+
     if args.repeat < 1:
-        print("clutch-fmu: error: --repeat must be >= 1", file=sys.stderr)
-        return 2
-    result = run_bench(Path(args.fmus) if args.fmus else None, args.repeat, tuple(args.ways))
+        return exits.error("clutch-fmu", f"--repeat must be >= 1, got {args.repeat}")
+    fmu_dir = Path(args.fmus) if args.fmus else None
+    try:
+        result = run_bench(fmu_dir, args.repeat, tuple(args.ways))
+    except (ClutchFmuError, RuntimeError, OSError) as exc:
+        return exits.fail("clutch-fmu", exc)
     print(bench_table(result))
     scaling = None
     if args.scaling:
         from .sweep import measure_scaling
 
-        scaling = measure_scaling(Path(args.fmus) if args.fmus else None, echo=False)
+        scaling = measure_scaling(fmu_dir, echo=False)
         print(f"  {scaling.line()}")
     if args.json:
         args.json.write_text(json.dumps({

@@ -146,6 +146,11 @@ def loop_replacements(controller: str, fmu_dir: Path) -> dict[str, Path]:
     return {"Plant": fmu_dir / "ClutchActuator.fmu", "Controller": fmu_dir / controller_fmu}
 
 
+def loop_fmus(controller: str) -> list[str]:
+    """The names of the FMUs the clutch loop runs for `controller`."""
+    return [path.stem for path in loop_replacements(controller, Path()).values()]
+
+
 def load_loop(controller: str, fmu_dir: Path, reuse_instances: bool = False) -> System:
     """The clutch loop loaded with the FMUs for `controller` (no build); close it after use."""
     from cosim.master.system import System
@@ -187,7 +192,7 @@ def run_scenario(
     if mismatch.battery_measured:
         controller_start["battery_voltage"] = plant.battery_voltage
     if system is None:
-        fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus")
+        fmu_dir = ensure_built(fmu_dir, loop_fmus(controller))
         with load_loop(controller, fmu_dir) as loop:
             result = _run_loop(loop, scenario, plant_start, controller_start)
     else:

@@ -142,6 +142,11 @@ def _profile(path: Path, data: dict[str, Any], key: str, unit: str, scale: float
     return Profile(tuple(times), tuple(v * scale for v in values))
 
 
+# the launch system's units and the FMUs they run
+LAUNCH_UNITS = (("Controller", "TripleStepController"), ("Plant", "ClutchActuator"),
+                ("Driveline", "VehicleDriveline"))
+
+
 def run_launch(name: str, fmu_dir: Path | None = None, controller_start: dict | None = None) -> LaunchRun:
     """Simulate a launch through the FMUs and the master at 1 ms (the FMUs built first if stale)."""
     from cosim.master.system import System
@@ -149,7 +154,7 @@ def run_launch(name: str, fmu_dir: Path | None = None, controller_start: dict | 
     from ..c_fmus.driveline import driveline_variables
 
     launch = load_launch(name)
-    fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus")
+    fmu_dir = ensure_built(fmu_dir, [fmu for _, fmu in LAUNCH_UNITS])
     plant = load_actuator()
     x0 = launch.initial_position
     # at rest on the first reference: the thrust balances the driveline's spring force there
@@ -157,9 +162,7 @@ def run_launch(name: str, fmu_dir: Path | None = None, controller_start: dict | 
     stall_speed = next(v.start for v in driveline_variables() if v.name == "stall_speed")
     with System.load(
         models_dir() / "systems" / "launch.ssd",
-        replace={name: fmu_dir / f"{fmu}.fmu" for name, fmu in
-                 (("Controller", "TripleStepController"), ("Plant", "ClutchActuator"),
-                  ("Driveline", "VehicleDriveline"))},
+        replace={name: fmu_dir / f"{fmu}.fmu" for name, fmu in LAUNCH_UNITS},
     ) as system:
         result = system.run(
             launch.stop_time,

@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..datafile import models_dir
 from .closed_loop import CONTROLLERS
 from .experiment import Mismatch, Run, run_scenario, write_run
 from .metrics import SegmentMetrics, SineMetrics
@@ -278,8 +277,8 @@ def write_report(out_dir: Path, fmu_dir: Path | None = None, quick: bool = False
     from ..build import ensure_built
 
     out_dir = Path(out_dir)
+    fmu_dir = ensure_built(fmu_dir, ("ClutchActuator", "TripleStepController", "PIDController"))
     out_dir.mkdir(parents=True, exist_ok=True)
-    fmu_dir = ensure_built(fmu_dir if fmu_dir is not None else models_dir().parent / "fmus")
     jobs = plan_jobs(quick)
     results = Results()
     started = time.perf_counter()

@@ -34,10 +34,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..datafile import models_dir
+from ..build import FMUS_HELP
 from ..errors import ClutchFmuError
 from ..plant.parameters import load_actuator
-from .experiment import Mismatch, Run, loop_replacements, loop_system_path, run_scenario
+from .experiment import Mismatch, Run, loop_fmus, loop_replacements, loop_system_path, run_scenario
 from .metrics import SineMetrics
 from .sweep_output import (
     METRIC_COLUMNS,
@@ -286,8 +286,7 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
                         help="worker processes of the local cluster (default: the number of CPUs)")
     parser.add_argument("--serial", action="store_true", help="run in this process, without Dask")
     parser.add_argument("--out", metavar="DIR", help="output folder (default: out/sweep-<name>/)")
-    parser.add_argument("--fmus", metavar="DIR",
-                        help="folder of the built FMUs (default: fmus/, built if stale)")
+    parser.add_argument("--fmus", metavar="DIR", help=FMUS_HELP)
     parser.add_argument("--format", choices=("csv", "parquet"), default="csv",
                         help="table format (default csv; parquet needs pyarrow)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -341,27 +340,23 @@ def sweep(spec: SweepSpec, fmu_dir: Path, *, serial: bool = False, workers: int 
 
 
 def run_sweep(args: argparse.Namespace) -> int:
-    """`clutch-fmu sweep`: 0 if the sweep ran (failed variants included), 2 for a bad spec, 1 otherwise."""
+    """`clutch-fmu sweep`: 0 if the sweep ran (failed variants included), 2 for a bad spec, option or FMU
+    folder, 1 if it could not run otherwise (the statuses of `cosim.exits`)."""
+    from cosim import exits
+
     from ..build import ensure_built
 
-    try:
-        spec = load_spec(args.spec)
-    except ClutchFmuError as exc:
-        print(f"clutch-fmu sweep: error: {exc}", file=sys.stderr)
-        return 2
     if args.workers is not None and args.workers < 1:
-        print(f"clutch-fmu sweep: error: --workers must be >= 1, got {args.workers}", file=sys.stderr)
-        return 2
+        return exits.error("clutch-fmu", f"--workers must be >= 1, got {args.workers}")
     if args.format == "parquet":
         try:
             import pyarrow  # noqa: F401
         except ImportError:
-            print("clutch-fmu sweep: error: --format parquet needs pyarrow (pip install pyarrow)",
-                  file=sys.stderr)
-            return 2
-    out = Path(args.out or f"out/sweep-{spec.name}")
+            return exits.error("clutch-fmu", "--format parquet needs pyarrow (pip install pyarrow)")
     try:
-        fmu_dir = ensure_built(Path(args.fmus) if args.fmus else models_dir().parent / "fmus")
+        spec = load_spec(args.spec)
+        out = Path(args.out or f"out/sweep-{spec.name}")
+        fmu_dir = ensure_built(args.fmus, sorted({n for c in spec.controllers for n in loop_fmus(c)}))
         result = sweep(spec, fmu_dir, serial=args.serial, workers=args.workers, scheduler=args.scheduler,
                        progress=not args.no_progress)
         out.mkdir(parents=True, exist_ok=True)
@@ -374,8 +369,7 @@ def run_sweep(args: argparse.Namespace) -> int:
                                           encoding="utf-8")
         summary_figure(spec, result.rows, out / "summary.png")
     except (ClutchFmuError, RuntimeError, OSError) as exc:
-        print(f"clutch-fmu sweep: error: {exc}", file=sys.stderr)
-        return 1
+        return exits.fail("clutch-fmu", exc)
     runs = len(result.rows)
     rate = runs / result.wall_time if result.wall_time > 0 else math.inf
     where = "serial" if args.serial else f"{result.workers} worker{'s' if result.workers != 1 else ''}"
@@ -413,7 +407,7 @@ def measure_scaling(fmu_dir: Path | None = None, runs: int = 16, scenario: str =
     sweep's steady throughput."""
     from ..build import ensure_built
 
-    fmu_dir = ensure_built(fmu_dir if fmu_dir is not None else models_dir().parent / "fmus")
+    fmu_dir = ensure_built(fmu_dir, loop_fmus(controller))
     values = {"mass": 0.0, "friction": 0.0, "battery_voltage": load_actuator().battery_voltage,
               "spring_scale": 1.0, "inductance": 0.0}
     jobs = [Job(i, scenario, controller, Mismatch(mass=float(m)), {**values, "mass": float(m)},

@@ -28,8 +28,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cosim.cli import replacements
+from cosim import exits
+from cosim.cli import add_swap_arguments, replacements
 
+from ..build import FMUS_HELP
 from ..datafile import check_number, models_dir, read_toml, resolve_named
 from ..errors import ClutchFmuError, ParameterError
 from ..plant.dynamics import ActuatorModel
@@ -39,7 +41,6 @@ from .metrics import SETTLING_TOLERANCE, SegmentMetrics, SineMetrics, scenario_m
 from .scenarios import Scenario, load_scenario, scenario_names
 
 DEFAULT_REQUIREMENTS = "paper-spec"
-EXIT_PASSED, EXIT_MISSED, EXIT_ERROR = 0, 1, 2
 _TOP_KEYS = {"description", "controller", "scenarios", "requirements"}
 _REQUIREMENT_KEYS = {"metric", "bound", "unit", "source", "scenarios"}
 
@@ -310,9 +311,10 @@ def _run_replaced(scenario: Scenario, controller: str, fmu_dir: Path | None, rep
     from cosim.master.system import System
 
     from ..build import ensure_built
-    from .experiment import VARIANT_CODES
+    from .experiment import VARIANT_CODES, loop_replacements
 
-    fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus")
+    ours = {unit: path.stem for unit, path in loop_replacements(controller, Path()).items()}
+    fmu_dir = ensure_built(fmu_dir, [fmu for unit, fmu in ours.items() if unit not in replace])
     plant = load_actuator()
     x0 = scenario.initial_position
     wanted: dict[str, dict[str, object]] = {
@@ -320,10 +322,7 @@ def _run_replaced(scenario: Scenario, controller: str, fmu_dir: Path | None, rep
         "Controller": {} if controller == "pid" else {"variant": VARIANT_CODES[controller]},
     }
     wanted["Controller"]["battery_voltage"] = plant.battery_voltage
-    units: dict[str, Replacement] = {
-        "Plant": fmu_dir / "ClutchActuator.fmu",
-        "Controller": fmu_dir / ("PIDController.fmu" if controller == "pid" else "TripleStepController.fmu"),
-    }
+    units: dict[str, Replacement] = {unit: fmu_dir / f"{fmu}.fmu" for unit, fmu in ours.items()}
     units.update(replace)
     with System.load(models_dir() / "systems" / "clutch_loop.ssd", replace=units) as system:
         start_values = {}
@@ -397,23 +396,6 @@ def junit_cases(suite: str, outcomes: Sequence[Outcome]) -> list:
 
 
 # -- command line ------------------------------------------------------------------------------------------
-class _Swap(argparse.Action):
-    """--replace NAME=FMU, --map INNER=OUTER and --drop CONNECTOR into one list in command-line order
-    (each --map and --drop belongs to the --replace before it; `cosim.cli.replacements` reads it)."""
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        name, sep, value = str(values).partition("=")
-        if option_string == "--drop":
-            name, sep, value = str(values), "", ""
-        elif not sep or not name or not value:
-            parser.error(f"{option_string} expects {self.metavar}, got '{values}'")
-        swaps = list(getattr(namespace, self.dest) or [])
-        if option_string in ("--map", "--drop") and not swaps:
-            parser.error(f"{option_string} {values} must follow the --replace it belongs to")
-        swaps.append((option_string, name, value))
-        setattr(namespace, self.dest, swaps)
-
-
 def add_verify_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The arguments of `clutch-fmu verify` on `parser` (a subparser); `run_verify` reads them."""
     parser.add_argument("requirements", nargs="?", default=None, metavar="REQUIREMENTS.toml",
@@ -422,20 +404,16 @@ def add_verify_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
     parser.add_argument("--controller", default=None,
                         help="default, paper, full, filtered (triple-step variants) or pid "
                              "(default: the file's controller)")
-    parser.add_argument("--replace", dest="swaps", action=_Swap, default=None, metavar="NAME=FMU",
-                        help="swap a unit of the clutch loop (Plant, Controller) for this FMU")
-    parser.add_argument("--map", dest="swaps", action=_Swap, default=None, metavar="INNER=OUTER",
-                        help="the swapped FMU's variable INNER serves the loop's connector OUTER")
-    parser.add_argument("--drop", dest="swaps", action=_Swap, default=None, metavar="CONNECTOR",
-                        help="an input connector of the swapped unit its FMU does not serve")
+    add_swap_arguments(parser, "swap a unit of the clutch loop (Plant, Controller) for this FMU")
     parser.add_argument("--junit", default=None, metavar="FILE",
                         help="write a JUnit XML report: a test case per requirement, scenario and step")
-    parser.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/)")
+    parser.add_argument("--fmus", default=None, metavar="DIR", help=FMUS_HELP)
     return parser
 
 
 def run_verify(args: argparse.Namespace) -> int:
-    """`clutch-fmu verify`: print the checks; 0 if all pass, 1 if any is missed, 2 if it cannot run."""
+    """`clutch-fmu verify`: print the checks; 0 if all pass, 1 if any is missed or a run failed, 2 if it
+    cannot run (the statuses of `cosim.exits`; notes and errors on stderr)."""
     try:
         spec = load_requirements(args.requirements)
         controller = args.controller or spec.controller
@@ -443,7 +421,7 @@ def run_verify(args: argparse.Namespace) -> int:
         notes: list[str] = []
         outcomes = verify(spec.path, controller, Path(args.fmus) if args.fmus else None, replace, notes=notes)
         for note in notes:
-            print(f"note: {note}")
+            print(f"note: {note}", file=sys.stderr)
         swapped = "".join(f", {unit} swapped for {fmu}" for unit, (fmu, *_) in replace.items())
         print(outcomes_table(outcomes, f"verify {spec.name} ({spec.path}): controller {controller}{swapped}"))
         if args.junit:
@@ -452,6 +430,5 @@ def run_verify(args: argparse.Namespace) -> int:
             path = write_junit(args.junit, f"{spec.name} ({controller})", junit_cases(spec.name, outcomes))
             print(f"wrote {path}")
     except (ClutchFmuError, RuntimeError, OSError) as exc:
-        print(f"clutch-fmu: error: {exc}", file=sys.stderr)
-        return EXIT_ERROR
-    return EXIT_PASSED if all(o.passed for o in outcomes) else EXIT_MISSED
+        return exits.fail("clutch-fmu", exc)
+    return exits.OK if all(o.passed for o in outcomes) else exits.FAILED
