@@ -34,7 +34,8 @@ def all_specs() -> dict:
     return {**FMUS, **c_fmus()}
 
 
-def _known(names: Iterable[str] | None) -> list[str]:
+def known_names(names: Iterable[str] | None) -> list[str]:
+    """The names (None: every FMU), or FmuFolderError naming the unknown ones and the known."""
     specs = all_specs()
     names = list(specs) if names is None else list(names)
     unknown = [n for n in names if n not in specs]
@@ -46,7 +47,7 @@ def _known(names: Iterable[str] | None) -> list[str]:
 def build_all(out_dir: str | Path, names: Iterable[str] | None = None) -> list[Path]:
     """Build the named FMUs (default all) into out_dir (created if needed)."""
     specs = all_specs()
-    return [specs[n].build(Path(out_dir)) for n in _known(names)]
+    return [specs[n].build(Path(out_dir)) for n in known_names(names)]
 
 
 def checkout_root() -> Path | None:
@@ -100,7 +101,7 @@ def ensure_built(fmu_dir: str | Path | None = None, names: Iterable[str] | None 
     must exist and hold the FMUs (else FmuFolderError naming them); FMUs older than the package
     sources get one warning line on stderr and are not rebuilt.
     """
-    names = _known(names)
+    names = known_names(names)
     own = default_fmu_dir()
     folder = own if fmu_dir is None else Path(fmu_dir)
     if folder.resolve() == own.resolve():

@@ -23,7 +23,7 @@ from .datafile import MODELS_ENV, using_models_dir
 from .errors import ClutchFmuError
 
 PROG = "clutch-fmu"
-DESCRIPTION = "FMI 2.0 co-simulation FMUs of an electric clutch actuator (Gao et al. 2014), and studies of them"
+DESCRIPTION = "FMI 2.0 co-simulation FMUs of the electric clutch actuator of Gao et al. (2014), and studies"
 EPILOG = ("Exit status: 0 success, 1 a simulation, check or requirement failed, 2 a usage or input error. "
           "FMUs are built into the project's build folder ($CLUTCH_FMU_FMUS, else fmus/ of a source "
           "checkout, else ~/.cache/clutch-fmu/VERSION/fmus) unless --fmus DIR names one.")
@@ -41,11 +41,12 @@ def _build_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _build(args: argparse.Namespace) -> int:
-    from .build import build_all, default_fmu_dir
+    from .build import build_all, default_fmu_dir, known_names
 
+    names = known_names(args.names or None)
     out = args.out or default_fmu_dir()
-    print(f"building into {out}/", file=sys.stderr, flush=True)
-    paths = build_all(out, args.names or None)
+    print(f"building {', '.join(names)} into {out}/", file=sys.stderr, flush=True)
+    paths = build_all(out, names)
     for path in paths:
         print(f"built {path}")
     if args.cross_check:
