@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from clutch_fmu import cli
+from clutch_fmu.datafile import models_dir
 from clutch_fmu.errors import ParameterError
-from clutch_fmu.plant.parameters import load_actuator, models_dir
+from clutch_fmu.plant.parameters import load_actuator
 from clutch_fmu.plant.spring import SpringLoad
 from clutch_fmu.studies.launch import RECORD, launch_table, load_launch, run_launch
 
@@ -97,8 +98,7 @@ def test_run_launch_from_the_command_line(fmu_dir, tmp_path, capsys):
     assert metrics["stall_time_s"] == data[np.argmax(engine < metrics["stall_speed_rad_per_s"]), 0]
     assert (out / "figure.png").stat().st_size > 10_000
     # a launch runs the default controller on the nominal plant: other options are refused
-    with pytest.raises(SystemExit):
-        cli.main(["run", "launch", "--controller", "pid"])
+    assert cli.main(["run", "launch", "--controller", "pid"]) == 2
     assert "--controller, --mismatch and --sensor-noise are for the clutch-loop" in capsys.readouterr().err
 
 

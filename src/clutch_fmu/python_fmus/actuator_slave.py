@@ -10,17 +10,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..datafile import models_dir
 from ..errors import ClutchFmuError
 from ..fmi_export import descriptions as text
 from ..fmi_export.variables import Variable, plant_parameter_variables, solver_variables
 from ..plant.actuator import DEFAULT_TOLERANCES, EXACT, REGULARIZED, ActuatorPlant, SolverTolerances
-from ..plant.parameters import (
-    ActuatorParameters,
-    check_value,
-    from_values,
-    load_actuator,
-    models_dir,
-)
+from ..plant.parameters import ActuatorParameters, check_value, from_values, load_actuator
 from .slave_base import STEPPING, SlaveBase
 
 FRICTION_MODEL_CODES = {0: REGULARIZED, 1: EXACT}

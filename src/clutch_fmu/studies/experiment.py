@@ -23,9 +23,10 @@ import numpy as np
 
 from ..build import ensure_built
 from ..control.settings import VARIANTS
+from ..datafile import models_dir
 from ..errors import ParameterError
 from ..plant.dynamics import ActuatorDynamics
-from ..plant.parameters import ActuatorParameters, load_actuator, models_dir
+from ..plant.parameters import ActuatorParameters, load_actuator
 from .closed_loop import CONTROLLERS, holding_current
 from .metrics import SegmentMetrics, SineMetrics, scenario_metrics
 from .scenarios import Scenario, load_scenario
@@ -180,6 +181,12 @@ def loop_replacements(controller: str, fmu_dir: Path) -> dict[str, Path]:
     return {"Plant": fmu_dir / PLANT_FMU, "Controller": fmu_dir / controller_fmu(controller)}
 
 
+def loop_fmus(controller: str, replace: Mapping[str, object] | None = None) -> list[str]:
+    """The names of our FMUs the clutch loop runs for `controller`, but for the units in `replace`."""
+    return [path.stem for unit, path in loop_replacements(controller, Path()).items()
+            if unit not in (replace or {})]
+
+
 # a unit swapped for another FMU, as `System.load(replace=...)` takes it: the FMU, or (FMU, {inner: outer}
 # [, the input connectors it does not serve])
 Replacement = str | Path | tuple
@@ -233,7 +240,7 @@ def run_scenario(
         controller_start["battery_voltage"] = plant.battery_voltage
     start_values = {"Plant": plant_start, "Controller": controller_start}
     if system is None:
-        fmu_dir = ensure_built(fmu_dir or models_dir().parent / "fmus")
+        fmu_dir = ensure_built(fmu_dir, loop_fmus(controller, replace))
         with load_loop(controller, fmu_dir, replace=replace) as loop:
             record = list(RECORDED.values())
             if replace:
