@@ -70,6 +70,28 @@ def test_the_shim_takes_the_slaves_methods_unless_told_not_to(actuator_fmu, mode
     host.close()
 
 
+def test_a_copy_loaded_after_a_host_removed_its_folder_still_gets_the_fast_calls(actuator_fmu, mode):
+    """fmpy's simulate_fmu deletes its extraction folder; the next copy's entry module imports the
+    package again, and its slave must register there (the shim asks that fresh module), not in the
+    removed copy's module (then `fast` would silently fall back to pythonfmu's glue). In a fresh
+    Python: the first import of the package must be the removed copy's."""
+    import subprocess
+
+    script = (
+        "import sys\n"
+        "from pathlib import Path\n"
+        "from fmpy import simulate_fmu\n"
+        "sys.path[:0] = [sys.argv[2], str(Path(sys.argv[2]).parent)]\n"
+        "import test_fast_calls as t\n"
+        "simulate_fmu(sys.argv[1], stop_time=0.002, step_size=1e-3)\n"
+        "t.test_the_shim_takes_the_slaves_methods_unless_told_not_to(Path(sys.argv[1]), sys.argv[3])\n"
+        "print('ok')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script, str(actuator_fmu), str(Path(__file__).parent), mode],
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stderr[-2000:]
+
+
 def test_both_ways_give_the_same_closed_loop_bit_for_bit(fmu_dir, monkeypatch):
     runs = {}
     for mode in MODES:
