@@ -66,14 +66,16 @@ def test_the_shim_takes_the_slaves_methods_unless_told_not_to(actuator_fmu, mode
     if mode == "fast":
         assert pending is None  # claimed by the shim right after fmi2Instantiate
     else:
-        assert pending is not None and pending() is not None  # left for a shim that never asked
+        # left for a shim that never asked: this host's slave (not another live instance's)
+        assert pending is not None and pending() is not None and pending().instance_name == "plant"
     host.close()
 
 
-def test_a_copy_loaded_after_a_host_removed_its_folder_still_gets_the_fast_calls(actuator_fmu, mode):
-    """fmpy's simulate_fmu deletes its extraction folder; the next copy's entry module imports the
-    package again, and its slave must register there (the shim asks that fresh module), not in the
-    removed copy's module (then `fast` would silently fall back to pythonfmu's glue). In a fresh
+def test_a_copy_loaded_after_a_host_removed_its_folder_still_gets_the_fast_calls(fmu_dir, mode):
+    """fmpy's simulate_fmu deletes its extraction folder; the next copy of an FMU of the same package
+    (here the controller's) imports the package again. A slave made after that (here the plant's) must
+    register in the fresh slave_base, where the shim asks, not in the removed copy's (then `fast` would
+    silently fall back to pythonfmu's glue, or take the methods of another live instance). In a fresh
     Python: the first import of the package must be the removed copy's."""
     import subprocess
 
@@ -83,11 +85,15 @@ def test_a_copy_loaded_after_a_host_removed_its_folder_still_gets_the_fast_calls
         "from fmpy import simulate_fmu\n"
         "sys.path[:0] = [sys.argv[2], str(Path(sys.argv[2]).parent)]\n"
         "import test_fast_calls as t\n"
-        "simulate_fmu(sys.argv[1], stop_time=0.002, step_size=1e-3)\n"
-        "t.test_the_shim_takes_the_slaves_methods_unless_told_not_to(Path(sys.argv[1]), sys.argv[3])\n"
+        "fmus = Path(sys.argv[1])\n"
+        "simulate_fmu(str(fmus / 'ClutchActuator.fmu'), stop_time=0.002, step_size=1e-3)\n"
+        "controller = t.Host(fmus / 'TripleStepController.fmu', 'controller')\n"
+        "plant = fmus / 'ClutchActuator.fmu'\n"
+        "t.test_the_shim_takes_the_slaves_methods_unless_told_not_to(plant, sys.argv[3])\n"
+        "controller.close()\n"
         "print('ok')\n"
     )
-    done = subprocess.run([sys.executable, "-c", script, str(actuator_fmu), str(Path(__file__).parent), mode],
+    done = subprocess.run([sys.executable, "-c", script, str(fmu_dir), str(Path(__file__).parent), mode],
                           capture_output=True, text=True, timeout=120, check=False)
     assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stderr[-2000:]
 

@@ -128,10 +128,7 @@ def entry_module(spec: FmuSpec, package: str | None = None) -> str:
         f'_cached = sys.modules.get("{package}")\n'
         'if _cached is not None and not os.path.exists(getattr(_cached, "__file__", None) or ""):\n'
         f'    for _name in [n for n in sys.modules if n == "{package}" or n.startswith("{package}.")]:\n'
-        "        del sys.modules[_name]\n"
-        "    # and define the class again on the fresh modules, bound in the module too (the loader takes\n"
-        "    # it from there by name): a slave of the old class registers where the shim never asks\n"
-        '    globals().pop("_fmu_class", None)\n\n'
+        "        del sys.modules[_name]\n\n"
         f"import {slave_module} as _slave_module  # noqa: E402\n\n"
         "# pythonfmu 0.7.0's loader executes this file again at every fmi2Instantiate and then releases\n"
         "# a reference to the module's globals that it never took (PythonFMU issue #228: the second\n"
@@ -141,10 +138,13 @@ def entry_module(spec: FmuSpec, package: str | None = None) -> str:
         "sys.path[:] = list(dict.fromkeys(sys.path))\n\n"
         "# One class, defined at the first import; each later execution binds that same class (the\n"
         "# loader leaks a list per class it inspects, and would keep a new class per instance alive).\n"
-        'if "_fmu_class" not in globals():\n'
+        "# Defined again only when the package was imported anew (by this FMU or another one of the\n"
+        "# package): a slave of the old class would register in the old slave_base, where the shim's\n"
+        "# fast calls never look. Bound in the module too: the loader takes the class from there.\n"
+        'if globals().get("_fmu_base") is not _slave_module:\n'
         f"    class {spec.name}(_slave_module.{spec.slave_class}):\n"
         f'        """{spec.description}"""\n\n'
-        f'    globals()["_fmu_class"] = {spec.name}\n'
+        f'    globals()["_fmu_class"], globals()["_fmu_base"] = {spec.name}, _slave_module\n'
         f'{spec.name} = globals()["{spec.name}"] = globals()["_fmu_class"]\n'
     )
 
