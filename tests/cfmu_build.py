@@ -82,3 +82,20 @@ def build_c_fmu(out_dir: Path, source: Path = DEFAULT_SOURCE, identifier: str = 
             zf.write(library, f"binaries/linux64/{identifier}.so")
             zf.write(source, f"sources/{source.name}")
     return fmu_path
+
+
+def patched_c_fmu(out_dir: Path, identifier: str, replacements: list[tuple[str, str]]) -> Path:
+    """ActuatorMM built from a copy of its C source with each `old` replaced (exactly once) by `new`, as
+    `out_dir/<identifier>.fmu` (a model broken on purpose). A replacement that does not match once is a
+    RuntimeError naming it."""
+    out_dir = Path(out_dir)
+    src = out_dir / f"{identifier}-src"
+    src.mkdir(parents=True)
+    shutil.copy(CFMU_DIR / "modelDescription.xml", src / "modelDescription.xml")
+    code = DEFAULT_SOURCE.read_text(encoding="utf-8")
+    for old, new in replacements:
+        if code.count(old) != 1:
+            raise RuntimeError(f"{DEFAULT_SOURCE}: {old!r} occurs {code.count(old)} times, not once")
+        code = code.replace(old, new)
+    (src / DEFAULT_SOURCE.name).write_text(code, encoding="utf-8")
+    return build_c_fmu(out_dir, src / DEFAULT_SOURCE.name, identifier)

@@ -11,8 +11,9 @@ Both runners take the same arguments and return the same thing:
 - ``record``: ``(instance, variable)`` pairs to sample at t = 0 (after initialization) and after every step.
 
 The result maps ``"time"`` (seconds, from integer nanoseconds) and ``"instance.variable"`` to arrays of
-``round(stop / step) + 1`` samples. `run_libcosim` and `time_libcosim` run libcosim in a child Python
-(see `_isolated`); `run_fmpy_jacobi` runs in this process.
+``round(stop / step) + 1`` samples. `run_libcosim` and `time_libcosim(_run)` run libcosim in a child Python
+(see `_isolated`); `run_fmpy_jacobi` runs in this process. libcosimpy is imported only in the child
+(its native library may not load on this machine: tests/conftest.py's `hosts` mark).
 
 libcosim's ordering (libcosim 0.11 behind libcosimc 0.11.2 in libcosimpy 0.0.6; read in its
 ``fixed_step_algorithm.cpp`` and ``slave_simulator.cpp`` and confirmed by tracing our slaves' calls):
@@ -42,11 +43,6 @@ import numpy as np
 from child_process import run_isolated, serve_child
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
-from libcosimpy._internal import get_last_error_message
-from libcosimpy.CosimEnums import CosimVariableType
-from libcosimpy.CosimExecution import CosimExecution
-from libcosimpy.CosimObserver import CosimObserver
-from libcosimpy.CosimSlave import CosimLocalSlave
 
 Var = tuple[str, str]
 Connection = tuple[str, str, str, str]
@@ -73,11 +69,11 @@ def _key(var: Var) -> str:
 class _Execution:
     """A libcosim execution, loaded and wired, not yet initialized."""
 
-    execution: CosimExecution
-    slaves: list[CosimLocalSlave]  # kept alive with the execution
-    observer: CosimObserver | None
+    execution: Any  # CosimExecution
+    slaves: list  # CosimLocalSlave, kept alive with the execution
+    observer: Any  # CosimObserver or None
     index: dict[str, int]
-    refs: dict[str, dict[str, tuple[int, CosimVariableType]]]
+    refs: dict[str, dict[str, tuple[int, Any]]]  # variable -> (reference, CosimVariableType)
     step_ns: int
     steps: int
 
@@ -87,17 +83,25 @@ class _Execution:
 
 
 def _check(ok: bool | int, what: str) -> None:
+    from libcosimpy._internal import get_last_error_message
+
     if ok is False or (not isinstance(ok, bool) and ok != 0):
         raise RuntimeError(f"libcosim: {what}: {get_last_error_message()}")
 
 
-def _variables(execution: CosimExecution, index: int) -> dict[str, tuple[int, CosimVariableType]]:
+def _variables(execution: Any, index: int) -> dict[str, tuple[int, Any]]:
+    from libcosimpy.CosimEnums import CosimVariableType
+
     return {v.name.decode(): (v.reference, CosimVariableType(v.type))
             for v in execution.slave_variables(index)}
 
 
 def _load(fmus: Mapping[str, Path], connections: Iterable[Connection], start_values: Mapping[Var, Value],
           step: float, stop: float, record: Iterable[Var]) -> _Execution:
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
     step_ns, steps = _grid(step, stop)
     execution = CosimExecution.from_step_size(step_ns)
     slaves, index, refs = [], {}, {}
@@ -119,6 +123,8 @@ def _load(fmus: Mapping[str, Path], connections: Iterable[Connection], start_val
 def _load_ssp(directory: Path, start_values: Mapping[Var, Value], step: float, stop: float,
               record: Iterable[Var]) -> _Execution:
     """libcosim's own SSP reader on a folder holding SystemStructure.ssd (and its FMUs)."""
+    from libcosimpy.CosimExecution import CosimExecution
+
     step_ns, steps = _grid(step, stop)
     execution = CosimExecution.from_ssp_file(str(directory), step_size=step_ns)
     index = {info.name.decode(): info.index for info in execution.slave_infos()}
@@ -128,6 +134,9 @@ def _load_ssp(directory: Path, start_values: Mapping[Var, Value], step: float, s
 
 def _observe(run: _Execution, start_values: Mapping[Var, Value], record: Iterable[Var]) -> _Execution:
     """Set the initial values and record the variables (time series) of a loaded execution."""
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimObserver import CosimObserver
+
     execution, index, refs = run.execution, run.index, run.refs
     initial = {CosimVariableType.REAL: execution.real_initial_value,
                CosimVariableType.INTEGER: execution.integer_initial_value,
@@ -149,6 +158,8 @@ def _samples(run: _Execution, name: str, var: str) -> tuple[np.ndarray, np.ndarr
     libcosimpy 0.0.6 trims a sample list by counting step numbers equal to 0, so a list that starts at
     step 0 loses its last sample: step 0 is read alone (a list of 2 trimmed to 1), the rest from step 1.
     """
+    from libcosimpy.CosimEnums import CosimVariableType
+
     ref, kind = run.refs[name][var]
     read = (run.observer.time_series_real_samples if kind is CosimVariableType.REAL
             else run.observer.time_series_integer_samples)
@@ -180,11 +191,17 @@ def _results(run: _Execution, record: Sequence[Var]) -> Result:
 
 
 def _time_here(fmus: Mapping[str, Path], connections: Sequence[Connection],
-               start_values: Mapping[Var, Value], step: float, stop: float, record: Sequence[Var]) -> float:
+               start_values: Mapping[Var, Value], step: float, stop: float,
+               record: Sequence[Var]) -> tuple[float, Result]:
     run = _load(fmus, connections, start_values, step, stop, record)
     begin = time.perf_counter()
     run.simulate()
-    return time.perf_counter() - begin
+    seconds = time.perf_counter() - begin
+    result: Result = {"time": np.arange(run.steps + 1) * run.step_ns / 1e9}
+    for var in record:
+        times, result[_key(var)] = _samples(run, *var)
+        result["time"] = times / 1e9
+    return seconds, result
 
 
 def _isolated(function: str, *args: object) -> Any:
@@ -206,12 +223,20 @@ def run_libcosim_ssp(directory: Path, start_values: Mapping[Var, Value], step: f
     return _isolated("_run_ssp_here", Path(directory), dict(start_values), step, stop, list(record))
 
 
+def time_libcosim_run(fmus: Mapping[str, Path], connections: Sequence[Connection],
+                      start_values: Mapping[Var, Value], step: float, stop: float,
+                      record: Sequence[Var]) -> tuple[float, Result]:
+    """(wall seconds of libcosim's `simulate_until(stop)`, the recorded samples of that timed run, as
+    `run_libcosim` returns them): initialization and stepping are timed, not the FMU loading."""
+    return _isolated("_time_here", dict(fmus), list(connections), dict(start_values), step, stop,
+                     list(record))
+
+
 def time_libcosim(fmus: Mapping[str, Path], connections: Sequence[Connection],
                   start_values: Mapping[Var, Value], step: float, stop: float,
                   record: Sequence[Var] = ()) -> float:
     """Wall seconds of libcosim's `simulate_until(stop)`: initialization and stepping, not the FMU loading."""
-    return _isolated("_time_here", dict(fmus), list(connections), dict(start_values), step, stop,
-                     list(record))
+    return time_libcosim_run(fmus, connections, start_values, step, stop, record)[0]
 
 
 # -- fmpy ----------------------------------------------------------------------------------------

@@ -33,8 +33,8 @@ TOLERANCE_KEYS = ("rtol", "atol_position", "atol_velocity", "atol_current")
 
 
 @pytest.fixture(scope="module")
-def fmu(tmp_path_factory) -> Path:
-    return build_c_fmu(c_fmus()["ClutchActuatorC"], tmp_path_factory.mktemp("actc"))
+def fmu(fmu_dir) -> Path:
+    return fmu_dir / "ClutchActuatorC.fmu"  # built once, by clutch-fmu build's registry (conftest)
 
 
 @pytest.fixture(scope="module")

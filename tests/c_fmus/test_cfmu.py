@@ -33,8 +33,8 @@ OUTPUTS = ("stroke", "motor_current", "stroke_velocity")
 
 
 @pytest.fixture(scope="module")
-def cfmu(tmp_path_factory):
-    return build_c_fmu(tmp_path_factory.mktemp("cfmu"))
+def cfmu(actuator_mm_fmu):
+    return actuator_mm_fmu
 
 
 @pytest.fixture(scope="module")

@@ -12,8 +12,6 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
-from clutch_fmu.c_fmus import c_fmus
-from clutch_fmu.c_fmus.build import build_c_fmu
 from clutch_fmu.c_fmus.driveline import load_driveline, spring
 from cosim.conformance.check import check_fmu, failures
 from cosim.master.fmilog import release, routed_callbacks
@@ -42,8 +40,8 @@ def launch_position(duration: float = 1.0):
 
 
 @pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return build_c_fmu(c_fmus()["VehicleDriveline"], tmp_path_factory.mktemp("drv"))
+def fmu(fmu_dir):
+    return fmu_dir / "VehicleDriveline.fmu"  # built once, by clutch-fmu build's registry (conftest)
 
 
 @pytest.fixture(scope="module")

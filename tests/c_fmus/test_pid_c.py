@@ -29,11 +29,8 @@ NAMES = {"ref_mm": "position_ref", "pos_mm": "position", "duty_percent": "u"}  #
 
 
 @pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    from clutch_fmu.c_fmus import c_fmus
-    from clutch_fmu.c_fmus.build import build_c_fmu
-
-    return build_c_fmu(c_fmus()["PIDControllerC"], tmp_path_factory.mktemp("pidc"))
+def fmu(fmu_dir):
+    return fmu_dir / "PIDControllerC.fmu"  # built once, by clutch-fmu build's registry (conftest)
 
 
 # -- the C parameters <-> the Python settings ------------------------------------------------------------

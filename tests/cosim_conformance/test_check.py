@@ -6,13 +6,12 @@ from __future__ import annotations
 
 import argparse
 import re
-import shutil
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
 import pytest
-from cfmu_build import CFMU_DIR, DEFAULT_SOURCE, build_c_fmu
+from cfmu_build import patched_c_fmu
 
 from cosim.conformance.check import (
     add_check_arguments,
@@ -29,19 +28,6 @@ from cosim.master import fmilog
 OUR_FMUS = ("ClutchActuator", "TripleStepController", "PIDController")
 PYTHONFMU_LEAK = "no-leak"  # the known finding on our FMUs (see test_our_fmus_do_not_leak)
 OUR_WAIVERS = Path(__file__).resolve().parents[2] / "models" / "conformance-waivers.toml"
-
-
-def patched_c_fmu(out: Path, identifier: str, replacements: list[tuple[str, str]]) -> Path:
-    """ActuatorMM built from a copy of its C source with each `old` replaced (exactly once) by `new`."""
-    src = out / f"{identifier}-src"
-    src.mkdir()
-    shutil.copy(CFMU_DIR / "modelDescription.xml", src / "modelDescription.xml")
-    code = DEFAULT_SOURCE.read_text(encoding="utf-8")
-    for old, new in replacements:
-        assert code.count(old) == 1, old
-        code = code.replace(old, new)
-    (src / DEFAULT_SOURCE.name).write_text(code, encoding="utf-8")
-    return build_c_fmu(out, src / DEFAULT_SOURCE.name, identifier)
 
 
 DO_STEP_END = "    comp->time = currentCommunicationPoint + communicationStepSize;\n    return fmi2OK;"
@@ -80,9 +66,9 @@ C_VARIANTS = {
 
 
 @pytest.fixture(scope="module")
-def c_fmus(tmp_path_factory) -> dict[str, Path]:
+def c_fmus(tmp_path_factory, actuator_mm_fmu) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("cfmus")
-    fmus = {"ActuatorMM": build_c_fmu(out)}
+    fmus = {"ActuatorMM": actuator_mm_fmu}
     for name, replacements in C_VARIANTS.items():
         if replacements:
             fmus[name] = patched_c_fmu(out, name, replacements)
@@ -110,6 +96,7 @@ def by_rule(findings, rule):
 
 
 # -- the FMUs we ship ---------------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("name", OUR_FMUS)
 def test_our_fmus_pass_every_rule_but_the_known_leak(checked, name):
     findings = checked[name]
@@ -127,12 +114,14 @@ def test_our_fmus_pass_every_rule_but_the_known_leak(checked, name):
     "test_the_waiver_covers_exactly_pythonfmus_leak); the sys.path growth and the class per instance "
     "are fixed in the generated entry module (test_entry_module_does_not_grow_sys_path)",
 )
+@pytest.mark.slow
 @pytest.mark.parametrize("name", OUR_FMUS)
 def test_our_fmus_do_not_leak(checked, name):
     (finding,) = by_rule(checked[name], "no-leak")
     assert finding.passed, finding.message
 
 
+@pytest.mark.slow
 def test_the_c_fmu_passes_everything(checked):
     findings = checked["ActuatorMM"]
     assert {f.rule for f in findings} == set(RULES)
@@ -145,6 +134,7 @@ def test_the_c_fmu_passes_everything(checked):
 
 
 # -- binaries that misbehave --------------------------------------------------------------------------
+@pytest.mark.slow
 def test_an_error_in_do_step_is_a_lifecycle_finding(checked):
     findings = checked["ActuatorMMStepError"]
     assert failed(findings) == {"lifecycle": ["fmi2DoStep"]}
@@ -152,6 +142,7 @@ def test_an_error_in_do_step_is_a_lifecycle_finding(checked):
     assert lifecycle.message.startswith("returned fmi2Error at t = 0 s (step 1 of 10")
 
 
+@pytest.mark.slow
 def test_a_crash_fails_its_rule_and_the_other_rules_still_run(checked):
     findings = checked["ActuatorMMCrash"]
     assert failed(findings) == {"invalid-vr-getReal": ["fmi2GetReal"]}
@@ -160,6 +151,7 @@ def test_a_crash_fails_its_rule_and_the_other_rules_still_run(checked):
     assert all(by_rule(findings, rule)[0].passed for rule in after)
 
 
+@pytest.mark.slow
 def test_a_refused_initialization_fails_lifecycle_and_the_rules_that_need_it(checked):
     findings = checked["ActuatorMMInitError"]
     needs_init = ("invalid-vr-getReal", "invalid-vr-setReal", "invalid-step-size")
@@ -171,6 +163,7 @@ def test_a_refused_initialization_fails_lifecycle_and_the_rules_that_need_it(che
     assert by_rule(findings, "wrong-state-doStep")[0].passed  # needs no initialization
 
 
+@pytest.mark.slow
 def test_a_leaking_instance_is_measured(checked):
     findings = checked["ActuatorMMLeak"]
     assert failed(findings) == {"no-leak": ["fmi2Instantiate/fmi2FreeInstance"]}
@@ -305,6 +298,7 @@ def test_the_command_prints_findings_and_a_table_and_fails_on_a_finding(
     assert run_check(parser.parse_args([])) == 2
 
 
+@pytest.mark.slow
 def test_junit_lists_every_finding(checked):
     findings = checked["ActuatorMMStepError"]
     root = ElementTree.fromstring(junit_xml(findings))
@@ -313,6 +307,7 @@ def test_junit_lists_every_finding(checked):
     assert [c.get("name") for c in cases if c.find("failure") is not None] == ["lifecycle [fmi2DoStep]"]
 
 
+@pytest.mark.slow
 def test_entry_module_does_not_grow_sys_path(checked):
     """Our part of the leak is gone: 100 instantiate/free cycles add no sys.path entries."""
     for name in OUR_FMUS:
@@ -320,6 +315,7 @@ def test_entry_module_does_not_grow_sys_path(checked):
         assert "sys.path entries +0" in finding.message, finding.message
 
 
+@pytest.mark.slow
 def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys, monkeypatch):
     """What CI runs: `clutch-fmu check` (default: every FMU in fmus/) with JUnit on all six FMUs we
     build. Every rule passes; pythonfmu's own per-instance leak is WAIVED on the three Python FMUs by
@@ -359,6 +355,7 @@ def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys, monkeyp
 
 
 # -- waivers ------------------------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("name", OUR_FMUS)
 def test_the_waiver_covers_exactly_pythonfmus_leak(checked, name):
     """Waived: the one failure, within its bound; the measured leak is one Python object per instance
@@ -379,6 +376,7 @@ def write_waiver(tmp_path: Path, text: str) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_a_waiver_does_not_cover_a_leak_past_its_limits(checked, tmp_path):
     """The C FMU that leaks 64 KiB and a file per instance: a waiver for its tool with the pythonfmu
     limits still fails it, and says which waiver's limits it passed; another tool's waiver is not used."""

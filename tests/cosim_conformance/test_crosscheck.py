@@ -111,6 +111,7 @@ def test_opt_keys_parse(reference_dir, model):
     assert experiment.step_size == SPECS[model].default_step
 
 
+@pytest.mark.slow
 def test_the_fmus_pass_against_their_own_artefacts(fmu_dir, reference_dir, capsys):
     fmus = [fmu_dir / f"{name}.fmu" for name in FMUS]
     assert run_check(check_args("--static-only", "--reference", reference_dir, *fmus)) == 0
@@ -193,6 +194,7 @@ def test_a_failing_run_is_a_failed_finding_with_the_fmus_message(fmu_dir, refere
     assert "the simulation failed" in finding.message and "spans the sample instant" in finding.message
 
 
+@pytest.mark.slow
 def test_build_cross_check_option_writes_the_same_artefacts(reference_dir, tmp_path, capsys):
     assert main(["build", "--out", str(tmp_path / "fmus"), "--cross-check", str(tmp_path / "xc"),
                  "PIDController"]) == 0

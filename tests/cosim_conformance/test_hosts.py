@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cfmu_build import CFMU_DIR, DEFAULT_SOURCE, build_c_fmu
+from cfmu_build import patched_c_fmu
 from cosim_systems import (
     clutch_loop,
     component,
@@ -61,6 +61,7 @@ def our_master(path: Path, algorithm: str, **options) -> np.ndarray:
 # -- compare_hosts ----------------------------------------------------------------------------------
 
 
+@pytest.mark.hosts("libcosim", "ecos")
 def test_fmpy_libcosim_and_ecos_agree_on_the_actuator(actuator_fmu):
     step_input = {"u": [(0.0, 0.0), (0.05, 0.3)]}
     comparison = compare_hosts(actuator_fmu, step_input, ["position", "current"], 1e-3, 0.2)
@@ -75,6 +76,30 @@ def test_fmpy_libcosim_and_ecos_agree_on_the_actuator(actuator_fmu):
     assert np.all(position[:51] == position[0]) and position[51] > position[50]
     assert np.ptp(position) > 1e-3  # the step moves the plant: the agreement is not about a constant
     assert "libcosim: max |libcosim - fmpy|: position" in report and "agrees" in report
+
+
+@pytest.mark.hosts("libcosim")
+@pytest.mark.parametrize(("failure", "reason"), [
+    ('raise OSError("libtbb.so.12: cannot open shared object file: No such file or directory")',
+     "ecospy's native library cannot be loaded: libtbb.so.12: cannot open shared object file"),
+    ('raise ImportError("No module named ecospy")', "ecospy is not installed"),
+])
+def test_a_host_that_cannot_load_is_named_with_the_reason_and_the_others_still_run(
+        actuator_fmu, tmp_path, monkeypatch, failure, reason):
+    """An ecospy whose native library does not load (as without Debian's libtbb12), or that is not
+    installed: a package of that name first on the children's PYTHONPATH fails its import like the
+    real one; compare_hosts names Ecos with the reason and the install command, fmpy and libcosim
+    still run and agree."""
+    (tmp_path / "ecospy").mkdir()
+    (tmp_path / "ecospy" / "__init__.py").write_text(failure + "\n")
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    comparison = compare_hosts(actuator_fmu, {"u": [(0.0, 0.3)]}, ["position"], 1e-3, 0.02)
+    assert set(comparison.unavailable) == {"ecos"}, comparison.lines()
+    why = comparison.unavailable["ecos"]
+    assert why.startswith(reason), why
+    assert ("apt-get install libtbb12" if "libtbb" in failure else "pip install ecospy") in why
+    assert comparison.agree(1e-9) and set(comparison.differences) == {"libcosim"}
+    assert comparison.lines()[2] == f"ecos: could not run: {why}"
 
 
 def test_inputs_are_held_on_the_nanosecond_grid():
@@ -112,21 +137,11 @@ C_VARIANTS = {
 
 
 @pytest.fixture(scope="module")
-def c_fmus(tmp_path_factory) -> dict[str, Path]:
+def c_fmus(tmp_path_factory, actuator_mm_fmu) -> dict[str, Path]:
     """The hand-written C FMU (tests/cfmu) and copies broken on purpose in doStep from t = 0.01 s."""
     out = tmp_path_factory.mktemp("cfmus_hosts")
-    fmus = {}
-    for name, replacements in C_VARIANTS.items():
-        src = out / f"{name}-src"
-        src.mkdir()
-        (src / "modelDescription.xml").write_bytes((CFMU_DIR / "modelDescription.xml").read_bytes())
-        code = DEFAULT_SOURCE.read_text(encoding="utf-8")
-        for old, new in replacements:
-            assert code.count(old) == 1, old
-            code = code.replace(old, new)
-        (src / DEFAULT_SOURCE.name).write_text(code, encoding="utf-8")
-        fmus[name] = build_c_fmu(out, src / DEFAULT_SOURCE.name, name)
-    return fmus
+    return {name: patched_c_fmu(out, name, replacements) if replacements else actuator_mm_fmu
+            for name, replacements in C_VARIANTS.items()}
 
 
 def c_comparison(fmu: Path):
@@ -140,6 +155,7 @@ def c_comparison(fmu: Path):
     )
 
 
+@pytest.mark.hosts("libcosim", "ecos")
 def test_the_hosts_agree_on_a_c_fmu(c_fmus):
     comparison = c_comparison(c_fmus["ActuatorMM"])
     assert comparison.unavailable == {} and comparison.agree(1e-9), comparison.lines()
@@ -147,6 +163,7 @@ def test_the_hosts_agree_on_a_c_fmu(c_fmus):
     assert np.ptp(comparison.results["fmpy"]["motor_current"]) > 1.0
 
 
+@pytest.mark.hosts("libcosim", "ecos")
 def test_an_fmu_error_is_a_reason_not_a_crash(c_fmus):
     comparison = c_comparison(c_fmus["ActuatorMMLateError"])
     assert set(comparison.unavailable) == set(HOSTS) and not comparison.agree()
@@ -160,6 +177,7 @@ def test_an_fmu_error_is_a_reason_not_a_crash(c_fmus):
     )
 
 
+@pytest.mark.hosts("libcosim", "ecos")
 def test_ecos_does_not_see_an_error_status_without_a_message(c_fmus):
     """Ecos 0.7.2 does not check what fmi2DoStep returns: an fmi2Error the FMU does not log goes by."""
     comparison = c_comparison(c_fmus["ActuatorMMSilentError"])
@@ -169,6 +187,7 @@ def test_ecos_does_not_see_an_error_status_without_a_message(c_fmus):
     assert "ecos: ran, but there is nothing to compare with" in comparison.lines()[2]
 
 
+@pytest.mark.hosts("libcosim", "ecos")
 def test_a_crashing_host_is_reported_and_the_others_still_run(c_fmus):
     comparison = c_comparison(c_fmus["ActuatorMMCrash"])
     assert set(comparison.unavailable) == set(HOSTS)
@@ -184,6 +203,7 @@ def ecos_loop(fmu_dir) -> dict[str, np.ndarray]:
     return run_ecos(loop_fmus(fmu_dir), CONNECTIONS, START, STEP, STOP, RECORD)
 
 
+@pytest.mark.hosts("ecos")
 def test_ecos_runs_the_clutch_loop_like_our_jacobi_master(ecos_loop, fmu_dir, tmp_path):
     path = tmp_path / "loop.ssd"
     path.write_text(clutch_loop(fmu_dir))
@@ -375,6 +395,7 @@ def test_fmpy_ssp_runner_ignores_parameter_bindings(fmpy_ssp):
     assert bare["Controller.u"][0] < 0.0  # and the default reference (0), not 5 mm
 
 
+@pytest.mark.hosts("ecos")
 def test_shipped_clutch_loop_in_ecos_ssp_reader_matches_our_master(fmu_dir, tmp_path):
     """models/systems/clutch_loop.ssd, flattened as for libcosim, read by Ecos's own SSP reader, equals
     our master's jacobi run to 1e-9 m."""
@@ -425,6 +446,7 @@ C_CASES = {
 }
 
 
+@pytest.mark.hosts("libcosim", "ecos")
 @pytest.mark.parametrize("model", list(C_CASES))
 def test_the_hosts_agree_on_our_c_fmus(fmu_dir, model):
     """The cfmu layer in three independent hosts: the same outputs to 1e-9 (libcosim's time is

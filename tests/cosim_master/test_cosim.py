@@ -39,10 +39,8 @@ def reference(t: float) -> float:
 
 
 @pytest.fixture(scope="module")
-def cfmu(tmp_path_factory):
-    from cfmu_build import build_c_fmu
-
-    return build_c_fmu(tmp_path_factory.mktemp("cfmu"))
+def cfmu(actuator_mm_fmu):
+    return actuator_mm_fmu
 
 
 def run_loop(system: System, stop: float, position_ref) -> np.ndarray:
@@ -311,6 +309,14 @@ def test_swap_from_the_command_line(fmu_dir, tmp_path, cfmu, capsys):
     data = run_cli(capsys, out, path, "--stop-time", "0.05", "--replace", f"Plant={cfmu}", *maps,
                    "--record", "position", "Plant.motor_current", "--input", str(tmp_path / "ref.csv"))
     assert len(data) == 51 and math.isfinite(data["position"][-1])
+    # the command ran the swap as the API does: the same map and conversion, the CSV's held reference
+    with System.load(path, replace={"Plant": (cfmu, MAP)}) as s:
+        api = s.run(0.05, inputs={"position_ref": lambda t: 0.004 if t >= 0.01 - 1e-12 else 0.001},
+                    record=["position", "Plant.motor_current"]).data
+    assert data.dtype.names == ("time", "position", "Plantmotor_current")  # genfromtxt drops the dot
+    np.testing.assert_allclose(data["position"], api["position"], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(data["Plantmotor_current"], api["Plant.motor_current"], rtol=1e-12, atol=0)
+    assert data["position"][-1] > data["position"][10] + 1e-4  # it followed the step to 4 mm at 10 ms
 
 
 def test_bad_swap_lists_every_mismatch(fmu_dir, tmp_path, cfmu):

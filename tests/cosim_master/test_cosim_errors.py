@@ -23,7 +23,6 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from cfmu_build import build_c_fmu
 
 import cosim.ssp.xmlsafe
 from cosim import cli
@@ -122,9 +121,9 @@ def load_error(path: Path, error: type[CosimError], **kwargs) -> CosimError:
 
 
 @pytest.fixture(scope="module")
-def cfmu(tmp_path_factory) -> Path:
+def cfmu(actuator_mm_fmu) -> Path:
     """The C FMU ActuatorMM (duty_cycle [percent] -> stroke [mm], motor_current [A], ...)."""
-    return build_c_fmu(tmp_path_factory.mktemp("cosim_errors_cfmu"))
+    return actuator_mm_fmu
 
 
 PLANT_POSITION = (  # the Plant's (the system's own position connector reads the same, without the next line)

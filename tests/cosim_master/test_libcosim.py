@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from libcosim_host import run_fmpy_jacobi, run_libcosim, time_libcosim
+from libcosim_host import run_fmpy_jacobi, run_libcosim, time_libcosim, time_libcosim_run
 
 from fmi_host import run_fmu_loop
 
@@ -18,6 +18,8 @@ CONNECTIONS = [("plant", "position", "ctrl", "position"), ("plant", "current", "
 START = {("plant", "position_start"): 1e-3, ("plant", "current_start"): 0.0, ("ctrl", "position_ref"): 5e-3}
 RECORD = [("plant", "position"), ("plant", "current"), ("ctrl", "u")]
 STEP, STOP = 1e-3, 0.3
+
+pytestmark = pytest.mark.hosts("libcosim")
 
 
 def loop(fmu_dir: Path, controller: str) -> dict[str, Path]:
@@ -60,8 +62,17 @@ def test_the_judge_tells_gauss_seidel_from_jacobi(runs, fmu_dir):
 
 
 def test_time_libcosim_measures_the_run(fmu_dir):
-    seconds = time_libcosim(loop(fmu_dir, "PIDController"), CONNECTIONS, START, STEP, 0.05)
-    assert 0.0 < seconds < 30.0
+    """The timed run is the whole run: every one of its 50 steps recorded, on the trajectory of the
+    fmpy Jacobi loop (a timing of a run that stopped early, or never stepped, fails here)."""
+    fmus, stop = loop(fmu_dir, "PIDController"), 0.05
+    seconds, timed = time_libcosim_run(fmus, CONNECTIONS, START, STEP, stop, RECORD)
+    reference = run_fmpy_jacobi(fmus, CONNECTIONS, START, STEP, stop, RECORD)
+    assert seconds > 0.0 and len(timed["time"]) == len(reference["time"]) == 51
+    np.testing.assert_array_equal(timed["time"], reference["time"])  # 0 .. 50 ms, libcosim's ns grid
+    for key in ("plant.position", "ctrl.u"):
+        np.testing.assert_allclose(timed[key], reference[key], rtol=0, atol=1e-9, err_msg=key)
+    assert np.ptp(timed["ctrl.u"]) > 0.1  # the controller acted within the timed run
+    assert time_libcosim(fmus, CONNECTIONS, START, STEP, stop) > 0.0  # the plain timing, no recording
 
 
 def test_our_master_in_jacobi_order_matches_libcosim(runs, fmu_dir, tmp_path):

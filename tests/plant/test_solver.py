@@ -74,6 +74,7 @@ def _scipy_reference(params):
     # 100 x tighter: the differences shrink by about 100^(3/3), as a converging method must
     (SolverTolerances(1e-7, 1e-10, 1e-7, 1e-5), (2e-9, 2e-7, 1e-4)),
 ])
+@pytest.mark.slow
 def test_step_size_independence(params, tolerances, bound):
     ref = _scipy_reference(params)
     results = {name: _windows(params, tolerances, split) for name, split in SPLITS.items()}

@@ -150,6 +150,7 @@ def test_embedded_python_uses_the_venv_packages(host, plant):
         assert f"{site}/{package}/__init__.py" in result.stderr, package
 
 
+@pytest.mark.slow
 def test_an_activated_venv_replaces_pythonhome_and_pythonpath(host, plant):
     """With this Python's bin directory first on PATH the interpreter finds itself there (and the
     venv's pyvenv.cfg): LD_PRELOAD alone is then enough."""
@@ -161,6 +162,7 @@ def test_an_activated_venv_replaces_pythonhome_and_pythonpath(host, plant):
     assert expected.returncode == 0 and result.stdout == expected.stdout
 
 
+@pytest.mark.slow
 def test_exit_with_the_fmu_still_loaded(host, plant):
     """A host that never dlcloses the FMU: the shim re-registers its exit handler after each
     instantiation and free, so Python is finalized before the extension modules' (numpy, scipy) static

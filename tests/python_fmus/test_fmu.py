@@ -197,6 +197,7 @@ def test_many_instances_in_one_process(actuator_fmu):
     first.slave.freeInstance()
 
 
+@pytest.mark.slow
 def test_fmus_one_after_another_in_a_fresh_fmpy_process(fmu_dir):
     """A user's plain fmpy session: simulate_fmu deletes each extraction folder after the run; the next
     FMU (and the same one again) must still load its own shipped code."""

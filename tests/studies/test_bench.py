@@ -1,9 +1,14 @@
-"""`clutch-fmu bench`: every way runs and is printed; the ratios are the measured medians' ratios; the
-ways compute the same closed loop. No timing is asserted."""
+"""`clutch-fmu bench`: every way runs and is printed; the printed ratios are those of the measured times
+the command writes to its JSON; a way that fails is reported and the others still run; the ways compute
+the same closed loop. No timing is asserted."""
 
 from __future__ import annotations
 
 import json
+import shutil
+import statistics
+import subprocess
+import sys
 
 import pytest
 
@@ -16,6 +21,8 @@ def bench(fmu_dir):
     return run_bench(fmu_dir, repeat=2)
 
 
+@pytest.mark.slow
+@pytest.mark.hosts("libcosim")
 def test_every_way_is_measured_and_printed(bench):
     table = bench_table(bench)
     for way in WAYS:
@@ -28,17 +35,8 @@ def test_every_way_is_measured_and_printed(bench):
     assert "faster than real time" in table and "Rodas3 steps" in table
 
 
-def test_the_ratios_are_the_medians_ratios(bench):
-    a = bench.ways["master"].median
-    for way in WAYS[1:]:
-        assert bench.ratio(way) == a / bench.ways[way].median
-    assert bench.real_time_factor == 1.0 / a
-    fastest = min(bench.ways["master"].walls)
-    for way in WAYS[1:]:
-        assert bench.fastest_ratio(way) == fastest / min(bench.ways[way].walls)
-        assert f"a/{LETTER[way]} {bench.fastest_ratio(way):.3f}" in bench_table(bench)
-
-
+@pytest.mark.slow
+@pytest.mark.hosts("libcosim")
 def test_the_ways_compute_the_same_closed_loop(bench):
     """The master, the hand-written fmpy loop, the C plant and the plain loop end on one position
     (the FMU loop is the plain loop bit for bit; the C plant agrees to rounding)."""
@@ -51,21 +49,75 @@ def test_the_ways_compute_the_same_closed_loop(bench):
     assert work["rhs_evaluations_per_s"] > 3 * work["solver_steps_per_s"]
 
 
-def test_the_command_writes_json_and_refuses_a_bad_repeat(fmu_dir, tmp_path, capsys):
+def printed_row(printed: str, label: str) -> list[str]:
+    """The fields after `label` on the line of the printed table that starts with it."""
+    [line] = [line for line in printed.splitlines() if line.strip().startswith(label + " ")]
+    return line.strip()[len(label):].split()
+
+
+@pytest.mark.slow
+def test_the_command_prints_the_ratios_of_the_times_it_writes_and_reports_a_failing_way(
+        fmu_dir, tmp_path, capsys):
+    """`bench --ways master plain c-plant --repeat 3 --json`, with the C plant's FMU broken in the
+    folder: the table's median/min/max and the ratios it prints are those of the walls in the JSON
+    (recomputed here from the walls, not from the bench's own arithmetic); c-plant is reported as not
+    measured, with its error in the table and the JSON, and its ratio is '-'."""
+    fmus = tmp_path / "fmus"
+    shutil.copytree(fmu_dir, fmus)
+    (fmus / "ClutchActuatorC.fmu").write_bytes(b"not a zip archive")  # newer than the sources: not rebuilt
     out = tmp_path / "bench.json"
-    assert cli.main(["bench", "--fmus", str(fmu_dir), "--repeat", "1", "--ways", "master", "plain",
+    assert cli.main(["bench", "--fmus", str(fmus), "--repeat", "3", "--ways", "master", "plain", "c-plant",
                      "--json", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "not asked for (--ways)" in printed and "a/d plain" in printed
     record = json.loads(out.read_text())
     ways = record["ways"]
-    assert record["ratios"]["a/d"] == ways["master"]["median"] / ways["plain"]["median"]
-    assert record["ratios_fastest"]["a/d"] == min(ways["master"]["walls"]) / min(ways["plain"]["walls"])
+    walls = {way: ways[way]["walls"] for way in ("master", "plain")}
+    for way, letter in (("master", "a"), ("plain", "d")):
+        assert len(walls[way]) == 3 and all(w > 0 for w in walls[way]) and ways[way]["error"] is None
+        expected = [f"{x:.4f}" for x in (statistics.median(walls[way]), min(walls[way]), max(walls[way]))]
+        assert printed_row(printed, f"{letter} {way}")[:3] == expected
+    ratio = statistics.median(walls["master"]) / statistics.median(walls["plain"])
+    assert record["ratios"]["a/d"] == pytest.approx(ratio, rel=1e-12)
+    assert printed_row(printed, "a/d plain")[0] == f"{ratio:.3f}"
+    fastest = min(walls["master"]) / min(walls["plain"])
+    assert record["ratios_fastest"]["a/d"] == pytest.approx(fastest, rel=1e-12)
+    assert f"of the fastest repetitions: a/d {fastest:.3f};" in printed
+    assert f"{1.0 / min(walls['master']):.1f}x real time" in printed
+    real_time = 1.0 / statistics.median(walls["master"])
+    assert record["real_time_factor"] == pytest.approx(real_time, rel=1e-12)
+    assert f"runs {real_time:.1f}x faster than real time" in printed
+    # the failing way: its error, once, in the table and the JSON; the others ran (above)
+    error = ways["c-plant"]["error"]
+    assert error and "ClutchActuatorC.fmu" in error and ways["c-plant"]["walls"] == []
+    assert f"e c-plant    not measured: {error}" in printed
+    assert record["ratios"]["a/e"] is None and printed_row(printed, "a/e c-plant") == ["-"]
     assert record["ratios"]["a/b"] is None and ways["libcosim"]["error"] == "not asked for (--ways)"
+    assert "b libcosim   not measured: not asked for (--ways)" in printed
     assert cli.main(["bench", "--repeat", "0"]) == 2
     assert "--repeat must be >= 1" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+def test_a_ways_child_answers_each_go_with_one_measurement_and_reports_its_failure(fmu_dir, tmp_path):
+    """The child protocol itself (python -m clutch_fmu.studies.bench --child WAY DIR): `ready` after the
+    setup and a warm-up, one JSON line per `go`, the peak memory at end of input; a way that cannot set
+    up answers one error line (naming the missing FMU) and still its peak memory, exit 0."""
+    def child(way: str, folder, lines: str) -> list[dict]:
+        done = subprocess.run([sys.executable, "-m", "clutch_fmu.studies.bench", "--child", way, str(folder)],
+                              input=lines, capture_output=True, text=True, timeout=300, check=False)
+        assert done.returncode == 0, done.stderr[-2000:]
+        return [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
+
+    ready, first, second, peak = child("master", fmu_dir, "go\ngo\n")
+    assert ready["ready"] is True and abs(ready["extra"]["final_position"]) < 0.1e-3
+    for answer in (first, second):
+        assert answer["wall"] > 0 and answer["extra"]["final_position"] == ready["extra"]["final_position"]
+    assert peak["peak_kib"] > 10 * 1024
+    error, peak = child("master", tmp_path, "go\n")
+    assert "TripleStepController.fmu: FMU not found" in error["error"] and peak["peak_kib"] > 0
+
+
+@pytest.mark.slow
 def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path, capsys):
     """`bench --scaling`: the sweep's runs/s on a LocalCluster of 1 and 2 workers, and the parallel
     efficiency computed from them (r2 / 2 r1)."""
@@ -95,6 +147,7 @@ def test_libcosim_refuses_a_plan_that_needs_unit_conversion(fmu_dir):
             time_plan(system.plan, {"position_ref": [(0.0, 0.0)]}, 0.01)
 
 
+@pytest.mark.slow
 def test_a_way_that_fails_is_reported_and_the_others_still_run(tmp_path):
     """The children take their repetitions in turn; one that cannot set up (no FMUs in this folder)
     reports its error once and the rest go on."""

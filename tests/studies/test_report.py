@@ -86,6 +86,7 @@ def test_progress_goes_to_stderr_one_line_per_run(quick):
     }
 
 
+@pytest.mark.slow
 def test_png_links_are_relative_files_and_real_pictures(quick):
     import matplotlib.image as mpimg
 
@@ -143,12 +144,19 @@ def test_default_meets_the_spec_through_the_fmus_and_the_pid_is_worse(quick):
         assert slower or p["steady_state_error_mm"] > d["steady_state_error_mm"], i
 
 
-def test_cli_report_writes_the_quick_report(fmu_dir, tmp_path, capsys):
+@pytest.mark.slow
+def test_cli_report_writes_the_quick_report(fmu_dir, tmp_path, capsys, quick):
     assert cli.main(["report", "--quick", "--out", str(tmp_path / "r"), "--fmus", str(fmu_dir)]) == 0
     captured = capsys.readouterr()
     assert f"wrote {tmp_path / 'r' / 'report.md'}" in captured.out
     assert len([ln for ln in captured.err.splitlines() if PROGRESS.match(ln)]) == 6
     assert (tmp_path / "r" / SCENARIO / "pid" / "results.csv").is_file()
+    # the command's report is the one write_report makes: the same numbers, rows and verdicts
+    text = (tmp_path / "r" / "report.md").read_text(encoding="utf-8")
+    assert section(text, SCENARIO) == section(quick["text"], SCENARIO)
+    for controller in ("default", "pid"):
+        written = (tmp_path / "r" / SCENARIO / controller / "results.csv").read_bytes()
+        assert written == (quick["out"] / SCENARIO / controller / "results.csv").read_bytes(), controller
 
 
 def test_cli_rejects_an_unknown_scenario_or_controller_listing_the_valid_names(fmu_dir, tmp_path, capsys):
@@ -205,6 +213,7 @@ def test_dither_with_sensor_noise_is_measured_not_quoted(quick):
     assert (quick["out"] / "sensor-noise" / "step-0-10-11-0" / "pid" / "figure.png").is_file()
 
 
+@pytest.mark.slow
 def test_full_report_contains_every_scenario_and_controller(fmu_dir, tmp_path):
     """The real thing once (about 25 s): every scenario file gets a section with every controller."""
     with contextlib.redirect_stderr(io.StringIO()):

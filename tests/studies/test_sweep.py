@@ -81,6 +81,7 @@ def grid_runs(tmp_path_factory, fmu_dir):
     return root
 
 
+@pytest.mark.slow
 def test_distributed_table_is_the_serial_table(grid_runs, capsys):
     dask_csv = (grid_runs / "dask" / "results.csv").read_bytes()
     assert dask_csv == (grid_runs / "serial" / "results.csv").read_bytes()
@@ -92,6 +93,7 @@ def test_distributed_table_is_the_serial_table(grid_runs, capsys):
     assert not LIVE_INSTANCES  # the serial sweep freed its cached systems
 
 
+@pytest.mark.slow
 def test_failed_variants_are_rows_and_the_others_finish(grid_runs, fmu_dir):
     rows = read_rows(grid_runs / "serial" / "results.csv")
     failed = [r for r in rows if r["status"] == "error"]
