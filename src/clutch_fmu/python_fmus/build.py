@@ -141,11 +141,14 @@ def entry_module(spec: FmuSpec, package: str | None = None) -> str:
         "sys.path[:] = list(dict.fromkeys(sys.path))\n\n"
         "# One class, defined at the first import; each later execution binds that same class (the\n"
         "# loader leaks a list per class it inspects, and would keep a new class per instance alive).\n"
-        'if "_fmu_class" not in globals():\n'
+        "# Defined again only when the package was imported anew (by this FMU or another one of the\n"
+        "# package): a slave of the old class would register in the old slave_base, where the shim's\n"
+        "# fast calls never look. Bound in the module too: the loader takes the class from there.\n"
+        'if globals().get("_fmu_base") is not _slave_module:\n'
         f"    class {spec.name}(_slave_module.{spec.slave_class}):\n"
         f'        """{spec.description}"""\n\n'
-        f'    globals()["_fmu_class"] = {spec.name}\n'
-        f'{spec.name} = globals()["_fmu_class"]\n'
+        f'    globals()["_fmu_class"], globals()["_fmu_base"] = {spec.name}, _slave_module\n'
+        f'{spec.name} = globals()["{spec.name}"] = globals()["_fmu_class"]\n'
     )
 
 
