@@ -1,11 +1,14 @@
-"""JUnit XML test reports for CI: `write_junit(path, suite_name, cases)`.
+"""JUnit XML reports for CI (`clutch-fmu verify`, the conformance check): `write_junit(path, name, cases)`.
 
     write_junit("out/verify.xml", "checks", [Case("a", "group.a", 0.1), Case("b", "group.b", 0.1, "why")])
+    junit_xml("fmi2-conformance", {"a.fmu": [...], "b.fmu": [...]})   # a testsuite per key
 
-One `<testsuites>` with one `<testsuite>` (tests, failures, errors = 0, skipped = 0, time) holding a
-`<testcase name classname time>` per case; a failing case has a `<failure message="first line">` whose
-text is the whole failure. The XML is built with xml.etree, which escapes markup; characters XML 1.0
-cannot carry at all (control characters, lone surrogates) are written as `\\xNN`/`\\uNNNN` instead.
+One `<testsuites>` (tests, failures, errors = 0, time) with a `<testsuite>` per suite (the same counts
+and skipped) holding a `<testcase name classname time>` per case; a failing case has a
+`<failure message="first line">` whose text is the whole failure, a skipped one a `<skipped
+message=...>`, a passed one with output a `<system-out>`. The XML is built with xml.etree, which escapes
+markup; characters XML 1.0 cannot carry at all (control characters, lone surrogates) are written as
+`\\xNN`/`\\uNNNN` instead.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import math
 import os
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,46 +26,70 @@ _NOT_XML = re.compile("[^\t\n\r\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]"
 
 @dataclass(frozen=True)
 class Case:
-    """One test case: `time` [s] >= 0; `failure` None for a pass, else why it failed (may be multi-line)."""
+    """One test case: `time` [s] >= 0; `failure` None for a pass, else why it failed (may be multi-line);
+    `skipped` the text of a case skipped instead; `message` the failure's or skip's one-line message
+    (default: the first line of its text); `output` a passed case's text (`<system-out>`)."""
 
     name: str
     classname: str
     time: float = 0.0
     failure: str | None = None
+    skipped: str | None = None
+    message: str | None = None
+    output: str | None = None
 
 
-def junit_xml(suite_name: str, cases: Iterable[Case]) -> bytes:
-    """The report as UTF-8 bytes with an XML declaration."""
-    cases = list(cases)
-    for case in cases:
+def junit_xml(name: str, cases: Iterable[Case] | Mapping[str, Iterable[Case]]) -> bytes:
+    """The report as UTF-8 bytes with an XML declaration: `cases` in one testsuite named `name`, or
+    {suite name: its cases} in a testsuite each."""
+    suites = {k: list(v) for k, v in cases.items()} if isinstance(cases, Mapping) else {name: list(cases)}
+    every = [case for items in suites.values() for case in items]
+    for case in every:
         if isinstance(case.time, bool) or not isinstance(case.time, int | float) or not (
             math.isfinite(case.time) and case.time >= 0.0
         ):
             raise ValueError(
                 f"JUnit case '{case.classname}.{case.name}': time must be >= 0 s, got {case.time!r}"
             )
-    failures = sum(case.failure is not None for case in cases)
-    total = sum(case.time for case in cases)
-    counts = {"tests": str(len(cases)), "failures": str(failures), "errors": "0", "time": _seconds(total)}
-    root = ET.Element("testsuites", {"name": _text(suite_name), **counts})
-    suite = ET.SubElement(root, "testsuite", {"name": _text(suite_name), **counts, "skipped": "0"})
-    for case in cases:
-        element = ET.SubElement(
-            suite,
-            "testcase",
-            {"name": _text(case.name), "classname": _text(case.classname), "time": _seconds(case.time)},
-        )
-        if case.failure is not None:
-            text = _text(case.failure)
-            failure = ET.SubElement(element, "failure", {"message": text.splitlines()[0] if text else ""})
-            failure.text = text
+    root = ET.Element("testsuites", {"name": _text(name), **_counts(every)})
+    for suite_name, items in suites.items():
+        suite = ET.SubElement(root, "testsuite", {
+            "name": _text(suite_name), **_counts(items),
+            "skipped": str(sum(case.skipped is not None for case in items))})
+        for case in items:
+            _testcase(suite, case)
     tree = ET.ElementTree(root)
     ET.indent(tree)
     return ET.tostring(root, encoding="utf-8", xml_declaration=True) + b"\n"
 
 
-def write_junit(path: str | Path, suite_name: str, cases: Iterable[Case]) -> Path:
-    """Write the report to `path` (parent folders created; replaced atomically); return the path."""
+def _counts(cases: list[Case]) -> dict[str, str]:
+    failures = sum(case.failure is not None for case in cases)
+    total = sum(case.time for case in cases)
+    return {"tests": str(len(cases)), "failures": str(failures), "errors": "0", "time": _seconds(total)}
+
+
+def _testcase(suite: ET.Element, case: Case) -> None:
+    element = ET.SubElement(
+        suite,
+        "testcase",
+        {"name": _text(case.name), "classname": _text(case.classname), "time": _seconds(case.time)},
+    )
+    if case.failure is None and case.skipped is None:
+        if case.output:
+            ET.SubElement(element, "system-out").text = _text(case.output)
+        return
+    tag, text = ("failure", case.failure) if case.failure is not None else ("skipped", case.skipped)
+    text = _text(text)
+    message = _text(case.message) if case.message is not None else (text.splitlines()[0] if text else "")
+    ET.SubElement(element, tag, {"message": message}).text = text
+
+
+def write_junit(
+    path: str | Path, suite_name: str, cases: Iterable[Case] | Mapping[str, Iterable[Case]]
+) -> Path:
+    """Write the report (`junit_xml`) to `path` (parent folders created; replaced atomically); return
+    the path."""
     path = Path(path)
     data = junit_xml(suite_name, cases)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -48,11 +48,13 @@ import argparse
 from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from xml.etree.ElementTree import Element, SubElement, tostring
 
+from ..junit import Case, write_junit
 from .dynamic import CHILD_TIMEOUT, check_dynamic
 from .findings import Finding, failures
 from .static import check_static
+
+JUNIT_NAME = "fmi2-conformance"
 
 
 def check_fmu(
@@ -95,31 +97,20 @@ def check_fmus(paths: Iterable[str | Path], jobs: int = 1, **options) -> list[Fi
     return [f for result in results for f in result]
 
 
-def junit_xml(findings: Iterable[Finding]) -> bytes:
-    """A JUnit XML report: a testsuite per FMU, a testcase per finding."""
-    by_fmu: dict[Path, list[Finding]] = {}
+def junit_cases(findings: Iterable[Finding]) -> dict[str, list[Case]]:
+    """The findings as JUnit cases (`cosim.junit`), a testsuite per FMU: a case per finding, a waived
+    failure skipped, a failed one a failure."""
+    suites: dict[str, list[Case]] = {}
     for f in findings:
-        by_fmu.setdefault(f.fmu, []).append(f)
-    root = Element("testsuites", name="fmi2-conformance")
-    for fmu, items in by_fmu.items():
-        suite = SubElement(
-            root,
-            "testsuite",
-            name=str(fmu),
-            tests=str(len(items)),
-            failures=str(len(failures(items))),
-            skipped=str(sum(1 for f in items if f.waiver)),
-        )
-        for f in items:
-            case = SubElement(suite, "testcase", classname=fmu.stem, name=f"{f.rule} [{f.element}]")
-            if f.waiver:
-                SubElement(case, "skipped", message=f"waived: {f.waiver}").text = f.line()
-            elif f.passed:
-                if f.message:
-                    SubElement(case, "system-out").text = f.message
-            else:
-                SubElement(case, "failure", message=f.message or f.rule).text = f.line()
-    return tostring(root, encoding="utf-8", xml_declaration=True)
+        name = f"{f.rule} [{f.element}]"
+        if f.waiver:
+            case = Case(name, f.fmu.stem, skipped=f.line(), message=f"waived: {f.waiver}")
+        elif f.passed:
+            case = Case(name, f.fmu.stem, output=f.message or None)
+        else:
+            case = Case(name, f.fmu.stem, failure=f.line(), message=f.message or f.rule)
+        suites.setdefault(str(f.fmu), []).append(case)
+    return suites
 
 
 def summary_table(findings: list[Finding], paths: list[Path]) -> str:
@@ -233,7 +224,7 @@ def run_check(args: argparse.Namespace) -> int:
     print(summary_table(findings, [Path(p) for p in paths]))
     junit = getattr(args, "junit", None)
     if junit:
-        Path(junit).write_bytes(junit_xml(findings))
+        write_junit(junit, JUNIT_NAME, junit_cases(findings))
     return 1 if failures(findings) else 0
 
 

@@ -33,9 +33,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import subprocess
-import sys
 import tempfile
 import warnings
 from collections.abc import Iterable
@@ -44,6 +41,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from ..fmi.description import DescriptionError, model_description
+from .child import run_module
 
 RULE = "cross-check-reference"
 MAX_CSV_BYTES = 1_000_000  # cross-check rules, appendix B
@@ -124,12 +124,10 @@ class Interface:
 
     @classmethod
     def of(cls, fmu: str | Path) -> Interface:
-        from fmpy import read_model_description
-
         try:
-            md = read_model_description(str(fmu), validate=False)
-        except Exception as exc:
-            raise CrossCheckError(f"{fmu}: cannot read modelDescription.xml: {exc}") from None
+            md = model_description(Path(fmu))
+        except DescriptionError as exc:
+            raise CrossCheckError(f"{fmu}: cannot read modelDescription.xml: {exc.cause}") from None
         variables = md.modelVariables
         return cls(tuple(v.name for v in variables if v.causality == "input"),
                    tuple(v.name for v in variables if v.causality == "output"),
@@ -228,27 +226,22 @@ def simulate(fmu: str | Path, experiment: Experiment, inputs: np.ndarray | None,
     fmu = Path(fmu).resolve()
     with tempfile.TemporaryDirectory(prefix="cosim-crosscheck-") as tmp:
         result_file, input_file = Path(tmp) / "result.npy", Path(tmp) / "input.npy"
-        cmd = [sys.executable, "-X", "faulthandler", "-m", "cosim.conformance.crosscheck",
-               str(fmu), str(result_file),
-               "--start", repr(experiment.start_time), "--stop", repr(experiment.stop_time),
-               "--step", repr(experiment.step_size), "--rel-tol", repr(experiment.rel_tol),
-               "--outputs", ",".join(outputs)]
+        args = [str(fmu), str(result_file),
+                "--start", repr(experiment.start_time), "--stop", repr(experiment.stop_time),
+                "--step", repr(experiment.step_size), "--rel-tol", repr(experiment.rel_tol),
+                "--outputs", ",".join(outputs)]
         if inputs is not None:
             np.save(input_file, np.asarray(inputs), allow_pickle=False)
-            cmd += ["--input", str(input_file)]
-        env = dict(os.environ)
-        root = str(Path(__file__).resolve().parents[2])
-        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, errors="replace", env=env, cwd=tmp,
-                                  timeout=timeout)
-        except subprocess.TimeoutExpired:
-            raise SimulationFailed(f"{fmu}: the simulation did not finish within {timeout:g} s") from None
-        if proc.returncode != 0 or not result_file.is_file():
+            args += ["--input", str(input_file)]
+        child = run_module("cosim.conformance.crosscheck", args, timeout, cwd=Path(tmp))
+        if child.returncode is None:
+            raise SimulationFailed(f"{fmu}: the simulation did not finish within {timeout:g} s")
+        if child.returncode != 0 or not result_file.is_file():
             # the FMU's own messages (fmpy's logger prints them) and the last line of the traceback
-            logged = [ln.strip() for ln in proc.stdout.splitlines() if ln.startswith(("[ERROR]", "[FATAL]"))]
-            tail = " | ".join([*logged[-3:], *proc.stderr.strip().splitlines()[-1:]])
-            why = f"exit status {proc.returncode}" if proc.returncode >= 0 else f"signal {-proc.returncode}"
+            logged = [ln.strip() for ln in child.stdout.splitlines() if ln.startswith(("[ERROR]", "[FATAL]"))]
+            tail = " | ".join([*logged[-3:], *child.stderr.strip().splitlines()[-1:]])
+            code = child.returncode
+            why = f"exit status {code}" if code >= 0 else f"signal {-code}"
             raise SimulationFailed(f"{fmu}: the simulation failed ({why}): {tail or 'no error output'}")
         return np.load(result_file, allow_pickle=False)
 

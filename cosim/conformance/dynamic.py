@@ -1,11 +1,12 @@
 """Dynamic conformance rules of an FMI 2.0 co-simulation FMU: its binary driven through fmpy's FMU2Slave.
 
-The FMU is extracted with `cosim.ssp.archive.safe_extract`; every instance logs through
-`cosim.master.fmilog.routed_callbacks` (its messages are kept for the findings, its sink is released when it
-is freed). One library handle stays loaded for the whole check, so instances are made and freed on a
-loaded library, as a master does.
+The FMU is extracted with `cosim.ssp.archive.safe_extract` and its description read with
+`cosim.fmi.description`; every instance is a `cosim.fmi.instance.Instance` (its messages are kept for
+the findings, its log sink is released when it is freed). One library handle stays loaded for the whole
+check, so instances are made and freed on a loaded library, as a master does.
 
-`check_dynamic` runs the steps below in a child process (`python -m cosim.conformance.dynamic`): a
+`check_dynamic` runs the steps below in a child process (`python -m cosim.conformance.dynamic`, through
+`cosim.conformance.child`): a
 crash or a hang of the FMU then becomes a finding of the step it happened in instead of ending the
 checker, and the remaining steps run in a fresh process. Steps report through a JSON-lines file. An
 fmi2Fatal status also ends the process (FMI 2.0: after fmi2Fatal no function of the FMU may be
@@ -21,21 +22,17 @@ interpreter, like pythonfmu's).
 from __future__ import annotations
 
 import argparse
-import collections
 import gc
 import json
 import math
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 from collections.abc import Callable
 from ctypes import CDLL, byref, c_size_t
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from fmpy import read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2Boolean,
@@ -46,11 +43,12 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
-from ..master.fmilog import release, routed_callbacks
-from ..master.step_calls import STATUS_NAMES
+from ..fmi.description import binary_member, model_description
+from ..fmi.instance import Instance, new_slave
+from ..fmi.status import ERROR, OK, WARNING, status_name
 from ..ssp.archive import safe_extract
+from .child import exit_reason, run_module, stderr_summary
 
-OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 STEPS_PER_RUN = 10
 CYCLES, WARM_UP = 100, 10
 # no-leak: what an instantiate/free cycle may leave behind, on average over CYCLES cycles (a
@@ -140,45 +138,25 @@ ELEMENTS = {  # the element a finding of the rule names when no single call is t
 Emit = Callable[..., None]
 
 
-def status_name(status: int) -> str:
-    return STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else f"status {status}"
-
-
 class FatalStatus(Exception):
     """An FMU call returned fmi2Fatal: nothing more may be called in this process."""
 
 
-class Instance:
-    """One instance on an FMU2Slave of the target; `call` returns the status, never raises."""
+class CheckedInstance(Instance):
+    """An instance of the target under check: `call` returns the status, never raises."""
 
     def __init__(self, target: Target, slave: FMU2Slave, name: str):
-        self.target, self.slave, self.name = target, slave, name
-        self.log: collections.deque[str] = collections.deque(maxlen=6)
-        self.callbacks, self._key = routed_callbacks(self._on_log)
-        self.freed = False
-        self.fatal = False
-        slave.instanceName = name
+        self.target = target
         try:
-            slave.instantiate(callbacks=self.callbacks, loggingOn=False)
-        except Exception:
-            release(self._key)
-            self.freed = True
+            super().__init__(slave, name, owns_library=slave is not target.anchor)
+        except RuntimeError:
             raise RuntimeError(f"fmi2Instantiate returned NULL{self.detail()}") from None
 
-    def _on_log(self, status: int, category: str, message: str) -> None:
-        self.log.append(f"[{status_name(status)}] {message}")
-
     def detail(self) -> str:
-        return f" (FMU log: {' | '.join(list(self.log)[-2:])})" if self.log else ""
+        return f" (FMU log: {' | '.join(self.log_lines()[-2:])})" if self.log else ""
 
     def call(self, function: str, *args) -> int:
-        try:
-            status = getattr(self.slave, function)(self.slave.component, *args)
-        except FMICallException as exc:
-            status = exc.status
-        if status == FATAL:
-            self.fatal = True
-        return int(status)
+        return self.status(function, *args)
 
     def init(self, inputs: bool = True) -> tuple[str, int]:
         """setupExperiment, enter, (inputs), exit: the first call not OK/Warning and its status, or
@@ -224,17 +202,6 @@ class Instance:
     def step(self, time: float, size: float) -> int:
         return self.call("fmi2DoStep", time, size, 1)
 
-    def free(self) -> None:
-        """fmi2FreeInstance (not after fmi2Fatal: the FMU may not be called any more)."""
-        if self.freed:
-            return
-        self.freed = True
-        try:
-            if not self.fatal:
-                self.slave.fmi2FreeInstance(self.slave.component)
-        finally:
-            release(self._key)
-
 
 class Target:
     """The extracted FMU: its interface from the model description and one loaded library."""
@@ -242,11 +209,11 @@ class Target:
     def __init__(self, fmu: Path, workdir: Path):
         self.fmu = Path(fmu)
         self.directory = safe_extract(self.fmu, Path(workdir) / "fmu")
-        md = read_model_description(str(self.directory / "modelDescription.xml"), validate=False)
+        md = model_description(self.directory, origin=self.fmu)
         self.md = md
         self.cs = md.coSimulation
         self.identifier = self.cs.modelIdentifier
-        self.library = self.directory / "binaries" / "linux64" / f"{self.identifier}.so"
+        self.library = self.directory / binary_member(self.identifier)
         experiment = md.defaultExperiment
         self.step_size = float(experiment.stepSize) if experiment and experiment.stepSize else 1e-3
         self.start_time = float(experiment.startTime) if experiment and experiment.startTime else 0.0
@@ -274,17 +241,12 @@ class Target:
             self.anchor = self.slave()
 
     def slave(self) -> FMU2Slave:
-        return FMU2Slave(
-            guid=self.md.guid,
-            unzipDirectory=str(self.directory),
-            modelIdentifier=self.identifier,
-            instanceName="conformance",
-        )
+        return new_slave(self.md, self.directory, "conformance")
 
-    def instance(self, name: str, own_library: bool = False) -> Instance:
+    def instance(self, name: str, own_library: bool = False) -> CheckedInstance:
         """An instance on the anchor library (one at a time) or, `own_library`, on its own FMU2Slave."""
         self.load()
-        return Instance(self, self.slave() if own_library else self.anchor, name)
+        return CheckedInstance(self, self.slave() if own_library else self.anchor, name)
 
     def close(self) -> None:
         if self.anchor is not None:
@@ -319,7 +281,7 @@ def _max_difference(a: list[list[float]], b: list[list[float]]) -> float:
 
 # -- the steps --------------------------------------------------------------------------------------
 def step_binary_interface(t: Target, emit: Emit) -> bool:
-    element = f"binaries/linux64/{t.identifier}.so"
+    element = binary_member(t.identifier)
     if not t.library.is_file():
         emit(element, "binary-interface", "the FMU has no linux64 binary", False)
         return False
@@ -430,7 +392,7 @@ def step_instantiate_free(t: Target, emit: Emit) -> None:
 
     def cycle() -> None:
         nonlocal done
-        Instance(t, t.anchor, f"cycle{done + 1}").free()
+        CheckedInstance(t, t.anchor, f"cycle{done + 1}").free()
         done += 1
 
     try:
@@ -469,7 +431,7 @@ def leak_verdict(values: dict[str, float], limits: dict[str, float]) -> tuple[bo
 
 
 def _probe(
-    t: Target, emit: Emit, rule: str, initialize: bool, action: Callable[[Instance], int], what: str
+    t: Target, emit: Emit, rule: str, initialize: bool, action: Callable[[CheckedInstance], int], what: str
 ) -> None:
     element = ELEMENTS[rule]
     try:
@@ -497,7 +459,7 @@ def _probe(
 
 
 # the calls in a wrong state or with wrong arguments: rule -> (initialize first, the call, what it is)
-PROBES: dict[str, tuple[bool, Callable[[Target, Instance], int], Callable[[Target], str]]] = {
+PROBES: dict[str, tuple[bool, Callable[[Target, CheckedInstance], int], Callable[[Target], str]]] = {
     "wrong-state-doStep": (
         False,
         lambda t, i: i.step(t.start_time, t.step_size),
@@ -533,7 +495,7 @@ def probe_step(rule: str) -> Callable[[Target, Emit], None]:
     return step
 
 
-def _run(inst: Instance, t: Target, time: float, steps: int) -> tuple[str, list[list[float]]]:
+def _run(inst: CheckedInstance, t: Target, time: float, steps: int) -> tuple[str, list[list[float]]]:
     """`steps` steps from `time` with the excitation inputs; the Real outputs after each, or the failing
     call with its status as the first element."""
     rows = []
@@ -553,122 +515,160 @@ def _run(inst: Instance, t: Target, time: float, steps: int) -> tuple[str, list[
     return "", rows
 
 
+IDENTITY, SERIALIZE = "fmu-state-identity", "fmu-state-serialize"
+STATE_BEFORE, STATE_AFTER = 3, 4  # steps before the state is saved, steps after it
+
+
 def step_fmu_state(t: Target, emit: Emit) -> None:
-    identity, serialize = "fmu-state-identity", "fmu-state-serialize"
+    """Save, step, restore, step the same: identical outputs; then the same through a serialized state
+    in a second instance."""
     if not t.cs.canGetAndSetFMUstate:
-        emit(ELEMENTS[identity], identity, "not applicable: canGetAndSetFMUstate=false", True)
-        emit(ELEMENTS[serialize], serialize, "not applicable: canGetAndSetFMUstate=false", True)
+        for rule in (IDENTITY, SERIALIZE):
+            emit(ELEMENTS[rule], rule, "not applicable: canGetAndSetFMUstate=false", True)
         return
-    before, after = 3, 4
-    insts: list[Instance] = []
+    insts: list[CheckedInstance] = []
     state, copy = fmi2FMUstate(), fmi2FMUstate()
     try:
         a = t.instance("state-a")
         insts.append(a)
-        if not a.init_or_report(emit, identity):
-            emit(ELEMENTS[serialize], serialize, "not checked: initialization failed", False)
+        saved = _check_state_identity(t, emit, a, state)
+        if saved is None:
             return
-        problem, _ = _run(a, t, t.start_time, before)
-        saved_time = t.start_time + before * t.step_size
-        _status, at_save = a.get_reals(t.real_outputs)
-        if not problem and (status := a.call("fmi2GetFMUstate", byref(state))) > WARNING:
-            problem = f"fmi2GetFMUstate returned {status_name(status)}{a.detail()}"
-        if problem:
-            emit(ELEMENTS[identity], identity, f"not checked: {problem}", False)
-            emit(ELEMENTS[serialize], serialize, "not checked: no FMU state", False)
-            return
-        problem, first = _run(a, t, saved_time, after)
-        if not problem and (status := a.call("fmi2SetFMUstate", state)) > WARNING:
-            problem = f"fmi2SetFMUstate returned {status_name(status)}{a.detail()}"
-        restored: list[float] = []
-        if not problem:
-            _status, restored = a.get_reals(t.real_outputs)
-            problem, second = _run(a, t, saved_time, after)
-        if problem:
-            emit(ELEMENTS[identity], identity, problem, False)
-        elif not _same(restored, at_save):
-            emit(
-                ELEMENTS[identity],
-                identity,
-                f"after fmi2SetFMUstate the outputs are {restored}, at the save they were {at_save}",
-                False,
-            )
-        elif not all(_same(x, y) for x, y in zip(first, second, strict=True)):
-            emit(
-                ELEMENTS[identity],
-                identity,
-                f"save, {after} steps, restore, the same {after} steps: the outputs "
-                f"differ by up to {_max_difference(first, second):.3g}",
-                False,
-            )
-        else:
-            moved = not _same(first[-1], at_save) if first and t.real_outputs else False
-            emit(
-                ELEMENTS[identity],
-                identity,
-                f"save at t = {saved_time:g} s, {after} steps, restore, the same {after} steps: "
-                f"{len(t.real_outputs)} Real outputs identical bit for bit"
-                + ("" if moved else " (they did not change over the steps: a weak check)"),
-                True,
-            )
-
         if not t.cs.canSerializeFMUstate:
-            emit(ELEMENTS[serialize], serialize, "not applicable: canSerializeFMUstate=false", True)
+            emit(ELEMENTS[SERIALIZE], SERIALIZE, "not applicable: canSerializeFMUstate=false", True)
             return
-        size = c_size_t()
-        problem = ""
-        if (status := a.call("fmi2SerializedFMUstateSize", state, byref(size))) > WARNING:
-            problem = f"fmi2SerializedFMUstateSize returned {status_name(status)}"
-        else:
-            buffer = (fmi2Byte * size.value)()
-            if (status := a.call("fmi2SerializeFMUstate", state, buffer, size)) > WARNING:
-                problem = f"fmi2SerializeFMUstate returned {status_name(status)}"
-        if problem:
-            emit(ELEMENTS[serialize], serialize, problem + a.detail(), False)
-            return
-        blob = bytes(buffer)
-        b = t.instance("state-b", own_library=True)
-        insts.append(b)
-        if not b.init_or_report(emit, serialize, "a second instance: "):
-            return
-        data = (fmi2Byte * len(blob)).from_buffer_copy(blob)
-        if (status := b.call("fmi2DeSerializeFMUstate", data, len(blob), byref(copy))) > WARNING:
-            problem = f"fmi2DeSerializeFMUstate returned {status_name(status)}{b.detail()}"
-        elif (status := b.call("fmi2SetFMUstate", copy)) > WARNING:
-            problem = f"fmi2SetFMUstate of the deserialized state returned {status_name(status)}{b.detail()}"
-        third: list[list[float]] = []
-        if not problem:
-            problem, third = _run(b, t, saved_time, after)
-        if problem:
-            emit(ELEMENTS[serialize], serialize, problem, False)
-        elif not all(_same(x, y) for x, y in zip(first, third, strict=True)) or len(third) != len(first):
-            emit(
-                ELEMENTS[serialize],
-                serialize,
-                f"a second instance after deserializing the {len(blob)}-byte state "
-                f"differs from the original by up to "
-                f"{_max_difference(first, third):.3g}",
-                False,
-            )
-        else:
-            emit(
-                ELEMENTS[serialize],
-                serialize,
-                f"serialized ({len(blob)} bytes), deserialized into a second "
-                f"instance: the same {after} steps, identical bit for bit",
-                True,
-            )
+        _check_state_serialize(t, emit, a, state, copy, insts, *saved)
     finally:
-        for inst, st in zip(insts, (state, copy), strict=False):
-            if st.value and not inst.fatal and not inst.freed:
-                inst.call("fmi2FreeFMUstate", byref(st))
-        fatal = any(inst.fatal for inst in insts)
-        for inst in insts:
-            inst.free()
-            if inst.slave is not t.anchor:
-                inst.slave.freeLibrary()
-        if fatal:
-            raise FatalStatus
+        _free_with_states(insts, (state, copy))
+
+
+def _check_state_identity(
+    t: Target, emit: Emit, a: CheckedInstance, state: fmi2FMUstate
+) -> tuple[float, list[list[float]]] | None:
+    """Rule fmu-state-identity on instance `a`; (the time of the save, the outputs of the steps after
+    it) for the serialize rule, or None if no state could be saved (both rules then reported)."""
+    if not a.init_or_report(emit, IDENTITY):
+        emit(ELEMENTS[SERIALIZE], SERIALIZE, "not checked: initialization failed", False)
+        return None
+    after = STATE_AFTER
+    problem, _ = _run(a, t, t.start_time, STATE_BEFORE)
+    saved_time = t.start_time + STATE_BEFORE * t.step_size
+    _status, at_save = a.get_reals(t.real_outputs)
+    if not problem and (status := a.call("fmi2GetFMUstate", byref(state))) > WARNING:
+        problem = f"fmi2GetFMUstate returned {status_name(status)}{a.detail()}"
+    if problem:
+        emit(ELEMENTS[IDENTITY], IDENTITY, f"not checked: {problem}", False)
+        emit(ELEMENTS[SERIALIZE], SERIALIZE, "not checked: no FMU state", False)
+        return None
+    problem, first = _run(a, t, saved_time, after)
+    if not problem and (status := a.call("fmi2SetFMUstate", state)) > WARNING:
+        problem = f"fmi2SetFMUstate returned {status_name(status)}{a.detail()}"
+    restored: list[float] = []
+    if not problem:
+        _status, restored = a.get_reals(t.real_outputs)
+        problem, second = _run(a, t, saved_time, after)
+    if problem:
+        emit(ELEMENTS[IDENTITY], IDENTITY, problem, False)
+    elif not _same(restored, at_save):
+        emit(
+            ELEMENTS[IDENTITY],
+            IDENTITY,
+            f"after fmi2SetFMUstate the outputs are {restored}, at the save they were {at_save}",
+            False,
+        )
+    elif not all(_same(x, y) for x, y in zip(first, second, strict=True)):
+        emit(
+            ELEMENTS[IDENTITY],
+            IDENTITY,
+            f"save, {after} steps, restore, the same {after} steps: the outputs "
+            f"differ by up to {_max_difference(first, second):.3g}",
+            False,
+        )
+    else:
+        moved = not _same(first[-1], at_save) if first and t.real_outputs else False
+        emit(
+            ELEMENTS[IDENTITY],
+            IDENTITY,
+            f"save at t = {saved_time:g} s, {after} steps, restore, the same {after} steps: "
+            f"{len(t.real_outputs)} Real outputs identical bit for bit"
+            + ("" if moved else " (they did not change over the steps: a weak check)"),
+            True,
+        )
+    return saved_time, first
+
+
+def _serialized(a: CheckedInstance, state: fmi2FMUstate) -> tuple[bytes, str]:
+    """(the serialized state, "") or (b"", the failing call and its status)."""
+    size = c_size_t()
+    if (status := a.call("fmi2SerializedFMUstateSize", state, byref(size))) > WARNING:
+        return b"", f"fmi2SerializedFMUstateSize returned {status_name(status)}"
+    buffer = (fmi2Byte * size.value)()
+    if (status := a.call("fmi2SerializeFMUstate", state, buffer, size)) > WARNING:
+        return b"", f"fmi2SerializeFMUstate returned {status_name(status)}"
+    return bytes(buffer), ""
+
+
+def _check_state_serialize(
+    t: Target,
+    emit: Emit,
+    a: CheckedInstance,
+    state: fmi2FMUstate,
+    copy: fmi2FMUstate,
+    insts: list[CheckedInstance],
+    saved_time: float,
+    first: list[list[float]],
+) -> None:
+    """Rule fmu-state-serialize: `a`'s saved state serialized, deserialized into a second instance (on
+    its own library, appended to `insts`) and stepped as `a` was after the save (outputs `first`)."""
+    after = STATE_AFTER
+    blob, problem = _serialized(a, state)
+    if problem:
+        emit(ELEMENTS[SERIALIZE], SERIALIZE, problem + a.detail(), False)
+        return
+    b = t.instance("state-b", own_library=True)
+    insts.append(b)
+    if not b.init_or_report(emit, SERIALIZE, "a second instance: "):
+        return
+    data = (fmi2Byte * len(blob)).from_buffer_copy(blob)
+    if (status := b.call("fmi2DeSerializeFMUstate", data, len(blob), byref(copy))) > WARNING:
+        problem = f"fmi2DeSerializeFMUstate returned {status_name(status)}{b.detail()}"
+    elif (status := b.call("fmi2SetFMUstate", copy)) > WARNING:
+        problem = f"fmi2SetFMUstate of the deserialized state returned {status_name(status)}{b.detail()}"
+    third: list[list[float]] = []
+    if not problem:
+        problem, third = _run(b, t, saved_time, after)
+    if problem:
+        emit(ELEMENTS[SERIALIZE], SERIALIZE, problem, False)
+    elif not all(_same(x, y) for x, y in zip(first, third, strict=True)) or len(third) != len(first):
+        emit(
+            ELEMENTS[SERIALIZE],
+            SERIALIZE,
+            f"a second instance after deserializing the {len(blob)}-byte state "
+            f"differs from the original by up to "
+            f"{_max_difference(first, third):.3g}",
+            False,
+        )
+    else:
+        emit(
+            ELEMENTS[SERIALIZE],
+            SERIALIZE,
+            f"serialized ({len(blob)} bytes), deserialized into a second "
+            f"instance: the same {after} steps, identical bit for bit",
+            True,
+        )
+
+
+def _free_with_states(insts: list[CheckedInstance], states: tuple[fmi2FMUstate, ...]) -> None:
+    """Free each instance's FMU state (the i-th instance holds the i-th state), then the instances;
+    FatalStatus if one returned fmi2Fatal."""
+    for inst, st in zip(insts, states, strict=False):
+        if st.value and not inst.fatal and not inst.freed:
+            inst.call("fmi2FreeFMUstate", byref(st))
+    fatal = any(inst.fatal for inst in insts)
+    for inst in insts:
+        inst.free()
+    if fatal:
+        raise FatalStatus
 
 
 STEP_FUNCTIONS: dict[str, Callable[[Target, Emit], object]] = {
@@ -732,113 +732,89 @@ def check_dynamic(fmu: Path, emit: Emit, timeout: float = CHILD_TIMEOUT, isolate
     fmu = Path(fmu).resolve()
     with tempfile.TemporaryDirectory(prefix="cosim-check-") as tmp:
         if not isolate:
-            ran: set[str] = set()
-            outcome = run_steps(fmu, Path(tmp), emit, progress=lambda step, event: ran.add(step))
-            if outcome == "fatal":  # FMI 2.0: nothing may be called after fmi2Fatal, in this process
-                for step in (s for s in STEPS if s not in ran):
-                    for rule in STEPS[step]:
-                        emit(
-                            ELEMENTS.get(rule, step),
-                            rule,
-                            "not checked: an earlier call returned fmi2Fatal "
-                            "(check in a child process to run it)",
-                            False,
-                        )
+            _check_in_process(fmu, Path(tmp), emit)
             return
         done: set[str] = set()
         for attempt in range(len(STEPS)):
-            results = Path(tmp) / f"results{attempt}.jsonl"
-            workdir = Path(tmp) / f"run{attempt}"
-            env = dict(os.environ)
-            root = str(Path(__file__).resolve().parents[2])
-            env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-            cmd = [
-                sys.executable,
-                "-X",
-                "faulthandler",
-                "-m",
-                "cosim.conformance.dynamic",
-                str(fmu),
-                str(results),
-                str(workdir),
-                "--skip",
-                ",".join(sorted(done)),
-            ]
-            try:
-                proc = subprocess.run(
-                    cmd, capture_output=True, text=True, errors="replace", env=env, timeout=timeout
-                )
-                returncode, output = proc.returncode, proc.stderr
-            except subprocess.TimeoutExpired as exc:
-                returncode = None
-                output = (
-                    exc.stderr.decode("utf-8", "replace")
-                    if isinstance(exc.stderr, bytes)
-                    else (exc.stderr or "")
-                )
-            current, ended, reported, outcome = None, set(), set(), None
-            for line in results.read_text().splitlines() if results.is_file() else []:
-                record = json.loads(line)
-                if "finding" in record:
-                    emit(*record["finding"], record.get("values"))
-                    reported.add(record["finding"][1])
-                elif record.get("event") == "start":
-                    current = record["step"]
-                elif record.get("event") == "end":
-                    ended.add(record["step"])
-                    current = None
-                elif record.get("event") in ("complete", "fatal", "stopped"):
-                    outcome = record["event"]
-            done |= ended
-            if outcome in ("complete", "stopped"):
-                tail = _stderr_summary(output)
+            if _check_in_child(fmu, Path(tmp), attempt, done, emit, timeout):
+                return
+
+
+def _check_in_process(fmu: Path, workdir: Path, emit: Emit) -> None:
+    """The steps in this process; after an fmi2Fatal the steps not run are reported as not checked."""
+    ran: set[str] = set()
+    outcome = run_steps(fmu, workdir, emit, progress=lambda step, event: ran.add(step))
+    if outcome == "fatal":  # FMI 2.0: nothing may be called after fmi2Fatal, in this process
+        for step in (s for s in STEPS if s not in ran):
+            for rule in STEPS[step]:
                 emit(
-                    "process exit",
-                    "clean-exit",
-                    "the host process exited with status 0"
-                    if returncode == 0
-                    else f"the host process failed at exit ({_exit_reason(returncode, timeout)})"
-                    + (f" (stderr: {tail})" if tail else ""),
-                    returncode == 0,
+                    ELEMENTS.get(rule, step),
+                    rule,
+                    "not checked: an earlier call returned fmi2Fatal "
+                    "(check in a child process to run it)",
+                    False,
                 )
-                return
-            if outcome != "fatal":  # the process died or hung in `current`
-                why = _exit_reason(returncode, timeout)
-                tail = _stderr_summary(output)
-                step = current or next(s for s in STEPS if s not in done)
-                for rule in STEPS[step]:
-                    if rule not in reported:
-                        emit(
-                            ELEMENTS.get(rule, step),
-                            rule,
-                            f"{why} in step {step}" + (f" (stderr: {tail})" if tail else ""),
-                            False,
-                        )
-                done.add(step)
-            if all(step in done for step in STEPS):
-                return
 
 
-def _stderr_summary(text: str) -> str:
-    """The gist of a dying child's stderr: faulthandler's fatal error and innermost frames, or the last
-    lines."""
-    lines = [line.strip() for line in text.strip().splitlines() if line.strip()]
-    fatal = next((line for line in lines if line.startswith("Fatal Python error")), None)
-    if fatal is None:
-        return " | ".join(lines[-3:])
-    frames = [line for line in lines if line.startswith("File ")][:2]
-    return "; ".join([fatal, *(f"in {frame[5:]}" for frame in frames)])
+@dataclass
+class _Attempt:
+    """What one child reported through its results file."""
+
+    current: str | None = None  # the step it was in when it ended (None: between steps)
+    ended: set[str] = field(default_factory=set)  # the steps it finished
+    reported: set[str] = field(default_factory=set)  # the rules it reported
+    outcome: str | None = None  # complete | fatal | stopped, None if it died
 
 
-def _exit_reason(returncode: int | None, timeout: float) -> str:
-    if returncode is None:
-        return f"the FMU hung: no result within {timeout:g} s"
-    if returncode < 0:
-        try:
-            return f"the host process crashed ({signal.Signals(-returncode).name})"
-        except ValueError:
-            return f"the host process was killed by signal {-returncode}"
-    return f"the host process exited with status {returncode}"
+def _check_in_child(fmu: Path, tmp: Path, attempt: int, done: set[str], emit: Emit, timeout: float) -> bool:
+    """One child runs the steps not `done` (updated); True when nothing is left to run."""
+    results = tmp / f"results{attempt}.jsonl"
+    child = run_module(
+        "cosim.conformance.dynamic",
+        [str(fmu), str(results), str(tmp / f"run{attempt}"), "--skip", ",".join(sorted(done))],
+        timeout,
+    )
+    seen = _read_results(results, emit)
+    done |= seen.ended
+    tail = stderr_summary(child.stderr)
+    stderr = f" (stderr: {tail})" if tail else ""
+    if seen.outcome in ("complete", "stopped"):
+        clean = child.returncode == 0
+        emit(
+            "process exit",
+            "clean-exit",
+            "the host process exited with status 0"
+            if clean
+            else f"the host process failed at exit ({exit_reason(child.returncode, timeout)})" + stderr,
+            clean,
+        )
+        return True
+    if seen.outcome != "fatal":  # the process died or hung in `current`
+        why = exit_reason(child.returncode, timeout)
+        step = seen.current or next(s for s in STEPS if s not in done)
+        for rule in STEPS[step]:
+            if rule not in seen.reported:
+                emit(ELEMENTS.get(rule, step), rule, f"{why} in step {step}" + stderr, False)
+        done.add(step)
+    return all(step in done for step in STEPS)
+
+
+def _read_results(results: Path, emit: Emit) -> _Attempt:
+    """Emit the findings a child wrote and say how far it got."""
+    seen = _Attempt()
+    for line in results.read_text().splitlines() if results.is_file() else []:
+        record = json.loads(line)
+        if "finding" in record:
+            emit(*record["finding"], record.get("values"))
+            seen.reported.add(record["finding"][1])
+        elif record.get("event") == "start":
+            seen.current = record["step"]
+        elif record.get("event") == "end":
+            seen.ended.add(record["step"])
+            seen.current = None
+        elif record.get("event") in ("complete", "fatal", "stopped"):
+            seen.outcome = record["event"]
+    return seen
 
 
 def _child(argv: list[str] | None = None) -> int:

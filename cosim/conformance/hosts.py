@@ -5,6 +5,12 @@
     comparison.differences   # host -> output -> max |host - fmpy| over the time grid
     comparison.agree()       # fmpy and every other host ran and agree to `TOLERANCE` (1e-9)
 
+A library module, without a command of its own: a comparison needs what only a study of the FMU has,
+the recorded inputs that excite it, the outputs worth comparing and the experiment, while the
+conformance check (`cosim.conformance.check`) judges an FMU alone, from its files. Its caller is such
+a study: tests/cosim_conformance/test_hosts.py runs the clutch loop's FMUs on the loop's recorded
+signals through it.
+
 Hosts (each in its own child Python, `python -m cosim.conformance.hosts --child HOST RESULT`, that
 leaves with os._exit: a crash, an abort or a hang of one host is reported as the reason it could
 not run, and the checker and the other hosts carry on):
@@ -48,7 +54,6 @@ import math
 import os
 import re
 import shutil
-import subprocess
 import sys
 import tempfile
 from collections.abc import Iterable, Mapping, Sequence
@@ -58,7 +63,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .dynamic import _exit_reason, _stderr_summary
+from ..fmi.description import model_description
+from .child import exit_reason, run_module, stderr_summary
 
 HOSTS = ("fmpy", "libcosim", "ecos")
 REFERENCE = "fmpy"
@@ -161,9 +167,7 @@ def input_table(inputs: Mapping[str, Sequence[tuple[float, Value]]], step_ns: in
 
 
 def _kinds(fmu: Path, names: Iterable[str], inputs: Iterable[str]) -> dict[str, str]:
-    from fmpy import read_model_description
-
-    md = read_model_description(str(fmu), validate=False)
+    md = model_description(fmu)
     if md.coSimulation is None:
         raise ValueError(f"{fmu}: not a co-simulation FMU")
     variables = {v.name: v for v in md.modelVariables}
@@ -186,27 +190,16 @@ def _run_child(host: str, job: dict, timeout: float) -> tuple[dict | None, str]:
     """(result, "") or (None, why the host could not run)."""
     with tempfile.TemporaryDirectory(prefix=f"cosim-host-{host}-") as tmp:
         out = Path(tmp) / "result.json"
-        env = dict(os.environ)
-        root = str(Path(__file__).resolve().parents[2])
-        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-        cmd = [sys.executable, "-X", "faulthandler", "-m", "cosim.conformance.hosts", "--child", host,
-               str(out)]
-        try:
-            done = subprocess.run(cmd, input=json.dumps(job).encode(), capture_output=True, env=env,
-                                  cwd=tmp, timeout=timeout, check=False)
-            returncode, stderr = done.returncode, done.stderr.decode("utf-8", "replace")
-        except subprocess.TimeoutExpired as exc:
-            returncode = None
-            stderr = exc.stderr.decode("utf-8", "replace") if isinstance(exc.stderr, bytes) else ""
+        child = run_module("cosim.conformance.hosts", ["--child", host, str(out)], timeout,
+                           stdin=json.dumps(job).encode(), cwd=Path(tmp))
         if not out.is_file():
-            tail = _stderr_summary(stderr)
-            return None, _exit_reason(returncode, timeout) + (f" (stderr: {tail})" if tail else "")
+            tail = stderr_summary(child.stderr)
+            return None, exit_reason(child.returncode, timeout) + (f" (stderr: {tail})" if tail else "")
         outcome = json.loads(out.read_text())
     if not outcome["ok"]:
         return None, outcome["error"]
     if host == "ecos":
-        stdout = done.stdout.decode("utf-8", "replace")
-        reported = ECOS_FMU_ERROR.search(stdout + "\n" + stderr)
+        reported = ECOS_FMU_ERROR.search(child.stdout + "\n" + child.stderr)
         if reported:
             return None, (f"the FMU reported {reported[1]}: {reported[2].strip()} (Ecos logs an FMU's error "
                           "message and steps on: its results after it are not the FMU's)")
@@ -285,19 +278,14 @@ def _cast(kind: str, value: Value) -> Value:
 def host_fmpy(job: dict) -> dict:
     """fmpy's FMU2Slave: setupExperiment(0), enter initialization, start values and inputs at t_0,
     exit; then set inputs, doStep(t_k, t_{k+1} - t_k), get outputs."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    from ..master.fmilog import routed_callbacks
+    from ..fmi.instance import Instance, InstantiateError, new_slave
+    from ..ssp.archive import safe_extract
 
     fmu, kinds, step_ns = job["fmu"], job["kinds"], job["step_ns"]
-    md = read_model_description(fmu, validate=False)
+    md = model_description(Path(fmu))
     refs = {v.name: v.valueReference for v in md.modelVariables}
-    unzipdir = extract(fmu)
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName="fmu")
-    log: list[str] = []
-    callbacks, _key = routed_callbacks(lambda status, category, message: log.append(message.strip()))
+    unzipdir = safe_extract(Path(fmu), Path(tempfile.mkdtemp(prefix="cosim-host-fmpy-")))
+    slave = new_slave(md, unzipdir, "fmu")
     setters = {"Real": slave.setReal, "Integer": slave.setInteger, "Boolean": slave.setBoolean}
     getters = {"Real": slave.getReal, "Integer": slave.getInteger, "Boolean": slave.getBoolean}
 
@@ -316,8 +304,9 @@ def host_fmpy(job: dict) -> dict:
         return [float(values[o]) for o in job["outputs"]]
 
     rows = []
+    instance = None
     try:
-        slave.instantiate(callbacks=callbacks)
+        instance = Instance(slave, "fmu")
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
         put({**job["start"], **job["table"][0]})
@@ -334,7 +323,8 @@ def host_fmpy(job: dict) -> dict:
         when = (f"in the step from t = {(len(rows) - 1) * step_ns / 1e9:.9g} s" if rows
                 else "in initialization")
         text = str(exc).rstrip(". ")
-        raise RuntimeError(f"{when}: {text}" + (f" (FMU log: {log[-1]})" if log else "")) from None
+        log = (exc.instance if isinstance(exc, InstantiateError) else instance).log
+        raise RuntimeError(f"{when}: {text}" + (f" (FMU log: {log[-1][1].strip()})" if log else "")) from None
     finally:
         shutil.rmtree(unzipdir, ignore_errors=True)
     return _result([k * step_ns for k in range(len(rows))], job["outputs"], rows)

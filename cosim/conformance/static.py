@@ -35,8 +35,8 @@ from pathlib import Path
 from lxml import etree
 
 from ..errors import SystemFileError
+from ..fmi.description import NAME, binary_member, description_root
 from ..ssp.archive import check_members
-from ..ssp.xmlsafe import MAX_XML_BYTES, parse_xml
 
 FMI2_SCHEMA = (
     Path(__import__("fmpy").__file__).resolve().parent / "schema" / "fmi2" / "fmi2ModelDescription.xsd"
@@ -221,17 +221,9 @@ def archive_problems(path: Path) -> Problems:
         return [("archive", exc.reason)]
     except (OSError, zipfile.BadZipFile) as exc:
         return [("archive", f"not a readable zip archive: {exc}")]
-    if "modelDescription.xml" not in names:
+    if NAME not in names:
         return [("archive", "no modelDescription.xml at the archive's root")]
     return []
-
-
-def read_model_description_xml(path: Path) -> bytes:
-    with zipfile.ZipFile(path) as archive:
-        info = archive.getinfo("modelDescription.xml")
-        if info.file_size > MAX_XML_BYTES:
-            raise SystemFileError(f"{path.name}!modelDescription.xml", f"larger than {MAX_XML_BYTES} bytes")
-        return archive.read(info)
 
 
 _SCHEMAS = threading.local()  # lxml validators are not shared between threads (check_fmus runs several)
@@ -271,7 +263,7 @@ def binary_problems(md: Description, path: Path) -> Problems:
     cs = md.root.find("CoSimulation")
     if cs is None or not cs.get("modelIdentifier"):
         return [("binaries/linux64", "no modelIdentifier, so no binary name")]
-    name = f"binaries/linux64/{cs.get('modelIdentifier')}.so"
+    name = binary_member(cs.get("modelIdentifier"))
     with zipfile.ZipFile(path) as archive:
         if name not in archive.namelist():
             return [(name, "the archive has no linux64 binary of the modelIdentifier")]
@@ -616,9 +608,8 @@ def check_static(path: Path, emit) -> Description | None:
 
     if not run("archive-safe", "archive", archive_problems(path)):
         return None
-    origin = f"{path.name}!modelDescription.xml"
     try:
-        root = parse_xml(read_model_description_xml(path), origin)
+        root = description_root(path, origin=path.name)
     except SystemFileError as exc:
         run("xml-safe", "modelDescription.xml", [("modelDescription.xml", exc.reason)])
         return None

@@ -18,13 +18,11 @@ the quantities it does not name): a leak that grows past the known one still fai
 from __future__ import annotations
 
 import tomllib
-import zipfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..errors import CosimError
-from ..ssp.archive import read_member
-from ..ssp.xmlsafe import parse_xml
+from ..fmi.description import description_root
 from .dynamic import LEAK_LIMITS, leak_verdict
 from .findings import Finding
 
@@ -95,8 +93,8 @@ def load_waivers(path: str | Path) -> list[Waiver]:
 def generation_tool(fmu: Path) -> str:
     """The FMU's generationTool attribute ("" if the description cannot be read: nothing matches)."""
     try:
-        root = parse_xml(read_member(fmu, "modelDescription.xml"), f"{fmu}: modelDescription.xml")
-    except (CosimError, OSError, KeyError, zipfile.BadZipFile):
+        root = description_root(fmu)
+    except (CosimError, OSError):
         return ""
     return root.get("generationTool", "")
 

@@ -21,9 +21,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from ..errors import CosimError, SimulationError
+from ..fmi.status import DISCARD, WARNING
 from .fmu import FmuInstance
 from .plan import NS_PER_S, Link, Plan, UnitPlan
-from .step_calls import FMI2_DISCARD, FMI2_WARNING, FmiCallError, StepCalls
+from .step_calls import FmiCallError, StepCalls
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 MAX_INIT_ITERATIONS = 20
@@ -218,7 +219,7 @@ class Master:
         if runtime.inputs:
             calls = runtime.calls
             status = calls.set_call()
-            if status > FMI2_WARNING:
+            if status > WARNING:
                 raise runtime.instance.failed(FmiCallError(calls.instance, "fmi2SetReal", status), t)
         runtime.dirty = False
 
@@ -327,7 +328,7 @@ class Master:
                         self._set(runtime, t)
                     if runtime.outputs:
                         status = calls.get_call()
-                        if status > FMI2_WARNING:
+                        if status > WARNING:
                             raise FmiCallError(calls.instance, "fmi2GetReal", status)
                 out = calls.output_values
                 for target, values, target_index, source_index, scale, offset in feeds:
@@ -356,9 +357,9 @@ class Master:
             calls = runtime.calls
             calls.time.value, calls.step.value = t, h_ns / NS_PER_S
             status = calls.step_call()
-            if status > FMI2_DISCARD:
+            if status > DISCARD:
                 raise runtime.instance.failed(FmiCallError(calls.instance, "fmi2DoStep", status), t)
-            if status > FMI2_WARNING:
+            if status > WARNING:
                 raise SimulationError(
                     runtime.name, "fmi2DoStep", "fmi2Discard", t, runtime.instance.last_log()
                 )

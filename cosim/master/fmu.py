@@ -1,31 +1,29 @@
 """One FMU (extracted safely, its model description read) and its instances, on fmpy.
 
 `FmuModel` holds what the master needs to know before anything runs: variables by name with type,
-causality, unit and direct dependencies; capability flags; the default step. `FmuInstance` drives
-one instance through fmpy's `FMU2Slave` with a logger that keeps the FMU's recent messages (for
-error lines), and `cosim.master.step_calls.StepCalls` for the per-step Real exchange. Every live instance is
-registered in `LIVE_INSTANCES` until freed, so tests can prove nothing is leaked.
+causality, unit and direct dependencies; capability flags; the default step. `FmuInstance` is an
+instance of one (`cosim.fmi.instance.Instance`: instantiated with routed log callbacks, freed
+always) whose calls raise `SimulationError` naming the component, the call, the time and the FMU's
+last messages; `cosim.master.step_calls.StepCalls` makes the per-step Real exchange. Every live
+instance is registered in `LIVE_INSTANCES` until freed, so tests can prove nothing is leaked.
 """
 
 from __future__ import annotations
 
-import collections
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
 
 from ..errors import SimulationError, SystemFileError
+from ..fmi.description import binary_member, model_description
+from ..fmi.instance import Instance, InstantiateError, new_slave
+from ..fmi.status import FATAL, status_name
 from ..ssp.archive import safe_extract
 from ..ssp.units import Unit
-from ..ssp.xmlsafe import read_xml
-from .fmilog import release, routed_callbacks
-from .step_calls import STATUS_NAMES, FmiCallError, StepCalls
+from .step_calls import FmiCallError, StepCalls
 
 LIVE_INSTANCES: set[FmuInstance] = set()
-LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
 
 @dataclass(frozen=True)
@@ -49,21 +47,16 @@ class FmuModel:
         if not self.path.is_file():
             raise SystemFileError(self.path, f"FMU not found{' (' + used_by + ')' if used_by else ''}")
         self.directory = safe_extract(self.path, workdir)
-        description = self.directory / "modelDescription.xml"
-        read_xml(description, f"{self.path}!modelDescription.xml")  # size and DTD checks before fmpy parses
-        try:
-            md = read_model_description(str(description), validate=False)
-        except Exception as exc:  # fmpy raises plain Exceptions with its own messages
-            raise SystemFileError(self.path, f"modelDescription.xml: {exc}") from None
+        md = model_description(self.directory, origin=self.path)
         if md.fmiVersion != "2.0":
             raise SystemFileError(self.path, f"FMI version {md.fmiVersion}: only FMI 2.0 is supported")
         if md.coSimulation is None:
             raise SystemFileError(self.path, "the FMU does not support co-simulation")
         self.description = md
         self.identifier = md.coSimulation.modelIdentifier
-        library = self.directory / "binaries" / "linux64" / f"{self.identifier}.so"
-        if not library.is_file():
-            raise SystemFileError(self.path, f"no linux64 binary binaries/linux64/{self.identifier}.so")
+        binary = binary_member(self.identifier)
+        if not (self.directory / binary).is_file():
+            raise SystemFileError(self.path, f"no linux64 binary {binary}")
         units = {
             u.name: Unit.from_attributes(u.name, u.baseUnit) if u.baseUnit is not None else None
             for u in md.unitDefinitions
@@ -96,57 +89,30 @@ class FmuModel:
             raise SystemFileError(self.path, f"the FMU has no variable '{name}'") from None
 
 
-class FmuInstance:
+class FmuInstance(Instance):
     """One instance of an `FmuModel` (instantiate at construction; `free()` always)."""
 
     def __init__(self, model: FmuModel, name: str, logging: bool = False):
-        self.model, self.name = model, name
-        self.log: collections.deque[str] = collections.deque(maxlen=20)
-        self._callbacks, self._log_key = routed_callbacks(self._on_log)
-        md = model.description
-        self.slave = FMU2Slave(
-            guid=md.guid,
-            unzipDirectory=str(model.directory),
-            modelIdentifier=model.identifier,
-            instanceName=name,
-        )
-        self.freed = False
-        self.fatal = False
-        self.initialized = False
+        self.model = model
         try:
-            self.slave.instantiate(callbacks=self._callbacks, loggingOn=logging)
-        except Exception:
-            self.slave.freeLibrary()
-            release(self._log_key)
+            super().__init__(new_slave(model.description, model.directory, name), name, logging)
+        except InstantiateError:
             raise SimulationError(name, "fmi2Instantiate", "no instance", 0.0, self.last_log()) from None
         LIVE_INSTANCES.add(self)
 
-    def _on_log(self, status: int, _category: str, message: str) -> None:
-        self.log.append(f"[{LABELS[status] if 0 <= status < len(LABELS) else status}] {message}")
-
-    def last_log(self) -> str:
-        """The most recent warning-or-worse messages (or the last message), one line."""
-        bad = [m for m in self.log if not m.startswith("[OK]")]
-        return " | ".join(bad[-2:] or list(self.log)[-1:])
-
-    # -- calls that raise SimulationError naming the unit ------------------------------------------
+    # -- calls that raise SimulationError naming the component ------------------------------------
     def call(self, function: str, time: float, *args):
         try:
             return getattr(self.slave, function)(*args)
         except FMICallException as exc:
             status = getattr(exc, "status", 3)
-            self.fatal = self.fatal or status == 4
-            raise SimulationError(
-                self.name,
-                f"fmi2{function[0].upper()}{function[1:]}",
-                STATUS_NAMES[status] if 0 <= status < 6 else str(status),
-                time,
-                self.last_log(),
-            ) from None
+            self.fatal = self.fatal or status == FATAL
+            name = f"fmi2{function[0].upper()}{function[1:]}"
+            raise SimulationError(self.name, name, status_name(status), time, self.last_log()) from None
 
     def failed(self, exc: FmiCallError, time: float) -> SimulationError:
-        self.fatal = self.fatal or exc.status == 4
-        return SimulationError(self.name, exc.function, STATUS_NAMES[exc.status], time, self.last_log())
+        self.fatal = self.fatal or exc.status == FATAL
+        return SimulationError(self.name, exc.function, status_name(exc.status), time, self.last_log())
 
     def set_values(self, values: dict[str, object], time: float) -> None:
         """Set variables by name with their declared types (start values, parameters, inputs)."""
@@ -186,21 +152,7 @@ class FmuInstance:
             [self.model.variable(n).value_reference for n in outputs],
         )
 
-    # -- end of life ------------------------------------------------------------------------------
     def free(self) -> None:
         """Terminate (if it was initialized and is not broken) and free; never raises."""
-        if self.freed:
-            return
-        self.freed = True
         LIVE_INSTANCES.discard(self)
-        try:
-            if self.initialized and not self.fatal:
-                self.slave.fmi2Terminate(self.slave.component)
-        except Exception:  # noqa: S110 - a failing terminate must not keep the instance alive
-            pass
-        try:
-            if not self.fatal:
-                self.slave.fmi2FreeInstance(self.slave.component)
-        finally:
-            self.slave.freeLibrary()
-            release(self._log_key)
+        super().free()

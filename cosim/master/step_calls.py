@@ -16,16 +16,14 @@ from functools import partial
 
 from fmpy.fmi2 import FMU2Slave
 
-FMI2_WARNING, FMI2_DISCARD = 1, 2
-STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+from ..fmi.status import DISCARD, WARNING, status_name
 
 
 class FmiCallError(RuntimeError):
     """An FMI function returned a status worse than fmi2Warning."""
 
     def __init__(self, instance: str, function: str, status: int):
-        name = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
-        super().__init__(f"{instance}: {function} returned {name}")
+        super().__init__(f"{instance}: {function} returned {status_name(status)}")
         self.instance, self.function, self.status = instance, function, status
 
 
@@ -69,19 +67,19 @@ class StepCalls:
     def set_inputs(self) -> None:
         """fmi2SetReal of all inputs from `input_values`."""
         status = self.set_call()
-        if status > FMI2_WARNING:
+        if status > WARNING:
             raise FmiCallError(self.instance, "fmi2SetReal", status)
 
     def do_step(self, current_time: float, step_size: float) -> int:
         """fmi2DoStep; returns the status (OK, Warning or Discard), raises on Error and worse."""
         self.time.value, self.step.value = current_time, step_size
         status = self.step_call()
-        if status > FMI2_DISCARD:
+        if status > DISCARD:
             raise FmiCallError(self.instance, "fmi2DoStep", status)
         return status
 
     def get_outputs(self) -> None:
         """fmi2GetReal of all outputs into `output_values`."""
         status = self.get_call()
-        if status > FMI2_WARNING:
+        if status > WARNING:
             raise FmiCallError(self.instance, "fmi2GetReal", status)

@@ -28,8 +28,7 @@ def _parser() -> etree.XMLParser:
 
 def parse_xml(data: bytes, origin: object) -> etree._Element:
     """The root element of `data`; SystemFileError naming `origin` (and the line) if refused."""
-    if len(data) > MAX_XML_BYTES:
-        raise SystemFileError(origin, f"XML larger than {_limit()} refused")
+    check_size(len(data), origin)
     if _DOCTYPE.search(data):
         raise SystemFileError(origin, "XML with a document type declaration (DTD/entities) refused")
     try:
@@ -37,6 +36,12 @@ def parse_xml(data: bytes, origin: object) -> etree._Element:
     except etree.XMLSyntaxError as exc:
         line = exc.lineno if exc.lineno else None
         raise SystemFileError(origin, f"not well-formed XML: {exc.msg}", line=line) from None
+
+
+def check_size(size: int, origin: object) -> None:
+    """SystemFileError naming `origin` if `size` bytes of XML are more than `MAX_XML_BYTES`."""
+    if size > MAX_XML_BYTES:
+        raise SystemFileError(origin, f"XML larger than {_limit()} refused")
 
 
 def _limit() -> str:
@@ -49,9 +54,7 @@ def read_xml(path: Path, origin: object | None = None) -> etree._Element:
     """Parse a file; errors name `origin` (default the path), e.g. `x.fmu!modelDescription.xml`."""
     origin = path if origin is None else origin
     try:
-        size = path.stat().st_size
-        if size > MAX_XML_BYTES:
-            raise SystemFileError(origin, f"XML larger than {_limit()} refused")
+        check_size(path.stat().st_size, origin)
         return parse_xml(path.read_bytes(), origin)
     except FileNotFoundError:
         raise SystemFileError(origin, "file not found") from None

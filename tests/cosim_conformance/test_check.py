@@ -15,16 +15,18 @@ import pytest
 from cfmu_build import CFMU_DIR, DEFAULT_SOURCE, build_c_fmu
 
 from cosim.conformance.check import (
+    JUNIT_NAME,
     add_check_arguments,
     check_fmu,
     check_fmus,
     failures,
-    junit_xml,
+    junit_cases,
     run_check,
 )
 from cosim.conformance.findings import RULES
 from cosim.conformance.waivers import WaiverError, apply_waivers, load_waivers
-from cosim.master import fmilog
+from cosim.fmi import fmilog
+from cosim.junit import junit_xml
 
 OUR_FMUS = ("ClutchActuator", "TripleStepController", "PIDController")
 PYTHONFMU_LEAK = "no-leak"  # the known finding on our FMUs (see test_our_fmus_do_not_leak)
@@ -307,7 +309,7 @@ def test_the_command_prints_findings_and_a_table_and_fails_on_a_finding(
 
 def test_junit_lists_every_finding(checked):
     findings = checked["ActuatorMMStepError"]
-    root = ElementTree.fromstring(junit_xml(findings))
+    root = ElementTree.fromstring(junit_xml(JUNIT_NAME, junit_cases(findings)))
     cases = root.findall("testsuite/testcase")
     assert len(cases) == len(findings)
     assert [c.get("name") for c in cases if c.find("failure") is not None] == ["lifecycle [fmi2DoStep]"]
