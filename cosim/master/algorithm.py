@@ -12,17 +12,25 @@ communication point, before the units step:
 Initialization: all units enter initialization mode, start values and bindings are set, then
 outputs are propagated to inputs until nothing changes (at most `MAX_INIT_ITERATIONS` sweeps), and
 all units exit initialization mode. So no input sees a made-up 0 at t0.
+
+`Master.run` calls, as libcosim does, manipulators (`cosim.master.manipulators`: the system's inputs)
+and observers (`cosim.master.observers`: the recording) at fixed points: manipulators once the units
+are in initialization mode and before the exchange at every base-step time; observers once the values
+at the start are exchanged and after every step once the values at the new time are. The master
+itself knows no signal and no recording.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from ..errors import CosimError, SimulationError
 from ..fmi.status import DISCARD, WARNING
 from .fmu import FmuInstance
+from .manipulators import Manipulator
+from .observers import Observer
 from .plan import NS_PER_S, Link, Plan, UnitPlan
 from .step_calls import FmiCallError, StepCalls
 
@@ -51,9 +59,8 @@ class Runtime:
     outputs: list[str]
     calls: StepCalls | None = None
     feeds: list[Feed] = field(default_factory=list)
-    externals: list[tuple[Callable[[float], float], int, float, float]] = field(default_factory=list)
-    dirty: bool = True
-    reread: bool = False  # a recorded variable changes when the inputs are set: read it again then
+    dirty: bool = True  # an input value changed since the last fmi2SetReal
+    reread: bool = False  # an observed variable changes when the inputs are set: read it again then
 
     @property
     def name(self) -> str:
@@ -137,26 +144,27 @@ def _check_unit_order(units, depends, feeders) -> None:
 
 
 class Master:
-    """Runs a plan: `initialize()`, then `step_to(t_ns)` repeatedly, reading values in between."""
+    """Runs a plan: `initialize()`, then `run(stop_ns)`; `observers` and `manipulators` are called at
+    their fixed points (module docstring)."""
 
     def __init__(
         self,
         plan: Plan,
         instances: dict[str, FmuInstance],
-        inputs: dict[str, Callable[[float], float]],
-        extra_outputs: dict[str, list[str]],
         algorithm: str = "gauss-seidel",
+        observers: Iterable[Observer] = (),
+        manipulators: Iterable[Manipulator] = (),
     ):
         if algorithm not in ALGORITHMS:
             raise CosimError(f"unknown algorithm '{algorithm}': choose one of {', '.join(ALGORITHMS)}")
         self.plan, self.algorithm = plan, algorithm
+        self.observers, self.manipulators = list(observers), list(manipulators)
         self.gauss_seidel = algorithm == "gauss-seidel"
         order = feedthrough_order(plan) if algorithm == "gauss-seidel" else list(plan.units)
-        missing = sorted(set(plan.inputs) - set(inputs))
-        used = {link.source.variable for link in plan.links if link.source.unit is None}
-        missing = [m for m in missing if m in used]
-        if missing:
-            raise CosimError(f"system input(s) {', '.join(missing)} have no signal (give --input or inputs=)")
+        extra_outputs: dict[str, list[str]] = {}
+        for observer in self.observers:
+            for unit, variables in observer.observed().items():
+                extra_outputs.setdefault(unit, []).extend(variables)
         self.runtimes: dict[str, Runtime] = {}
         for name in order:
             unit = plan.units[name]
@@ -184,9 +192,7 @@ class Master:
                 continue
             target = self.runtimes[link.target.unit]
             index = target.inputs.index(link.target.variable)
-            if link.source.unit is None:
-                target.externals.append((inputs[link.source.variable], index, link.scale, link.offset))
-            else:
+            if link.source.unit is not None:  # a system input's value comes from a manipulator
                 source = self.runtimes[link.source.unit]
                 source.feeds.append(
                     Feed(target, source.outputs.index(link.source.variable), index, link.scale, link.offset)
@@ -203,8 +209,16 @@ class Master:
         return (t_ns - self.plan.start_ns) % runtime.plan.step_ns == 0
 
     def output(self, unit: str, variable: str) -> float:
+        """The last value got of an exchanged or observed Real output (after `initialize`)."""
         runtime = self.runtimes[unit]
         return runtime.calls.output_values[runtime.outputs.index(variable)]
+
+    def set_input(self, unit: str, variable: str, value: float) -> None:
+        """Write a connected Real input's value, set at the unit's next communication point (what a
+        manipulator does; after `initialize` has begun)."""
+        runtime = self.runtimes[unit]
+        runtime.calls.input_values[runtime.inputs.index(variable)] = value
+        runtime.dirty = True
 
     def _get(self, runtime: Runtime, t: float) -> None:
         if runtime.outputs:
@@ -214,8 +228,6 @@ class Master:
                 raise runtime.instance.failed(exc, t) from None
 
     def _set(self, runtime: Runtime, t: float) -> None:
-        for signal, index, scale, offset in runtime.externals:
-            runtime.calls.input_values[index] = scale * signal(t) + offset
         if runtime.inputs:
             calls = runtime.calls
             status = calls.set_call()
@@ -255,6 +267,8 @@ class Master:
             inst.call("enterInitializationMode", t0)
             inst.initialized = True
             runtime.calls = inst.step_calls(runtime.inputs, runtime.outputs)
+        for manipulator in self.manipulators:
+            manipulator.simulation_initializing(self)
         previous = None
         for _ in range(MAX_INIT_ITERATIONS):
             for runtime in self.order:
@@ -276,6 +290,28 @@ class Master:
             self._set(runtime, t0)
             runtime.instance.call("exitInitializationMode", t0)
             runtime.dirty = True
+
+    # -- running ----------------------------------------------------------------------------------
+    def run(self, stop_ns: int) -> None:
+        """From the start (after `initialize`) to `stop_ns`: the exchange at every base-step time, each
+        preceded by the manipulators' `step_commencing` and followed by the observers'
+        (`simulation_initialized` at the start, `step_complete` after each step)."""
+        commencing = [m.step_commencing for m in self.manipulators]  # bound once: the loop is hot
+        complete = [o.step_complete for o in self.observers]
+        exchange, step = self.exchange, self.step
+        for call in commencing:
+            call(self.time_ns)
+        exchange()
+        for observer in self.observers:
+            observer.simulation_initialized(self)
+        while self.time_ns < stop_ns:
+            step(stop_ns)
+            t_ns = self.time_ns
+            for call in commencing:
+                call(t_ns)
+            exchange()
+            for call in complete:
+                call(t_ns)
 
     # -- stepping ---------------------------------------------------------------------------------
     def _pattern(self, t_ns: int) -> list[tuple[Runtime, list[tuple]]]:
@@ -324,7 +360,7 @@ class Master:
             for runtime, feeds in entries:
                 calls = runtime.calls
                 if gauss_seidel:
-                    if runtime.dirty or runtime.externals:
+                    if runtime.dirty:
                         self._set(runtime, t)
                     if runtime.outputs:
                         status = calls.get_call()

@@ -30,6 +30,8 @@ from ..errors import CosimError, SimulationError
 from ..ssp.ssd import SystemStructure, read_ssd
 from .algorithm import Master
 from .fmu import FmuInstance, FmuModel
+from .manipulators import Manipulator, SystemInputs
+from .observers import Observer, TimeSeriesObserver
 from .plan import NS_PER_S, Plan, build_plan
 from .recorder import Recorder
 from .signals import Signal, as_signal
@@ -156,13 +158,49 @@ class System:
         algorithm: str = "gauss-seidel",
         start_values: Mapping[str, Mapping[str, object]] | None = None,
         logging: bool = False,
+        observers: Iterable[Observer] = (),
+        manipulators: Iterable[Manipulator] = (),
     ) -> Result:
         """Simulate from the start time to `stop_time` [s] (default: the DefaultExperiment's).
 
         `inputs`: signals for the system's input connectors; `record`: names (default: the system's
         outputs); `record_interval` [s] (default: the base step); `out`: CSV path streamed while it
-        runs; `start_values`: {unit: {variable: value}} applied before initialization.
+        runs; `start_values`: {unit: {variable: value}} applied before initialization; `observers`
+        and `manipulators`: called by the master after the recording and the inputs
+        (`cosim.master.observers`, `cosim.master.manipulators`).
         """
+        plan = self.plan
+        stop_ns, interval_ns = self._run_times(stop_time, record_interval)
+        self._check_input_names(inputs)
+        names = list(record) if record else list(plan.outputs)
+        sources = [self._resolve_record(n) for n in names]
+        if self._workdir is None:
+            raise CosimError("the system is closed")
+        system_inputs = SystemInputs(plan, {k: as_signal(v) for k, v in (inputs or {}).items()})
+        instances: dict[str, FmuInstance] = {}
+        recorder = Recorder(names, Path(out) if out is not None else None)
+        recording = TimeSeriesObserver(recorder.write, sources, plan.start_ns, interval_ns, stop_ns)
+        completed, failed_unit = False, None
+        try:
+            for name, unit in plan.units.items():
+                instances[name] = self._instance(name, unit.model, logging)
+            master = Master(plan, instances, algorithm, observers=[recording, *observers],
+                            manipulators=[system_inputs, *manipulators])
+            master.initialize({k: dict(v) for k, v in (start_values or {}).items()})
+            start = clock.perf_counter()
+            master.run(stop_ns)
+            wall = clock.perf_counter() - start
+            completed = True
+        except SimulationError as exc:
+            failed_unit = exc.unit
+            raise
+        finally:
+            data = recorder.close()
+            self._after_run(instances, completed, failed_unit, logging)
+        return Result(data, recorder.path, wall, master.steps)
+
+    def _run_times(self, stop_time: float | None, record_interval: float | None) -> tuple[int, int]:
+        """(stop time, record interval) [ns] of a run, checked against the plan's start and base step."""
         plan = self.plan
         stop = stop_time if stop_time is not None else (plan.stop_ns / NS_PER_S if plan.stop_ns else None)
         if stop is None:
@@ -176,63 +214,15 @@ class System:
                 f"record interval {record_interval} s is not a multiple of the base step "
                 f"{plan.base_ns / NS_PER_S:g} s"
             )
-        unknown_inputs = sorted(set(inputs or {}) - set(plan.inputs))
+        return stop_ns, interval_ns
+
+    def _check_input_names(self, inputs: Mapping[str, object] | None) -> None:
+        unknown_inputs = sorted(set(inputs or {}) - set(self.plan.inputs))
         if unknown_inputs:
             raise CosimError(
                 f"unknown system input(s) {', '.join(unknown_inputs)}; the system has "
-                f"{', '.join(plan.inputs) or 'none'}"
+                f"{', '.join(self.plan.inputs) or 'none'}"
             )
-        names = list(record) if record else list(plan.outputs)
-        resolved = [self._resolve_record(n) for n in names]
-        extra: dict[str, list[str]] = {}
-        for unit, var, _, _ in resolved:
-            if unit is not None:
-                extra.setdefault(unit, []).append(var)
-        signals = {k: as_signal(v) for k, v in (inputs or {}).items()}
-        if self._workdir is None:
-            raise CosimError("the system is closed")
-        instances: dict[str, FmuInstance] = {}
-        recorder = Recorder(names, Path(out) if out is not None else None)
-        completed, failed_unit = False, None
-        try:
-            for name, unit in plan.units.items():
-                instances[name] = self._instance(name, unit.model, logging)
-            master = Master(plan, instances, signals, extra, algorithm)
-            master.initialize({k: dict(v) for k, v in (start_values or {}).items()})
-            outputs = {link.target.variable: link for link in master.system_outputs}
-            readers = []
-            for unit, var, scale, offset in resolved:
-                if unit is None:
-                    link = outputs[var]
-                    readers.append(
-                        (master.runtimes[link.source.unit], link.source.variable, link.scale, link.offset)
-                    )
-                else:
-                    readers.append((master.runtimes[unit], var, scale, offset))
-            slots = [(rt.calls.output_values, rt.outputs.index(var), s, o, (s, o) == (1.0, 0.0))
-                     for rt, var, s, o in readers]
-            start = clock.perf_counter()
-            while True:
-                master.exchange()
-                t_ns = master.time_ns
-                if (t_ns - plan.start_ns) % interval_ns == 0 or t_ns == stop_ns:
-                    recorder.write(
-                        t_ns / NS_PER_S,
-                        [values[i] if same else s * values[i] + o for values, i, s, o, same in slots],
-                    )
-                if t_ns >= stop_ns:
-                    break
-                master.step(stop_ns)
-            wall = clock.perf_counter() - start
-            steps = master.steps
-            completed = True
-        except SimulationError as exc:
-            failed_unit = exc.unit
-            raise
-        finally:
-            data = recorder.close()
-            self._after_run(instances, completed, failed_unit, logging)
-        return Result(data, recorder.path, wall, steps)
 
     # -- instance reuse ---------------------------------------------------------------------------
     def _instance(self, name: str, model: FmuModel, logging: bool) -> FmuInstance:
