@@ -151,10 +151,38 @@ def build_plan(
     """Flatten and check `structure`; `replacements` maps a unit path to (FMU path, {inner: outer})
     or (FMU path, {inner: outer}, {input connectors the FMU does not serve: their connections end})."""
     problems = _Collector()
-    replacements = dict(replacements or {})
+    root = structure.root
+    units = _collect_units(structure, dict(replacements or {}), workroot, problems)
+    systems = _index_systems(root)
+    edges = _edges(structure, units, systems, problems)
+    links = _links(structure, units, systems, edges, problems)
+    _apply_parameters(structure, units, systems, problems)
+    base_ns = _steps(structure, units, default_step, problems)
+    stop = stop_time if stop_time is not None else structure.stop_time
+    start_ns = round(structure.start_time * NS_PER_S)
+    stop_ns = round(stop * NS_PER_S) if stop is not None else None
+    _check_capabilities(units, start_ns, stop_ns, problems)
+    if problems.problems:
+        raise InterfaceError(f"{structure.path}: the system does not fit together", problems.problems)
+    return Plan(
+        root.name,
+        units,
+        links,
+        {c.name: c for c in root.connectors.values() if c.kind in ("input", "inout")},
+        {c.name: c for c in root.connectors.values() if c.kind == "output"},
+        base_ns,
+        start_ns,
+        stop_ns,
+    )
+
+
+def _collect_units(
+    structure: SystemStructure, replacements: dict[str, tuple], workroot: Path | None, problems: _Collector
+) -> dict[str, UnitPlan]:
+    """Every component of the (nested) system by its path, on its FMU (or its replacement's); one
+    `FmuModel` per FMU file."""
     units: dict[str, UnitPlan] = {}
     models: dict[Path, FmuModel] = {}
-    root = structure.root
 
     def model_for(path: Path, used_by: str) -> FmuModel:
         if path not in models:
@@ -179,11 +207,14 @@ def build_plan(
         for child in system.systems.values():
             collect(child, prefix + child.name + ".")
 
-    collect(root, "")
+    collect(structure.root, "")
     for name in replacements:
         problems.add(f"--replace {name}: the system has no unit '{name}' (units: {', '.join(units)})")
+    return units
 
-    # -- ports and connections ------------------------------------------------------------------
+
+def _index_systems(root: SystemDef) -> dict[str, SystemDef]:
+    """Every system by its path ("" the root)."""
     systems: dict[str, SystemDef] = {}
 
     def index(system: SystemDef, path: str) -> None:
@@ -192,7 +223,17 @@ def build_plan(
             index(child, f"{path}.{child.name}" if path else child.name)
 
     index(root, "")
-    edges: dict[tuple[str, str], list[tuple[tuple[str, str], Connection, str]]] = {}
+    return systems
+
+
+Port = tuple[str, str]  # (element path: a unit or a system, connector name)
+Edges = dict[Port, list[tuple[Port, Connection, str]]]  # start -> (end, connection, system path)
+
+
+def _edges(structure: SystemStructure, units: dict[str, UnitPlan], systems: dict[str, SystemDef],
+           problems: _Collector) -> Edges:
+    """Every connection as an edge between ports, both ends checked."""
+    edges: Edges = {}
     for path, system in systems.items():
         for c in system.connections:
             start = _port(path, c.start_element, c.start_connector)
@@ -205,8 +246,13 @@ def build_plan(
                     key, element, connector, role, path, system, units, systems, c, structure, problems
                 )
             edges.setdefault(start, []).append((end, c, path))
+    return edges
 
-    def port_connector(key: tuple[str, str]) -> tuple[Connector | None, UnitPlan | None]:
+
+def _port_connector(units: dict[str, UnitPlan], systems: dict[str, SystemDef]) -> Callable:
+    """port -> (its connector declaration or None, its unit or None for a system's connector)."""
+
+    def port_connector(key: Port) -> tuple[Connector | None, UnitPlan | None]:
         element, connector = key
         if element in units:
             return units[element].component.connectors.get(connector), units[element]
@@ -214,44 +260,58 @@ def build_plan(
             return systems[element].connectors.get(connector), None
         return None, None
 
+    return port_connector
+
+
+def _links(structure: SystemStructure, units: dict[str, UnitPlan], systems: dict[str, SystemDef],
+           edges: Edges, problems: _Collector) -> list[Link]:
+    """From every unit output and root input that starts a connection, the links to every input (or
+    system output) it reaches, with the composed linear map."""
+    port_connector = _port_connector(units, systems)
     links: list[Link] = []
     walk = _Walk(edges, port_connector, structure, links, problems)
+    root = structure.root
     sources = [((name, c), c) for name, u in units.items() for c in _connected_names(u, edges, "start")]
     sources += [(("", c.name), c.name) for c in root.connectors.values() if c.kind in ("input", "inout")]
     for key, _ in sources:
         element, connector = key
-        decl, unit = port_connector(key)
-        if unit is not None:
-            var = unit.variable(connector)
-            if var is None:
-                continue  # reported by _check_port
-            value_unit, value_name, kind = var.unit, var.unit_name, var.type
-            origin = Endpoint(unit.name, var.name)
-            scale, offset = 1.0, 0.0
-            if decl is not None and decl.unit:
-                target = _lookup_unit(decl.unit, structure, unit.model)
-                try:
-                    scale, offset = conversion(value_unit, target, value_name or "", decl.unit)
-                except UnitError as exc:
-                    problems.add(f"{unit.name}.{connector}: {exc} (variable '{var.name}' to its connector)")
-                    continue
-                value_unit, value_name = target, decl.unit
-        else:
-            kind = decl.type or "Real"
-            origin = Endpoint(None, connector)
-            value_name = decl.unit
-            value_unit = _lookup_unit(decl.unit, structure, None)
-            scale, offset = 1.0, 0.0
-        walk.follow(
-            key,
-            origin,
-            kind,
-            (scale, offset, value_unit, value_name),
-            [f"{element + '.' if element else ''}{connector}"],
-            set(),
-        )
+        start = _link_start(structure, key, port_connector, problems)
+        if start is None:
+            continue
+        origin, kind, value = start
+        walk.follow(key, origin, kind, value, [f"{element + '.' if element else ''}{connector}"], set())
+    return links
 
-    # -- parameters -----------------------------------------------------------------------------
+
+def _link_start(structure: SystemStructure, key: Port, port_connector: Callable,
+                problems: _Collector) -> tuple[Endpoint, str, tuple] | None:
+    """Where a link starts: (its endpoint, its type, the value map (scale, offset, unit, unit name)
+    from the source's value to its connector); None if it cannot start (reported)."""
+    element, connector = key
+    decl, unit = port_connector(key)
+    if unit is None:
+        return (Endpoint(None, connector), decl.type or "Real",
+                (1.0, 0.0, _lookup_unit(decl.unit, structure, None), decl.unit))
+    var = unit.variable(connector)
+    if var is None:
+        return None  # reported by _check_port
+    value_unit, value_name = var.unit, var.unit_name
+    scale, offset = 1.0, 0.0
+    if decl is not None and decl.unit:
+        target = _lookup_unit(decl.unit, structure, unit.model)
+        try:
+            scale, offset = conversion(value_unit, target, value_name or "", decl.unit)
+        except UnitError as exc:
+            problems.add(f"{unit.name}.{connector}: {exc} (variable '{var.name}' to its connector)")
+            return None
+        value_unit, value_name = target, decl.unit
+    return Endpoint(unit.name, var.name), var.type, (scale, offset, value_unit, value_name)
+
+
+def _apply_parameters(structure: SystemStructure, units: dict[str, UnitPlan], systems: dict[str, SystemDef],
+                      problems: _Collector) -> None:
+    """Each unit's parameter values (its own, then those of the systems above it that name it) as start
+    values, converted to the variable's unit."""
     for name, unit in units.items():
         values = list(unit.component.parameters)
         parts = name.split(".")
@@ -283,7 +343,11 @@ def build_plan(
                     continue
             unit.start_values[var.name] = value
 
-    # -- steps ------------------------------------------------------------------------------------
+
+def _steps(structure: SystemStructure, units: dict[str, UnitPlan], default_step: float | None,
+           problems: _Collector) -> int:
+    """Each unit's step [ns] (its hint, --step, the system's base step or the FMU's default); the base
+    step [ns] (the system's, else the greatest common divisor), of which every step is a multiple."""
     for name, unit in units.items():
         step = unit.component.step_size or default_step or structure.base_step or unit.model.default_step
         if step is None:
@@ -302,9 +366,12 @@ def build_plan(
                 f"unit '{name}': step {unit.step_ns / NS_PER_S:g} s is not a multiple of the base step "
                 f"{base_ns / NS_PER_S:g} s"
             )
-    stop = stop_time if stop_time is not None else structure.stop_time
-    start_ns = round(structure.start_time * NS_PER_S)
-    stop_ns = round(stop * NS_PER_S) if stop is not None else None
+    return base_ns
+
+
+def _check_capabilities(units: dict[str, UnitPlan], start_ns: int, stop_ns: int | None,
+                        problems: _Collector) -> None:
+    """A shorter last step only for FMUs that can take one; several instances only of FMUs that allow it."""
     if stop_ns is not None:
         for name, unit in units.items():
             if (
@@ -323,18 +390,6 @@ def build_plan(
     for path, names in shared.items():
         if len(names) > 1 and units[names[0]].model.cs.canBeInstantiatedOnlyOncePerProcess:
             problems.add(f"{path}: canBeInstantiatedOnlyOncePerProcess, but used by {', '.join(names)}")
-    if problems.problems:
-        raise InterfaceError(f"{structure.path}: the system does not fit together", problems.problems)
-    return Plan(
-        root.name,
-        units,
-        links,
-        {c.name: c for c in root.connectors.values() if c.kind in ("input", "inout")},
-        {c.name: c for c in root.connectors.values() if c.kind == "output"},
-        base_ns,
-        start_ns,
-        stop_ns,
-    )
 
 
 def _port(path: str, element: str | None, connector: str) -> tuple[str, str]:
