@@ -32,7 +32,7 @@ def time_plan(plan: Plan, inputs: Mapping[str, Sequence[tuple[float, float]]], s
     step, the root inputs `inputs` (name -> (time [s], value) switch points, held) overridden at their
     times; Real start values {unit: {variable: value}}. The FMUs' loading is not timed."""
     for link in plan.links:  # before libcosim loads anything
-        if link.type == "Real" and link.target.unit is not None and not link.identity:
+        if link.type == "Real" and link.target.component is not None and not link.identity:
             raise ValueError(f"libcosim converts no units: {link.description} has scale {link.scale}, "
                              f"offset {link.offset}")
     from libcosimpy._internal import get_last_error_message
@@ -48,25 +48,26 @@ def time_plan(plan: Plan, inputs: Mapping[str, Sequence[tuple[float, float]]], s
     log_output_level(CosimLogLevel.WARNING)
     execution = CosimExecution.from_step_size(plan.base_ns)
     slaves, index, refs = [], {}, {}
-    for name, unit in plan.units.items():
-        slaves.append(CosimLocalSlave(fmu_path=str(unit.model.path), instance_name=name.replace(".", "_")))
+    for name, component in plan.components.items():
+        path = str(component.model.path)
+        slaves.append(CosimLocalSlave(fmu_path=path, instance_name=name.replace(".", "_")))
         index[name] = execution.add_local_slave(slaves[-1])
-        check(index[name] >= 0, f"cannot load {unit.model.path}")
+        check(index[name] >= 0, f"cannot load {path}")
         refs[name] = {v.name.decode(): v.reference for v in execution.slave_variables(index[name])}
     externals: dict[str, list[tuple[int, int]]] = {}
     for link in plan.links:
-        if link.type != "Real" or link.target.unit is None:
+        if link.type != "Real" or link.target.component is None:
             continue
-        target = (index[link.target.unit], refs[link.target.unit][link.target.variable])
-        if link.source.unit is None:
+        target = (index[link.target.component], refs[link.target.component][link.target.variable])
+        if link.source.component is None:
             externals.setdefault(link.source.variable, []).append(target)
         else:
-            source = (index[link.source.unit], refs[link.source.unit][link.source.variable])
+            source = (index[link.source.component], refs[link.source.component][link.source.variable])
             check(execution.connect_real_variables(*source, *target), f"cannot connect {link.description}")
-    for unit, values in (start_values or {}).items():
+    for component, values in (start_values or {}).items():
         for variable, value in values.items():
-            check(execution.real_initial_value(index[unit], refs[unit][variable], float(value)),
-                  f"initial value of {unit}.{variable}")
+            check(execution.real_initial_value(index[component], refs[component][variable], float(value)),
+                  f"initial value of {component}.{variable}")
     switches = sorted({t for points in inputs.values() for t, _ in points})
     for name, points in inputs.items():
         for slave, ref in externals.get(name, []):

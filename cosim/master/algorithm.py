@@ -1,20 +1,20 @@
 """The fixed-step, multi-rate master algorithm on an integer time base (nanoseconds).
 
-Each unit steps at its own step, a multiple of the base step; a unit is at a communication point
+Each component steps at its own step, a multiple of the base step; a component is at a communication point
 when (t - t0) is a multiple of its step. Values cross a link only at times that are communication
 points of both ends (libcosim's rule); between them an input keeps its last value. At every
-communication point, before the units step:
-- `gauss-seidel` (default): units in the order of their direct feedthrough (an output that depends
+communication point, before the components step:
+- `gauss-seidel` (default): components in the order of their direct feedthrough (an output that depends
   directly on an input is read after that input is set), so outputs at t are consistent with inputs
   at t; a loop of direct feedthrough (an algebraic loop) is refused with the loop named;
-- `jacobi`: all outputs are read, then all inputs set (each input sees the other units' outputs
+- `jacobi`: all outputs are read, then all inputs set (each input sees the other components' outputs
   as they were before this exchange: libcosim's fixed-step ordering).
-Initialization: all units enter initialization mode, start values and bindings are set, then
+Initialization: all components enter initialization mode, start values and bindings are set, then
 outputs are propagated to inputs until nothing changes (at most `MAX_INIT_ITERATIONS` sweeps), and
-all units exit initialization mode. So no input sees a made-up 0 at t0.
+all components exit initialization mode. So no input sees a made-up 0 at t0.
 
 `Master.run` calls, as libcosim does, manipulators (`cosim.master.manipulators`: the system's inputs)
-and observers (`cosim.master.observers`: the recording) at fixed points: manipulators once the units
+and observers (`cosim.master.observers`: the recording) at fixed points: manipulators once the components
 are in initialization mode and before the exchange at every base-step time; observers once the values
 at the start are exchanged and after every step once the values at the new time are. The master
 itself knows no signal and no recording.
@@ -31,7 +31,7 @@ from ..fmi.status import DISCARD, WARNING
 from .fmu import FmuInstance
 from .manipulators import Manipulator
 from .observers import Observer
-from .plan import NS_PER_S, Link, Plan, UnitPlan
+from .plan import NS_PER_S, ComponentPlan, Link, Plan
 from .step_calls import FmiCallError, StepCalls
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -40,7 +40,7 @@ MAX_INIT_ITERATIONS = 20
 
 @dataclass
 class Feed:
-    """Copy out_values[source_index] of a unit into in_values[target_index] of `target`."""
+    """Copy out_values[source_index] of a component into in_values[target_index] of `target`."""
 
     target: Runtime
     source_index: int
@@ -51,9 +51,9 @@ class Feed:
 
 @dataclass
 class Runtime:
-    """A unit while it runs: its instance, its exchanged Real variables and where its outputs go."""
+    """A component while it runs: its instance, its exchanged Real variables and where its outputs go."""
 
-    plan: UnitPlan
+    plan: ComponentPlan
     instance: FmuInstance
     inputs: list[str]
     outputs: list[str]
@@ -71,26 +71,26 @@ def feedthrough_order(plan: Plan) -> list[str]:
     """Unit names ordered so that every direct-feedthrough dependency is evaluated first.
 
     Raises CosimError naming the loop if outputs depend on themselves through connections, or if a
-    unit's output that feeds a link depends on an input fed by a unit evaluated after it (an output
+    component's output that feeds a link depends on an input fed by a component evaluated after it (an output
     no link reads may: the recorder reads it again after that input is set, `Runtime.reread`).
     """
-    depends = {}  # (unit, output) -> inputs it depends on directly (None: all)
-    for unit in plan.units.values():
-        for var in unit.model.variables.values():
+    depends = {}  # (component, output) -> inputs it depends on directly (None: all)
+    for component in plan.components.values():
+        for var in component.model.variables.values():
             if var.causality == "output":
-                depends[(unit.name, var.name)] = var.depends_on
-    feeders: dict[tuple[str, str], list[tuple[str, str]]] = {}  # (unit, input) -> sources
+                depends[(component.name, var.name)] = var.depends_on
+    feeders: dict[tuple[str, str], list[tuple[str, str]]] = {}  # (component, input) -> sources
     for link in plan.links:
-        if link.source.unit is not None and link.target.unit is not None:
-            feeders.setdefault((link.target.unit, link.target.variable), []).append(
-                (link.source.unit, link.source.variable)
+        if link.source.component is not None and link.target.component is not None:
+            feeders.setdefault((link.target.component, link.target.variable), []).append(
+                (link.source.component, link.source.variable)
             )
 
-    def inputs_of(node):  # the outputs an output depends on through one unit's feedthrough
-        unit, output = node
+    def inputs_of(node):  # the outputs an output depends on through one component's feedthrough
+        component, output = node
         wanted = depends.get(node)
-        for (target_unit, target_input), sources in feeders.items():
-            if target_unit == unit and (wanted is None or target_input in wanted):
+        for (target_component, target_input), sources in feeders.items():
+            if target_component == component and (wanted is None or target_input in wanted):
                 for source in sources:
                     yield source, target_input
 
@@ -112,33 +112,34 @@ def feedthrough_order(plan: Plan) -> list[str]:
 
     for node in depends:
         visit(node, [])
-    units: list[str] = []
-    for unit, _ in order:  # the unit of each output, in dependency order; keep first occurrence
-        if unit not in units:
-            units.append(unit)
-    for name in plan.units:
-        if name not in units:
-            units.append(name)
-    read = {(link.source.unit, link.source.variable) for link in plan.links if link.source.unit is not None}
-    _check_unit_order(units, {k: d for k, d in depends.items() if k in read}, feeders)
-    return units
+    components: list[str] = []
+    for component, _ in order:  # the component of each output, in dependency order; keep the first
+        if component not in components:
+            components.append(component)
+    for name in plan.components:
+        if name not in components:
+            components.append(name)
+    read = {(lk.source.component, lk.source.variable) for lk in plan.links if lk.source.component is not None}
+    _check_component_order(components, {k: d for k, d in depends.items() if k in read}, feeders)
+    return components
 
 
 def _loop_text(trail, node) -> str:
-    parts = [f"{unit}.{output} <- {unit}.{via}" for (unit, output), via in trail]
+    parts = [f"{component}.{output} <- {component}.{via}" for (component, output), via in trail]
     return " <- ".join(parts) + f" <- {node[0]}.{node[1]}"
 
 
-def _check_unit_order(units, depends, feeders) -> None:
-    """Unit-level evaluation needs the feedthrough edges between units to be acyclic too, for the
+def _check_component_order(components, depends, feeders) -> None:
+    """Component-level evaluation needs the feedthrough edges between components to be acyclic too, for the
     outputs that are read (`depends` holds only those)."""
-    position = {name: i for i, name in enumerate(units)}
-    for (target_unit, target_input), sources in feeders.items():
-        uses = any(d is None or target_input in d for (u, _), d in depends.items() if u == target_unit)
-        for source_unit, _ in sources:
-            if uses and source_unit != target_unit and position[source_unit] > position[target_unit]:
+    position = {name: i for i, name in enumerate(components)}
+    for (target_component, target_input), sources in feeders.items():
+        uses = any(d is None or target_input in d for (c, _), d in depends.items() if c == target_component)
+        for source_component, _ in sources:
+            if (uses and source_component != target_component
+                    and position[source_component] > position[target_component]):
                 raise CosimError(
-                    f"units '{source_unit}' and '{target_unit}' feed each other through direct "
+                    f"units '{source_component}' and '{target_component}' feed each other through direct "
                     "feedthrough of different variables: use the jacobi algorithm"
                 )
 
@@ -160,47 +161,48 @@ class Master:
         self.plan, self.algorithm = plan, algorithm
         self.observers, self.manipulators = list(observers), list(manipulators)
         self.gauss_seidel = algorithm == "gauss-seidel"
-        order = feedthrough_order(plan) if algorithm == "gauss-seidel" else list(plan.units)
+        order = feedthrough_order(plan) if algorithm == "gauss-seidel" else list(plan.components)
         extra_outputs: dict[str, list[str]] = {}
         for observer in self.observers:
-            for unit, variables in observer.observed().items():
-                extra_outputs.setdefault(unit, []).extend(variables)
+            for component, variables in observer.observed().items():
+                extra_outputs.setdefault(component, []).extend(variables)
         self.runtimes: dict[str, Runtime] = {}
         for name in order:
-            unit = plan.units[name]
+            component = plan.components[name]
             real_in = sorted(
-                {lk.target.variable for lk in plan.links if lk.target.unit == name and lk.type == "Real"}
+                {lk.target.variable for lk in plan.links if lk.target.component == name and lk.type == "Real"}
             )
             real_out = sorted(
-                {lk.source.variable for lk in plan.links if lk.source.unit == name and lk.type == "Real"}
+                {lk.source.variable for lk in plan.links if lk.source.component == name and lk.type == "Real"}
                 | set(extra_outputs.get(name, []))
             )
-            runtime = Runtime(unit, instances[name], real_in, real_out)
-            linked = {lk.source.variable for lk in plan.links if lk.source.unit == name}
-            for var in (unit.model.variables[n] for n in set(extra_outputs.get(name, [])) - linked):
+            runtime = Runtime(component, instances[name], real_in, real_out)
+            linked = {lk.source.variable for lk in plan.links if lk.source.component == name}
+            for var in (component.model.variables[n] for n in set(extra_outputs.get(name, [])) - linked):
                 feedthrough = var.causality == "output" and (
                     var.depends_on is None or bool(set(var.depends_on) & set(real_in))
                 )
                 runtime.reread |= var.causality == "input" or feedthrough
             self.runtimes[name] = runtime
         self.other_links = [
-            lk for lk in plan.links if lk.type != "Real" and lk.source.unit and lk.target.unit
+            lk for lk in plan.links if lk.type != "Real" and lk.source.component and lk.target.component
         ]
-        self.system_outputs: list[Link] = [lk for lk in plan.links if lk.target.unit is None]
+        self.system_outputs: list[Link] = [lk for lk in plan.links if lk.target.component is None]
         for link in plan.links:
-            if link.type != "Real" or link.target.unit is None:
+            if link.type != "Real" or link.target.component is None:
                 continue
-            target = self.runtimes[link.target.unit]
+            target = self.runtimes[link.target.component]
             index = target.inputs.index(link.target.variable)
-            if link.source.unit is not None:  # a system input's value comes from a manipulator
-                source = self.runtimes[link.source.unit]
+            if link.source.component is not None:  # a system input's value comes from a manipulator
+                source = self.runtimes[link.source.component]
                 source.feeds.append(
                     Feed(target, source.outputs.index(link.source.variable), index, link.scale, link.offset)
                 )
         self.order = list(self.runtimes.values())
         self.time_ns = plan.start_ns
         self.steps = 0
-        self.period = math.lcm(*(u.step_ns // plan.base_ns for u in plan.units.values())) if plan.units else 1
+        steps = [c.step_ns // plan.base_ns for c in plan.components.values()]
+        self.period = math.lcm(*steps) if steps else 1
         self._patterns: dict[int, list] = {}
         self._active: list = []
 
@@ -208,15 +210,15 @@ class Master:
     def _due(self, runtime: Runtime, t_ns: int) -> bool:
         return (t_ns - self.plan.start_ns) % runtime.plan.step_ns == 0
 
-    def output(self, unit: str, variable: str) -> float:
+    def output(self, component: str, variable: str) -> float:
         """The last value got of an exchanged or observed Real output (after `initialize`)."""
-        runtime = self.runtimes[unit]
+        runtime = self.runtimes[component]
         return runtime.calls.output_values[runtime.outputs.index(variable)]
 
-    def set_input(self, unit: str, variable: str, value: float) -> None:
-        """Write a connected Real input's value, set at the unit's next communication point (what a
+    def set_input(self, component: str, variable: str, value: float) -> None:
+        """Write a connected Real input's value, set at the component's next communication point (what a
         manipulator does; after `initialize` has begun)."""
-        runtime = self.runtimes[unit]
+        runtime = self.runtimes[component]
         runtime.calls.input_values[runtime.inputs.index(variable)] = value
         runtime.dirty = True
 
@@ -248,10 +250,10 @@ class Master:
 
     def _other_links(self, t: float, active: set[str] | None) -> None:
         for link in self.other_links:
-            if active is None or (link.source.unit in active and link.target.unit in active):
-                source = self.runtimes[link.source.unit].instance
+            if active is None or (link.source.component in active and link.target.component in active):
+                source = self.runtimes[link.source.component].instance
                 value = source.get_values([link.source.variable], t)[0]
-                self.runtimes[link.target.unit].instance.set_values({link.target.variable: value}, t)
+                self.runtimes[link.target.component].instance.set_values({link.target.variable: value}, t)
 
     # -- initialization ---------------------------------------------------------------------------
     def initialize(self, start_values: dict[str, dict[str, object]]) -> None:
@@ -315,7 +317,7 @@ class Master:
 
     # -- stepping ---------------------------------------------------------------------------------
     def _pattern(self, t_ns: int) -> list[tuple[Runtime, list[tuple]]]:
-        """The units at a communication point at t_ns, in order, each with the feeds whose targets
+        """The components at a communication point at t_ns, in order, each with the feeds whose targets
         are at one too (value transfer only at common communication points). Cached per phase of
         the schedule's period."""
         phase = ((t_ns - self.plan.start_ns) // self.plan.base_ns) % self.period
@@ -384,7 +386,7 @@ class Master:
         self._active = entries
 
     def step(self, stop_ns: int) -> None:
-        """Step the units at a communication point now, then advance to the next base-step time."""
+        """Step the components at a communication point now, then advance to the next base-step time."""
         t_ns = self.time_ns
         t = t_ns / NS_PER_S
         remaining = stop_ns - t_ns

@@ -37,7 +37,7 @@ class SystemInputs(Manipulator):
     lack a signal."""
 
     def __init__(self, plan: Plan, signals: Mapping[str, Callable[[float], float]]):
-        used = {link.source.variable for link in plan.links if link.source.unit is None}
+        used = {link.source.variable for link in plan.links if link.source.component is None}
         missing = [m for m in sorted(set(plan.inputs) - set(signals)) if m in used]
         if missing:
             raise CosimError(f"system input(s) {', '.join(missing)} have no signal (give --input or inputs=)")
@@ -50,8 +50,8 @@ class SystemInputs(Manipulator):
             (self.signals[link.source.variable], runtime, runtime.calls.input_values,
              runtime.inputs.index(link.target.variable), link.scale, link.offset)
             for link in self.plan.links
-            if link.type == "Real" and link.source.unit is None and link.target.unit is not None
-            for runtime in (master.runtimes[link.target.unit],)
+            if link.type == "Real" and link.source.component is None and link.target.component is not None
+            for runtime in (master.runtimes[link.target.component],)
         ]
         self.step_commencing(master.time_ns)
 

@@ -59,7 +59,7 @@ class TimeSeriesObserver(Observer):
         for component, variable, scale, offset in self.sources:
             if component is None:  # a system output: the component output that feeds it, and its map
                 link = feeding[variable]
-                runtime = master.runtimes[link.source.unit]
+                runtime = master.runtimes[link.source.component]
                 readers.append((runtime, link.source.variable, link.scale, link.offset))
             else:
                 readers.append((master.runtimes[component], variable, scale, offset))

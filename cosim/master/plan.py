@@ -1,7 +1,12 @@
-"""From a system structure to a flat plan: units (FMU instances to be), links (output -> input with
-the composed linear map of unit conversions and transformations), parameter values, step sizes.
+"""From a system structure to a flat plan: components (FMU instances to be), links (output -> input
+with the composed linear map of unit conversions and transformations), parameter values, step sizes.
 
-Nested systems are flattened: units are named by their path below the root system ("Plant",
+Words (libcosim's and SSP's): a *component* is an FMU instance of the system (SSP's ssd:Component,
+libcosim's simulator); a *unit* is only ever a physical unit. The public words stay as they were:
+messages, `--replace UNIT`, `SimulationError.unit` and `Plan.units` (an alias of `Plan.components`)
+say "unit" for a component.
+
+Nested systems are flattened: components are named by their path below the root system ("Plant",
 "Driveline.Clutch"); connections through system connectors are followed to their ends. Every
 mismatch (missing variable, wrong causality or type, inconvertible unit, step not a multiple of
 the base step, a capability the plan needs) is collected, and `InterfaceError` lists them all.
@@ -63,12 +68,12 @@ SI_UNITS = {
 
 
 @dataclass
-class UnitPlan:
-    """One FMU instance of the flat system."""
+class ComponentPlan:
+    """One component (FMU instance to be) of the flat system."""
 
     name: str  # path below the root system
     model: FmuModel
-    component: Component
+    element: Component  # the ssd:Component it comes from (connectors, parameters, step hint)
     variable_of: dict[str, str]  # connector (outer) name -> FMU variable (inner) name
     dropped: frozenset[str] = frozenset()  # input connectors a replacing FMU does not serve
     step_ns: int = 0
@@ -83,7 +88,7 @@ class UnitPlan:
 
 @dataclass(frozen=True)
 class Endpoint:
-    unit: str | None  # None: a connector of the root system (external input or system output)
+    component: str | None  # None: a connector of the root system (external input or system output)
     variable: str  # FMU variable name (inner) or root connector name
 
 
@@ -104,13 +109,18 @@ class Link:
 @dataclass
 class Plan:
     name: str
-    units: dict[str, UnitPlan]
+    components: dict[str, ComponentPlan]
     links: list[Link]
     inputs: dict[str, Connector]  # root input connectors (external signals)
     outputs: dict[str, Connector]  # root output connectors
     base_ns: int
     start_ns: int
     stop_ns: int | None
+
+    @property
+    def units(self) -> dict[str, ComponentPlan]:
+        """The components by name: the name callers outside the master know them by."""
+        return self.components
 
 
 class _Collector:
@@ -148,25 +158,25 @@ def build_plan(
     workroot: Path | None = None,
     stop_time: float | None = None,
 ) -> Plan:
-    """Flatten and check `structure`; `replacements` maps a unit path to (FMU path, {inner: outer})
+    """Flatten and check `structure`; `replacements` maps a component path to (FMU path, {inner: outer})
     or (FMU path, {inner: outer}, {input connectors the FMU does not serve: their connections end})."""
     problems = _Collector()
     root = structure.root
-    units = _collect_units(structure, dict(replacements or {}), workroot, problems)
+    components = _collect_components(structure, dict(replacements or {}), workroot, problems)
     systems = _index_systems(root)
-    edges = _edges(structure, units, systems, problems)
-    links = _links(structure, units, systems, edges, problems)
-    _apply_parameters(structure, units, systems, problems)
-    base_ns = _steps(structure, units, default_step, problems)
+    edges = _edges(structure, components, systems, problems)
+    links = _links(structure, components, systems, edges, problems)
+    _apply_parameters(structure, components, systems, problems)
+    base_ns = _steps(structure, components, default_step, problems)
     stop = stop_time if stop_time is not None else structure.stop_time
     start_ns = round(structure.start_time * NS_PER_S)
     stop_ns = round(stop * NS_PER_S) if stop is not None else None
-    _check_capabilities(units, start_ns, stop_ns, problems)
+    _check_capabilities(components, start_ns, stop_ns, problems)
     if problems.problems:
         raise InterfaceError(f"{structure.path}: the system does not fit together", problems.problems)
     return Plan(
         root.name,
-        units,
+        components,
         links,
         {c.name: c for c in root.connectors.values() if c.kind in ("input", "inout")},
         {c.name: c for c in root.connectors.values() if c.kind == "output"},
@@ -176,12 +186,12 @@ def build_plan(
     )
 
 
-def _collect_units(
+def _collect_components(
     structure: SystemStructure, replacements: dict[str, tuple], workroot: Path | None, problems: _Collector
-) -> dict[str, UnitPlan]:
+) -> dict[str, ComponentPlan]:
     """Every component of the (nested) system by its path, on its FMU (or its replacement's); one
     `FmuModel` per FMU file."""
-    units: dict[str, UnitPlan] = {}
+    components: dict[str, ComponentPlan] = {}
     models: dict[Path, FmuModel] = {}
 
     def model_for(path: Path, used_by: str) -> FmuModel:
@@ -203,14 +213,14 @@ def _collect_units(
                     problems.add(f"--drop {name}.{connector}: component '{name}' has no connector "
                                  f"'{connector}' (connectors: {', '.join(comp.connectors)})")
             used_by = f"component '{name}' at {structure.path}:{comp.line}"
-            units[name] = UnitPlan(name, model_for(Path(source), used_by), comp, mapping, dropped)
+            components[name] = ComponentPlan(name, model_for(Path(source), used_by), comp, mapping, dropped)
         for child in system.systems.values():
             collect(child, prefix + child.name + ".")
 
     collect(structure.root, "")
     for name in replacements:
-        problems.add(f"--replace {name}: the system has no unit '{name}' (units: {', '.join(units)})")
-    return units
+        problems.add(f"--replace {name}: the system has no unit '{name}' (units: {', '.join(components)})")
+    return components
 
 
 def _index_systems(root: SystemDef) -> dict[str, SystemDef]:
@@ -226,12 +236,12 @@ def _index_systems(root: SystemDef) -> dict[str, SystemDef]:
     return systems
 
 
-Port = tuple[str, str]  # (element path: a unit or a system, connector name)
+Port = tuple[str, str]  # (element path: a component or a system, connector name)
 Edges = dict[Port, list[tuple[Port, Connection, str]]]  # start -> (end, connection, system path)
 
 
-def _edges(structure: SystemStructure, units: dict[str, UnitPlan], systems: dict[str, SystemDef],
-           problems: _Collector) -> Edges:
+def _edges(structure: SystemStructure, components: dict[str, ComponentPlan],
+           systems: dict[str, SystemDef], problems: _Collector) -> Edges:
     """Every connection as an edge between ports, both ends checked."""
     edges: Edges = {}
     for path, system in systems.items():
@@ -243,19 +253,19 @@ def _edges(structure: SystemStructure, units: dict[str, UnitPlan], systems: dict
                 (end, c.end_element, c.end_connector, "end"),
             ):
                 _check_port(
-                    key, element, connector, role, path, system, units, systems, c, structure, problems
+                    key, element, connector, role, path, system, components, systems, c, structure, problems
                 )
             edges.setdefault(start, []).append((end, c, path))
     return edges
 
 
-def _port_connector(units: dict[str, UnitPlan], systems: dict[str, SystemDef]) -> Callable:
-    """port -> (its connector declaration or None, its unit or None for a system's connector)."""
+def _port_connector(components: dict[str, ComponentPlan], systems: dict[str, SystemDef]) -> Callable:
+    """port -> (its connector declaration or None, its component or None for a system's connector)."""
 
-    def port_connector(key: Port) -> tuple[Connector | None, UnitPlan | None]:
+    def port_connector(key: Port) -> tuple[Connector | None, ComponentPlan | None]:
         element, connector = key
-        if element in units:
-            return units[element].component.connectors.get(connector), units[element]
+        if element in components:
+            return components[element].element.connectors.get(connector), components[element]
         if element in systems:
             return systems[element].connectors.get(connector), None
         return None, None
@@ -263,15 +273,16 @@ def _port_connector(units: dict[str, UnitPlan], systems: dict[str, SystemDef]) -
     return port_connector
 
 
-def _links(structure: SystemStructure, units: dict[str, UnitPlan], systems: dict[str, SystemDef],
-           edges: Edges, problems: _Collector) -> list[Link]:
-    """From every unit output and root input that starts a connection, the links to every input (or
+def _links(structure: SystemStructure, components: dict[str, ComponentPlan],
+           systems: dict[str, SystemDef], edges: Edges, problems: _Collector) -> list[Link]:
+    """From every component output and root input that starts a connection, the links to every input (or
     system output) it reaches, with the composed linear map."""
-    port_connector = _port_connector(units, systems)
+    port_connector = _port_connector(components, systems)
     links: list[Link] = []
     walk = _Walk(edges, port_connector, structure, links, problems)
     root = structure.root
-    sources = [((name, c), c) for name, u in units.items() for c in _connected_names(u, edges, "start")]
+    sources = [((name, c), c) for name, comp in components.items()
+               for c in _connected_names(comp, edges, "start")]
     sources += [(("", c.name), c.name) for c in root.connectors.values() if c.kind in ("input", "inout")]
     for key, _ in sources:
         element, connector = key
@@ -288,32 +299,32 @@ def _link_start(structure: SystemStructure, key: Port, port_connector: Callable,
     """Where a link starts: (its endpoint, its type, the value map (scale, offset, unit, unit name)
     from the source's value to its connector); None if it cannot start (reported)."""
     element, connector = key
-    decl, unit = port_connector(key)
-    if unit is None:
+    decl, component = port_connector(key)
+    if component is None:
         return (Endpoint(None, connector), decl.type or "Real",
                 (1.0, 0.0, _lookup_unit(decl.unit, structure, None), decl.unit))
-    var = unit.variable(connector)
+    var = component.variable(connector)
     if var is None:
         return None  # reported by _check_port
     value_unit, value_name = var.unit, var.unit_name
     scale, offset = 1.0, 0.0
     if decl is not None and decl.unit:
-        target = _lookup_unit(decl.unit, structure, unit.model)
+        target = _lookup_unit(decl.unit, structure, component.model)
         try:
             scale, offset = conversion(value_unit, target, value_name or "", decl.unit)
         except UnitError as exc:
-            problems.add(f"{unit.name}.{connector}: {exc} (variable '{var.name}' to its connector)")
+            problems.add(f"{component.name}.{connector}: {exc} (variable '{var.name}' to its connector)")
             return None
         value_unit, value_name = target, decl.unit
-    return Endpoint(unit.name, var.name), var.type, (scale, offset, value_unit, value_name)
+    return Endpoint(component.name, var.name), var.type, (scale, offset, value_unit, value_name)
 
 
-def _apply_parameters(structure: SystemStructure, units: dict[str, UnitPlan], systems: dict[str, SystemDef],
-                      problems: _Collector) -> None:
-    """Each unit's parameter values (its own, then those of the systems above it that name it) as start
+def _apply_parameters(structure: SystemStructure, components: dict[str, ComponentPlan],
+                      systems: dict[str, SystemDef], problems: _Collector) -> None:
+    """Each component's parameter values (its own, then those of the systems above it that name it) as start
     values, converted to the variable's unit."""
-    for name, unit in units.items():
-        values = list(unit.component.parameters)
+    for name, component in components.items():
+        values = list(component.element.parameters)
         parts = name.split(".")
         for depth in range(len(parts)):
             system_path = ".".join(parts[:depth])
@@ -324,7 +335,7 @@ def _apply_parameters(structure: SystemStructure, units: dict[str, UnitPlan], sy
                 if p.name.startswith(rest)
             ]
         for p in values:
-            var = unit.variable(p.name)
+            var = component.variable(p.name)
             if var is None:
                 problems.add(f"{p.origin}: parameter '{p.name}': unit '{name}' has no such variable")
                 continue
@@ -335,60 +346,61 @@ def _apply_parameters(structure: SystemStructure, units: dict[str, UnitPlan], sy
             if var.type == "Real" and p.unit and var.unit_name and p.unit != var.unit_name:
                 try:
                     s, o = conversion(
-                        _lookup_unit(p.unit, structure, unit.model), var.unit, p.unit, var.unit_name
+                        _lookup_unit(p.unit, structure, component.model), var.unit, p.unit, var.unit_name
                     )
                     value = s * float(value) + o
                 except UnitError as exc:
                     problems.add(f"{p.origin}: parameter '{p.name}': {exc}")
                     continue
-            unit.start_values[var.name] = value
+            component.start_values[var.name] = value
 
 
-def _steps(structure: SystemStructure, units: dict[str, UnitPlan], default_step: float | None,
+def _steps(structure: SystemStructure, components: dict[str, ComponentPlan], default_step: float | None,
            problems: _Collector) -> int:
-    """Each unit's step [ns] (its hint, --step, the system's base step or the FMU's default); the base
+    """Each component's step [ns] (its hint, --step, the system's base step or the FMU's default); the base
     step [ns] (the system's, else the greatest common divisor), of which every step is a multiple."""
-    for name, unit in units.items():
-        step = unit.component.step_size or default_step or structure.base_step or unit.model.default_step
+    for name, component in components.items():
+        element, model = component.element, component.model
+        step = element.step_size or default_step or structure.base_step or model.default_step
         if step is None:
             problems.add(f"unit '{name}': no step size (no osp:StepSizeHint, --step or default experiment)")
             continue
-        unit.step_ns = _to_ns(step, f"step of unit '{name}'", problems)
-    steps = [u.step_ns for u in units.values() if u.step_ns > 0]
+        component.step_ns = _to_ns(step, f"step of unit '{name}'", problems)
+    steps = [c.step_ns for c in components.values() if c.step_ns > 0]
     base_ns = (
         _to_ns(structure.base_step, "base step", problems)
         if structure.base_step
         else (math.gcd(*steps) if steps else 0)
     )
-    for name, unit in units.items():
-        if base_ns and unit.step_ns and unit.step_ns % base_ns:
+    for name, component in components.items():
+        if base_ns and component.step_ns and component.step_ns % base_ns:
             problems.add(
-                f"unit '{name}': step {unit.step_ns / NS_PER_S:g} s is not a multiple of the base step "
+                f"unit '{name}': step {component.step_ns / NS_PER_S:g} s is not a multiple of the base step "
                 f"{base_ns / NS_PER_S:g} s"
             )
     return base_ns
 
 
-def _check_capabilities(units: dict[str, UnitPlan], start_ns: int, stop_ns: int | None,
+def _check_capabilities(components: dict[str, ComponentPlan], start_ns: int, stop_ns: int | None,
                         problems: _Collector) -> None:
     """A shorter last step only for FMUs that can take one; several instances only of FMUs that allow it."""
     if stop_ns is not None:
-        for name, unit in units.items():
+        for name, component in components.items():
             if (
-                unit.step_ns
-                and (stop_ns - start_ns) % unit.step_ns
-                and not unit.model.cs.canHandleVariableCommunicationStepSize
+                component.step_ns
+                and (stop_ns - start_ns) % component.step_ns
+                and not component.model.cs.canHandleVariableCommunicationStepSize
             ):
                 problems.add(
                     f"unit '{name}': the stop time is not a multiple of its step "
-                    f"{unit.step_ns / NS_PER_S:g} s and it cannot handle a shorter last step "
+                    f"{component.step_ns / NS_PER_S:g} s and it cannot handle a shorter last step "
                     "(canHandleVariableCommunicationStepSize=false)"
                 )
     shared = {}
-    for unit in units.values():
-        shared.setdefault(unit.model.path, []).append(unit.name)
+    for component in components.values():
+        shared.setdefault(component.model.path, []).append(component.name)
     for path, names in shared.items():
-        if len(names) > 1 and units[names[0]].model.cs.canBeInstantiatedOnlyOncePerProcess:
+        if len(names) > 1 and components[names[0]].model.cs.canBeInstantiatedOnlyOncePerProcess:
             problems.add(f"{path}: canBeInstantiatedOnlyOncePerProcess, but used by {', '.join(names)}")
 
 
@@ -398,31 +410,31 @@ def _port(path: str, element: str | None, connector: str) -> tuple[str, str]:
     return (f"{path}.{element}" if path else element), connector
 
 
-def _connected_names(unit: UnitPlan, edges, role: str) -> list[str]:
-    return sorted({key[1] for key in edges if key[0] == unit.name})
+def _connected_names(component: ComponentPlan, edges, role: str) -> list[str]:
+    return sorted({key[1] for key in edges if key[0] == component.name})
 
 
 def _check_port(
-    key, element, connector, role, path, system, units, systems, connection, structure, problems
+    key, element, connector, role, path, system, components, systems, connection, structure, problems
 ) -> None:
     where = (
         f"{structure.path}:{connection.line}: connection {connection.start_element or '(system)'}."
         f"{connection.start_connector} -> {connection.end_element or '(system)'}.{connection.end_connector}"
     )
     name = key[0]
-    if name in units:
-        unit = units[name]
-        if connector in unit.dropped:
+    if name in components:
+        component = components[name]
+        if connector in component.dropped:
             if role == "start":
                 problems.add(f"{where}: --drop {name}.{connector}: other units read this output; only "
                              "an input connector can be dropped")
             return
-        decl = unit.component.connectors.get(connector)
-        var = unit.variable(connector)
+        decl = component.element.connectors.get(connector)
+        var = component.variable(connector)
         if var is None:
-            inner = unit.variable_of.get(connector, connector)
+            inner = component.variable_of.get(connector, connector)
             problems.add(
-                f"{where}: unit '{name}' ({unit.model.path.name}) has no variable '{inner}'"
+                f"{where}: unit '{name}' ({component.model.path.name}) has no variable '{inner}'"
                 + (f" (mapped from '{connector}')" if inner != connector else "")
             )
             return
@@ -463,32 +475,32 @@ class _Walk:
             if end in seen:
                 problems.add(f"connections form a cycle through {' -> '.join(trail)}")
                 continue
-            decl, unit = port_connector(end)
+            decl, component = port_connector(end)
             s, o, u, n = scale, offset, value_unit, value_name
             step = f"{end[0] + '.' if end[0] else ''}{end[1]}"
             if connection.transformed:
                 s, o = connection.factor * s, connection.factor * o + connection.offset
                 u, n = (
-                    (_lookup_unit(decl.unit, structure, unit.model if unit else None), decl.unit)
+                    (_lookup_unit(decl.unit, structure, component.model if component else None), decl.unit)
                     if decl is not None and decl.unit
                     else (None, None)
                 )
             elif decl is not None and decl.unit:
-                target = _lookup_unit(decl.unit, structure, unit.model if unit else None)
+                target = _lookup_unit(decl.unit, structure, component.model if component else None)
                 try:
                     cs, co = conversion(u, target, n or "", decl.unit)
                 except UnitError as exc:
                     problems.add(f"{' -> '.join(trail + [step])}: {exc}")
                     continue
                 s, o, u, n = cs * s, cs * o + co, target, decl.unit
-            if unit is not None:
-                var = unit.variable(end[1])
+            if component is not None:
+                var = component.variable(end[1])
                 if var is None:
                     continue
                 if var.type != kind:
                     problems.add(
                         f"{' -> '.join(trail + [step])}: a {kind} value reaches the {var.type} input "
-                        f"'{unit.name}.{var.name}'"
+                        f"'{component.name}.{var.name}'"
                     )
                     continue
                 if kind == "Real":
@@ -501,7 +513,7 @@ class _Walk:
                         continue
                     s, o = cs * s, cs * o + co
                 links.append(
-                    Link(origin, Endpoint(unit.name, var.name), kind, s, o, " -> ".join(trail + [step]))
+                    Link(origin, Endpoint(component.name, var.name), kind, s, o, " -> ".join(trail + [step]))
                 )
             elif end[0] == "" and decl is not None and decl.kind == "output":
                 links.append(Link(origin, Endpoint(None, end[1]), kind, s, o, " -> ".join(trail + [step])))

@@ -13,7 +13,7 @@ With `System.load(..., reuse_instances=True)` the instances outlive a run: after
 each is terminated and kept, and the next `run` calls fmi2Reset on it and initializes it again
 instead of instantiating (the FMU's start values are back after the reset, so a run gives what a
 fresh instance gives). An instance whose call failed is freed (the next run instantiates a new one);
-if the failure cannot be pinned on one unit, all are. `close` frees the kept instances.
+if the failure cannot be pinned on one component, all are. `close` frees the kept instances.
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ class System:
     ):
         self.structure, self.plan, self._workdir = structure, plan, workdir
         self.reuse_instances = reuse_instances
-        # reuse: instances kept between runs by unit, with the loggingOn they were instantiated with
+        # reuse: instances kept between runs by component, with the loggingOn they were instantiated with
         self._kept: dict[str, tuple[FmuInstance, bool]] = {}
 
     @classmethod
@@ -76,10 +76,10 @@ class System:
         step: float | None = None,
         reuse_instances: bool = False,
     ) -> System:
-        """Read and check a `.ssd`/`.ssp`. `replace` swaps units: {unit: FMU path} or
-        {unit: (FMU path, {inner_name: outer_name})} or {unit: (FMU path, {inner: outer}, dropped)}
-        with `dropped` the unit's input connectors the new FMU does not serve (their connections end
-        there); `step` [s] is the step of units without a hint. `reuse_instances`: keep the instances
+        """Read and check a `.ssd`/`.ssp`. `replace` swaps components: {component: FMU path} or
+        {component: (FMU path, {inner_name: outer_name})} or {component: (FMU path, {inner: outer}, dropped)}
+        with `dropped` the component's input connectors the new FMU does not serve (their connections end
+        there); `step` [s] is the step of components without a hint. `reuse_instances`: keep the instances
         between runs and fmi2Reset them instead of instantiating anew (module docstring)."""
         structure = read_ssd(path)
         workdir = tempfile.TemporaryDirectory(prefix="cosim_fmus_")
@@ -111,41 +111,42 @@ class System:
 
     # -- names ----------------------------------------------------------------------------------
     def recordable(self) -> list[str]:
-        """Names `run(record=...)` accepts: system output connectors and `Unit.variable`."""
+        """Names `run(record=...)` accepts: system output connectors and `Component.variable`."""
         names = list(self.plan.outputs)
-        for unit in self.plan.units.values():
-            names += [f"{unit.name}.{v}" for v in unit.component.connectors]
+        for component in self.plan.components.values():
+            names += [f"{component.name}.{v}" for v in component.element.connectors]
             names += [
-                f"{unit.name}.{v.name}"
-                for v in unit.model.variables.values()
+                f"{component.name}.{v.name}"
+                for v in component.model.variables.values()
                 if v.type == "Real" and v.causality in ("output", "local", "input")
             ]
         return list(dict.fromkeys(names))
 
     def _resolve_record(self, name: str) -> tuple[str | None, str, float, float]:
-        """(unit or None for a system output, FMU variable, scale, offset) of a record name."""
+        """(component or None for a system output, FMU variable, scale, offset) of a record name."""
         if name in self.plan.outputs:
-            feeds = [lk for lk in self.plan.links if lk.target.unit is None and lk.target.variable == name]
-            if not feeds or feeds[0].source.unit is None or feeds[0].type != "Real":
+            feeds = [lk for lk in self.plan.links
+                     if lk.target.component is None and lk.target.variable == name]
+            if not feeds or feeds[0].source.component is None or feeds[0].type != "Real":
                 raise CosimError(f"cannot record system output '{name}': no unit's Real output feeds it")
             return None, name, 1.0, 0.0
-        unit_name, _, var = name.rpartition(".")
-        unit = self.plan.units.get(unit_name)
-        if unit is None or unit.variable(var) is None or unit.variable(var).type != "Real":
+        component_name, _, var = name.rpartition(".")
+        component = self.plan.components.get(component_name)
+        if component is None or component.variable(var) is None or component.variable(var).type != "Real":
             raise CosimError(
                 f"cannot record '{name}': no such system output or unit Real variable "
                 f"(e.g. {', '.join(self.recordable()[:6])}, ...)"
             )
-        info = unit.variable(var)
+        info = component.variable(var)
         scale, offset = 1.0, 0.0
-        decl = unit.component.connectors.get(var)
+        decl = component.element.connectors.get(var)
         if decl is not None and decl.unit and info.unit_name and decl.unit != info.unit_name:
             from ..ssp.units import conversion
             from .plan import SI_UNITS, _lookup_unit
 
-            target = _lookup_unit(decl.unit, self.structure, unit.model) or SI_UNITS.get(decl.unit)
+            target = _lookup_unit(decl.unit, self.structure, component.model) or SI_UNITS.get(decl.unit)
             scale, offset = conversion(info.unit, target, info.unit_name, decl.unit)
-        return unit.name, info.name, scale, offset
+        return component.name, info.name, scale, offset
 
     # -- running --------------------------------------------------------------------------------
     def run(
@@ -165,7 +166,7 @@ class System:
 
         `inputs`: signals for the system's input connectors; `record`: names (default: the system's
         outputs); `record_interval` [s] (default: the base step); `out`: CSV path streamed while it
-        runs; `start_values`: {unit: {variable: value}} applied before initialization; `observers`
+        runs; `start_values`: {component: {variable: value}} applied before initialization; `observers`
         and `manipulators`: called by the master after the recording and the inputs
         (`cosim.master.observers`, `cosim.master.manipulators`).
         """
@@ -180,10 +181,10 @@ class System:
         instances: dict[str, FmuInstance] = {}
         recorder = Recorder(names, Path(out) if out is not None else None)
         recording = TimeSeriesObserver(recorder.write, sources, plan.start_ns, interval_ns, stop_ns)
-        completed, failed_unit = False, None
+        completed, failed_component = False, None
         try:
-            for name, unit in plan.units.items():
-                instances[name] = self._instance(name, unit.model, logging)
+            for name, component in plan.components.items():
+                instances[name] = self._instance(name, component.model, logging)
             master = Master(plan, instances, algorithm, observers=[recording, *observers],
                             manipulators=[system_inputs, *manipulators])
             master.initialize({k: dict(v) for k, v in (start_values or {}).items()})
@@ -192,11 +193,11 @@ class System:
             wall = clock.perf_counter() - start
             completed = True
         except SimulationError as exc:
-            failed_unit = exc.unit
+            failed_component = exc.unit
             raise
         finally:
             data = recorder.close()
-            self._after_run(instances, completed, failed_unit, logging)
+            self._after_run(instances, completed, failed_component, logging)
         return Result(data, recorder.path, wall, master.steps)
 
     def _run_times(self, stop_time: float | None, record_interval: float | None) -> tuple[int, int]:
@@ -226,7 +227,7 @@ class System:
 
     # -- instance reuse ---------------------------------------------------------------------------
     def _instance(self, name: str, model: FmuModel, logging: bool) -> FmuInstance:
-        """A kept instance of unit `name` after fmi2Reset, else a new one."""
+        """A kept instance of component `name` after fmi2Reset, else a new one."""
         kept, kept_logging = self._kept.pop(name, (None, logging))
         if kept is not None and kept_logging == logging:
             try:
@@ -242,16 +243,16 @@ class System:
         return FmuInstance(model, name, logging)
 
     def _after_run(
-        self, instances: dict[str, FmuInstance], completed: bool, failed_unit: str | None, logging: bool
+        self, instances: dict[str, FmuInstance], completed: bool, failed: str | None, logging: bool
     ) -> None:
         """Free the run's instances, or with reuse keep the healthy ones: after a successful run all
-        (terminated), after a unit's failure the others (reset at the next run)."""
-        if not self.reuse_instances or (not completed and failed_unit not in instances):
+        (terminated), after a component's failure the others (reset at the next run)."""
+        if not self.reuse_instances or (not completed and failed not in instances):
             for instance in instances.values():
                 instance.free()
             return
         for name, instance in instances.items():
-            if name == failed_unit or instance.fatal or (completed and not _terminated(instance)):
+            if name == failed or instance.fatal or (completed and not _terminated(instance)):
                 instance.free()
             else:
                 self._kept[name] = (instance, logging)

@@ -106,7 +106,7 @@ def test_clutch_loop_equals_hand_written_loop(fmu_dir, tmp_path, controller):
     path = write(tmp_path, clutch_loop(fmu_dir, controller=controller))
     sc = STEP_1_11
     with System.load(path) as s:
-        assert [u for u in s.plan.units] == ["Controller", "Plant"]  # file order; the master reorders
+        assert [u for u in s.plan.components] == ["Controller", "Plant"]  # file order; the master reorders
         result = s.run(
             sc.stop_time,
             inputs={"position_ref": sc.reference},
@@ -255,8 +255,8 @@ def test_nested_systems_and_parameter_files_apply(fmu_dir, tmp_path):
     nested = write(tmp_path, document("Nested", root, units=units))
     flat = write(tmp_path, clutch_loop(fmu_dir), "flat.ssd")
     with System.load(nested) as s:
-        assert sorted(s.plan.units) == ["Actuator.Plant", "Controller"]
-        assert s.plan.units["Actuator.Plant"].start_values == {
+        assert sorted(s.plan.components) == ["Actuator.Plant", "Controller"]
+        assert s.plan.components["Actuator.Plant"].start_values == {
             "position_start": pytest.approx(0.002),
             "current_start": 0.5,
         }
