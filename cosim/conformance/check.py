@@ -2,8 +2,8 @@
 
 One finding per rule checked, passed or failed (a rule that finds several problems gives one failed
 finding per problem, each naming its element), so a JUnit report can list them all. The static rules
-(`conformance_static`) read the archive and modelDescription.xml; the dynamic rules
-(`conformance_dynamic`) drive the binary through fmpy in a child process, so a crashing FMU becomes
+(`cosim.conformance.static`) read the archive and modelDescription.xml; the dynamic rules
+(`cosim.conformance.dynamic`) drive the binary through fmpy in a child process, so a crashing FMU becomes
 a finding instead of ending the checker.
 
 Rules, in the order they run:
@@ -39,7 +39,7 @@ option   cross-check-reference        --reference DIR: each output of a run on D
 
 `run_check(args)` is the command line (`add_check_arguments` declares it): one line per finding
 `FILE: element: rule: ok|WAIVED|FAILED: message`, a summary table, exit status 1 on any failure.
-`--waivers FILE` accepts the known failures a file lists, each within its bound (conformance_waivers).
+`--waivers FILE` accepts the known failures a file lists, each within its bound (`cosim.conformance.waivers`).
 """
 
 from __future__ import annotations
@@ -161,7 +161,7 @@ def add_check_arguments(parser: argparse.ArgumentParser, default_waivers: Path |
         metavar="FILE",
         default=default_waivers,
         help="accept the known failures this TOML file lists, each within its bound, printed as WAIVED "
-        + (f"(default {default_waivers})" if default_waivers else "(conformance_waivers.py)"),
+        + (f"(default {default_waivers})" if default_waivers else "(cosim/conformance/waivers.py)"),
     )
     parser.add_argument(
         "--no-waivers", action="store_true", help="waive nothing: every failure fails"

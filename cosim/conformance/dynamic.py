@@ -52,7 +52,7 @@ from .child import exit_reason, run_module, stderr_summary
 STEPS_PER_RUN = 10
 CYCLES, WARM_UP = 100, 10
 # no-leak: what an instantiate/free cycle may leave behind, on average over CYCLES cycles (a
-# waiver, conformance_waivers.py, may raise a limit for a known finding of a third-party part)
+# waiver, cosim/conformance/waivers.py, may raise a limit for a known finding of a third-party part)
 LEAK_LIMITS: dict[str, float] = {
     "resident_kib_per_instance": 2.56,  # 256 KiB over the 100 cycles: allocator noise
     "python_objects_per_instance": 0.5,  # gc-tracked objects: one per instance is a leak
