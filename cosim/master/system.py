@@ -13,7 +13,7 @@ With `System.load(..., reuse_instances=True)` the instances outlive a run: after
 each is terminated and kept, and the next `run` calls fmi2Reset on it and initializes it again
 instead of instantiating (the FMU's start values are back after the reset, so a run gives what a
 fresh instance gives). An instance whose call failed is freed (the next run instantiates a new one);
-if the failure cannot be pinned on one unit, all are. `close` frees the kept instances.
+if the failure cannot be pinned on one component, all are. `close` frees the kept instances.
 """
 
 from __future__ import annotations
@@ -31,6 +31,8 @@ from ..errors import CosimError, SimulationError
 from ..ssp.ssd import SystemStructure, read_ssd
 from .algorithm import Master
 from .fmu import FmuInstance, FmuModel
+from .manipulators import Manipulator, SystemInputs
+from .observers import Observer, TimeSeriesObserver
 from .plan import NS_PER_S, Plan, build_plan
 from .recorder import Recorder
 from .signals import Signal, as_signal
@@ -67,7 +69,7 @@ class System:
     ):
         self.structure, self.plan, self._workdir = structure, plan, workdir
         self.reuse_instances = reuse_instances
-        # reuse: instances kept between runs by unit, with the loggingOn they were instantiated with
+        # reuse: instances kept between runs by component, with the loggingOn they were instantiated with
         self._kept: dict[str, tuple[FmuInstance, bool]] = {}
 
     @classmethod
@@ -78,10 +80,10 @@ class System:
         step: float | None = None,
         reuse_instances: bool = False,
     ) -> System:
-        """Read and check a `.ssd`/`.ssp`. `replace` swaps units: {unit: FMU path} or
-        {unit: (FMU path, {inner_name: outer_name})} or {unit: (FMU path, {inner: outer}, dropped)}
-        with `dropped` the unit's input connectors the new FMU does not serve (their connections end
-        there); `step` [s] is the step of units without a hint. `reuse_instances`: keep the instances
+        """Read and check a `.ssd`/`.ssp`. `replace` swaps components: {component: FMU path} or
+        {component: (FMU path, {inner_name: outer_name})} or {component: (FMU path, {inner: outer}, dropped)}
+        with `dropped` the component's input connectors the new FMU does not serve (their connections end
+        there); `step` [s] is the step of components without a hint. `reuse_instances`: keep the instances
         between runs and fmi2Reset them instead of instantiating anew (module docstring)."""
         structure = read_ssd(path)
         workdir = tempfile.TemporaryDirectory(prefix="cosim_fmus_")
@@ -113,63 +115,65 @@ class System:
 
     # -- names ----------------------------------------------------------------------------------
     def recordable(self) -> list[str]:
-        """Names `run(record=...)` accepts: system output connectors and `Unit.variable`."""
+        """Names `run(record=...)` accepts: system output connectors and `Component.variable`."""
         names = list(self.plan.outputs)
-        for unit in self.plan.units.values():
-            names += [f"{unit.name}.{v}" for v in unit.component.connectors]
+        for component in self.plan.components.values():
+            names += [f"{component.name}.{v}" for v in component.element.connectors]
             names += [
-                f"{unit.name}.{v.name}"
-                for v in unit.model.variables.values()
+                f"{component.name}.{v.name}"
+                for v in component.model.variables.values()
                 if v.type == "Real" and v.causality in ("output", "local", "input")
             ]
         return list(dict.fromkeys(names))
 
     def _resolve_record(self, name: str) -> tuple[str | None, str, float, float]:
-        """(unit or None for a system output, FMU variable, scale, offset) of a record name."""
+        """(component or None for a system output, FMU variable, scale, offset) of a record name."""
         if name in self.plan.outputs:
-            feeds = [lk for lk in self.plan.links if lk.target.unit is None and lk.target.variable == name]
-            if not feeds or feeds[0].source.unit is None or feeds[0].type != "Real":
+            feeds = [lk for lk in self.plan.links
+                     if lk.target.component is None and lk.target.variable == name]
+            if not feeds or feeds[0].source.component is None or feeds[0].type != "Real":
                 raise CosimError(f"cannot record system output '{name}': no unit's Real output feeds it")
             return None, name, 1.0, 0.0
-        unit_name, _, var = name.rpartition(".")
-        unit = self.plan.units.get(unit_name)
-        if unit is None or unit.variable(var) is None or unit.variable(var).type != "Real":
+        component_name, _, var = name.rpartition(".")
+        component = self.plan.components.get(component_name)
+        if component is None or component.variable(var) is None or component.variable(var).type != "Real":
             raise CosimError(
                 f"cannot record '{name}': no such system output or unit Real variable "
                 f"(e.g. {', '.join(self.recordable()[:6])}, ...)"
             )
-        info = unit.variable(var)
+        info = component.variable(var)
         scale, offset = 1.0, 0.0
-        decl = unit.component.connectors.get(var)
+        decl = component.element.connectors.get(var)
         if decl is not None and decl.unit and info.unit_name and decl.unit != info.unit_name:
             from ..ssp.units import conversion
             from .plan import SI_UNITS, _lookup_unit
 
-            target = _lookup_unit(decl.unit, self.structure, unit.model) or SI_UNITS.get(decl.unit)
+            target = _lookup_unit(decl.unit, self.structure, component.model) or SI_UNITS.get(decl.unit)
             scale, offset = conversion(info.unit, target, info.unit_name, decl.unit)
-        return unit.name, info.name, scale, offset
+        return component.name, info.name, scale, offset
 
     def _record_column(self, name: str) -> tuple[str, Unit | None, str]:
         """(unit name or "", its definition or None, description) of a record name's values."""
         from .plan import _lookup_unit
 
         if name in self.plan.outputs:
-            link = next(lk for lk in self.plan.links if lk.target.unit is None and lk.target.variable == name)
-            unit = self.plan.units[link.source.unit]
+            link = next(lk for lk in self.plan.links
+                        if lk.target.component is None and lk.target.variable == name)
+            component = self.plan.components[link.source.component]
             declared = self.plan.outputs[name].unit
-            source = unit.model.variables.get(link.source.variable)
+            source = component.model.variables.get(link.source.variable)
             unit_name = declared or (source.unit_name if link.identity and source is not None else None)
-            description = f"system output (from {unit.name}.{link.source.variable})"
+            description = f"system output (from {component.name}.{link.source.variable})"
         else:
-            unit_name_, _, var = name.rpartition(".")
-            unit = self.plan.units[unit_name_]
-            info = unit.variable(var)
-            decl = unit.component.connectors.get(var)
+            component_name, _, var = name.rpartition(".")
+            component = self.plan.components[component_name]
+            info = component.variable(var)
+            decl = component.element.connectors.get(var)
             unit_name = decl.unit if decl is not None and decl.unit else info.unit_name
-            description = _description(unit.model, info.name)
+            description = _description(component.model, info.name)
         if not unit_name:
             return "", None, description
-        return unit_name, _lookup_unit(unit_name, self.structure, unit.model), description
+        return unit_name, _lookup_unit(unit_name, self.structure, component.model), description
 
     # -- running --------------------------------------------------------------------------------
     def run(
@@ -182,13 +186,52 @@ class System:
         algorithm: str = "gauss-seidel",
         start_values: Mapping[str, Mapping[str, object]] | None = None,
         logging: bool = False,
+        observers: Iterable[Observer] = (),
+        manipulators: Iterable[Manipulator] = (),
     ) -> Result:
         """Simulate from the start time to `stop_time` [s] (default: the DefaultExperiment's).
 
         `inputs`: signals for the system's input connectors; `record`: names (default: the system's
         outputs); `record_interval` [s] (default: the base step); `out`: CSV path streamed while it
-        runs; `start_values`: {unit: {variable: value}} applied before initialization.
+        runs; `start_values`: {component: {variable: value}} applied before initialization; `observers`
+        and `manipulators`: called by the master after the recording and the inputs
+        (`cosim.master.observers`, `cosim.master.manipulators`).
         """
+        plan = self.plan
+        stop_ns, interval_ns = self._run_times(stop_time, record_interval)
+        self._check_input_names(inputs)
+        names = list(record) if record else list(plan.outputs)
+        sources = [self._resolve_record(n) for n in names]
+        if self._workdir is None:
+            raise CosimError("the system is closed")
+        system_inputs = SystemInputs(plan, {k: as_signal(v) for k, v in (inputs or {}).items()})
+        instances: dict[str, FmuInstance] = {}
+        columns = [self._record_column(n) for n in names] if out is not None else None
+        recorder = Recorder(names, Path(out) if out is not None else None,
+                            units=[c[:2] for c in columns] if columns else None,
+                            descriptions=[c[2] for c in columns] if columns else None)
+        recording = TimeSeriesObserver(recorder.write, sources, plan.start_ns, interval_ns, stop_ns)
+        completed, failed_component = False, None
+        try:
+            for name, component in plan.components.items():
+                instances[name] = self._instance(name, component.model, logging)
+            master = Master(plan, instances, algorithm, observers=[recording, *observers],
+                            manipulators=[system_inputs, *manipulators])
+            master.initialize({k: dict(v) for k, v in (start_values or {}).items()})
+            start = clock.perf_counter()
+            master.run(stop_ns)
+            wall = clock.perf_counter() - start
+            completed = True
+        except SimulationError as exc:
+            failed_component = exc.unit
+            raise
+        finally:
+            data = recorder.close()
+            self._after_run(instances, completed, failed_component, logging)
+        return Result(data, recorder.path, wall, master.steps)
+
+    def _run_times(self, stop_time: float | None, record_interval: float | None) -> tuple[int, int]:
+        """(stop time, record interval) [ns] of a run, checked against the plan's start and base step."""
         plan = self.plan
         stop = stop_time if stop_time is not None else (plan.stop_ns / NS_PER_S if plan.stop_ns else None)
         if stop is None:
@@ -202,70 +245,19 @@ class System:
                 f"record interval {record_interval} s is not a multiple of the base step "
                 f"{plan.base_ns / NS_PER_S:g} s"
             )
-        unknown_inputs = sorted(set(inputs or {}) - set(plan.inputs))
+        return stop_ns, interval_ns
+
+    def _check_input_names(self, inputs: Mapping[str, object] | None) -> None:
+        unknown_inputs = sorted(set(inputs or {}) - set(self.plan.inputs))
         if unknown_inputs:
             raise CosimError(
                 f"unknown system input(s) {', '.join(unknown_inputs)}; the system has "
-                f"{', '.join(plan.inputs) or 'none'}"
+                f"{', '.join(self.plan.inputs) or 'none'}"
             )
-        names = list(record) if record else list(plan.outputs)
-        resolved = [self._resolve_record(n) for n in names]
-        extra: dict[str, list[str]] = {}
-        for unit, var, _, _ in resolved:
-            if unit is not None:
-                extra.setdefault(unit, []).append(var)
-        signals = {k: as_signal(v) for k, v in (inputs or {}).items()}
-        if self._workdir is None:
-            raise CosimError("the system is closed")
-        instances: dict[str, FmuInstance] = {}
-        columns = [self._record_column(n) for n in names] if out is not None else None
-        recorder = Recorder(names, Path(out) if out is not None else None,
-                            units=[c[:2] for c in columns] if columns else None,
-                            descriptions=[c[2] for c in columns] if columns else None)
-        completed, failed_unit = False, None
-        try:
-            for name, unit in plan.units.items():
-                instances[name] = self._instance(name, unit.model, logging)
-            master = Master(plan, instances, signals, extra, algorithm)
-            master.initialize({k: dict(v) for k, v in (start_values or {}).items()})
-            outputs = {link.target.variable: link for link in master.system_outputs}
-            readers = []
-            for unit, var, scale, offset in resolved:
-                if unit is None:
-                    link = outputs[var]
-                    readers.append(
-                        (master.runtimes[link.source.unit], link.source.variable, link.scale, link.offset)
-                    )
-                else:
-                    readers.append((master.runtimes[unit], var, scale, offset))
-            slots = [(rt.calls.output_values, rt.outputs.index(var), s, o, (s, o) == (1.0, 0.0))
-                     for rt, var, s, o in readers]
-            start = clock.perf_counter()
-            while True:
-                master.exchange()
-                t_ns = master.time_ns
-                if (t_ns - plan.start_ns) % interval_ns == 0 or t_ns == stop_ns:
-                    recorder.write(
-                        t_ns / NS_PER_S,
-                        [values[i] if same else s * values[i] + o for values, i, s, o, same in slots],
-                    )
-                if t_ns >= stop_ns:
-                    break
-                master.step(stop_ns)
-            wall = clock.perf_counter() - start
-            steps = master.steps
-            completed = True
-        except SimulationError as exc:
-            failed_unit = exc.unit
-            raise
-        finally:
-            data = recorder.close()
-            self._after_run(instances, completed, failed_unit, logging)
-        return Result(data, recorder.path, wall, steps)
 
     # -- instance reuse ---------------------------------------------------------------------------
     def _instance(self, name: str, model: FmuModel, logging: bool) -> FmuInstance:
-        """A kept instance of unit `name` after fmi2Reset, else a new one."""
+        """A kept instance of component `name` after fmi2Reset, else a new one."""
         kept, kept_logging = self._kept.pop(name, (None, logging))
         if kept is not None and kept_logging == logging:
             try:
@@ -281,16 +273,16 @@ class System:
         return FmuInstance(model, name, logging)
 
     def _after_run(
-        self, instances: dict[str, FmuInstance], completed: bool, failed_unit: str | None, logging: bool
+        self, instances: dict[str, FmuInstance], completed: bool, failed: str | None, logging: bool
     ) -> None:
         """Free the run's instances, or with reuse keep the healthy ones: after a successful run all
-        (terminated), after a unit's failure the others (reset at the next run)."""
-        if not self.reuse_instances or (not completed and failed_unit not in instances):
+        (terminated), after a component's failure the others (reset at the next run)."""
+        if not self.reuse_instances or (not completed and failed not in instances):
             for instance in instances.values():
                 instance.free()
             return
         for name, instance in instances.items():
-            if name == failed_unit or instance.fatal or (completed and not _terminated(instance)):
+            if name == failed or instance.fatal or (completed and not _terminated(instance)):
                 instance.free()
             else:
                 self._kept[name] = (instance, logging)
