@@ -1,7 +1,8 @@
-"""Fixtures of the SSP corpus: the purpose-built block FMUs (tests/cfmu_blocks), built once per session,
-and `corpus`, which lays a corpus case out the way its tool ships it: the case's files copied into a
-fresh folder with the FMUs its system files name under `resources/` (`resources/0001_Gain.fmu` is the
-Gain block: OMSimulator numbers its resources), or zipped into an `.ssp` archive."""
+"""Fixtures of the SSP corpus (tests/conftest.py imports them): `blocks`, the purpose-built block FMUs
+(tests/cfmu_blocks) built once per session, and `corpus`, which lays a corpus case out the way its
+tool ships it: the case's files copied into a fresh folder with the FMUs its system files name under
+`resources/` (`resources/0001_Gain.fmu` is the Gain block: OMSimulator numbers its resources), or
+zipped into an `.ssp` archive."""
 
 from __future__ import annotations
 
