@@ -67,6 +67,13 @@ def test_oms_gain_integrator(corpus):
     np.testing.assert_array_equal(data["gain.y"], 2.5)
 
 
+@pytest.mark.hosts("libcosim")
+def test_oms_gain_integrator_in_libcosim(corpus):
+    """libcosim's SSP reader takes OMSimulator's file too (the oms: annotations are not its own)."""
+    judge = libcosim(corpus("oms_gain_integrator"), H, [("integrator", "y")])
+    np.testing.assert_allclose(judge["integrator.y"], 2.5 * judge["time"], rtol=0, atol=1e-12)
+
+
 def test_oms_nested_systems(corpus):
     data = run(corpus("oms_nested_systems"), ["integrator.y", "sc.gain.y"])
     ramp(data, "integrator.y", 0.0, -0.5)  # the sub-system's binding reached the gain
@@ -265,3 +272,10 @@ def test_sspgen_input_start(corpus):
     data = run(corpus("sspgen_input_start"), ["FMU2.y", "FMU3.n_real"])
     ramp(data, "FMU2.y", 0.0, 3.0)  # the bound input start u = 2, through factor 1.5
     np.testing.assert_array_equal(data["FMU3.n_real"], 7 + np.arange(11))
+
+
+@pytest.mark.hosts("libcosim")
+def test_sspgen_input_start_in_libcosim(corpus):
+    judge = libcosim(corpus("sspgen_input_start"), H, [("FMU2", "y"), ("FMU3", "n_real")])
+    np.testing.assert_allclose(judge["FMU2.y"], 3.0 * judge["time"], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(judge["FMU3.n_real"], 7 + np.arange(11))
