@@ -321,12 +321,16 @@ def _link_start(structure: SystemStructure, key: Port, port_connector: Callable,
 
 def _apply_parameters(structure: SystemStructure, components: dict[str, ComponentPlan],
                       systems: dict[str, SystemDef], problems: _Collector) -> None:
-    """Each component's parameter values (its own, then those of the systems above it that name it) as start
-    values, converted to the variable's unit."""
+    """Each component's parameter values as start values, converted strictly to the variable's type (Real:
+    also to its unit). SSP's precedence: the component's own bindings, then those of the systems above it
+    that name it, innermost first (a higher level wins; within one level a later binding wins). A system
+    binding that names neither a component's variable below it nor a connector is a problem."""
+    for path, system in systems.items():
+        _check_system_names(path, system, components, systems, problems)
     for name, component in components.items():
         values = list(component.element.parameters)
         parts = name.split(".")
-        for depth in range(len(parts)):
+        for depth in reversed(range(len(parts))):
             system_path = ".".join(parts[:depth])
             rest = ".".join(parts[depth:]) + "."
             values += [
@@ -342,17 +346,85 @@ def _apply_parameters(structure: SystemStructure, components: dict[str, Componen
             if var.causality not in ("parameter", "input"):
                 problems.add(f"{p.origin}: parameter '{p.name}': '{name}.{var.name}' is an {var.causality}")
                 continue
-            value = p.value
-            if var.type == "Real" and p.unit and var.unit_name and p.unit != var.unit_name:
-                try:
-                    s, o = conversion(
-                        _lookup_unit(p.unit, structure, component.model), var.unit, p.unit, var.unit_name
-                    )
-                    value = s * float(value) + o
-                except UnitError as exc:
-                    problems.add(f"{p.origin}: parameter '{p.name}': {exc}")
-                    continue
+            try:
+                value = _binding_value(p, var, component, structure)
+            except (ValueError, UnitError) as exc:
+                problems.add(f"{p.origin}: parameter '{p.name}': {exc}")
+                continue
             component.start_values[var.name] = value
+
+
+def _check_system_names(path: str, system: SystemDef, components: dict[str, ComponentPlan],
+                        systems: dict[str, SystemDef], problems: _Collector) -> None:
+    """Every name a system's bindings give must be a connector of it or start with an element below it."""
+    prefix = f"{path}." if path else ""
+    for p in system.parameters:
+        if p.name in system.connectors:
+            continue
+        parts = p.name.split(".")
+        if not any(prefix + ".".join(parts[:k]) in components for k in range(1, len(parts))):
+            nested = prefix + ".".join(parts[:-1])
+            if nested in systems and parts[-1] in systems[nested].connectors:
+                continue
+            problems.add(f"{p.origin}: parameter '{p.name}': system '{system.name}' has no such connector, "
+                         "and no component below it of that name")
+
+
+def _binding_value(p: ParameterValue, var: VariableInfo, component: ComponentPlan,
+                   structure: SystemStructure) -> object:
+    """The value of binding `p` for variable `var`: its type strictly (ValueError says why), a Real in the
+    variable's unit."""
+    value = p.value
+    if var.type == "Real":
+        if p.type not in ("Real", "Integer"):
+            raise ValueError(f"a {p.type} value '{value}' cannot set the Real '{var.name}'")
+        value = float(value)
+        if p.unit and var.unit_name and p.unit != var.unit_name:
+            source = _lookup_unit(p.unit, structure, component.model)
+            s, o = conversion(source, var.unit, p.unit, var.unit_name)
+            value = s * value + o
+        return value
+    if p.unit and var.unit_name and p.unit != var.unit_name:
+        raise ValueError(f"unit '{p.unit}' on the {var.type} '{var.name}' (unit '{var.unit_name}'): "
+                         "only Real values are converted")
+    if var.type == "Integer":
+        if p.type == "Integer":
+            return int(value)
+        if p.type == "Real" and math.isfinite(value) and float(value).is_integer():
+            return int(value)
+        raise ValueError(f"the {p.type} value {value!r} is not an Integer (variable '{var.name}')")
+    if var.type == "Boolean":
+        if p.type != "Boolean":
+            raise ValueError(f"the {p.type} value {value!r} is not a Boolean (variable '{var.name}')")
+        return bool(value)
+    if var.type == "String":
+        if p.type != "String":
+            raise ValueError(f"the {p.type} value {value!r} is not a String (variable '{var.name}')")
+        return str(value)
+    if var.type == "Enumeration":
+        items = _enumeration_items(component, var.name)
+        if p.type == "Integer" or p.type == "Enumeration" and str(value).lstrip("+-").isdigit():
+            number = int(value)
+            if items and number not in items.values():
+                raise ValueError(f"{number} is no item of the Enumeration '{var.name}' "
+                                 f"(items: {', '.join(f'{k}={v}' for k, v in items.items())})")
+            return number
+        if p.type == "Enumeration":
+            if str(value) in items:
+                return items[str(value)]
+            raise ValueError(f"'{value}' is no item of the Enumeration '{var.name}' "
+                             f"(items: {', '.join(f'{k}={v}' for k, v in items.items()) or 'none declared'})")
+        raise ValueError(f"the {p.type} value {value!r} is not an Enumeration (variable '{var.name}')")
+    raise ValueError(f"variable '{var.name}' has the type {var.type}")
+
+
+def _enumeration_items(component: ComponentPlan, variable: str) -> dict[str, int]:
+    """Item name -> number of the Enumeration type of an FMU variable (empty if its FMU names none)."""
+    for v in component.model.description.modelVariables:
+        if v.name == variable:
+            declared = getattr(v, "declaredType", None)
+            return {i.name: int(i.value) for i in getattr(declared, "items", None) or []}
+    return {}
 
 
 def _steps(structure: SystemStructure, components: dict[str, ComponentPlan], default_step: float | None,

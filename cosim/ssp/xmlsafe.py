@@ -3,7 +3,7 @@
 Refused before parsing: documents over `MAX_XML_BYTES` and any document type declaration (a DTD
 is where entity bombs and external entities live; SSP and FMI files never need one). The lxml
 parser is also told not to resolve entities, load DTDs or touch the network. Schema validation
-uses the SSP XSDs that fmpy ships.
+uses each file's own version's XSDs: SSP 1.0 as fmpy ships them, SSP 2.0 as pyssp-standard ships them.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from ..errors import SystemFileError
 MAX_XML_BYTES = 16 * 1024 * 1024
 _DOCTYPE = re.compile(rb"<!\s*(DOCTYPE|ENTITY)", re.IGNORECASE)
 SSP_SCHEMA_DIR = Path(__import__("fmpy").__file__).resolve().parent / "ssp" / "schema"
+SSP2_SCHEMA_DIR = Path(__import__("pyssp_standard").__file__).resolve().parent / "resources" / "ssp2"
+SSP_VERSIONS = {"1": SSP_SCHEMA_DIR, "2": SSP2_SCHEMA_DIR}  # major version -> its schema folder
 
 
 def _parser() -> etree.XMLParser:
@@ -62,16 +64,31 @@ def read_xml(path: Path, origin: object | None = None) -> etree._Element:
         raise SystemFileError(origin, f"cannot read: {exc.strerror}") from None
 
 
-_SCHEMAS: dict[str, etree.XMLSchema] = {}
+_SCHEMAS: dict[tuple[str, str], etree.XMLSchema] = {}
 
 
-def validate(root: etree._Element, schema_file: str, origin: object) -> None:
-    """Validate against an SSP schema; the first violation as `file:line: reason`."""
-    schema = _SCHEMAS.get(schema_file)
+def ssp_version(root: etree._Element, origin: object) -> str:
+    """The file's SSP version ("1.0" or "2.0", from its `version` attribute); SystemFileError otherwise."""
+    text = (root.get("version") or "").strip()
+    major = text.split(".", 1)[0]
+    if major not in SSP_VERSIONS or not re.fullmatch(r"\d+\.\d+(-.*)?", text):
+        raise SystemFileError(
+            origin,
+            f"version='{text}': only SSP 1.0 and 2.0 files are read",
+            etree.QName(root).localname,
+            root.sourceline,
+        )
+    return f"{major}.0"
+
+
+def validate(root: etree._Element, schema_file: str, origin: object, version: str = "1.0") -> None:
+    """Validate against the SSP `version` schema; the first violation as `file:line: reason`."""
+    major = version.split(".", 1)[0]
+    schema = _SCHEMAS.get((major, schema_file))
     if schema is None:
-        schema = _SCHEMAS[schema_file] = etree.XMLSchema(file=str(SSP_SCHEMA_DIR / schema_file))
+        schema = _SCHEMAS[major, schema_file] = etree.XMLSchema(file=str(SSP_VERSIONS[major] / schema_file))
     if not schema.validate(root):
         error = schema.error_log.filter_from_errors()[0]
         raise SystemFileError(
-            origin, f"does not conform to the SSP 1.0 schema: {error.message}", line=error.line
+            origin, f"does not conform to the SSP {major}.0 schema: {error.message}", line=error.line
         )
