@@ -384,9 +384,8 @@ def _binding_value(p: ParameterValue, var: VariableInfo, component: ComponentPla
             s, o = conversion(source, var.unit, p.unit, var.unit_name)
             value = s * value + o
         return value
-    if p.unit and var.unit_name and p.unit != var.unit_name:
-        raise ValueError(f"unit '{p.unit}' on the {var.type} '{var.name}' (unit '{var.unit_name}'): "
-                         "only Real values are converted")
+    if p.unit and p.unit != var.unit_name:
+        raise ValueError(f"unit '{p.unit}' on the {var.type} '{var.name}': only Real values are converted")
     if var.type == "Integer":
         if p.type == "Integer":
             return int(value)
