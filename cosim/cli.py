@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 from . import exits
@@ -21,6 +22,7 @@ from .errors import CosimError
 from .master.algorithm import ALGORITHMS
 from .master.signals import INTERPOLATIONS, read_csv
 from .master.system import System
+from .ssp.ssd import SspWarning
 
 PROG = "cosim"
 
@@ -118,9 +120,24 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # --help, --version, a usage error
         return exc.code if isinstance(exc.code, int) else exits.USAGE
     try:
-        return args.handler(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warnings(warnings.showwarning)
+            return args.handler(args)
     except (CosimError, OSError, ValueError) as exc:
         return exits.fail(PROG, exc)
+
+
+def _one_line_warnings(show):
+    """A `warnings.showwarning` that prints a system file's warning (`SspWarning`) as one line
+    `cosim: warning: ...` and passes the others to `show`."""
+
+    def show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, SspWarning):
+            print(f"{PROG}: warning: {message}", file=sys.stderr)
+        else:
+            show(message, category, filename, lineno, file, line)
+
+    return show_warning
 
 
 if __name__ == "__main__":
