@@ -279,13 +279,17 @@ def _parameter_set(element: etree._Element, origin: object, prefix: str | None) 
     return out
 
 
-def read_ssv(path: Path, prefix: str | None = None, origin: object | None = None) -> list[ParameterValue]:
+def read_ssv(path: Path, prefix: str | None = None, origin: object | None = None,
+             reader: _Reader | None = None) -> list[ParameterValue]:
     """A parameter values file (.ssv), validated against its version's SystemStructureParameterValues.xsd;
-    `prefix` is prepended to every name."""
+    `prefix` is prepended to every name; its units and warnings go to `reader`."""
     origin = path if origin is None else origin
     root = read_xml(path, origin)
     _root_is(root, SSV, "ParameterSet", origin)
     validate(root, "SystemStructureParameterValues.xsd", origin, ssp_version(root, origin))
+    reader = reader or _Reader(None)
+    _scan(root, origin, reader)
+    _add_units(root.findall("ssv:Units/ssc:Unit", NS), origin, reader)
     return _parameter_set(root, origin, prefix)
 
 
@@ -347,12 +351,13 @@ def _mapping_entries(element: etree._Element, origin: object) -> list[MappingEnt
     return out
 
 
-def read_ssm(path: Path, origin: object | None = None) -> list[MappingEntry]:
+def read_ssm(path: Path, origin: object | None = None, reader: _Reader | None = None) -> list[MappingEntry]:
     """A parameter mapping file (.ssm), validated against its version's ParameterMapping schema."""
     origin = path if origin is None else origin
     root = read_xml(path, origin)
     _root_is(root, SSM, "ParameterMapping", origin)
     validate(root, "SystemStructureParameterMapping.xsd", origin, ssp_version(root, origin))
+    _scan(root, origin, reader or _Reader(None))
     return _mapping_entries(root, origin)
 
 
@@ -415,19 +420,23 @@ def _inside(base: Path, source: str, origin: object, element: etree._Element, wh
     return target
 
 
-def _bindings(element: etree._Element, origin: object, base: Path) -> list[ParameterValue]:
+def _bindings(element: etree._Element, origin: object, base: Path, reader: _Reader) -> list[ParameterValue]:
     out: list[ParameterValue] = []
     for b in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         kind = b.get("type", "application/x-ssp-parameter-set")
         if kind != "application/x-ssp-parameter-set":
             raise _refuse(origin, b, f"parameter sources of type '{kind}' are", "parameter binding")
+        if b.get("sourceBase") == "component":
+            raise _refuse(origin, b, "sourceBase='component' (a parameter file inside the FMU) is",
+                          "parameter binding")
         prefix = b.get("prefix")
         source = b.get("source")
         values: list[ParameterValue] = []
         if source is not None:
-            values += read_ssv(_inside(base, source, origin, b, "parameter file"), prefix)
+            values += read_ssv(_inside(base, source, origin, b, "parameter file"), prefix, reader=reader)
         for s in b.findall("ssd:ParameterValues/ssv:ParameterSet", NS):
             validate(s, "SystemStructureParameterValues.xsd", origin, ssp_version(s, origin))
+            _add_units(s.findall("ssv:Units/ssc:Unit", NS), origin, reader)
             values += _parameter_set(s, origin, prefix)
         m = b.find("ssd:ParameterMapping", NS)
         if m is not None:
@@ -436,7 +445,8 @@ def _bindings(element: etree._Element, origin: object, base: Path) -> list[Param
                 raise _refuse(origin, m, f"parameter mappings of type '{m.get('type')}' are",
                               "parameter mapping")
             if m.get("source") is not None:
-                entries += read_ssm(_inside(base, m.get("source"), origin, m, "parameter mapping file"))
+                entries += read_ssm(_inside(base, m.get("source"), origin, m, "parameter mapping file"),
+                                    reader=reader)
             for inline in m.findall("ssm:ParameterMapping", NS):
                 validate(inline, "SystemStructureParameterMapping.xsd", origin, ssp_version(inline, origin))
                 entries += _mapping_entries(inline, origin)
@@ -499,7 +509,7 @@ def _system(element: etree._Element, origin: object, base: Path, reader: _Reader
             c.get("name"),
             (base / source.removeprefix("file:")).resolve(),
             _connectors(c, origin),
-            _bindings(c, origin, base),
+            _bindings(c, origin, base, reader),
             step,
             c.sourceline,
         )
@@ -547,7 +557,7 @@ def _system(element: etree._Element, origin: object, base: Path, reader: _Reader
         components,
         systems,
         connections,
-        _bindings(element, origin, base),
+        _bindings(element, origin, base, reader),
         element.sourceline,
         str(origin),
         version,
@@ -580,7 +590,7 @@ def _nested(c: etree._Element, origin: object, base: Path, reader: _Reader) -> S
             raise SystemFileError(origin, f"component '{name}': connector '{connector}' is not a connector "
                                   f"of the system in '{c.get('source')}'", "Component", c.sourceline)
     system.name = name
-    system.parameters = system.parameters + _bindings(c, origin, base)
+    system.parameters = system.parameters + _bindings(c, origin, base, reader)
     return system
 
 
@@ -597,14 +607,20 @@ def _root(ssd_path: Path, shown: object, reader: _Reader) -> tuple[etree._Elemen
     version = ssp_version(root, shown)
     validate(root, "SystemStructureDescription.xsd", shown, version)
     _scan(root, shown, reader)
-    for u in root.findall("ssd:Units/ssc:Unit", NS):
+    _add_units(root.findall("ssd:Units/ssc:Unit", NS), shown, reader)
+    return root, version
+
+
+def _add_units(units: list[etree._Element], origin: object, reader: _Reader) -> None:
+    """`ssc:Unit` definitions (of a system or parameter file) into the structure's units, by name: one name
+    defined twice differently is an error."""
+    for u in units:
         base = u.find("ssc:BaseUnit", NS)
         unit = Unit.from_attributes(u.get("name"), dict(base.attrib) if base is not None else {})
         known = reader.units.setdefault(u.get("name"), unit)
         if known != unit:
-            raise SystemFileError(shown, f"unit '{u.get('name')}' defined differently in another system file",
-                                  "Unit", u.sourceline)
-    return root, version
+            raise SystemFileError(origin, f"unit '{u.get('name')}' is defined differently in another file "
+                                  f"({known.describe()})", "Unit", u.sourceline)
 
 
 def read_ssd(path: str | Path) -> SystemStructure:

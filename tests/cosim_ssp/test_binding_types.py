@@ -3,16 +3,31 @@ binding levels; a system binding that names nothing is an error."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-from ssp_files import binding, elements, initialized_values, parameters, pid_component, ssd, write
+from ssp_files import (
+    binding,
+    elements,
+    initialized_values,
+    parameters,
+    pid_component,
+    ssd,
+    write,
+)
 
 from cosim.errors import InterfaceError, SystemFileError
 from cosim.master.fmu import VariableInfo
 from cosim.master.plan import _binding_value
 from cosim.master.system import System
 from cosim.ssp.ssd import ParameterValue, read_ssd
+
+
+@pytest.fixture()
+def pid_fmu(fmu_dir) -> Path:
+    """The C PID controller: Real, Integer and Boolean parameters."""
+    return fmu_dir / "PIDControllerC.fmu"
 
 
 def _pid(tmp_path, pid_fmu, values, version: str = "1.0", after: str = ""):
@@ -132,3 +147,12 @@ def test_string_binding():
     assert _binding_value(text, var, None, None) == " a b "
     with pytest.raises(ValueError, match="the Real value 1.0 is not a String"):
         _binding_value(ParameterValue("label", "Real", 1.0, None, "v.ssv:3"), var, None, None)
+
+
+def test_units_of_a_parameter_file(tmp_path, pid_fmu):
+    """An .ssv's own ssv:Units define the units of its values."""
+    write(tmp_path, "v.ssv", parameters({"t_sample": ("Real", "5", "ms")}, "2.0", inline=False).replace(
+        "</ssv:Parameters>", '</ssv:Parameters><ssv:Units><ssc:Unit name="ms"><ssc:BaseUnit s="1" '
+        'factor="0.001"/></ssc:Unit></ssv:Units>'))
+    path = write(tmp_path, "s.ssd", ssd(elements(pid_component(pid_fmu, binding(source="v.ssv")))))
+    assert initialized_values(path, {"PID": ["t_sample"]})["PID.t_sample"] == pytest.approx(0.005, rel=1e-12)

@@ -3,13 +3,30 @@ values; an entry whose source or target does not exist is an error naming it."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from lxml import etree
-from ssp_files import binding, elements, initialized_values, mapping, parameters, pid_component, ssd, write
+from ssp_files import (
+    binding,
+    elements,
+    initialized_values,
+    mapping,
+    parameters,
+    pid_component,
+    ssd,
+    write,
+)
 
 from cosim.errors import InterfaceError, SystemFileError
 from cosim.master.system import System
 from cosim.ssp.ssd import ParameterValue, _apply_mapping, _mapping_entries, read_ssd
+
+
+@pytest.fixture()
+def pid_fmu(fmu_dir) -> Path:
+    """The C PID controller: Real, Integer and Boolean parameters."""
+    return fmu_dir / "PIDControllerC.fmu"
 
 VALUES = {"kp": ("Real", "5"), "ki": ("Real", "0"), "adc_bits": ("Integer", "12"),
           "adc_enabled": ("Boolean", "true")}

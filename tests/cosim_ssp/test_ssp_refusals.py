@@ -3,11 +3,19 @@ line and the element."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from ssp_files import elements, ssd, write
 
 from cosim.errors import SystemFileError
 from cosim.ssp.ssd import read_ssd
+
+
+@pytest.fixture()
+def pid_fmu(fmu_dir) -> Path:
+    """The C PID controller: Real, Integer and Boolean parameters."""
+    return fmu_dir / "PIDControllerC.fmu"
 
 
 def _component(pid_fmu, connectors: str) -> str:
@@ -94,3 +102,14 @@ def test_parameter_features_refused(tmp_path, pid_fmu, typed, reason):
     with pytest.raises(SystemFileError) as exc:
         read_ssd(path)
     assert str(exc.value) == f"{path}:5: {reason}"
+
+
+def test_parameter_file_inside_the_fmu_refused(tmp_path, pid_fmu):
+    body = elements(f'<ssd:Component name="PID" source="{pid_fmu}"><ssd:ParameterBindings>\n'
+                    '<ssd:ParameterBinding source="resources/p.ssv" sourceBase="component"/>'
+                    "</ssd:ParameterBindings></ssd:Component>")
+    path = write(tmp_path, "s.ssd", ssd(body, "2.0"))
+    with pytest.raises(SystemFileError) as exc:
+        read_ssd(path)
+    assert str(exc.value) == (f"{path}:5: <ParameterBinding>: parameter binding: sourceBase='component' "
+                              "(a parameter file inside the FMU) is not supported by the master")

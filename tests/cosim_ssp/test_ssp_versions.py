@@ -4,12 +4,28 @@ nested system files of the other version; a version neither 1.0 nor 2.0 refused.
 from __future__ import annotations
 
 import zipfile
+from pathlib import Path
 
 import pytest
-from ssp_files import binding, elements, initialized_values, mapping, parameters, pid_component, ssd, write
+from ssp_files import (
+    binding,
+    elements,
+    initialized_values,
+    mapping,
+    parameters,
+    pid_component,
+    ssd,
+    write,
+)
 
 from cosim.errors import SystemFileError
 from cosim.ssp.ssd import read_ssd
+
+
+@pytest.fixture()
+def pid_fmu(fmu_dir) -> Path:
+    """The C PID controller: Real, Integer and Boolean parameters."""
+    return fmu_dir / "PIDControllerC.fmu"
 
 PID_VALUES = {"PID": ["kp", "adc_bits", "adc_enabled"]}
 

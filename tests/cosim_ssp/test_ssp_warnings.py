@@ -5,12 +5,24 @@ from __future__ import annotations
 
 import warnings
 import zipfile
+from pathlib import Path
 
 import pytest
-from ssp_files import elements, pid_component, ssd, write
+from ssp_files import (
+    elements,
+    pid_component,
+    ssd,
+    write,
+)
 
 from cosim.cli import main
 from cosim.ssp.ssd import SspWarning, read_ssd
+
+
+@pytest.fixture()
+def pid_fmu(fmu_dir) -> Path:
+    """The C PID controller: Real, Integer and Boolean parameters."""
+    return fmu_dir / "PIDControllerC.fmu"
 
 UNKNOWN = ('<ssd:Annotations><ssc:Annotation type="org.openmodelica"><oms:Annotations '
            'xmlns:oms="https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd">'
