@@ -374,7 +374,11 @@ def _transform(p: ParameterValue, entry: MappingEntry) -> ParameterValue:
                               f"{p.type} parameter at {p.origin}", "MappingEntry", int(where[1]))
     if kind == "LinearTransformation":
         value = entry.factor * value + entry.offset
-        if p.type == "Integer" and float(value).is_integer():
+        if p.type == "Integer":
+            if not float(value).is_integer():
+                raise SystemFileError(where[0], f"mapping entry '{entry.source}': the Integer {p.value} "
+                                      f"(from {p.origin}) maps to {value!r}, not an Integer", "MappingEntry",
+                                      int(where[1]))
             value = int(value)
     elif kind is not None:
         key: object = value

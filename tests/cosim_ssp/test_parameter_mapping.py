@@ -112,3 +112,15 @@ def test_enumeration_mapping_by_item_names():
                              ParameterValue("other", "Real", 1.0, None, "v.ssv:4")], entries)
     assert [(p.name, p.value) for p in mapped] == [("other", 1.0), ("gear_mode", "dynamic")]
     assert mapped[1].origin == "m.ssm:1 (mapped from v.ssv:3)"
+
+
+def test_linear_mapping_of_an_integer_must_stay_integral(tmp_path, pid_fmu):
+    entry = ('<ssm:MappingEntry source="adc_bits" target="adc_bits"><ssc:LinearTransformation factor="0.5"/>'
+             "</ssm:MappingEntry>")
+    path = _system(tmp_path, pid_fmu, entry, values={"adc_bits": ("Integer", "12")})
+    assert initialized_values(path, {"PID": ["adc_bits"]}) == {"PID.adc_bits": 6}
+    path = _system(tmp_path, pid_fmu, entry, values={"adc_bits": ("Integer", "13")})
+    with pytest.raises(SystemFileError) as exc:
+        read_ssd(path)
+    assert str(exc.value) == (f"{path}:4: <MappingEntry>: mapping entry 'adc_bits': the Integer 13 (from "
+                              f"{path}:4) maps to 6.5, not an Integer")
