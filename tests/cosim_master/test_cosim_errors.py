@@ -166,7 +166,8 @@ def test_wrong_root_element(tmp_path):
     path = write(tmp_path, '<?xml version="1.0"?>\n<fmiModelDescription fmiVersion="2.0"/>\n')
     exc = load_error(path, SystemFileError)
     assert str(exc) == (
-        f"{path}:2: root element is <fmiModelDescription>, not an SSP 1.0/2.0 <ssd:SystemStructureDescription>"
+        f"{path}:2: root element is <fmiModelDescription>, not an SSP 1.0/2.0 "
+        "<ssd:SystemStructureDescription>"
     )
 
 

@@ -124,3 +124,18 @@ def test_linear_mapping_of_an_integer_must_stay_integral(tmp_path, pid_fmu):
         read_ssd(path)
     assert str(exc.value) == (f"{path}:4: <MappingEntry>: mapping entry 'adc_bits': the Integer 13 (from "
                               f"{path}:4) maps to 6.5, not an Integer")
+
+
+def test_one_source_to_several_targets(tmp_path, pid_fmu):
+    """OMSimulator's habit: one parameter of the .ssv mapped to several targets at system level; the
+    unmapped ones by their own names."""
+    write(tmp_path, "resources/p.ssv", parameters({"gains": ("Real", "30"), "PID.kd": ("Real", "0.5")},
+                                                  inline=False))
+    entries = ('<ssm:MappingEntry source="gains" target="PID.kp"/>'
+               '<ssm:MappingEntry source="gains" target="PID.ki"/>')
+    write(tmp_path, "resources/p.ssm", mapping(entries, inline=False))
+    body = (binding(source="resources/p.ssv", mapping_source="resources/p.ssm")
+            + elements(pid_component(pid_fmu)))
+    path = write(tmp_path, "s.ssd", ssd(body))
+    assert initialized_values(path, {"PID": ["kp", "ki", "kd"]}) == {"PID.kp": 30.0, "PID.ki": 30.0,
+                                                                     "PID.kd": 0.5}

@@ -107,3 +107,27 @@ def test_each_file_against_its_own_schema(tmp_path, pid_fmu):
         read_ssd(path)
     assert str(exc.value).startswith(f"{ssv}:")
     assert "does not conform to the SSP 2.0 schema" in str(exc.value)
+
+
+def test_nested_archive_with_relative_sources(tmp_path, pid_fmu):
+    """A component whose source is an .ssp: extracted, its FMU found relative to its own SystemStructure.ssd,
+    removed again when the structure is closed."""
+    inner = ssd(binding(parameters({"PID.kd": ("Real", "0.125")}, "2.0"))
+                + elements(pid_component(pid_fmu, source="resources/pid.fmu")), "2.0", name="inner")
+    with zipfile.ZipFile(tmp_path / "ctrl.ssp", "w") as z:
+        z.writestr("SystemStructure.ssd", inner)
+        z.write(pid_fmu, "resources/pid.fmu")
+    path = write(tmp_path, "top.ssd", ssd(elements('<ssd:Component name="Ctrl" source="ctrl.ssp"/>')))
+    structure = read_ssd(path)
+    folder = Path(structure.workdir.name)
+    assert structure.root.systems["Ctrl"].components["PID"].source.is_relative_to(folder)
+    structure.close()
+    assert not folder.exists()
+    assert initialized_values(path, {"Ctrl.PID": ["kd"]}) == {"Ctrl.PID.kd": 0.125}
+
+
+def test_nested_file_that_includes_itself(tmp_path, pid_fmu):
+    path = write(tmp_path, "top.ssd", ssd(elements('<ssd:Component name="Me" source="top.ssd"/>')))
+    with pytest.raises(SystemFileError) as exc:
+        read_ssd(path)
+    assert str(exc.value) == f"{path}:4: <Component>: component 'Me': system file 'top.ssd' includes itself"
