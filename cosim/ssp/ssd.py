@@ -98,6 +98,7 @@ class Component:
     parameters: list[ParameterValue]
     step_size: float | None
     line: int | None
+    origin: str = ""  # the system file it is declared in (nested system files have their own)
 
 
 @dataclass
@@ -516,6 +517,7 @@ def _system(element: etree._Element, origin: object, base: Path, reader: _Reader
             _bindings(c, origin, base, reader),
             step,
             c.sourceline,
+            str(origin),
         )
         if component.name in components or component.name in systems:
             raise SystemFileError(

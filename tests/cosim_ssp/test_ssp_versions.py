@@ -67,6 +67,7 @@ def test_nested_system_file_of_the_other_version(tmp_path, pid_fmu, outer, inner
     path = write(tmp_path, "top.ssd", top)
     structure = read_ssd(path)
     assert structure.root.systems["Ctrl"].version == inner
+    assert structure.root.systems["Ctrl"].components["PID"].origin == str(tmp_path / "sub" / "inner.ssd")
     values = initialized_values(path, {"Ctrl.PID": ["kp", "adc_bits"]})
     assert values == {"Ctrl.PID.kp": 2.5, "Ctrl.PID.adc_bits": 11}
 
