@@ -80,7 +80,6 @@ def test_oms_nested_systems(corpus):
     np.testing.assert_array_equal(data["sc.gain.y"], -0.5)
 
 
-@xfail("SSP 2.0 version (version=\"2.0\" on the .ssd and its inline parameter set)", "branch ssp-read")
 def test_oms_v2(corpus):
     ramp(run(corpus("oms_v2"), ["integrator.y"]), "integrator.y", 0.0, 2.5)
 
@@ -112,23 +111,18 @@ def test_easyssp_v1_ssv(corpus):
     ramp(run(corpus("easyssp_v1_ssv"), ["Integrator.y"]), "Integrator.y", -1.0, 0.75)
 
 
-@xfail("ParameterMapping (.ssm with a linear transformation; today ignored silently: y = t)",
-       "branch ssp-read")
 def test_easyssp_v1_ssm(corpus):
     ramp(run(corpus("easyssp_v1_ssm"), ["Integrator.y"]), "Integrator.y", -1.0, 0.75)
 
 
-@xfail("SSP 2.0 version and ParameterMapping (.ssm swapping two names)", "branch ssp-read")
 def test_easyssp_v2_ssm(corpus):
     ramp(run(corpus("easyssp_v2_ssm"), ["Adder.y"]), "Adder.y", 0.1, 10.0)
 
 
-@xfail("SSP 2.0 version (.ssd and .ssv inside an .ssp)", "branch ssp-read")
 def test_easyssp_v2_archive(corpus):
     ramp(run(corpus("easyssp_v2_archive", archive=True), ["Integrator.y"]), "Integrator.y", -1.0, 0.75)
 
 
-@xfail("SSP 2.0 version of an .ssv bound from a 1.0 .ssd (mixed versions)", "branch ssp-read")
 def test_mixed_versions(corpus):
     ramp(run(corpus("mixed_versions"), ["Integrator.y"]), "Integrator.y", -1.0, 0.75)
 
@@ -140,7 +134,6 @@ def test_dymola_mm_units(corpus):
     np.testing.assert_allclose(data["Speed.y"], 0.004, rtol=0, atol=1e-18)
 
 
-@xfail("strict boolean binding (\"1\" is xs:boolean true; today read as false)", "branch ssp-read")
 def test_dymola_boolean_one(corpus):
     ramp(run(corpus("dymola_boolean_one"), ["Position.y"]), "Position.y", 10.0, -4.0)
 
@@ -261,8 +254,6 @@ def test_osp_boolean_exchange_in_libcosim(corpus):
     np.testing.assert_array_equal(judge["Late.level"], np.isin(np.arange(11), (7, 8)).astype(float))
 
 
-@xfail("strict binding conversion (Real 1.5 bound to an Integer is an error; today truncated to 1)",
-       "branch ssp-read")
 def test_osp_real_into_integer(corpus):
     with pytest.raises(CosimError, match="increment"):
         System.load(corpus("osp_real_into_integer")).close()
