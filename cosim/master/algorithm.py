@@ -32,7 +32,7 @@ from .fmu import FmuInstance
 from .manipulators import Manipulator
 from .observers import Observer
 from .plan import NS_PER_S, ComponentPlan, Link, Plan
-from .step_calls import FmiCallError, StepCalls
+from .step_calls import FmiCallError, StepCalls, TypedCalls
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 MAX_INIT_ITERATIONS = 20
@@ -49,18 +49,36 @@ class Feed:
     offset: float
 
 
+@dataclass(frozen=True)
+class TypedFeed:
+    """Copy an Integer, Enumeration or Boolean output `source` of a component into input `target` of
+    `runtime` (no unit conversion, no transformation)."""
+
+    runtime: Runtime
+    source: str
+    target: str
+
+
 @dataclass
 class Runtime:
-    """A component while it runs: its instance, its exchanged Real variables and where its outputs go."""
+    """A component while it runs: its instance, its exchanged variables (Real, and Integer, Enumeration and
+    Boolean only if it has such) and where its outputs go."""
 
     plan: ComponentPlan
     instance: FmuInstance
-    inputs: list[str]
-    outputs: list[str]
+    inputs: list[str]  # Real
+    outputs: list[str]  # Real
     calls: StepCalls | None = None
     feeds: list[Feed] = field(default_factory=list)
     dirty: bool = True  # an input value changed since the last fmi2SetReal
     reread: bool = False  # an observed variable changes when the inputs are set: read it again then
+    typed_inputs: list[str] = field(default_factory=list)  # Integer, Enumeration, Boolean
+    typed_outputs: list[str] = field(default_factory=list)
+    typed_feeds: list[TypedFeed] = field(default_factory=list)
+    typed: TypedCalls | None = None  # their calls (None: the component exchanges Real values only)
+    set_typed: TypedCalls | None = None  # `typed` if it has typed inputs
+    in_slots: dict[str, tuple] = field(default_factory=dict)  # variable -> (ctypes array, index)
+    out_slots: dict[str, tuple] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -81,7 +99,7 @@ def feedthrough_order(plan: Plan) -> list[str]:
                 depends[(component.name, var.name)] = var.depends_on
     feeders: dict[tuple[str, str], list[tuple[str, str]]] = {}  # (component, input) -> sources
     for link in plan.links:
-        if link.source.component is not None and link.target.component is not None:
+        if link.source.component is not None and link.target.component is not None and not link.parameter:
             feeders.setdefault((link.target.component, link.target.variable), []).append(
                 (link.source.component, link.source.variable)
             )
@@ -119,7 +137,8 @@ def feedthrough_order(plan: Plan) -> list[str]:
     for name in plan.components:
         if name not in components:
             components.append(name)
-    read = {(lk.source.component, lk.source.variable) for lk in plan.links if lk.source.component is not None}
+    read = {(lk.source.component, lk.source.variable) for lk in plan.links
+            if lk.source.component is not None and not lk.parameter}
     _check_component_order(components, {k: d for k, d in depends.items() if k in read}, feeders)
     return components
 
@@ -166,38 +185,41 @@ class Master:
         for observer in self.observers:
             for component, variables in observer.observed().items():
                 extra_outputs.setdefault(component, []).extend(variables)
+        links = [lk for lk in plan.links if not lk.parameter]  # exchanged at every communication point
+        self.parameter_links = [lk for lk in plan.links if lk.parameter]  # at initialization only
         self.runtimes: dict[str, Runtime] = {}
         for name in order:
             component = plan.components[name]
-            real_in = sorted(
-                {lk.target.variable for lk in plan.links if lk.target.component == name and lk.type == "Real"}
-            )
-            real_out = sorted(
-                {lk.source.variable for lk in plan.links if lk.source.component == name and lk.type == "Real"}
-                | set(extra_outputs.get(name, []))
-            )
+            extra = set(extra_outputs.get(name, []))
+            real_extra = {n for n in extra if component.model.variables[n].type == "Real"}
+            real_in = sorted({lk.target.variable for lk in links if lk.target.component == name
+                              and lk.type == "Real"})
+            real_out = sorted({lk.source.variable for lk in links if lk.source.component == name
+                               and lk.type == "Real"} | real_extra)
             runtime = Runtime(component, instances[name], real_in, real_out)
-            linked = {lk.source.variable for lk in plan.links if lk.source.component == name}
-            for var in (component.model.variables[n] for n in set(extra_outputs.get(name, [])) - linked):
+            runtime.typed_inputs = sorted({lk.target.variable for lk in links if lk.target.component == name
+                                           and lk.type != "Real"})
+            runtime.typed_outputs = sorted({lk.source.variable for lk in links if lk.source.component == name
+                                            and lk.type != "Real"} | (extra - real_extra))
+            linked = {lk.source.variable for lk in links if lk.source.component == name}
+            all_in = set(real_in) | set(runtime.typed_inputs)
+            for var in (component.model.variables[n] for n in extra - linked):
                 feedthrough = var.causality == "output" and (
-                    var.depends_on is None or bool(set(var.depends_on) & set(real_in))
+                    var.depends_on is None or bool(set(var.depends_on) & all_in)
                 )
                 runtime.reread |= var.causality == "input" or feedthrough
             self.runtimes[name] = runtime
-        self.other_links = [
-            lk for lk in plan.links if lk.type != "Real" and lk.source.component and lk.target.component
-        ]
-        self.system_outputs: list[Link] = [lk for lk in plan.links if lk.target.component is None]
-        for link in plan.links:
-            if link.type != "Real" or link.target.component is None:
-                continue
+        self.system_outputs: list[Link] = [lk for lk in links if lk.target.component is None]
+        for link in links:
+            if link.target.component is None or link.source.component is None:
+                continue  # a system output is read by observers; a system input written by a manipulator
             target = self.runtimes[link.target.component]
-            index = target.inputs.index(link.target.variable)
-            if link.source.component is not None:  # a system input's value comes from a manipulator
-                source = self.runtimes[link.source.component]
-                source.feeds.append(
-                    Feed(target, source.outputs.index(link.source.variable), index, link.scale, link.offset)
-                )
+            source = self.runtimes[link.source.component]
+            if link.type == "Real":
+                source.feeds.append(Feed(target, source.outputs.index(link.source.variable),
+                                         target.inputs.index(link.target.variable), link.scale, link.offset))
+            else:
+                source.typed_feeds.append(TypedFeed(target, link.source.variable, link.target.variable))
         self.order = list(self.runtimes.values())
         self.time_ns = plan.start_ns
         self.steps = 0
@@ -210,24 +232,28 @@ class Master:
     def _due(self, runtime: Runtime, t_ns: int) -> bool:
         return (t_ns - self.plan.start_ns) % runtime.plan.step_ns == 0
 
-    def output(self, component: str, variable: str) -> float:
-        """The last value got of an exchanged or observed Real output (after `initialize`)."""
-        runtime = self.runtimes[component]
-        return runtime.calls.output_values[runtime.outputs.index(variable)]
+    def output(self, component: str, variable: str) -> float | int:
+        """The last value got of an exchanged or observed output (after `initialize`; a Boolean as 0 or 1)."""
+        values, index = self.runtimes[component].out_slots[variable]
+        return values[index]
 
-    def set_input(self, component: str, variable: str, value: float) -> None:
-        """Write a connected Real input's value, set at the component's next communication point (what a
-        manipulator does; after `initialize` has begun)."""
+    def set_input(self, component: str, variable: str, value: float | int) -> None:
+        """Write a connected input's value, set at the component's next communication point (what a
+        manipulator does; after `initialize` has begun). An Integer, Enumeration or Boolean input takes
+        an int (a Boolean 0 or 1)."""
         runtime = self.runtimes[component]
-        runtime.calls.input_values[runtime.inputs.index(variable)] = value
+        values, index = runtime.in_slots[variable]
+        values[index] = value
         runtime.dirty = True
 
     def _get(self, runtime: Runtime, t: float) -> None:
-        if runtime.outputs:
-            try:
+        try:
+            if runtime.outputs:
                 runtime.calls.get_outputs()
-            except FmiCallError as exc:
-                raise runtime.instance.failed(exc, t) from None
+            if runtime.typed_outputs:
+                runtime.typed.get_outputs()
+        except FmiCallError as exc:
+            raise runtime.instance.failed(exc, t) from None
 
     def _set(self, runtime: Runtime, t: float) -> None:
         if runtime.inputs:
@@ -235,6 +261,11 @@ class Master:
             status = calls.set_call()
             if status > WARNING:
                 raise runtime.instance.failed(FmiCallError(calls.instance, "fmi2SetReal", status), t)
+        if runtime.set_typed is not None:
+            try:
+                runtime.set_typed.set_inputs()
+            except FmiCallError as exc:
+                raise runtime.instance.failed(exc, t) from None
         runtime.dirty = False
 
     @staticmethod
@@ -247,13 +278,54 @@ class Master:
                     value = feed.scale * value + feed.offset
                 feed.target.calls.input_values[feed.target_index] = value
                 feed.target.dirty = True
+        for feed in runtime.typed_feeds:
+            if active is None or feed.runtime.name in active:
+                source, i = runtime.out_slots[feed.source]
+                target, j = feed.runtime.in_slots[feed.target]
+                target[j] = source[i]
+                feed.runtime.dirty = True
 
-    def _other_links(self, t: float, active: set[str] | None) -> None:
-        for link in self.other_links:
-            if active is None or (link.source.component in active and link.target.component in active):
-                source = self.runtimes[link.source.component].instance
-                value = source.get_values([link.source.variable], t)[0]
-                self.runtimes[link.target.component].instance.set_values({link.target.variable: value}, t)
+    @staticmethod
+    def _bind(runtime: Runtime) -> None:
+        """The calls and value slots of a component in initialization mode."""
+        inst = runtime.instance
+        calls = runtime.calls = inst.step_calls(runtime.inputs, runtime.outputs)
+        runtime.in_slots = {n: (calls.input_values, i) for i, n in enumerate(runtime.inputs)}
+        runtime.out_slots = {n: (calls.output_values, i) for i, n in enumerate(runtime.outputs)}
+        if runtime.typed_inputs or runtime.typed_outputs:
+            typed = runtime.typed = inst.typed_calls(runtime.typed_inputs, runtime.typed_outputs)
+            runtime.set_typed = typed if runtime.typed_inputs else None
+            for direction, names, slots in (("inputs", runtime.typed_inputs, runtime.in_slots),
+                                            ("outputs", runtime.typed_outputs, runtime.out_slots)):
+                count: dict[str, int] = {}
+                for n in names:
+                    kind = "Boolean" if inst.model.variables[n].type == "Boolean" else "Integer"
+                    slots[n] = (typed.values[(kind, direction)], count.get(kind, 0))
+                    count[kind] = count.get(kind, 0) + 1
+
+    def _parameter_values(self, t0: float) -> list:
+        """Parameter connections between components: the source's value (read in initialization mode)
+        into the target parameter; the values set."""
+        values = []
+        for link in self.parameter_links:
+            if link.source.component is None:
+                continue  # a system parameter's bound value: set with the start values
+            value = self.runtimes[link.source.component].instance.get_values([link.source.variable], t0)[0]
+            if link.type == "Real":
+                value = link.scale * value + link.offset
+            self.runtimes[link.target.component].instance.set_values({link.target.variable: value}, t0)
+            values.append(value)
+        return values
+
+    def _bound_values(self, name: str) -> dict[str, object]:
+        """The values system parameter connectors give to parameters of component `name`."""
+        out: dict[str, object] = {}
+        for link in self.parameter_links:
+            if link.source.component is None and link.target.component == name and link.value is not None:
+                value = link.value
+                out[link.target.variable] = link.scale * float(value) + link.offset if link.type == "Real" \
+                    else value
+        return out
 
     # -- initialization ---------------------------------------------------------------------------
     def initialize(self, start_values: dict[str, dict[str, object]]) -> None:
@@ -263,27 +335,29 @@ class Master:
             inst = runtime.instance
             inst.call("setupExperiment", t0, None, t0, stop)
             values = dict(runtime.plan.start_values)
+            values.update(self._bound_values(runtime.name))
             values.update(start_values.get(runtime.name, {}))
             if values:
                 inst.set_values(values, t0)
             inst.call("enterInitializationMode", t0)
             inst.initialized = True
-            runtime.calls = inst.step_calls(runtime.inputs, runtime.outputs)
+            self._bind(runtime)
         for manipulator in self.manipulators:
             manipulator.simulation_initializing(self)
         previous = None
         for _ in range(MAX_INIT_ITERATIONS):
+            parameters = self._parameter_values(t0)
             for runtime in self.order:
                 self._set(runtime, t0)
                 self._get(runtime, t0)
                 self._feed(runtime, None)
-            self._other_links(t0, None)
-            now = [tuple(r.calls.output_values) for r in self.order]
+            now = [tuple(r.calls.output_values) + tuple(v[i] for v, i in r.out_slots.values())
+                   for r in self.order] + [tuple(parameters)]
             if now == previous:
                 break
             previous = now
         else:
-            changing = [r.name for r, a, b in zip(self.order, previous, now, strict=True) if a != b]
+            changing = [r.name for r, a, b in zip(self.order, previous, now, strict=False) if a != b]
             raise CosimError(
                 f"initialization did not settle in {MAX_INIT_ITERATIONS} sweeps (still changing: "
                 f"{', '.join(changing)})"
@@ -316,10 +390,11 @@ class Master:
                 call(t_ns)
 
     # -- stepping ---------------------------------------------------------------------------------
-    def _pattern(self, t_ns: int) -> list[tuple[Runtime, list[tuple]]]:
+    def _pattern(self, t_ns: int) -> list[tuple[Runtime, list[tuple], tuple | None]]:
         """The components at a communication point at t_ns, in order, each with the feeds whose targets
-        are at one too (value transfer only at common communication points). Cached per phase of
-        the schedule's period."""
+        are at one too (value transfer only at common communication points), and for a component with
+        Integer, Enumeration or Boolean outputs (else None) its calls and such feeds. Cached per phase
+        of the schedule's period."""
         phase = ((t_ns - self.plan.start_ns) // self.plan.base_ns) % self.period
         entries = self._patterns.get(phase)
         if entries is None:
@@ -340,6 +415,11 @@ class Master:
                         for f in r.feeds
                         if f.target.name in names
                     ],
+                    None if not r.typed_outputs else (
+                        r.typed,
+                        [(f.runtime, *f.runtime.in_slots[f.target], *r.out_slots[f.source])
+                         for f in r.typed_feeds if f.runtime.name in names],
+                    ),
                 )
                 for r in active
             ]
@@ -356,10 +436,12 @@ class Master:
         runtime = None
         try:
             if not gauss_seidel:
-                for runtime, _ in entries:
+                for runtime, _, typed in entries:
                     if runtime.outputs:
                         runtime.calls.get_outputs()
-            for runtime, feeds in entries:
+                    if typed is not None:
+                        typed[0].get_outputs()
+            for runtime, feeds, typed in entries:
                 calls = runtime.calls
                 if gauss_seidel:
                     if runtime.dirty:
@@ -374,14 +456,21 @@ class Master:
                         out[source_index] if scale is None else scale * out[source_index] + offset
                     )
                     target.dirty = True
-            if self.other_links:
-                self._other_links(t, {r.name for r, _ in entries})
-            for runtime, _ in entries:
+                if typed is not None:  # Integer, Enumeration, Boolean outputs
+                    if gauss_seidel:
+                        typed[0].get_outputs()
+                    for target, values, target_index, source, source_index in typed[1]:
+                        values[target_index] = source[source_index]
+                        target.dirty = True
+            for runtime, _, _ in entries:
                 if runtime.dirty or not gauss_seidel:
                     self._set(runtime, t)
-                    if runtime.reread and runtime.outputs:  # a recorded input or feedthrough output
-                        runtime.calls.get_outputs()
-        except FmiCallError as exc:  # from getReal (_set converts its own)
+                    if runtime.reread:  # a recorded input or feedthrough output
+                        if runtime.outputs:
+                            runtime.calls.get_outputs()
+                        if runtime.typed_outputs:
+                            runtime.typed.get_outputs()
+        except FmiCallError as exc:  # from a get call (_set converts its own)
             raise runtime.instance.failed(exc, t) from None
         self._active = entries
 
@@ -390,7 +479,7 @@ class Master:
         t_ns = self.time_ns
         t = t_ns / NS_PER_S
         remaining = stop_ns - t_ns
-        for runtime, _ in self._active:
+        for runtime, _, _ in self._active:
             h_ns = runtime.plan.step_ns if runtime.plan.step_ns <= remaining else remaining
             calls = runtime.calls
             calls.time.value, calls.step.value = t, h_ns / NS_PER_S

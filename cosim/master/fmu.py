@@ -10,6 +10,7 @@ instance is registered in `LIVE_INSTANCES` until freed, so tests can prove nothi
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +22,7 @@ from ..fmi.instance import Instance, InstantiateError, new_slave
 from ..fmi.status import FATAL, status_name
 from ..ssp.archive import safe_extract
 from ..ssp.units import Unit
-from .step_calls import FmiCallError, StepCalls
+from .step_calls import FmiCallError, StepCalls, TypedCalls
 
 LIVE_INSTANCES: set[FmuInstance] = set()
 
@@ -80,13 +81,30 @@ class FmuModel:
                 depends.get(v.name),
             )
         self.cs = md.coSimulation
-        self.default_step = md.defaultExperiment.stepSize if md.defaultExperiment else None
+        experiment = md.defaultExperiment
+        self.default_start, self.default_stop, self.default_step, self.default_tolerance = (
+            _number(self.path, name, getattr(experiment, name, None) if experiment is not None else None)
+            for name in ("startTime", "stopTime", "stepSize", "tolerance")
+        )
 
     def variable(self, name: str) -> VariableInfo:
         try:
             return self.variables[name]
         except KeyError:
             raise SystemFileError(self.path, f"the FMU has no variable '{name}'") from None
+
+
+def _number(path: Path, attribute: str, text: object) -> float | None:
+    """A DefaultExperiment attribute as a number [s] (None if absent); a text that is none refused."""
+    if text is None or text == "":
+        return None
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise SystemFileError(path, f"DefaultExperiment {attribute}='{text}' is not a number") from None
+    if not math.isfinite(value):
+        raise SystemFileError(path, f"DefaultExperiment {attribute}='{text}' is not a finite number")
+    return value
 
 
 class FmuInstance(Instance):
@@ -151,6 +169,19 @@ class FmuInstance(Instance):
             [self.model.variable(n).value_reference for n in inputs],
             [self.model.variable(n).value_reference for n in outputs],
         )
+
+    def typed_calls(self, inputs: list[str], outputs: list[str]) -> TypedCalls:
+        """The per-step Integer and Boolean exchange of the named variables (Enumeration as Integer), in
+        the order given within each type."""
+
+        def by_kind(names: list[str]) -> dict[str, list[int]]:
+            out: dict[str, list[int]] = {}
+            for n in names:
+                v = self.model.variable(n)
+                out.setdefault("Boolean" if v.type == "Boolean" else "Integer", []).append(v.value_reference)
+            return out
+
+        return TypedCalls(self.slave, by_kind(inputs), by_kind(outputs))
 
     def free(self) -> None:
         """Terminate (if it was initialized and is not broken) and free; never raises."""

@@ -37,20 +37,29 @@ class SystemInputs(Manipulator):
     lack a signal."""
 
     def __init__(self, plan: Plan, signals: Mapping[str, Callable[[float], float]]):
-        used = {link.source.variable for link in plan.links if link.source.component is None}
+        used = {link.source.variable for link in plan.links if link.source.component is None
+                and not link.parameter}
         missing = [m for m in sorted(set(plan.inputs) - set(signals)) if m in used]
         if missing:
             raise CosimError(f"system input(s) {', '.join(missing)} have no signal (give --input or inputs=)")
         self.plan, self.signals = plan, dict(signals)
         self._targets: list[tuple] = []
+        self._typed: list[tuple] = []
 
     def simulation_initializing(self, master: Master) -> None:
-        """Bind every Real link from a system input to the input array it writes; write the start values."""
+        """Bind every link from a system input to the input array it writes; write the start values."""
+        links = [link for link in self.plan.links if link.source.component is None
+                 and link.target.component is not None and not link.parameter]
         self._targets = [
-            (self.signals[link.source.variable], runtime, runtime.calls.input_values,
-             runtime.inputs.index(link.target.variable), link.scale, link.offset)
-            for link in self.plan.links
-            if link.type == "Real" and link.source.component is None and link.target.component is not None
+            (self.signals[link.source.variable], runtime, *runtime.in_slots[link.target.variable],
+             link.scale, link.offset)
+            for link in links if link.type == "Real"
+            for runtime in (master.runtimes[link.target.component],)
+        ]
+        self._typed = [  # Integer and Enumeration: the signal's value rounded; Boolean: nonzero is true
+            (self.signals[link.source.variable], runtime, *runtime.in_slots[link.target.variable],
+             link.type == "Boolean")
+            for link in links if link.type != "Real"
             for runtime in (master.runtimes[link.target.component],)
         ]
         self.step_commencing(master.time_ns)
@@ -59,4 +68,8 @@ class SystemInputs(Manipulator):
         t = time_ns / NS_PER_S
         for signal, runtime, values, index, scale, offset in self._targets:
             values[index] = scale * signal(t) + offset
+            runtime.dirty = True
+        for signal, runtime, values, index, boolean in self._typed:
+            value = signal(t)
+            values[index] = int(value != 0) if boolean else round(value)
             runtime.dirty = True

@@ -25,7 +25,7 @@ class Observer:
     """Does nothing at every point; a subclass overrides what it needs."""
 
     def observed(self) -> Mapping[str, Sequence[str]]:
-        """Component -> the Real variables this observer reads."""
+        """Component -> the variables this observer reads (Real, Integer, Enumeration or Boolean)."""
         return {}
 
     def simulation_initialized(self, master: Master) -> None:
@@ -63,8 +63,7 @@ class TimeSeriesObserver(Observer):
                 readers.append((runtime, link.source.variable, link.scale, link.offset))
             else:
                 readers.append((master.runtimes[component], variable, scale, offset))
-        self._slots = [(rt.calls.output_values, rt.outputs.index(var), s, o, (s, o) == (1.0, 0.0))
-                       for rt, var, s, o in readers]
+        self._slots = [(*rt.out_slots[var], s, o, (s, o) == (1.0, 0.0)) for rt, var, s, o in readers]
         self.step_complete(master.time_ns)
 
     def step_complete(self, time_ns: int) -> None:

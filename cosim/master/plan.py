@@ -100,6 +100,8 @@ class Link:
     scale: float = 1.0
     offset: float = 0.0
     description: str = ""
+    parameter: bool = False  # from a parameter or calculatedParameter: exchanged during initialization only
+    value: object = None  # from a system parameter connector: its bound value (in the connector's unit)
 
     @property
     def identity(self) -> bool:
@@ -169,6 +171,9 @@ def build_plan(
     _apply_parameters(structure, components, systems, problems)
     base_ns = _steps(structure, components, default_step, problems)
     stop = stop_time if stop_time is not None else structure.stop_time
+    if stop is None:  # the system file is silent: the FMUs' DefaultExperiment stopTime, if they agree
+        stops = {c.model.default_stop for c in components.values()} - {None}
+        stop = stops.pop() if len(stops) == 1 else None
     start_ns = round(structure.start_time * NS_PER_S)
     stop_ns = round(stop * NS_PER_S) if stop is not None else None
     _check_capabilities(components, start_ns, stop_ns, problems)
@@ -237,25 +242,82 @@ def _index_systems(root: SystemDef) -> dict[str, SystemDef]:
 
 
 Port = tuple[str, str]  # (element path: a component or a system, connector name)
-Edges = dict[Port, list[tuple[Port, Connection, str]]]  # start -> (end, connection, system path)
+Edges = dict[Port, list[tuple[Port, Connection, str]]]  # source -> (sink, connection, system path)
+
+# what a connection end does with values, by the kind of the FMU variable (component) or of the system
+# connector, seen from inside the system (its own connector) or from the system around it (a child's)
+_COMPONENT_ROLE = {"output": "source", "calculatedParameter": "source", "input": "sink", "parameter": "sink"}
+_INSIDE_ROLE = {"input": "source", "parameter": "source", "output": "sink", "calculatedParameter": "sink"}
+_OUTSIDE_ROLE = {"input": "sink", "parameter": "sink", "output": "source", "calculatedParameter": "source"}
+_PARAMETER_KINDS = ("parameter", "calculatedParameter")
+
+
+@dataclass(frozen=True)
+class _End:
+    """A checked connection end: its port, whether it gives (source) or takes (sink) the value (or
+    either: an inout system connector), and its kind in words (for messages)."""
+
+    key: Port
+    role: str
+    kind: str
+    shown: str  # 'Plant.u' or 'system input position_ref'
+
+
+def _an(word: str) -> str:
+    return ("an " if word[:1] in "aeiou" else "a ") + word
+
+
+def _where(structure: SystemStructure, connection: Connection) -> str:
+    return (
+        f"{structure.path}:{connection.line}: connection {connection.start_element or '(system)'}."
+        f"{connection.start_connector} -> {connection.end_element or '(system)'}.{connection.end_connector}"
+    )
 
 
 def _edges(structure: SystemStructure, components: dict[str, ComponentPlan],
            systems: dict[str, SystemDef], problems: _Collector) -> Edges:
-    """Every connection as an edge between ports, both ends checked."""
+    """Every connection as an edge from the end that gives the value to the end that takes it (the
+    connectors' kinds decide, not which end is called start), both ends checked; an end fed by two
+    connections is refused naming both."""
     edges: Edges = {}
+    feeding: dict[Port, list[Connection]] = {}
     for path, system in systems.items():
         for c in system.connections:
-            start = _port(path, c.start_element, c.start_connector)
-            end = _port(path, c.end_element, c.end_connector)
-            for key, element, connector, role in (
-                (start, c.start_element, c.start_connector, "start"),
-                (end, c.end_element, c.end_connector, "end"),
-            ):
-                _check_port(
-                    key, element, connector, role, path, system, components, systems, c, structure, problems
+            where = _where(structure, c)
+            ends = [
+                _check_port(_port(path, element, connector), element, connector, path, system, components,
+                            systems, where, structure, problems)
+                for element, connector in ((c.start_element, c.start_connector),
+                                           (c.end_element, c.end_connector))
+            ]
+            if None in ends:
+                continue
+            start, end = ends
+            if start.role == end.role != "either":  # both give or both take the value
+                problems.add(
+                    f"{where}: {start.shown} is {_an(start.kind)} and {end.shown} is {_an(end.kind)}: "
+                    "a connection joins an end that gives the value (an output or parameter) to one that "
+                    "takes it (an input or parameter)"
                 )
-            edges.setdefault(start, []).append((end, c, path))
+                continue
+            first, second = (end, start) if start.role == "sink" or end.role == "source" else (start, end)
+            if second.kind == "parameter" and first.kind not in (*_PARAMETER_KINDS, "inout"):
+                problems.add(
+                    f"{where}: {first.shown} is {_an(first.kind)} and {second.shown} is a parameter: a "
+                    "parameter takes its value from a parameter or calculatedParameter (once, at "
+                    "initialization)"
+                )
+                continue
+            edges.setdefault(first.key, []).append((second.key, c, path))
+            feeding.setdefault(second.key, []).append(c)
+    for (element, connector), connections in feeding.items():
+        if len(connections) > 1:
+            shown = f"{element}.{connector}" if element else connector
+            problems.add(
+                f"'{shown}' is fed by {len(connections)} connections ("
+                + "; ".join(_where(structure, c) for c in connections)
+                + "): an input takes its value from one"
+            )
     return edges
 
 
@@ -273,42 +335,70 @@ def _port_connector(components: dict[str, ComponentPlan], systems: dict[str, Sys
     return port_connector
 
 
+def _connector_values(structure: SystemStructure, systems: dict[str, SystemDef],
+                      problems: _Collector) -> dict[Port, object]:
+    """The bound values of system parameter connectors (a system's parameter value named as its own
+    parameter connector), converted to the connector's unit (Real)."""
+    values: dict[Port, object] = {}
+    for path, system in systems.items():
+        for p in system.parameters:
+            decl = system.connectors.get(p.name)
+            if decl is None or decl.kind != "parameter":
+                continue
+            value = p.value
+            if (decl.type or "Real") == "Real" and p.unit and decl.unit and p.unit != decl.unit:
+                try:
+                    s, o = conversion(_lookup_unit(p.unit, structure, None),
+                                      _lookup_unit(decl.unit, structure, None), p.unit, decl.unit)
+                except UnitError as exc:
+                    problems.add(f"{p.origin}: parameter '{p.name}': {exc}")
+                    continue
+                value = s * float(value) + o
+            values[(path, p.name)] = value
+    return values
+
+
 def _links(structure: SystemStructure, components: dict[str, ComponentPlan],
            systems: dict[str, SystemDef], edges: Edges, problems: _Collector) -> list[Link]:
-    """From every component output and root input that starts a connection, the links to every input (or
-    system output) it reaches, with the composed linear map."""
+    """From every component output (or parameter), root input and bound system parameter connector that
+    starts a connection, the links to every input, parameter (or system output) it reaches, with the
+    composed linear map."""
     port_connector = _port_connector(components, systems)
     links: list[Link] = []
     walk = _Walk(edges, port_connector, structure, links, problems)
     root = structure.root
-    sources = [((name, c), c) for name, comp in components.items()
-               for c in _connected_names(comp, edges, "start")]
-    sources += [(("", c.name), c.name) for c in root.connectors.values() if c.kind in ("input", "inout")]
-    for key, _ in sources:
+    bound = _connector_values(structure, systems, problems)
+    sources = [(name, c) for name, comp in components.items() for c in _connected_names(comp, edges, "start")]
+    sources += [("", c.name) for c in root.connectors.values() if c.kind in ("input", "inout")]
+    sources += [key for key in bound if key in edges]
+    for key in sources:
         element, connector = key
         start = _link_start(structure, key, port_connector, problems)
         if start is None:
             continue
-        origin, kind, value = start
+        origin, kind, value, parameter = start
+        walk.parameter, walk.value = parameter, bound.get(key) if origin.component is None else None
         walk.follow(key, origin, kind, value, [f"{element + '.' if element else ''}{connector}"], set())
     return links
 
 
 def _link_start(structure: SystemStructure, key: Port, port_connector: Callable,
-                problems: _Collector) -> tuple[Endpoint, str, tuple] | None:
+                problems: _Collector) -> tuple[Endpoint, str, tuple, bool] | None:
     """Where a link starts: (its endpoint, its type, the value map (scale, offset, unit, unit name)
-    from the source's value to its connector); None if it cannot start (reported)."""
+    from the source's value to its connector, whether it is a parameter); None if it cannot start
+    (reported)."""
     element, connector = key
     decl, component = port_connector(key)
     if component is None:
-        return (Endpoint(None, connector), decl.type or "Real",
-                (1.0, 0.0, _lookup_unit(decl.unit, structure, None), decl.unit))
+        shown = f"{element}.{connector}" if element else connector
+        return (Endpoint(None, shown), decl.type or "Real",
+                (1.0, 0.0, _lookup_unit(decl.unit, structure, None), decl.unit), decl.kind == "parameter")
     var = component.variable(connector)
     if var is None:
         return None  # reported by _check_port
     value_unit, value_name = var.unit, var.unit_name
     scale, offset = 1.0, 0.0
-    if decl is not None and decl.unit:
+    if decl is not None and decl.unit and var.type == "Real":
         target = _lookup_unit(decl.unit, structure, component.model)
         try:
             scale, offset = conversion(value_unit, target, value_name or "", decl.unit)
@@ -316,7 +406,8 @@ def _link_start(structure: SystemStructure, key: Port, port_connector: Callable,
             problems.add(f"{component.name}.{connector}: {exc} (variable '{var.name}' to its connector)")
             return None
         value_unit, value_name = target, decl.unit
-    return Endpoint(component.name, var.name), var.type, (scale, offset, value_unit, value_name)
+    return (Endpoint(component.name, var.name), var.type, (scale, offset, value_unit, value_name),
+            var.causality in _PARAMETER_KINDS)
 
 
 def _apply_parameters(structure: SystemStructure, components: dict[str, ComponentPlan],
@@ -415,21 +506,22 @@ def _connected_names(component: ComponentPlan, edges, role: str) -> list[str]:
 
 
 def _check_port(
-    key, element, connector, role, path, system, components, systems, connection, structure, problems
-) -> None:
-    where = (
-        f"{structure.path}:{connection.line}: connection {connection.start_element or '(system)'}."
-        f"{connection.start_connector} -> {connection.end_element or '(system)'}.{connection.end_connector}"
-    )
+    key: Port, element: str | None, connector: str, path: str, system: SystemDef,
+    components: dict[str, ComponentPlan], systems: dict[str, SystemDef], where: str,
+    structure: SystemStructure, problems: _Collector,
+) -> _End | None:
+    """The end `key` of a connection checked (its variable or system connector exists, declared kind
+    and type agree with the variable's) and its role; None if it cannot take part (reported)."""
     name = key[0]
     if name in components:
         component = components[name]
+        decl = component.element.connectors.get(connector)
         if connector in component.dropped:
-            if role == "start":
+            if decl is not None and decl.kind == "output":
                 problems.add(f"{where}: --drop {name}.{connector}: other units read this output; only "
                              "an input connector can be dropped")
-            return
-        decl = component.element.connectors.get(connector)
+                return None
+            return _End(key, "sink", "input", f"'{name}.{connector}'")
         var = component.variable(connector)
         if var is None:
             inner = component.variable_of.get(connector, connector)
@@ -437,39 +529,53 @@ def _check_port(
                 f"{where}: unit '{name}' ({component.model.path.name}) has no variable '{inner}'"
                 + (f" (mapped from '{connector}')" if inner != connector else "")
             )
-            return
-        wanted = "output" if role == "start" else "input"
-        if var.causality != wanted:
-            problems.add(
-                f"{where}: '{name}.{var.name}' is an {var.causality}, a connection {role} needs an {wanted}"
-            )
+            return None
+        shown = f"'{name}.{var.name}'"
+        role = _COMPONENT_ROLE.get(var.causality)
+        if role is None:
+            problems.add(f"{where}: {shown} is {_an(var.causality)} variable: only inputs, outputs and "
+                         "parameters can be connected")
+            return None
         if decl is not None and decl.type and decl.type != var.type:
             problems.add(
                 f"{where}: connector '{name}.{connector}' is {decl.type}, variable '{var.name}' is {var.type}"
             )
-        if decl is not None and decl.kind and decl.kind not in (wanted, "inout"):
-            problems.add(f"{where}: connector '{name}.{connector}' has kind '{decl.kind}', used as {wanted}")
-    elif name in systems:
-        if connector not in systems[name].connectors:
+        if decl is not None and decl.kind and decl.kind not in (var.causality, "inout"):
+            problems.add(f"{structure.path}:{decl.line}: connector '{name}.{connector}' has kind "
+                         f"'{decl.kind}', but variable '{var.name}' is {_an(var.causality)}")
+        return _End(key, role, var.causality, shown)
+    if name in systems:
+        decl = systems[name].connectors.get(connector)
+        if decl is None:
             problems.add(f"{where}: system '{name or systems[name].name}' has no connector '{connector}'")
-    else:
-        problems.add(f"{where}: no element '{element}' in system '{system.name}'")
+            return None
+        inside = element is None
+        role = (_INSIDE_ROLE if inside else _OUTSIDE_ROLE).get(decl.kind, "either")
+        shown = f"system {decl.kind} '{name + '.' if name else ''}{connector}'"
+        return _End(key, role, f"{decl.kind}" if decl.kind != "inout" else "inout", shown)
+    problems.add(f"{where}: no element '{element}' in system '{system.name}'")
+    return None
 
 
 @dataclass
 class _Walk:
-    """Follows connections from a source port to every input (or system output) it reaches."""
+    """Follows connections from a source port to every input, parameter (or system output) it reaches."""
 
     edges: dict
     port_connector: Callable
     structure: SystemStructure
     links: list[Link]
     problems: _Collector
+    parameter: bool = False  # the current source is a parameter or calculatedParameter
+    value: object = None  # the current source's bound value (a system parameter connector's)
+
+    def _link(self, origin: Endpoint, target: Endpoint, kind: str, s: float, o: float, trail: list[str]):
+        self.links.append(Link(origin, target, kind, s, o, " -> ".join(trail), self.parameter, self.value))
 
     def follow(self, key, origin: Endpoint, kind: str, value: tuple, trail: list[str], seen: set) -> None:
         """`value` = (scale, offset, unit, unit name): the map from the source's value to here."""
         edges, port_connector, structure = self.edges, self.port_connector, self.structure
-        links, problems = self.links, self.problems
+        problems = self.problems
         scale, offset, value_unit, value_name = value
         for end, connection, _path in edges.get(key, []):
             if end in seen:
@@ -478,19 +584,25 @@ class _Walk:
             decl, component = port_connector(end)
             s, o, u, n = scale, offset, value_unit, value_name
             step = f"{end[0] + '.' if end[0] else ''}{end[1]}"
+            here = " -> ".join(trail + [step])
             if connection.transformed:
+                if kind != "Real":
+                    problems.add(f"{here}: a LinearTransformation on a {kind} value (only Real values are "
+                                 "transformed)")
+                    continue
                 s, o = connection.factor * s, connection.factor * o + connection.offset
+            if connection.transformed or connection.suppress_unit_conversion:  # the value in the end's unit
                 u, n = (
                     (_lookup_unit(decl.unit, structure, component.model if component else None), decl.unit)
                     if decl is not None and decl.unit
                     else (None, None)
                 )
-            elif decl is not None and decl.unit:
+            elif decl is not None and decl.unit and kind == "Real":
                 target = _lookup_unit(decl.unit, structure, component.model if component else None)
                 try:
                     cs, co = conversion(u, target, n or "", decl.unit)
                 except UnitError as exc:
-                    problems.add(f"{' -> '.join(trail + [step])}: {exc}")
+                    problems.add(f"{here}: {exc}")
                     continue
                 s, o, u, n = cs * s, cs * o + co, target, decl.unit
             if component is not None:
@@ -498,24 +610,22 @@ class _Walk:
                 if var is None:
                     continue
                 if var.type != kind:
-                    problems.add(
-                        f"{' -> '.join(trail + [step])}: a {kind} value reaches the {var.type} input "
-                        f"'{component.name}.{var.name}'"
-                    )
+                    problems.add(f"{here}: a {kind} value reaches the {var.type} {var.causality} "
+                                 f"'{component.name}.{var.name}'")
+                    continue
+                if kind == "String" and not self.parameter:
+                    problems.add(f"{here}: a String value reaches the input '{component.name}.{var.name}' "
+                                 "(String values connect only parameters)")
                     continue
                 if kind == "Real":
                     try:
                         cs, co = conversion(u, var.unit, n or "", var.unit_name or "")
                     except UnitError as exc:
-                        problems.add(
-                            f"{' -> '.join(trail + [step])}: {exc} (connector to variable '{var.name}')"
-                        )
+                        problems.add(f"{here}: {exc} (connector to variable '{var.name}')")
                         continue
                     s, o = cs * s, cs * o + co
-                links.append(
-                    Link(origin, Endpoint(component.name, var.name), kind, s, o, " -> ".join(trail + [step]))
-                )
+                self._link(origin, Endpoint(component.name, var.name), kind, s, o, trail + [step])
             elif end[0] == "" and decl is not None and decl.kind == "output":
-                links.append(Link(origin, Endpoint(None, end[1]), kind, s, o, " -> ".join(trail + [step])))
+                self._link(origin, Endpoint(None, end[1]), kind, s, o, trail + [step])
             else:
                 self.follow(end, origin, kind, (s, o, u, n), trail + [step], seen | {end})

@@ -83,3 +83,44 @@ class StepCalls:
         status = self.get_call()
         if status > WARNING:
             raise FmiCallError(self.instance, "fmi2GetReal", status)
+
+
+class TypedCalls:
+    """setInteger/setBoolean of fixed inputs and getInteger/getBoolean of fixed outputs for one instantiated
+    FMU (Enumeration values go as Integer), with their arguments built once as `StepCalls` does.
+
+    `values[(kind, direction)]` is the ctypes int array of "Integer" or "Boolean" "inputs" or "outputs"
+    (index order as given); fmi2Boolean is an int (0 false, 1 true).
+    """
+
+    def __init__(self, slave: FMU2Slave, inputs: dict[str, Sequence[int]], outputs: dict[str, Sequence[int]]):
+        self.instance = slave.instanceName
+        component = c_void_p(slave.component)
+        self.values: dict[tuple[str, str], object] = {}
+        self._sets: list[tuple[str, object]] = []
+        self._gets: list[tuple[str, object]] = []
+        for direction, refs_by_kind, calls, verb in (("inputs", inputs, self._sets, "Set"),
+                                                     ("outputs", outputs, self._gets, "Get")):
+            for kind in ("Integer", "Boolean"):
+                refs = list(refs_by_kind.get(kind, ()))
+                values = (c_int * len(refs))()
+                self.values[(kind, direction)] = values
+                if refs:
+                    name = f"fmi2{verb}{kind}"
+                    function = _fresh_function(slave, name)
+                    calls.append((name, partial(function, component, (c_uint * len(refs))(*refs),
+                                                c_size_t(len(refs)), values)))
+
+    def set_inputs(self) -> None:
+        """fmi2SetInteger and fmi2SetBoolean of all inputs from their arrays."""
+        for name, call in self._sets:
+            status = call()
+            if status > WARNING:
+                raise FmiCallError(self.instance, name, status)
+
+    def get_outputs(self) -> None:
+        """fmi2GetInteger and fmi2GetBoolean of all outputs into their arrays."""
+        for name, call in self._gets:
+            status = call()
+            if status > WARNING:
+                raise FmiCallError(self.instance, name, status)

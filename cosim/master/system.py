@@ -40,6 +40,7 @@ from .signals import Signal, as_signal
 if TYPE_CHECKING:
     from ..ssp.units import Unit
 
+RECORDABLE_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
 # an FMU path, or (path, {inner: outer}), or (path, {inner: outer}, input connectors it does not serve)
 Replacement = (
     str | Path | tuple[str | Path, Mapping[str, str]] | tuple[str | Path, Mapping[str, str], Iterable[str]]
@@ -115,14 +116,18 @@ class System:
 
     # -- names ----------------------------------------------------------------------------------
     def recordable(self) -> list[str]:
-        """Names `run(record=...)` accepts: system output connectors and `Component.variable`."""
-        names = list(self.plan.outputs)
+        """Names `run(record=...)` accepts: system output connectors fed by a component and
+        `Component.variable` (Real, Integer, Enumeration, Boolean)."""
+        fed = {lk.target.variable for lk in self.plan.links if lk.target.component is None
+               and lk.source.component is not None and lk.type in RECORDABLE_TYPES}
+        names = [n for n in self.plan.outputs if n in fed]
         for component in self.plan.components.values():
-            names += [f"{component.name}.{v}" for v in component.element.connectors]
+            names += [f"{component.name}.{c}" for c in component.element.connectors
+                      if component.variable(c) is not None and component.variable(c).type in RECORDABLE_TYPES]
             names += [
                 f"{component.name}.{v.name}"
                 for v in component.model.variables.values()
-                if v.type == "Real" and v.causality in ("output", "local", "input")
+                if v.type in RECORDABLE_TYPES and v.causality in ("output", "local", "input")
             ]
         return list(dict.fromkeys(names))
 
@@ -131,20 +136,22 @@ class System:
         if name in self.plan.outputs:
             feeds = [lk for lk in self.plan.links
                      if lk.target.component is None and lk.target.variable == name]
-            if not feeds or feeds[0].source.component is None or feeds[0].type != "Real":
-                raise CosimError(f"cannot record system output '{name}': no unit's Real output feeds it")
+            if not feeds or feeds[0].source.component is None or feeds[0].type not in RECORDABLE_TYPES:
+                raise CosimError(f"cannot record system output '{name}': no unit's output feeds it")
             return None, name, 1.0, 0.0
         component_name, _, var = name.rpartition(".")
         component = self.plan.components.get(component_name)
-        if component is None or component.variable(var) is None or component.variable(var).type != "Real":
+        if (component is None or component.variable(var) is None
+                or component.variable(var).type not in RECORDABLE_TYPES):
             raise CosimError(
-                f"cannot record '{name}': no such system output or unit Real variable "
+                f"cannot record '{name}': no such system output or unit variable "
                 f"(e.g. {', '.join(self.recordable()[:6])}, ...)"
             )
         info = component.variable(var)
         scale, offset = 1.0, 0.0
         decl = component.element.connectors.get(var)
-        if decl is not None and decl.unit and info.unit_name and decl.unit != info.unit_name:
+        if info.type == "Real" and decl is not None and decl.unit and info.unit_name and \
+                decl.unit != info.unit_name:
             from ..ssp.units import conversion
             from .plan import SI_UNITS, _lookup_unit
 

@@ -52,6 +52,7 @@ class Connection:
     factor: float = 1.0  # end = factor * start + offset (ssc:LinearTransformation)
     offset: float = 0.0
     line: int | None = None
+    suppress_unit_conversion: bool = False  # suppressUnitConversion="true": the value crosses as it is
 
     @property
     def transformed(self) -> bool:
@@ -270,6 +271,7 @@ def _system(element: etree._Element, origin: Path, base: Path) -> SystemDef:
                 factor,
                 offset,
                 c.sourceline,
+                c.get("suppressUnitConversion") in ("true", "1"),
             )
         )
     return SystemDef(

@@ -210,8 +210,16 @@ def test_connection_between_different_quantities(tmp_path, fmu_dir):
         'startElement="Plant" startConnector="current" endElement="Controller" endConnector="position"'
     )
     text = edited(loop_text(fmu_dir), (PLANT_TO_CONTROLLER_CURRENT, to_position))
-    exc = load_error(write(tmp_path, text), InterfaceError)
-    assert exc.problems == ["Plant.current -> Controller.position: unit A [A] cannot be converted to m [m]"]
+    path = write(tmp_path, text)
+    exc = load_error(path, InterfaceError)
+    # Controller.position now has two connections (from Plant.position too): also refused, naming both
+    first = line_of(text, 'startElement="Plant" startConnector="position" endElement="Controller"')
+    assert exc.problems == [
+        f"'Controller.position' is fed by 2 connections ({path}:{first}: connection Plant.position -> "
+        f"Controller.position; {path}:{line_of(text, to_position)}: connection Plant.current -> "
+        "Controller.position): an input takes its value from one",
+        "Plant.current -> Controller.position: unit A [A] cannot be converted to m [m]",
+    ]
 
 
 def test_connection_from_an_input_to_an_input(tmp_path, fmu_dir):
@@ -220,8 +228,11 @@ def test_connection_from_an_input_to_an_input(tmp_path, fmu_dir):
     path = write(tmp_path, text)
     exc = load_error(path, InterfaceError)
     where = f"{path}:{line_of(text, new)}: connection Controller.position -> Plant.u"
-    assert f"{where}: 'Controller.position' is an input, a connection start needs an output" in exc.problems
-    assert f"{where}: connector 'Controller.position' has kind 'input', used as output" in exc.problems
+    # one message for the one mistake (it used to come twice: as causality and as connector kind)
+    assert exc.problems == [
+        f"{where}: 'Controller.position' is an input and 'Plant.u' is an input: a connection joins an end "
+        "that gives the value (an output or parameter) to one that takes it (an input or parameter)"
+    ]
 
 
 # -- 3. steps ---------------------------------------------------------------------------------------
@@ -533,7 +544,7 @@ def test_unknown_record_name_lists_valid_examples(tmp_path, fmu_dir, capsys):
         recordable = system.recordable()
     message = one_line(info.value)
     match = re.fullmatch(
-        r"cannot record 'Plant\.positon': no such system output or unit Real variable "
+        r"cannot record 'Plant\.positon': no such system output or unit variable "
         r"\(e\.g\. (.+), \.\.\.\)",
         message,
     )
