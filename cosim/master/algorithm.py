@@ -333,7 +333,7 @@ class Master:
         stop = self.plan.stop_ns / NS_PER_S if self.plan.stop_ns is not None else None
         for runtime in self.order:
             inst = runtime.instance
-            inst.call("setupExperiment", t0, None, t0, stop)
+            inst.call("setupExperiment", t0, inst.model.default_tolerance, t0, stop)
             values = dict(runtime.plan.start_values)
             values.update(self._bound_values(runtime.name))
             values.update(start_values.get(runtime.name, {}))

@@ -264,7 +264,7 @@ class _End:
 
 
 def _an(word: str) -> str:
-    return ("an " if word[:1] in "aeiou" else "a ") + word
+    return ("an " if word[:1].lower() in "aeiou" else "a ") + word
 
 
 def _where(structure: SystemStructure, connection: Connection) -> str:
@@ -610,7 +610,7 @@ class _Walk:
                 if var is None:
                     continue
                 if var.type != kind:
-                    problems.add(f"{here}: a {kind} value reaches the {var.type} {var.causality} "
+                    problems.add(f"{here}: {_an(kind)} value reaches the {var.type} {var.causality} "
                                  f"'{component.name}.{var.name}'")
                     continue
                 if kind == "String" and not self.parameter:
