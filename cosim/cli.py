@@ -1,6 +1,7 @@
 """The `cosim` command line (also `python -m cosim`):
 
-    cosim run SYSTEM [--stop-time T] [--step H] [--input CSV [--interpolation hold|linear]]
+    cosim run SYSTEM [--start-time T0] [--stop-time T] [--step H] [--input CSV [--interpolation hold|linear]]
+        [--parameters FILE.ssv] [--start UNIT.VARIABLE=VALUE ...]
         [--record VAR ...] [--record-interval DT] [--algorithm gauss-seidel|jacobi]
         [--replace NAME=FMU [--map INNER=OUTER ...] [--drop CONNECTOR ...]] ... --out results.csv
     cosim --version
@@ -80,11 +81,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     run = sub.add_parser("run", help="simulate a system (.ssd or .ssp)", description="simulate a system")
     run.add_argument("system", type=Path)
+    run.add_argument("--start-time", type=float, help="seconds (default: the DefaultExperiment's)")
     run.add_argument("--stop-time", type=float, help="seconds (default: the DefaultExperiment's)")
     run.add_argument("--step", type=float, help="step of units without an osp:StepSizeHint [s]")
     run.add_argument("--input", type=Path, help="CSV with a time column and one column per system input")
     run.add_argument("--interpolation", choices=INTERPOLATIONS, default="hold",
                      help="between input samples: hold (piecewise constant, default) or linear")
+    run.add_argument("--parameters", type=Path, metavar="FILE.ssv",
+                     help="parameter values for the top system (names Unit.variable), before --start")
+    run.add_argument("--start", action="append", default=[], metavar="UNIT.VARIABLE=VALUE",
+                     help="a start value or parameter (repeatable; the variable's type: 2.5, 3, true)")
     run.add_argument("--record", nargs="+", default=None, metavar="VAR",
                      help="system outputs or Unit.variable (default: the system's outputs)")
     run.add_argument("--record-interval", type=float, help="seconds, a multiple of the base step")
@@ -99,13 +105,23 @@ def run_command(args: argparse.Namespace) -> int:
     """`cosim run`: simulate, stream the CSV, print one summary line."""
     replace = replacements(args.swaps or [])
     inputs = read_csv(args.input, args.interpolation) if args.input else None
+    given: dict[str, str] = {}
+    for item in args.start:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise CosimError(f"--start expects UNIT.VARIABLE=VALUE, got '{item}'")
+        given[name.strip()] = value
     with System.load(args.system, replace=replace, step=args.step) as system:
+        start_values = system.parameters_file(args.parameters) if args.parameters else {}
+        for unit, values in system.start_values(given).items():
+            start_values.setdefault(unit, {}).update(values)
         for name, (fmu, _, dropped) in replace.items():
             for connector in sorted(dropped):
                 print(f"note: --replace {name}={fmu}: connector '{connector}' dropped, its connections end",
                       file=sys.stderr)
         result = system.run(args.stop_time, inputs=inputs, record=args.record,
-                            record_interval=args.record_interval, out=args.out, algorithm=args.algorithm)
+                            record_interval=args.record_interval, out=args.out, algorithm=args.algorithm,
+                            start_values=start_values, start_time=args.start_time)
     print(f"{args.system}: {result.steps} steps to t = {result.data['time'][-1]:g} s "
           f"in {result.wall_time:.3f} s; {len(result.data)} rows -> {args.out}")
     return exits.OK

@@ -18,6 +18,9 @@ if the failure cannot be pinned on one component, all are. `close` frees the kep
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import re
 import tempfile
 import time as clock
 from collections.abc import Callable, Iterable, Mapping
@@ -27,13 +30,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import CosimError, SimulationError
-from ..ssp.ssd import SystemStructure, read_ssd
+from ..errors import CosimError, InterfaceError, SimulationError
+from ..ssp.ssd import SystemStructure, read_ssd, read_ssv
+from ..ssp.units import UnitError, conversion
 from .algorithm import Master
 from .fmu import FmuInstance, FmuModel
 from .manipulators import Manipulator, SystemInputs
 from .observers import Observer, TimeSeriesObserver
-from .plan import NS_PER_S, Plan, build_plan
+from .plan import NS_PER_S, Plan, _check_capabilities, _Collector, _lookup_unit, build_plan
 from .recorder import Recorder
 from .signals import Signal, as_signal
 
@@ -139,7 +143,7 @@ class System:
             if not feeds or feeds[0].source.component is None or feeds[0].type not in RECORDABLE_TYPES:
                 raise CosimError(f"cannot record system output '{name}': no unit's output feeds it")
             return None, name, 1.0, 0.0
-        component_name, _, var = name.rpartition(".")
+        component_name, var = self._split(name)
         component = self.plan.components.get(component_name)
         if (component is None or component.variable(var) is None
                 or component.variable(var).type not in RECORDABLE_TYPES):
@@ -172,7 +176,7 @@ class System:
             unit_name = declared or (source.unit_name if link.identity and source is not None else None)
             description = f"system output (from {component.name}.{link.source.variable})"
         else:
-            component_name, _, var = name.rpartition(".")
+            component_name, var = self._split(name)
             component = self.plan.components[component_name]
             info = component.variable(var)
             decl = component.element.connectors.get(var)
@@ -181,6 +185,56 @@ class System:
         if not unit_name:
             return "", None, description
         return unit_name, _lookup_unit(unit_name, self.structure, component.model), description
+
+    def _split(self, name: str) -> tuple[str, str]:
+        """'Component.variable' -> (component, variable): the longest component path that prefixes the name
+        (a variable name may hold dots: 'Plant.der(x)', 'Sub.Unit.a.b'); ('', name) if none does."""
+        for component in sorted(self.plan.components, key=len, reverse=True):
+            if name.startswith(component + "."):
+                return component, name[len(component) + 1 :]
+        return name.rpartition(".")[0], name.rpartition(".")[2]
+
+    def start_values(self, values: Mapping[str, object], origin: str = "--start"
+                     ) -> dict[str, dict[str, object]]:
+        """{component: {FMU variable: value}} for `run(start_values=...)` from {'Component.variable': value}
+        (a connector name or the FMU's variable name; a text is read strictly as the variable's type:
+        a Real a finite number, an Integer or Enumeration a whole number, a Boolean true/false/1/0).
+        Refuses an unknown name or a value of the wrong type, naming it."""
+        out: dict[str, dict[str, object]] = {}
+        for name, value in values.items():
+            component_name, variable = self._split(name)
+            component = self.plan.components.get(component_name)
+            info = component.variable(variable) if component is not None else None
+            if info is None:
+                raise CosimError(f"{origin} {name}: no unit variable of that name (units: "
+                                 f"{', '.join(self.plan.components)})")
+            if info.causality not in ("parameter", "input") and (info.start is None
+                                                                 or info.variability == "constant"):
+                raise CosimError(f"{origin} {name}: '{component_name}.{info.name}' is {info.causality} "
+                                 "without a start value to set")
+            out.setdefault(component_name, {})[info.name] = _typed_value(info.type, value, f"{origin} {name}")
+        return out
+
+    def parameters_file(self, path: str | Path) -> dict[str, dict[str, object]]:
+        """{component: {FMU variable: value}} from a parameter values file (.ssv) for the top system: names
+        'Component.variable' (SSP names), Real values converted from their unit to the variable's."""
+        values: dict[str, object] = {}
+        units: dict[str, str | None] = {}
+        for p in read_ssv(Path(path)):
+            values[p.name], units[p.name] = p.value, p.unit
+        out = self.start_values(values, origin=str(path) + ":")
+        for name, unit in units.items():
+            component_name, variable = self._split(name)
+            component = self.plan.components[component_name]
+            info = component.variable(variable)
+            if info.type == "Real" and unit and info.unit_name and unit != info.unit_name:
+                try:
+                    scale, offset = conversion(_lookup_unit(unit, self.structure, component.model), info.unit,
+                                               unit, info.unit_name)
+                except UnitError as exc:
+                    raise CosimError(f"{path}: parameter '{name}': {exc}") from None
+                out[component_name][info.name] = scale * out[component_name][info.name] + offset
+        return out
 
     # -- running --------------------------------------------------------------------------------
     def run(
@@ -195,6 +249,7 @@ class System:
         logging: bool = False,
         observers: Iterable[Observer] = (),
         manipulators: Iterable[Manipulator] = (),
+        start_time: float | None = None,
     ) -> Result:
         """Simulate from the start time to `stop_time` [s] (default: the DefaultExperiment's).
 
@@ -202,10 +257,11 @@ class System:
         outputs); `record_interval` [s] (default: the base step); `out`: CSV path streamed while it
         runs; `start_values`: {component: {variable: value}} applied before initialization; `observers`
         and `manipulators`: called by the master after the recording and the inputs
-        (`cosim.master.observers`, `cosim.master.manipulators`).
+        (`cosim.master.observers`, `cosim.master.manipulators`); `start_time` [s]: in place of the
+        system's (DefaultExperiment startTime).
         """
-        plan = self.plan
-        stop_ns, interval_ns = self._run_times(stop_time, record_interval)
+        plan = self.plan if start_time is None else self._started_at(start_time)
+        stop_ns, interval_ns = self._run_times(plan, stop_time, record_interval)
         self._check_input_names(inputs)
         names = list(record) if record else list(plan.outputs)
         sources = [self._resolve_record(n) for n in names]
@@ -237,9 +293,21 @@ class System:
             self._after_run(instances, completed, failed_component, logging)
         return Result(data, recorder.path, wall, master.steps)
 
-    def _run_times(self, stop_time: float | None, record_interval: float | None) -> tuple[int, int]:
+    def _started_at(self, start_time: float) -> Plan:
+        """The plan with another start time [s] (checked again: a shorter last step)."""
+        start_ns = round(start_time * NS_PER_S)
+        if not math.isfinite(start_time) or abs(start_ns - start_time * NS_PER_S) > 1e-3:
+            raise CosimError(f"start time {start_time!r} s is not a whole number of nanoseconds")
+        plan = dataclasses.replace(self.plan, start_ns=start_ns)
+        problems = _Collector()
+        _check_capabilities(plan.components, start_ns, plan.stop_ns, problems)
+        if problems.problems:
+            raise InterfaceError(f"{self.structure.path}: start time {start_time:g} s", problems.problems)
+        return plan
+
+    def _run_times(self, plan: Plan, stop_time: float | None, record_interval: float | None
+                   ) -> tuple[int, int]:
         """(stop time, record interval) [ns] of a run, checked against the plan's start and base step."""
-        plan = self.plan
         stop = stop_time if stop_time is not None else (plan.stop_ns / NS_PER_S if plan.stop_ns else None)
         if stop is None:
             raise CosimError("no stop time: give stop_time (the system has no DefaultExperiment stopTime)")
@@ -314,3 +382,44 @@ def _description(model: FmuModel, variable: str) -> str:
     """The description of an FMU variable in its model description ("" if none)."""
     found = next((v for v in model.description.modelVariables if v.name == variable), None)
     return (found.description or "") if found is not None else ""
+
+
+_WHOLE = re.compile(r"[+-]?[0-9]+")
+
+
+def _typed_value(kind: str, value: object, what: str) -> object:
+    """`value` (a number or a text) as a value of FMI type `kind`, strictly: 1.5 is no Integer, "1" and
+    "true" are a true Boolean, "0" and "false" a false one."""
+    if kind == "String":
+        return str(value)
+    if isinstance(value, str):
+        text = value.strip()
+        if kind == "Boolean":
+            if text in ("true", "1"):
+                return True
+            if text in ("false", "0"):
+                return False
+            raise CosimError(f"{what}: '{value}' is not a Boolean (true, false, 1 or 0)")
+        if kind in ("Integer", "Enumeration"):
+            if not _WHOLE.fullmatch(text):
+                raise CosimError(f"{what}: '{value}' is not an {kind} (a whole number)")
+            return int(text)
+        try:
+            number = float(text)
+        except ValueError:
+            raise CosimError(f"{what}: '{value}' is not a number") from None
+        if not math.isfinite(number):
+            raise CosimError(f"{what}: '{value}' is not a finite number")
+        return number
+    if kind == "Boolean":
+        if isinstance(value, bool) or value in (0, 1):
+            return bool(value)
+        raise CosimError(f"{what}: {value!r} is not a Boolean")
+    if kind in ("Integer", "Enumeration"):
+        if isinstance(value, bool) or not float(value).is_integer():
+            raise CosimError(f"{what}: {value!r} is not an {kind} (a whole number)")
+        return int(value)
+    number = float(value)
+    if not math.isfinite(number):
+        raise CosimError(f"{what}: {value!r} is not a finite number")
+    return number
