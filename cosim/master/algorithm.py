@@ -11,7 +11,14 @@ communication point, before the components step:
   as they were before this exchange: libcosim's fixed-step ordering).
 Initialization: all components enter initialization mode, start values and bindings are set, then
 outputs are propagated to inputs until nothing changes (at most `MAX_INIT_ITERATIONS` sweeps), and
-all components exit initialization mode. So no input sees a made-up 0 at t0.
+all components exit initialization mode. So no input sees a made-up 0 at t0. Parameter connections
+(`Link.parameter`) act only then: a system parameter connector's bound value is set with the start
+values, a unit's parameter or calculatedParameter is read in initialization mode and set into the
+parameter it feeds at every sweep.
+
+Real values go through `StepCalls` (fmi2SetReal/GetReal of fixed arrays); Integer, Enumeration and
+Boolean ones through `TypedCalls` (fmi2Set/GetInteger, fmi2Set/GetBoolean), built only for components
+that exchange such values, so a Real-only system runs the same loop as before.
 
 `Master.run` calls, as libcosim does, manipulators (`cosim.master.manipulators`: the system's inputs)
 and observers (`cosim.master.observers`: the recording) at fixed points: manipulators once the components

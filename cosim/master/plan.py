@@ -9,14 +9,27 @@ say "unit" for a component.
 Nested systems are flattened: components are named by their path below the root system ("Plant",
 "Driveline.Clutch"); connections through system connectors are followed to their ends. Every
 mismatch (missing variable, wrong causality or type, inconvertible unit, step not a multiple of
-the base step, a capability the plan needs) is collected, and `InterfaceError` lists them all.
+the base step, a capability the plan needs, two connections into one input) is collected, and
+`InterfaceError` lists them all, one message per mistake.
+
+Direction: the connectors' kinds decide which end of a connection gives the value, whichever is
+written as start (SSP): a unit's output or calculatedParameter and a system's own input or parameter
+connector (seen from inside the system) give it; a unit's input or parameter and a system's own output
+or calculatedParameter take it; a child system's connectors, seen from outside, the other way round;
+an inout connector takes the role the other end leaves. A link from a parameter or calculatedParameter
+(`Link.parameter`) may end at parameters and inputs and is propagated during initialization only; one
+from a system parameter connector carries that connector's bound value (a system parameter value of
+the connector's name). A parameter takes its value only from a parameter or calculatedParameter.
+Types: Real, Integer, Enumeration and Boolean links (String between parameters); no conversion, no
+transformation but for Real.
 
 Units along a link: a value leaves an FMU output in the variable's unit, is converted to the unit
 its connector declares (if any), follows connections (a connection without transformation
 converts to the next connector's declared unit; one with `ssc:LinearTransformation` maps
 end = factor * start + offset in the two connectors' own units, in place of a conversion), and is
 finally converted to the input variable's unit. Unit names are looked up in the SSD's Units, then
-the FMU's UnitDefinitions, then a table of coherent SI units (`SI_UNITS`).
+the FMU's UnitDefinitions, then a table of coherent SI units (`SI_UNITS`). A connection with
+`suppressUnitConversion="true"` passes the number as it is (it is then in the end connector's unit).
 """
 
 from __future__ import annotations
@@ -536,10 +549,9 @@ def _check_port(
             problems.add(f"{where}: {shown} is {_an(var.causality)} variable: only inputs, outputs and "
                          "parameters can be connected")
             return None
-        if decl is not None and decl.type and decl.type != var.type:
-            problems.add(
-                f"{where}: connector '{name}.{connector}' is {decl.type}, variable '{var.name}' is {var.type}"
-            )
+        if decl is not None and decl.type and decl.type != var.type:  # once per connector
+            problems.add(f"{structure.path}:{decl.line}: connector '{name}.{connector}' is {decl.type}, "
+                         f"variable '{var.name}' is {var.type}")
         if decl is not None and decl.kind and decl.kind not in (var.causality, "inout"):
             problems.add(f"{structure.path}:{decl.line}: connector '{name}.{connector}' has kind "
                          f"'{decl.kind}', but variable '{var.name}' is {_an(var.causality)}")
