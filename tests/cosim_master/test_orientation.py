@@ -187,3 +187,38 @@ def test_a_connection_without_a_direction_is_one_message(tmp_path, signals_fmu, 
     line = next(i for i, s in enumerate(text.splitlines(), 1) if "<ssd:Connection " in s)
     shown = lambda e: e if not e.startswith(".") else "(system)" + e  # noqa: E731
     assert info.value.problems == [f"{path}:{line}: connection {shown(start)} -> {shown(end)}: {reason}"]
+
+
+def test_nested_system_connections_in_either_orientation(tmp_path, signals_fmu):
+    """Root parameter 'gain' (bound 5) -> Sub.gain -> Sub.C.gain; root input x -> Sub.x -> Sub.C.x_in;
+    Sub.C.x_out -> Sub.y -> root output y; every connection written end-to-start."""
+    bindings = (
+        '<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues><ssv:ParameterSet version="1.0" '
+        'name="p"><ssv:Parameters><ssv:Parameter name="gain"><ssv:Real value="5.0"/></ssv:Parameter>'
+        "</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>"
+    )
+    sub = (
+        '<ssd:System name="Sub"><ssd:Connectors>'
+        + typed_connector("x", "input", "Real", "mm") + typed_connector("gain", "parameter", "Real", "1")
+        + typed_connector("y", "output", "Real", "m")
+        + "</ssd:Connectors><ssd:Elements>" + element("C", signals_fmu, []) + "</ssd:Elements>\n"
+        + "<ssd:Connections>\n"
+        + "\n".join([link("C.gain", ".gain"), link("C.x_in", ".x"), link(".y", "C.x_out")])
+        + "\n</ssd:Connections></ssd:System>"
+    )
+    text = ssd(
+        [typed_connector("x", "input", "Real", "m"), typed_connector("gain", "parameter", "Real", "1"),
+         typed_connector("y", "output", "Real", "m")],
+        [sub],
+        [link("Sub.gain", ".gain"), link("Sub.x", ".x"), link(".y", "Sub.y")],
+        bindings=bindings,
+    )
+    path = tmp_path / "nested.ssd"
+    path.write_text(text, encoding="utf-8")
+    with System.load(path) as system:
+        assert list(system.plan.components) == ["Sub.C"]
+        record = ["y", "Sub.C.x_in", "Sub.C.gain"]
+        data = system.run(0.02, inputs={"x": lambda t: 1.0 + t}, record=record).data
+    assert list(data["Sub.C.gain"]) == [5.0, 5.0, 5.0]
+    assert data["Sub.C.x_in"] == pytest.approx([1.0, 1.01, 1.02], rel=1e-12)  # m -> mm -> m: identity
+    assert data["y"] == pytest.approx([5.0, 5.05, 5.1], rel=1e-12)
