@@ -193,3 +193,20 @@ def test_default_experiment_that_is_not_a_number_is_one_line(tmp_path, signals_f
     with pytest.raises(Exception) as info:
         System.load(path)
     assert str(info.value) == f"{fmu}: DefaultExperiment stepSize='fast' is not a number"
+
+
+def test_jacobi_delays_integer_values_as_it_delays_real_ones(tmp_path, signals_fmu):
+    """Jacobi (all outputs read, then all inputs set): B reads A's outputs of the communication point
+    before (B's outputs, direct feedthrough, are read again once its inputs are set, for the record),
+    the Integer value exactly as the Real one."""
+    path = tmp_path / "chain.ssd"
+    path.write_text(chain(signals_fmu), encoding="utf-8")
+    with System.load(path) as system:
+        data = system.run(0.1, record=["B.k_twice", "B.x_out"], algorithm="jacobi",
+                          inputs={"b": 0.0, "k": lambda t: round(100 * t), "x": lambda t: t},
+                          start_values={"A": {"k_offset": 1, "gain": 2.0}, "B": {"k_offset": 10, "gain": 3.0}}
+                          ).data
+    n = np.arange(11)
+    delayed = np.maximum(n - 1, 0)  # the system input at t_(n-1); at the start the consistent values
+    assert list(data["B.k_twice"]) == list(4 * delayed + 12)
+    assert data["B.x_out"] == pytest.approx(6 * delayed * H, abs=1e-15)
