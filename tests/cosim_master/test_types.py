@@ -210,3 +210,51 @@ def test_jacobi_delays_integer_values_as_it_delays_real_ones(tmp_path, signals_f
     delayed = np.maximum(n - 1, 0)  # the system input at t_(n-1); at the start the consistent values
     assert list(data["B.k_twice"]) == list(4 * delayed + 12)
     assert data["B.x_out"] == pytest.approx(6 * delayed * H, abs=1e-15)
+
+
+def enumeration_copy(fmu: Path, out: Path) -> Path:
+    """A copy of Signals.fmu whose k_in and k_twice are declared Enumeration (type Level, items 0..40);
+    the C model is the same (an Enumeration travels as fmi2Integer)."""
+    items = "".join(f'<Item name="level{i}" value="{i}"/>' for i in range(41))
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(out, "w") as target:
+        for info in source.infolist():
+            data = source.read(info)
+            if info.filename == "modelDescription.xml":
+                text = data.decode()
+                text = text.replace("</UnitDefinitions>", "</UnitDefinitions><TypeDefinitions><SimpleType "
+                                    f'name="Level"><Enumeration>{items}</Enumeration></SimpleType>'
+                                    "</TypeDefinitions>", 1)
+                for name, old, new in (("k_in", '<Integer start="0"/>', '<Enumeration declaredType="Level" '
+                                        'start="0"/>'),
+                                       ("k_twice", "<Integer/>", '<Enumeration declaredType="Level"/>')):
+                    start = text.index(f'<ScalarVariable name="{name}"')
+                    end = text.index("</ScalarVariable>", start)
+                    assert old in text[start:end]
+                    text = text[:start] + text[start:end].replace(old, new) + text[end:]
+                data = text.encode()
+            target.writestr(info, data)
+    return out
+
+
+def test_enumeration_connections_and_recording(tmp_path, signals_fmu):
+    enum = enumeration_copy(signals_fmu, tmp_path / "SignalsEnum.fmu")
+    path = tmp_path / "enum.ssd"
+    path.write_text(ssd([], [signals("A", enum), signals("B", enum)], [link("B.k_in", "A.k_twice")]),
+                    encoding="utf-8")
+    with System.load(path) as system:
+        assert system.plan.components["A"].model.variables["k_twice"].type == "Enumeration"
+        data = system.run(0.02, record=["A.k_twice", "B.k_in", "B.k_twice"],
+                          start_values={"A": {"k_in": 3, "k_offset": 1}, "B": {"k_offset": 10}}).data
+    assert list(data["A.k_twice"]) == [7, 7, 7]
+    assert list(data["B.k_in"]) == [7, 7, 7]
+    assert list(data["B.k_twice"]) == [24, 24, 24]
+
+    mixed = tmp_path / "mixed.ssd"  # an Enumeration output into an Integer input, and back
+    mixed.write_text(ssd([], [signals("E", enum), signals("I", signals_fmu)],
+                         [link("E.k_twice", "I.k_in"), link("I.k_twice", "E.k_in")]), encoding="utf-8")
+    with pytest.raises(InterfaceError) as info:
+        System.load(mixed)
+    assert sorted(info.value.problems) == [
+        "E.k_twice -> I.k_in: an Enumeration value reaches the Integer input 'I.k_in'",
+        "I.k_twice -> E.k_in: an Integer value reaches the Enumeration input 'E.k_in'",
+    ]
