@@ -197,11 +197,20 @@ class System:
     def start_values(self, values: Mapping[str, object], origin: str = "--start"
                      ) -> dict[str, dict[str, object]]:
         """{component: {FMU variable: value}} for `run(start_values=...)` from {'Component.variable': value}
-        (a connector name or the FMU's variable name; a text is read strictly as the variable's type:
+        (a connector name or the FMU's variable name; or a system parameter connector's name, 'Sub.gain':
+        the parameters it feeds get the value; a text is read strictly as the variable's type:
         a Real a finite number, an Integer or Enumeration a whole number, a Boolean true/false/1/0).
         Refuses an unknown name or a value of the wrong type, naming it."""
         out: dict[str, dict[str, object]] = {}
         for name, value in values.items():
+            fed = [lk for lk in self.plan.links if lk.parameter and lk.source.component is None
+                   and lk.source.variable == name]
+            if fed:  # a system parameter connector: the value (in its unit) to every parameter it feeds
+                for link in fed:
+                    typed = _typed_value(link.type, value, f"{origin} {name}")
+                    out.setdefault(link.target.component, {})[link.target.variable] = (
+                        link.scale * typed + link.offset if link.type == "Real" else typed)
+                continue
             component_name, variable = self._split(name)
             component = self.plan.components.get(component_name)
             info = component.variable(variable) if component is not None else None
@@ -223,7 +232,11 @@ class System:
         for p in read_ssv(Path(path)):
             values[p.name], units[p.name] = p.value, p.unit
         out = self.start_values(values, origin=str(path) + ":")
+        connectors = {lk.source.variable for lk in self.plan.links
+                      if lk.parameter and lk.source.component is None}
         for name, unit in units.items():
+            if name in connectors:
+                continue  # a system parameter connector's value: taken in its connector's unit
             component_name, variable = self._split(name)
             component = self.plan.components[component_name]
             info = component.variable(variable)

@@ -222,3 +222,15 @@ def test_nested_system_connections_in_either_orientation(tmp_path, signals_fmu):
     assert list(data["Sub.C.gain"]) == [5.0, 5.0, 5.0]
     assert data["Sub.C.x_in"] == pytest.approx([1.0, 1.01, 1.02], rel=1e-12)  # m -> mm -> m: identity
     assert data["y"] == pytest.approx([5.0, 5.05, 5.1], rel=1e-12)
+
+
+def test_a_start_value_for_a_system_parameter_connector_feeds_its_parameters(tmp_path, signals_fmu):
+    path = tmp_path / "parameters.ssd"
+    path.write_text(parameter_system(signals_fmu, 4.0), encoding="utf-8")
+    with System.load(path) as system:
+        values = system.start_values({"gain": "6"})
+        assert values == {"A": {"gain": 6.0}}
+        data = system.run(0.02, inputs={"x": lambda t: t}, record=["A.gain", "B.gain", "B.x_out"],
+                          start_values=values).data
+    assert list(data["A.gain"]) == [6.0] * 3 and list(data["B.gain"]) == [60.0] * 3  # 10 * 6
+    assert data["B.x_out"] == pytest.approx(360.0 * data["time"], rel=1e-12, abs=1e-15)
