@@ -373,9 +373,9 @@ def _connector_values(structure: SystemStructure, systems: dict[str, SystemDef],
 
 def _links(structure: SystemStructure, components: dict[str, ComponentPlan],
            systems: dict[str, SystemDef], edges: Edges, problems: _Collector) -> list[Link]:
-    """From every component output (or parameter), root input and bound system parameter connector that
-    starts a connection, the links to every input, parameter (or system output) it reaches, with the
-    composed linear map."""
+    """From every component output (or parameter), root input and system parameter connector (not fed
+    from outside; its bound value, if any, travels with the link) that starts a connection, the links
+    to every input, parameter (or system output) it reaches, with the composed linear map."""
     port_connector = _port_connector(components, systems)
     links: list[Link] = []
     walk = _Walk(edges, port_connector, structure, links, problems)
@@ -383,7 +383,9 @@ def _links(structure: SystemStructure, components: dict[str, ComponentPlan],
     bound = _connector_values(structure, systems, problems)
     sources = [(name, c) for name, comp in components.items() for c in _connected_names(comp, edges, "start")]
     sources += [("", c.name) for c in root.connectors.values() if c.kind in ("input", "inout")]
-    sources += [key for key in bound if key in edges]
+    fed = {end for targets in edges.values() for end, _, _ in targets}
+    sources += [(path, c.name) for path, system in systems.items() for c in system.connectors.values()
+                if c.kind == "parameter" and (path, c.name) in edges and (path, c.name) not in fed]
     for key in sources:
         element, connector = key
         start = _link_start(structure, key, port_connector, problems)
