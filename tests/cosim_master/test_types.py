@@ -258,3 +258,19 @@ def test_enumeration_connections_and_recording(tmp_path, signals_fmu):
         "E.k_twice -> I.k_in: an Enumeration value reaches the Integer input 'I.k_in'",
         "I.k_twice -> E.k_in: an Integer value reaches the Enumeration input 'E.k_in'",
     ]
+
+
+def test_cli_without_step_uses_the_fmus_default_step(tmp_path, signals_fmu, capsys):
+    """The issue's case: no --step, no step hint: it used to die with a TypeError traceback."""
+    from cosim import cli
+
+    path = tmp_path / "nostep.ssd"
+    path.write_text(ssd([], [signals("A", signals_fmu, step=None)], []), encoding="utf-8")
+    out = tmp_path / "out.csv"
+    assert cli.main(["run", str(path), "--stop-time", "0.05", "--record", "A.ticks", "--out", str(out)]) == 0
+    assert "6 rows" in capsys.readouterr().out
+    lines = out.read_text(encoding="utf-8").splitlines()
+    assert lines[0] == "time,A.ticks"
+    rows = [[float(v) for v in line.split(",")] for line in lines[1:]]
+    assert [r[0] for r in rows] == pytest.approx([k * 0.01 for k in range(6)], abs=1e-15)
+    assert [r[1] for r in rows] == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
