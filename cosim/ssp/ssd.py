@@ -74,7 +74,7 @@ class Connection:
     factor: float = 1.0  # end = factor * start + offset (ssc:LinearTransformation)
     offset: float = 0.0
     line: int | None = None
-    suppress_unit_conversion: bool = False
+    suppress_unit_conversion: bool = False  # suppressUnitConversion="true": the value crosses as it is
 
     @property
     def transformed(self) -> bool:

@@ -5,9 +5,7 @@ independent host: libcosim's own SSP reader, fmpy.ssp.simulate_ssp). Each case f
 SystemStructure.ssd says in its opening comment whose habits it follows and what the answer is.
 
 The blocks (tests/cfmu_blocks) are exact over a step for held inputs, so with a constant input the
-answers do not depend on the master's algorithm: a gain of a start value into an integrator is a ramp.
-Cases the master cannot run yet are strict xfails naming the missing feature of issue 15 and the branch
-that brings it (an XPASS fails: the mark comes off when the feature lands)."""
+answers do not depend on the master's algorithm: a gain of a start value into an integrator is a ramp."""
 
 from __future__ import annotations
 
@@ -25,10 +23,6 @@ H = 0.1  # s, the step of every case but osp_counter_integer
 HERE = Path(__file__).resolve().parent
 SCHEMAS = {".ssd": "SystemStructureDescription.xsd", ".ssv": "SystemStructureParameterValues.xsd",
            ".ssm": "SystemStructureParameterMapping.xsd"}
-
-
-def xfail(feature: str, branch: str) -> pytest.MarkDecorator:
-    return pytest.mark.xfail(strict=True, reason=f"issue 15: {feature} — needs {branch}")
 
 
 def run(ssd: Path, record: list[str], stop: float = 1.0, step: float | None = H, **kw) -> np.ndarray:
@@ -84,23 +78,18 @@ def test_oms_v2(corpus):
     ramp(run(corpus("oms_v2"), ["integrator.y"]), "integrator.y", 0.0, 2.5)
 
 
-@xfail("end-to-start orientation (the output written as endConnector)", "branch ssp-plan")
 def test_oms_end_to_start(corpus):
     ramp(run(corpus("oms_end_to_start"), ["integrator.y"]), "integrator.y", 0.0, 2.5)
 
 
-@xfail("parameter connection (system parameter connector -> component parameter)", "branch ssp-plan")
 def test_oms_parameter_connection(corpus):
     ramp(run(corpus("oms_parameter_connection"), ["integrator.y"]), "integrator.y", 0.0, 3.0)
 
 
-@xfail("suppressUnitConversion on a connection (today the value is converted: 4000 t mm)", "branch ssp-plan")
 def test_oms_suppress_unit_conversion(corpus):
     ramp(run(corpus("oms_suppress_unit_conversion"), ["position.y"]), "position.y", 0.0, 4.0)
 
 
-@xfail("two connections into one input must be an error naming both (deliverable 6; today the last "
-       "one wins)", "branch ssp-plan")
 def test_oms_two_connections_one_input(corpus):
     with pytest.raises(CosimError, match=r"(?s)gain\.y.*gain2\.y|gain2\.y.*gain\.y"):
         System.load(corpus("oms_two_connections_one_input"), step=H).close()
@@ -138,8 +127,6 @@ def test_dymola_boolean_one(corpus):
     ramp(run(corpus("dymola_boolean_one"), ["Position.y"]), "Position.y", 10.0, -4.0)
 
 
-@xfail("an FMU's DefaultExperiment stepSize read as a number when the system file names no step "
-       "(deliverable 5; today a TypeError)", "the DefaultExperiment part of issue 15")
 def test_dymola_fmu_default_step(corpus):
     with System.load(corpus("dymola_fmu_default_step")) as system:
         result = system.run(1.0, record=["Position.y"])
@@ -215,9 +202,6 @@ def test_osp_threshold_level_in_libcosim(corpus):
     np.testing.assert_array_equal(judge["Detector.level"], (np.arange(11) >= 6).astype(float))
 
 
-@xfail("Integer exchange and recording: an Integer connection is a step late where a Real one is not "
-       "(CounterB.total_real = 100 + 3 k - 2 today), and Integer outputs cannot be recorded",
-       "branch ssp-plan")
 def test_osp_integer_exchange(corpus):
     data = run(corpus("osp_integer_exchange"), ["CounterB.total_real", "CounterB.total", "CounterA.n"],
                step=None)
@@ -236,8 +220,6 @@ def test_osp_integer_exchange_in_libcosim(corpus):
     np.testing.assert_array_equal(judge["CounterB.total_real"], judge["CounterB.total"])
 
 
-@xfail("Boolean exchange and recording: a Boolean connection is a step late where a Real one is not "
-       "(Late.level is 1 at t = 0.6, 0.7 today), and Boolean outputs cannot be recorded", "branch ssp-plan")
 def test_osp_boolean_exchange(corpus):
     data = run(corpus("osp_boolean_exchange"), ["Early.above", "Late.above", "Late.level"], step=None)
     t = np.round(data["time"], 9)
