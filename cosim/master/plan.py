@@ -450,7 +450,9 @@ def _apply_parameters(structure: SystemStructure, components: dict[str, Componen
                 problems.add(f"{p.origin}: parameter '{p.name}': unit '{name}' has no such variable")
                 continue
             if var.causality not in ("parameter", "input"):
-                problems.add(f"{p.origin}: parameter '{p.name}': '{name}.{var.name}' is an {var.causality}")
+                kind = _an(var.causality)
+                problems.add(f"{p.origin}: parameter '{p.name}': '{name}.{var.name}' is {kind}, "
+                             "not a parameter or input")
                 continue
             try:
                 value = _binding_value(p, var, component, structure)
