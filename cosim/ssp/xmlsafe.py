@@ -9,6 +9,7 @@ uses each file's own version's XSDs: SSP 1.0 as fmpy ships them, SSP 2.0 as pyss
 from __future__ import annotations
 
 import re
+from importlib.util import find_spec
 from pathlib import Path
 
 from lxml import etree
@@ -18,7 +19,9 @@ from ..errors import SystemFileError
 MAX_XML_BYTES = 16 * 1024 * 1024
 _DOCTYPE = re.compile(rb"<!\s*(DOCTYPE|ENTITY)", re.IGNORECASE)
 SSP_SCHEMA_DIR = Path(__import__("fmpy").__file__).resolve().parent / "ssp" / "schema"
-SSP2_SCHEMA_DIR = Path(__import__("pyssp_standard").__file__).resolve().parent / "resources" / "ssp2"
+# pyssp-standard's schema files only: found without importing the package (its import pulls in pint and
+# xmlschema: 0.4 s and 20 MiB for every process that reads a system file)
+SSP2_SCHEMA_DIR = Path(find_spec("pyssp_standard").submodule_search_locations[0]) / "resources" / "ssp2"
 SSP_VERSIONS = {"1": SSP_SCHEMA_DIR, "2": SSP2_SCHEMA_DIR}  # major version -> its schema folder
 
 

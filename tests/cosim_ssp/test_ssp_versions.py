@@ -132,3 +132,18 @@ def test_nested_file_that_includes_itself(tmp_path, pid_fmu):
     with pytest.raises(SystemFileError) as exc:
         read_ssd(path)
     assert str(exc.value) == f"{path}:4: <Component>: component 'Me': system file 'top.ssd' includes itself"
+
+
+def test_a_2_0_file_is_validated_without_importing_pyssp_standard(tmp_path, pid_fmu):
+    """Only pyssp-standard's schema files are used: importing the package would pull pint and xmlschema
+    into every process that reads a system file (measured: 0.4 s and 20 MiB more per bench child)."""
+    import subprocess
+    import sys
+
+    path = write(tmp_path, "s.ssd", ssd(elements(pid_component(pid_fmu)), "2.0"))
+    code = ("import sys; from cosim.ssp.ssd import read_ssd; s = read_ssd(sys.argv[1]); s.close(); "
+            "print(sorted(m for m in ('pyssp_standard', 'pint', 'xmlschema') if m in sys.modules))")
+    result = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"
