@@ -4,6 +4,9 @@
         [--parameters FILE.ssv] [--start UNIT.VARIABLE=VALUE ...]
         [--record VAR ...] [--record-interval DT] [--algorithm gauss-seidel|jacobi]
         [--replace NAME=FMU [--map INNER=OUTER ...] [--drop CONNECTOR ...]] ... --out results.csv
+    cosim inspect SYSTEM [--step H] [--parameters FILE.ssv] [--start UNIT.VARIABLE=VALUE ...]
+        [--replace NAME=FMU [--map INNER=OUTER ...] [--drop CONNECTOR ...]] ...
+    cosim pack SYSTEM.ssd OUT.ssp
     cosim --version
 
 The convention of `cosim.exits`: exit status 0 on success; 1 when an FMU fails during the run (the CSV
@@ -100,19 +103,65 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     run.add_argument("--out", type=Path, required=True, help="results CSV (streamed while it runs)")
     run.set_defaults(handler=run_command)
+    inspect = sub.add_parser("inspect", help="print the flattened system a run would simulate",
+                             description="print the flattened system (components, links with their unit "
+                             "conversions, start values and their origins, recorded outputs, warnings) "
+                             "without instantiating an FMU")
+    inspect.add_argument("system", type=Path)
+    inspect.add_argument("--step", type=float, help="step of units without an osp:StepSizeHint [s]")
+    inspect.add_argument("--parameters", type=Path, metavar="FILE.ssv",
+                         help="parameter values for the top system (names Unit.variable), before --start")
+    inspect.add_argument("--start", action="append", default=[], metavar="UNIT.VARIABLE=VALUE",
+                         help="a start value or parameter (repeatable)")
+    add_swap_arguments(inspect)
+    inspect.set_defaults(handler=inspect_command)
+    pack = sub.add_parser("pack", help="write a self-contained .ssp of a .ssd and the files it references",
+                          description="write a self-contained SSP archive: the .ssd as SystemStructure.ssd, "
+                          "its FMUs, .ssv and .ssm files under resources/ with the sources rewritten")
+    pack.add_argument("system", type=Path, metavar="SYSTEM.ssd")
+    pack.add_argument("out", type=Path, metavar="OUT.ssp")
+    pack.set_defaults(handler=pack_command)
     return parser
+
+
+def _given_starts(items: list[str]) -> dict[str, str]:
+    """{'Unit.variable': text} of the --start options."""
+    given: dict[str, str] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise CosimError(f"--start expects UNIT.VARIABLE=VALUE, got '{item}'")
+        given[name.strip()] = value
+    return given
+
+
+def inspect_command(args: argparse.Namespace) -> int:
+    """`cosim inspect`: the flattened system on stdout (the reader's warnings among its lines)."""
+    from .master.inspect import describe
+
+    replace = replacements(args.swaps or [])
+    given = _given_starts(args.start)
+    warnings.simplefilter("ignore", SspWarning)  # listed in the output's warnings section
+    with System.load(args.system, replace=replace, step=args.step) as system:
+        lines = describe(system, given, args.parameters)
+    print("\n".join(lines))
+    return exits.OK
+
+
+def pack_command(args: argparse.Namespace) -> int:
+    """`cosim pack`: the archive, one summary line."""
+    from .ssp.pack import pack
+
+    members = pack(args.system, args.out)
+    print(f"{args.system}: {len(members)} files -> {args.out}")
+    return exits.OK
 
 
 def run_command(args: argparse.Namespace) -> int:
     """`cosim run`: simulate, stream the CSV, print one summary line."""
     replace = replacements(args.swaps or [])
     inputs = read_csv(args.input, args.interpolation) if args.input else None
-    given: dict[str, str] = {}
-    for item in args.start:
-        name, sep, value = item.partition("=")
-        if not sep or not name.strip() or not value.strip():
-            raise CosimError(f"--start expects UNIT.VARIABLE=VALUE, got '{item}'")
-        given[name.strip()] = value
+    given = _given_starts(args.start)
     with System.load(args.system, replace=replace, step=args.step) as system:
         start_values = system.parameters_file(args.parameters) if args.parameters else {}
         for unit, values in system.start_values(given).items():

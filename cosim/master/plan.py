@@ -91,6 +91,7 @@ class ComponentPlan:
     dropped: frozenset[str] = frozenset()  # input connectors a replacing FMU does not serve
     step_ns: int = 0
     start_values: dict[str, object] = field(default_factory=dict)
+    start_origins: dict[str, str] = field(default_factory=dict)  # variable -> the binding's file:line
 
     def variable(self, outer: str) -> VariableInfo | None:
         """The FMU variable behind connector `outer` (None if there is none or it was dropped)."""
@@ -458,6 +459,7 @@ def _apply_parameters(structure: SystemStructure, components: dict[str, Componen
                 problems.add(f"{p.origin}: parameter '{p.name}': {exc}")
                 continue
             component.start_values[var.name] = value
+            component.start_origins[var.name] = p.origin
 
 
 def _check_system_names(path: str, system: SystemDef, components: dict[str, ComponentPlan],
