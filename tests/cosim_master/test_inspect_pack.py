@@ -153,3 +153,41 @@ def test_pack_refuses_a_nested_system_file_and_writes_nothing(corpus, capsys, tm
     assert status == 2 and len(err.splitlines()) == 1, err
     assert "component 'Inner': a nested system file ('SystemStructure.ssd') is not packed" in err
     assert not out.exists()
+
+
+def test_inspect_of_an_archive_lists_its_warnings_on_stdout(corpus, capsys):
+    """An .ssp with a variant: the reader's warning is in the output's warnings section (not twice on
+    stderr)."""
+    ssp = corpus("ssp_standard_adder", archive=True)
+    with zipfile.ZipFile(ssp, "a") as z:
+        z.writestr("Variant2.ssd", z.read("SystemStructure.ssd"))
+    status, out, err = inspect(capsys, ssp, "--step", H)
+    assert status == 0 and err == ""
+    lines = out.splitlines()
+    assert lines[lines.index("warnings (1):") + 1] == (
+        f"  {ssp}: <SystemStructureDescription>: the archive holds variants (Variant2.ssd); only "
+        "SystemStructure.ssd is run")
+
+
+def test_the_packed_clutch_loop_runs_bit_for_bit_like_its_ssd(fmu_dir, capsys, tmp_path):
+    """The shipped clutch loop (FMUs two folders up, ../../fmus/) packed: the same array, bit for bit."""
+    systems = tmp_path / "models" / "systems"
+    systems.mkdir(parents=True)
+    ssd = systems / "clutch_loop.ssd"
+    ssd.write_bytes(CLUTCH_LOOP.read_bytes())
+    (tmp_path / "fmus").mkdir()
+    for name in ("TripleStepController", "ClutchActuator"):
+        (tmp_path / "fmus" / f"{name}.fmu").write_bytes((fmu_dir / f"{name}.fmu").read_bytes())
+    out = tmp_path / "loop.ssp"
+    _pack(capsys, ssd, out)
+    with zipfile.ZipFile(out) as z:
+        assert sorted(z.namelist()) == ["SystemStructure.ssd", "resources/ClutchActuator.fmu",
+                                        "resources/TripleStepController.fmu"]
+
+    def run(path: Path) -> np.ndarray:
+        with System.load(path) as system:
+            return system.run(0.2, inputs={"position_ref": lambda t: 0.005}).data
+
+    packed, original = run(out), run(ssd)
+    assert np.ptp(original["position"]) > 1e-4  # it moved
+    assert packed.tobytes() == original.tobytes()
