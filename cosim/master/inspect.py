@@ -68,8 +68,10 @@ def link_line(system: System, link: Link) -> str:
 
 def start_values(system: System, given: Mapping[str, str] | None = None,
                  parameters: str | Path | None = None) -> dict[str, dict[str, tuple[object, str]]]:
-    """{component: {FMU variable: (value, origin)}}: the FMU's own starts of its parameters, then the
-    system file's bindings, then the parameter file, then `given` (`--start`), a later one winning."""
+    """{component: {FMU variable: (value, origin)}}, in the master's order (a later one wins): the FMU's own
+    starts of its parameters, the system file's bindings, the bound values of system parameter connectors,
+    the parameter file, `given` (`--start`); last the parameter connections from another unit's
+    parameter (set during initialization)."""
     out: dict[str, dict[str, tuple[object, str]]] = {}
     for name, component in system.plan.components.items():
         values = out.setdefault(name, {})
@@ -78,6 +80,12 @@ def start_values(system: System, given: Mapping[str, str] | None = None,
                 values[v.name] = (v.start, FMU_START)
         for variable, value in component.start_values.items():
             values[variable] = (value, component.start_origins.get(variable, "system file"))
+    for link in system.plan.links:  # a system parameter connector's bound value, set with the starts
+        if link.parameter and link.source.component is None and link.target.component is not None \
+                and link.value is not None:
+            value = link.scale * float(link.value) + link.offset if link.type == "Real" else link.value
+            out[link.target.component][link.target.variable] = (
+                value, f"parameter connection from system parameter {link.source.variable}")
     layers = []
     if parameters is not None:
         layers.append((system.parameters_file(parameters), str(parameters)))
@@ -87,6 +95,11 @@ def start_values(system: System, given: Mapping[str, str] | None = None,
         for name, values in layer.items():
             for variable, value in values.items():
                 out.setdefault(name, {})[variable] = (value, origin)
+    for link in system.plan.links:  # a unit's parameter into another's: read at initialization, set last
+        if link.parameter and link.source.component is not None and link.target.component is not None:
+            source = f"{link.source.component}.{link.source.variable}"
+            out[link.target.component][link.target.variable] = (
+                f"(the value of {source})", f"parameter connection from {source}, at initialization")
     return out
 
 

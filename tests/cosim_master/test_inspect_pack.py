@@ -191,3 +191,14 @@ def test_the_packed_clutch_loop_runs_bit_for_bit_like_its_ssd(fmu_dir, capsys, t
     packed, original = run(out), run(ssd)
     assert np.ptp(original["position"]) > 1e-4  # it moved
     assert packed.tobytes() == original.tobytes()
+
+
+def test_inspect_marks_a_parameter_connection_and_the_value_it_gives(corpus, capsys):
+    """OMSimulator's system parameter connector k (bound to 3) into gain.k: a parameter link with its
+    value, and gain.k's start value named as coming from it (not the FMU's own start)."""
+    status, out, err = inspect(capsys, corpus("oms_parameter_connection"), "--step", H)
+    assert status == 0, err
+    lines = out.splitlines()
+    assert "  k -> gain.k [1]: scale 1, offset 0 (parameter, at initialization; value 3.0)" in lines
+    assert "  gain.k = 3.0 (parameter connection from system parameter k)" in lines
+    assert any("annotation type 'org.openmodelica' is not known" in line for line in lines)
