@@ -37,6 +37,15 @@ def _unit_of(system: System, end: Endpoint) -> str:
     return (info.unit_name or "") if info is not None else ""
 
 
+def _fmu_path(system: System, path: Path) -> str:
+    """An FMU's path; one inside an `.ssp` as `ARCHIVE!member` (not the folder it is extracted to)."""
+    workdir = system.structure.workdir
+    folder = Path(workdir.name).resolve() if workdir is not None else None
+    if folder is not None and folder in path.resolve().parents:
+        return f"{system.structure.path}!{path.resolve().relative_to(folder).as_posix()}"
+    return str(path)
+
+
 def _system_connector(system: System, path: str, name: str):
     current = system.structure.root
     for part in [p for p in path.split(".") if p]:
@@ -112,7 +121,7 @@ def describe(system: System, given: Mapping[str, str] | None = None,
              f"base step {_seconds(plan.base_ns)}"]
     lines.append(f"components ({len(plan.components)}):")
     for name, component in plan.components.items():
-        line = (f"  {name}: {component.model.path} (model {component.model.identifier}), "
+        line = (f"  {name}: {_fmu_path(system, component.model.path)} (model {component.model.identifier}), "
                 f"step {_seconds(component.step_ns)}")
         mapped = {outer: inner for outer, inner in component.variable_of.items() if outer != inner}
         if mapped:

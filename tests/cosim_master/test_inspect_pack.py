@@ -164,6 +164,7 @@ def test_inspect_of_an_archive_lists_its_warnings_on_stdout(corpus, capsys):
     status, out, err = inspect(capsys, ssp, "--step", H)
     assert status == 0 and err == ""
     lines = out.splitlines()
+    assert f"  Adder: {ssp}!resources/Adder.fmu (model Adder), step 0.1 s" in lines
     assert lines[lines.index("warnings (1):") + 1] == (
         f"  {ssp}: <SystemStructureDescription>: the archive holds variants (Variant2.ssd); only "
         "SystemStructure.ssd is run")
