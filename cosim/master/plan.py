@@ -188,7 +188,11 @@ def build_plan(
     if stop is None:  # the system file is silent: the FMUs' DefaultExperiment stopTime, if they agree
         stops = {c.model.default_stop for c in components.values()} - {None}
         stop = stops.pop() if len(stops) == 1 else None
-    start_ns = round(structure.start_time * NS_PER_S)
+    start = structure.start_time
+    if start is None:  # the system file is silent: the FMUs' DefaultExperiment startTime (if they agree) or 0
+        starts = {c.model.default_start for c in components.values()} - {None}
+        start = starts.pop() if len(starts) == 1 else 0.0
+    start_ns = round(start * NS_PER_S)
     stop_ns = round(stop * NS_PER_S) if stop is not None else None
     _check_capabilities(components, start_ns, stop_ns, problems)
     if problems.problems:

@@ -120,7 +120,7 @@ class SystemStructure:
     name: str
     root: SystemDef
     units: dict[str, Unit]
-    start_time: float = 0.0
+    start_time: float | None = None  # None: the file is silent (the FMUs' startTime, else 0)
     stop_time: float | None = None
     base_step: float | None = None
     workdir: tempfile.TemporaryDirectory | None = field(default=None, repr=False)
@@ -672,7 +672,7 @@ def _read(ssd_path: Path, origin: Path, reader: _Reader) -> SystemStructure:
                                 version=version, warnings=reader.warnings)
     experiment = root.find("ssd:DefaultExperiment", NS)
     if experiment is not None:
-        structure.start_time = _float(experiment, "startTime", shown, 0.0)
+        structure.start_time = _float(experiment, "startTime", shown)
         structure.stop_time = _float(experiment, "stopTime", shown)
         algorithm = _osp_annotation(experiment, "FixedStepAlgorithm")
         if algorithm is not None:

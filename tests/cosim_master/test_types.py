@@ -186,6 +186,27 @@ def test_default_experiment_step_and_stop_are_numbers_and_used(tmp_path, signals
         assert list(system.run(record=["A.ticks"]).data["A.ticks"]) == list(range(7))
 
 
+def test_default_experiment_start_time_is_used_where_the_system_file_is_silent(tmp_path, signals_fmu):
+    """The FMU's startTime 0.5 s: the run starts there (its records at 0.5, 0.52, ...); a system file
+    that names a startTime, 0 included, wins."""
+    fmu = with_default_experiment(signals_fmu, tmp_path / "Signals.fmu",
+                                  'startTime="0.5" stopTime="0.56" stepSize="0.02"')
+    path = tmp_path / "default.ssd"
+    path.write_text(ssd([], [signals("A", fmu, step=None)], []), encoding="utf-8")
+    with System.load(path) as system:
+        assert system.plan.start_ns == 500_000_000
+        result = system.run(record=["A.ticks"])
+    assert result.data["time"] == pytest.approx([0.5, 0.52, 0.54, 0.56])
+    assert list(result.data["A.ticks"]) == [0, 1, 2, 3]
+    text = path.read_text(encoding="utf-8")
+    named = tmp_path / "named.ssd"
+    named.write_text(text.replace("</ssd:Units>", "</ssd:Units>\n  <ssd:DefaultExperiment startTime=\"0\" "
+                                  "stopTime=\"0.04\"/>", 1), encoding="utf-8")
+    with System.load(named) as system:
+        assert system.plan.start_ns == 0
+        assert system.run(record=["A.ticks"]).data["time"] == pytest.approx([0.0, 0.02, 0.04])
+
+
 def test_default_experiment_that_is_not_a_number_is_one_line(tmp_path, signals_fmu):
     fmu = with_default_experiment(signals_fmu, tmp_path / "Signals.fmu", 'stepSize="fast"')
     path = tmp_path / "default.ssd"
