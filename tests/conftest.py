@@ -102,6 +102,12 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def pid_c_fmu(fmu_dir) -> Path:
+    """The C PID controller PIDControllerC: Real, Integer and Boolean parameters (the SSP binding tests)."""
+    return fmu_dir / "PIDControllerC.fmu"
+
+
+@pytest.fixture(scope="session")
 def actuator_fmu(fmu_dir) -> Path:
     return fmu_dir / "ClutchActuator.fmu"
 

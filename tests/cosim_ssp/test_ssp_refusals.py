@@ -3,8 +3,6 @@ line and the element."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 from ssp_files import elements, ssd, write
 
@@ -12,14 +10,8 @@ from cosim.errors import SystemFileError
 from cosim.ssp.ssd import read_ssd
 
 
-@pytest.fixture()
-def pid_fmu(fmu_dir) -> Path:
-    """The C PID controller: Real, Integer and Boolean parameters."""
-    return fmu_dir / "PIDControllerC.fmu"
-
-
-def _component(pid_fmu, connectors: str) -> str:
-    return elements(f'<ssd:Component name="PID" source="{pid_fmu}"><ssd:Connectors>{connectors}'
+def _component(pid_c_fmu, connectors: str) -> str:
+    return elements(f'<ssd:Component name="PID" source="{pid_c_fmu}"><ssd:Connectors>{connectors}'
                     "</ssd:Connectors></ssd:Component>")
 
 
@@ -53,16 +45,16 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", CASES)
-def test_connector_features_refused(tmp_path, pid_fmu, case):
+def test_connector_features_refused(tmp_path, pid_c_fmu, case):
     connector, reason = CASES[case]
-    path = write(tmp_path, "s.ssd", ssd(_component(pid_fmu, connector), "2.0"))
+    path = write(tmp_path, "s.ssd", ssd(_component(pid_c_fmu, connector), "2.0"))
     with pytest.raises(SystemFileError) as exc:
         read_ssd(path)
     assert str(exc.value) == f"{path}:4: {reason}"
 
 
-def test_array_connection_refused(tmp_path, pid_fmu):
-    body = (_component(pid_fmu, '<ssd:Connector name="ref_mm" kind="input"><ssc:Real/></ssd:Connector>')
+def test_array_connection_refused(tmp_path, pid_c_fmu):
+    body = (_component(pid_c_fmu, '<ssd:Connector name="ref_mm" kind="input"><ssc:Real/></ssd:Connector>')
             + '\n<ssd:Connections><ssd:Connection startElement="PID" startConnector="ref_mm" '
             'endElement="PID" endConnector="ref_mm" startIndices="1" endIndices="1"/></ssd:Connections>')
     path = write(tmp_path, "s.ssd", ssd(body, "2.0"))
@@ -72,8 +64,8 @@ def test_array_connection_refused(tmp_path, pid_fmu):
                               "(startIndices/endIndices) are not supported by the master")
 
 
-def test_mapping_transformation_on_a_connection_refused(tmp_path, pid_fmu):
-    body = (_component(pid_fmu, '<ssd:Connector name="adc_enabled" kind="parameter"><ssc:Boolean/>'
+def test_mapping_transformation_on_a_connection_refused(tmp_path, pid_c_fmu):
+    body = (_component(pid_c_fmu, '<ssd:Connector name="adc_enabled" kind="parameter"><ssc:Boolean/>'
                        "</ssd:Connector>")
             + '\n<ssd:Connections><ssd:Connection startElement="PID" startConnector="adc_enabled" '
             'endElement="PID" endConnector="adc_enabled">\n<ssc:BooleanMappingTransformation>'
@@ -91,10 +83,10 @@ def test_mapping_transformation_on_a_connection_refused(tmp_path, pid_fmu):
     ('<ssv:Float64 value="1.5"/>', "<Float64>: parameter 'kp': the FMI 3.0 type Float64 is not supported "
                                    "by the master"),
 ])
-def test_parameter_features_refused(tmp_path, pid_fmu, typed, reason):
+def test_parameter_features_refused(tmp_path, pid_c_fmu, typed, reason):
     values = (f'<ssv:ParameterSet version="2.0" name="v"><ssv:Parameters>\n<ssv:Parameter name="kp">{typed}'
               "</ssv:Parameter></ssv:Parameters></ssv:ParameterSet>")
-    body = elements(f'<ssd:Component name="PID" source="{pid_fmu}"><ssd:ParameterBindings>'
+    body = elements(f'<ssd:Component name="PID" source="{pid_c_fmu}"><ssd:ParameterBindings>'
                     "<ssd:ParameterBinding>"
                     f"<ssd:ParameterValues>{values}</ssd:ParameterValues></ssd:ParameterBinding>"
                     "</ssd:ParameterBindings></ssd:Component>")
@@ -104,8 +96,8 @@ def test_parameter_features_refused(tmp_path, pid_fmu, typed, reason):
     assert str(exc.value) == f"{path}:5: {reason}"
 
 
-def test_parameter_file_inside_the_fmu_refused(tmp_path, pid_fmu):
-    body = elements(f'<ssd:Component name="PID" source="{pid_fmu}"><ssd:ParameterBindings>\n'
+def test_parameter_file_inside_the_fmu_refused(tmp_path, pid_c_fmu):
+    body = elements(f'<ssd:Component name="PID" source="{pid_c_fmu}"><ssd:ParameterBindings>\n'
                     '<ssd:ParameterBinding source="resources/p.ssv" sourceBase="component"/>'
                     "</ssd:ParameterBindings></ssd:Component>")
     path = write(tmp_path, "s.ssd", ssd(body, "2.0"))
