@@ -140,7 +140,9 @@ def test_pack_of_a_folder_elsewhere_rewrites_the_sources(corpus, capsys, tmp_pat
     np.testing.assert_allclose(ours["sum"], 2.0 + 3.0 * ours["time"], rtol=0, atol=1e-12)
 
 
-def test_pack_refuses_a_nested_system_file_and_writes_nothing(corpus, capsys, tmp_path):
+def test_pack_packs_a_nested_system_file_as_an_archive_of_its_own(corpus, capsys, tmp_path):
+    """A component whose source is another .ssd: it goes in as resources/NAME.ssp, itself packed (its
+    FMUs and .ssv inside it), and the packed system runs exactly as the files it came from."""
     ssd = corpus("ssp_standard_adder")
     outer = ssd.parent / "outer.ssd"
     outer.write_text('<?xml version="1.0" encoding="UTF-8"?>\n<ssd:SystemStructureDescription version="1.0" '
@@ -148,11 +150,25 @@ def test_pack_refuses_a_nested_system_file_and_writes_nothing(corpus, capsys, tm
                      '<ssd:System name="Outer"><ssd:Elements><ssd:Component name="Inner" '
                      'source="SystemStructure.ssd"/></ssd:Elements></ssd:System></ssd:SystemStructureDescription>\n')
     out = tmp_path / "nested.ssp"
-    status = cli.main(["pack", str(outer), str(out)])
-    err = capsys.readouterr().err
-    assert status == 2 and len(err.splitlines()) == 1, err
-    assert "component 'Inner': a nested system file ('SystemStructure.ssd') is not packed" in err
-    assert not out.exists()
+    _pack(capsys, outer, out)
+    with zipfile.ZipFile(out) as z:
+        assert sorted(z.namelist()) == ["SystemStructure.ssd", "resources/SystemStructure.ssp"]
+        assert 'source="resources/SystemStructure.ssp"' in z.read("SystemStructure.ssd").decode()
+        inner = tmp_path / "inner.ssp"
+        inner.write_bytes(z.read("resources/SystemStructure.ssp"))
+    with zipfile.ZipFile(inner) as z:
+        assert sorted(z.namelist()) == ["SystemStructure.ssd", "resources/Adder.fmu",
+                                        "resources/AdderOfGains.ssv", "resources/Gain.fmu",
+                                        "resources/Integrator.fmu"]
+    assert not list(tmp_path.glob(".nested.ssp.*"))  # no temporary left
+
+    def run(path: Path) -> np.ndarray:
+        with System.load(path, step=H) as system:
+            return system.run(1.0, record=["Inner.Gain2.y"]).data
+
+    packed, original = run(out), run(outer)
+    assert packed.tobytes() == original.tobytes()
+    assert np.ptp(packed["Inner.Gain2.y"]) > 0  # the nested system runs: a signal that moves
 
 
 def test_inspect_of_an_archive_lists_its_warnings_on_stdout(corpus, capsys):
