@@ -72,8 +72,12 @@ def threshold_variables() -> list[Variable]:
     ]
 
 
+FEEDTHROUGH = ("adder.c", "gain.c", "threshold.c")  # stateless blocks: their shared part in feedthrough.h
+
+
 def _spec(name: str, description: str, source: str, variables) -> CFmuSpec:
-    return CFmuSpec(name, description, (source,), variables, default_step=0.1, source_dir=HERE)
+    sources = (source, "feedthrough.h") if source in FEEDTHROUGH else (source,)
+    return CFmuSpec(name, description, sources, variables, default_step=0.1, source_dir=HERE)
 
 
 GAIN = _spec("Gain", "y = k u, dimensionless (SSP corpus block)", "gain.c", gain_variables)

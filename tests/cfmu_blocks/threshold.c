@@ -1,11 +1,9 @@
 /* Threshold: Boolean above = (u > threshold) xor invert (Boolean input) xor active_low (Boolean
  * parameter); level = above as a Real (1 or 0); direct feedthrough. A block of the SSP corpus. */
 #include "cfmu.h"
+#include "feedthrough.h"
 
-struct CfmuModel {
-    int unused; /* no state */
-};
-CFMU_MODEL_SIZE
+CFMU_FEEDTHROUGH_BLOCK
 
 int cfmu_model_outputs(CfmuInstance *c)
 {
@@ -17,16 +15,4 @@ int cfmu_model_outputs(CfmuInstance *c)
     c->v[VR_above] = above ? 1.0 : 0.0;
     c->v[VR_level] = above ? 1.0 : 0.0;
     return 0;
-}
-
-int cfmu_model_setup(CfmuInstance *c)
-{
-    return cfmu_model_outputs(c);
-}
-
-int cfmu_model_step(CfmuInstance *c, double t, double h)
-{
-    (void)t;
-    (void)h;
-    return cfmu_model_outputs(c);
 }

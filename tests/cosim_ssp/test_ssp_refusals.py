@@ -10,6 +10,13 @@ from cosim.errors import SystemFileError
 from cosim.ssp.ssd import read_ssd
 
 
+def refusal(path) -> str:
+    """The one line read_ssd refuses the file with."""
+    with pytest.raises(SystemFileError) as exc:
+        read_ssd(path)
+    return str(exc.value)
+
+
 def _component(pid_c_fmu, connectors: str) -> str:
     return elements(f'<ssd:Component name="PID" source="{pid_c_fmu}"><ssd:Connectors>{connectors}'
                     "</ssd:Connectors></ssd:Component>")
@@ -48,9 +55,7 @@ CASES = {
 def test_connector_features_refused(tmp_path, pid_c_fmu, case):
     connector, reason = CASES[case]
     path = write(tmp_path, "s.ssd", ssd(_component(pid_c_fmu, connector), "2.0"))
-    with pytest.raises(SystemFileError) as exc:
-        read_ssd(path)
-    assert str(exc.value) == f"{path}:4: {reason}"
+    assert refusal(path) == f"{path}:4: {reason}"
 
 
 def test_array_connection_refused(tmp_path, pid_c_fmu):
@@ -58,9 +63,7 @@ def test_array_connection_refused(tmp_path, pid_c_fmu):
             + '\n<ssd:Connections><ssd:Connection startElement="PID" startConnector="ref_mm" '
             'endElement="PID" endConnector="ref_mm" startIndices="1" endIndices="1"/></ssd:Connections>')
     path = write(tmp_path, "s.ssd", ssd(body, "2.0"))
-    with pytest.raises(SystemFileError) as exc:
-        read_ssd(path)
-    assert str(exc.value) == (f"{path}:5: <Connection>: connection PID.ref_mm: arrays "
+    assert refusal(path) == (f"{path}:5: <Connection>: connection PID.ref_mm: arrays "
                               "(startIndices/endIndices) are not supported by the master")
 
 
@@ -72,9 +75,7 @@ def test_mapping_transformation_on_a_connection_refused(tmp_path, pid_c_fmu):
             '<ssc:MapEntry source="true" target="false"/></ssc:BooleanMappingTransformation>'
             "</ssd:Connection></ssd:Connections>")
     path = write(tmp_path, "s.ssd", ssd(body, "1.0"))
-    with pytest.raises(SystemFileError) as exc:
-        read_ssd(path)
-    assert str(exc.value) == (f"{path}:6: <BooleanMappingTransformation>: connection PID.adc_enabled: "
+    assert refusal(path) == (f"{path}:6: <BooleanMappingTransformation>: connection PID.adc_enabled: "
                               "BooleanMappingTransformation on a connection is not supported by the master")
 
 
@@ -91,9 +92,7 @@ def test_parameter_features_refused(tmp_path, pid_c_fmu, typed, reason):
                     f"<ssd:ParameterValues>{values}</ssd:ParameterValues></ssd:ParameterBinding>"
                     "</ssd:ParameterBindings></ssd:Component>")
     path = write(tmp_path, "s.ssd", ssd(body, "2.0"))
-    with pytest.raises(SystemFileError) as exc:
-        read_ssd(path)
-    assert str(exc.value) == f"{path}:5: {reason}"
+    assert refusal(path) == f"{path}:5: {reason}"
 
 
 def test_parameter_file_inside_the_fmu_refused(tmp_path, pid_c_fmu):
@@ -101,7 +100,5 @@ def test_parameter_file_inside_the_fmu_refused(tmp_path, pid_c_fmu):
                     '<ssd:ParameterBinding source="resources/p.ssv" sourceBase="component"/>'
                     "</ssd:ParameterBindings></ssd:Component>")
     path = write(tmp_path, "s.ssd", ssd(body, "2.0"))
-    with pytest.raises(SystemFileError) as exc:
-        read_ssd(path)
-    assert str(exc.value) == (f"{path}:5: <ParameterBinding>: parameter binding: sourceBase='component' "
+    assert refusal(path) == (f"{path}:5: <ParameterBinding>: parameter binding: sourceBase='component' "
                               "(a parameter file inside the FMU) is not supported by the master")
