@@ -69,9 +69,11 @@ def check_fmu(
     findings: list[Finding] = []
 
     def emit(
-        element: str, rule: str, message: str, passed: bool, values: dict[str, float] | None = None
+        element: str, rule: str, message: str, passed: bool, values: dict[str, float] | None = None,
+        *, severity: str = "", not_run: bool = False,
     ) -> None:
-        findings.append(Finding(path, element, rule, message, passed, tuple((values or {}).items())))
+        findings.append(Finding(path, element, rule, message, passed and not not_run,
+                                tuple((values or {}).items()), severity=severity, not_run=not_run))
 
     md = check_static(path, emit)
     if dynamic:
