@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conformance_corpus.fixtures import conformance_corpus  # noqa: F401  (the conformance corpus' fixture)
 from ssp_corpus.fixtures import blocks, corpus  # noqa: F401  (the SSP corpus' fixtures)
 
 from clutch_fmu.plant.parameters import load_actuator

@@ -131,7 +131,8 @@ def variables_header(xml: bytes, origin: str) -> str:
     lines = [
         f"/* model_variables.h, generated from {origin} (tests/conformance_corpus/builder.py) */",
         "#ifndef MODEL_VARIABLES_H", "#define MODEL_VARIABLES_H", "", "#include <math.h>", "",
-        f'#define CFMU_MODEL_IDENTIFIER "{cs.get("modelIdentifier")}"', f'#define CFMU_GUID "{root.get("guid")}"',
+        f'#define CFMU_MODEL_IDENTIFIER "{cs.get("modelIdentifier")}"',
+        f'#define CFMU_GUID "{root.get("guid")}"',
         f"#define CFMU_N_VARIABLES {len(by_vr)}", "",
         *(f"#define VR_{name} {vr}" for name, vr in defines.items()), "",
         "static const CfmuVariable CFMU_VARIABLES[CFMU_N_VARIABLES] = {", *rows, "};", "", "#endif", "",
@@ -165,7 +166,8 @@ def build_case(case: Case, out_dir: Path) -> Path:
     files = {"modelDescription.xml": case.encode(xml) if case.encode else xml,
              **{f"sources/{name}": text.encode() for name, text in texts.items()},
              "sources/model_variables.h": header.encode(), **case.extra_members}
-    spec = CFmuSpec(identifier, case.what, ("model.c",), lambda: [], libraries=case.libraries, source_dir=folder)
+    spec = CFmuSpec(identifier, case.what, ("model.c",), lambda: [], libraries=case.libraries,
+                    source_dir=folder)
     if case.binary:
         with tempfile.TemporaryDirectory(prefix=f"corpus_{case.name}_") as tmp:
             sources = Path(tmp) / "sources"
