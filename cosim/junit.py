@@ -28,7 +28,9 @@ _NOT_XML = re.compile("[^\t\n\r\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]"
 class Case:
     """One test case: `time` [s] >= 0; `failure` None for a pass, else why it failed (may be multi-line);
     `skipped` the text of a case skipped instead; `message` the failure's or skip's one-line message
-    (default: the first line of its text); `output` a passed case's text (`<system-out>`)."""
+    (default: the first line of its text); `output` a passed case's text (`<system-out>`);
+    `properties` (name, value) pairs written as the case's `<properties>` (as pytest's record_property
+    does)."""
 
     name: str
     classname: str
@@ -37,6 +39,7 @@ class Case:
     skipped: str | None = None
     message: str | None = None
     output: str | None = None
+    properties: tuple[tuple[str, str], ...] = ()  # (name, value): a <properties> element of the case
 
 
 def junit_xml(name: str, cases: Iterable[Case] | Mapping[str, Iterable[Case]]) -> bytes:
@@ -75,6 +78,10 @@ def _testcase(suite: ET.Element, case: Case) -> None:
         "testcase",
         {"name": _text(case.name), "classname": _text(case.classname), "time": _seconds(case.time)},
     )
+    if case.properties:
+        properties = ET.SubElement(element, "properties")
+        for key, value in case.properties:
+            ET.SubElement(properties, "property", {"name": _text(key), "value": _text(value)})
     if case.failure is None and case.skipped is None:
         if case.output:
             ET.SubElement(element, "system-out").text = _text(case.output)

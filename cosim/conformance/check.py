@@ -6,55 +6,33 @@ finding per problem, each naming its element), so a JUnit report can list them a
 (`cosim.conformance.dynamic`) drive the binary through fmpy in a child process, so a crashing FMU becomes
 a finding instead of ending the checker.
 
-Rules, in the order they run:
+Every rule, with the FMI 2.0.x clause it enforces, its severity and a remedy, is in
+`cosim.conformance.rules` (`--list-rules` prints them): static rules first, then the dynamic ones in the
+order they run, then `cross-check-reference` (only with `--reference DIR`, crosscheck.py).
 
-static   archive-safe                 no member outside the archive, no links, size and ratio bounds
-         xml-safe                     modelDescription.xml: size bound, no DTD/entities, well-formed
-         xsd-schema                   valid against fmpy's fmi2ModelDescription.xsd
-         fmpy-validation              fmpy.validation.validate_fmu reports nothing
-         fmi2-cosimulation            fmiVersion 2.0 with a CoSimulation element and modelIdentifier
-         linux64-binary               binaries/linux64/<modelIdentifier>.so is in the archive
-         unique-value-references      one value per reference and base type (alias sets excepted)
-         causality-variability-initial  FMI 2.0 2.2.7 table of combinations and of `initial`
-         start-values                 start given where required (exact/approx/input), not where forbidden
-         real-unit-declared           every Real has a unit, own or through its declaredType (policy)
-         unit-defined                 every unit (and displayUnit) used is defined in UnitDefinitions
-         outputs-listed               ModelStructure/Outputs lists exactly the outputs
-         initial-unknowns-complete    InitialUnknowns exactly as FMI 2.0 2.2.8 requires, in index order
-         dependencies-valid           dependency indices exist, increase, and are knowns
-         capability-flags             canSerializeFMUstate only with canGetAndSetFMUstate
-dynamic  binary-interface             the binary loads, exports every FMI 2.0 CS function, version 2.0
-         lifecycle                    instantiate .. 10 doSteps of the default step .. terminate, free
-         repeated-instantiate         110 instantiate/free cycles succeed
-         no-leak                      and leak no file descriptors, memory or Python objects
-         wrong-state-doStep           doStep before initialization returns fmi2Error/fmi2Fatal
-         invalid-vr-getReal           getReal of an unknown value reference returns fmi2Error/fmi2Fatal
-         invalid-vr-setReal           setReal of an unknown value reference returns fmi2Error/fmi2Fatal
-         invalid-step-size            doStep with a negative step returns fmi2Error/fmi2Fatal
-         fmu-state-identity           save, step, restore, step: identical outputs (canGetAndSetFMUstate)
-         fmu-state-serialize          the same through serialize/deserialize (canSerializeFMUstate)
-         clean-exit                   the process that ran the FMU exits without crashing
-option   cross-check-reference        --reference DIR: each output of a run on DIR/<Model>/<Model>_in.csv
-                                      and _ref.opt within fmpy's cross-check band of _ref.csv (crosscheck.py)
-
-`run_check(args)` is the command line (`add_check_arguments` declares it): one line per finding
-`FILE: element: rule: ok|WAIVED|FAILED: message`, a summary table, exit status 1 on any failure,
-2 when there is nothing to check or an input is wrong.
-`--waivers FILE` accepts the known failures a file lists, each within its bound (conformance/waivers.py).
+`run_check(args)` is the command line (`add_check_arguments` declares it): `--format text` (default)
+prints one line per finding `FILE: element: rule: ok|ERROR|WARNING|INFO|NOT RUN|WAIVED: message` and
+a summary table; `--format json` the findings as JSON; `--format junit` a JUnit report (a testcase per
+FMU and rule, its severity and clause as properties). Exit status 1 when a finding counts as an error
+(`--profile project`: policy rules are errors; `--strict`: warnings count too), 2 when there is nothing
+to check or an input is wrong. `--waivers FILE` accepts the known failures a file lists, each within its
+bound (conformance/waivers.py).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from .. import exits
 from ..errors import CosimError
-from ..junit import Case, write_junit
-from .dynamic import CHILD_TIMEOUT, check_dynamic
-from .findings import Finding, failures
+from ..junit import Case, junit_xml, write_junit
+from .dynamic import CHILD_TIMEOUT, DYNAMIC_RULES, check_dynamic
+from .findings import Finding, counted, failures
+from .rules import ERROR, INFO, PROFILES, RULES, WARNING, rules_table
 from .static import check_static
 
 JUNIT_NAME = "fmi2-conformance"
@@ -80,12 +58,9 @@ def check_fmu(
         blocking = {"archive-safe", "xml-safe", "fmi2-cosimulation", "linux64-binary"}
         blocked = sorted({f.rule for f in failures(findings)} & blocking)
         if md is None or blocked:
-            emit(
-                "binaries/linux64",
-                "binary-interface",
-                f"dynamic rules not run: {', '.join(blocked) or 'the description cannot be read'} failed",
-                False,
-            )
+            reason = f"not run: {', '.join(blocked) or 'reading the description'} failed"
+            for rule in DYNAMIC_RULES:
+                emit("binaries/linux64", rule, reason, False, not_run=True)
         else:
             check_dynamic(path, emit, timeout=timeout, isolate=isolate)
     return findings
@@ -102,39 +77,72 @@ def check_fmus(paths: Iterable[str | Path], jobs: int = 1, **options) -> list[Fi
     return [f for result in results for f in result]
 
 
-def junit_cases(findings: Iterable[Finding]) -> dict[str, list[Case]]:
-    """The findings as JUnit cases (`cosim.junit`), a testsuite per FMU: a case per finding, a waived
-    failure skipped, a failed one a failure."""
-    suites: dict[str, list[Case]] = {}
+def rule_outcome(items: list[Finding], profile: str = "fmi") -> str:
+    """One rule's outcome on one FMU from its findings: the worst severity of its failures, else
+    "not run" if none of them ran, "waived" if a failure was waived, else "ok"."""
+    kinds = {f.counts_as(profile) for f in items}
+    for kind in (ERROR, WARNING, INFO):
+        if kind in kinds:
+            return kind
+    if kinds == {"not run"}:
+        return "not run"
+    return "waived" if "waived" in kinds else "ok"
+
+
+def _by_fmu_and_rule(findings: Iterable[Finding]) -> dict[Path, dict[str, list[Finding]]]:
+    grouped: dict[Path, dict[str, list[Finding]]] = {}
     for f in findings:
-        name = f"{f.rule} [{f.element}]"
-        if f.waiver:
-            case = Case(name, f.fmu.stem, skipped=f.line(), message=f"waived: {f.waiver}")
-        elif f.passed:
-            case = Case(name, f.fmu.stem, output=f.message or None)
-        else:
-            case = Case(name, f.fmu.stem, failure=f.line(), message=f.message or f.rule)
-        suites.setdefault(str(f.fmu), []).append(case)
+        grouped.setdefault(f.fmu, {}).setdefault(f.rule, []).append(f)
+    return grouped
+
+
+def junit_cases(findings: Iterable[Finding], profile: str = "fmi", strict: bool = False
+                ) -> dict[str, list[Case]]:
+    """The findings as JUnit cases (`cosim.junit`): a testsuite per FMU, a testcase per rule (its
+    severity, clause and outcome as properties). A rule fails the case when one of its findings counts
+    (an error; a warning too when `strict`); a rule not run or only waived is skipped; the other
+    findings' lines (warnings, info, passes) are the case's output."""
+    levels = {ERROR, WARNING} if strict else {ERROR}
+    suites: dict[str, list[Case]] = {}
+    for fmu, rules in _by_fmu_and_rule(findings).items():
+        cases = suites.setdefault(str(fmu), [])
+        for rule, items in rules.items():
+            outcome = rule_outcome(items, profile)
+            meta = RULES.get(rule)
+            properties = (("severity", outcome if outcome in (ERROR, WARNING, INFO) else
+                           (meta.severity if meta else ERROR)),
+                          ("rule-severity", meta.severity if meta else ERROR),
+                          ("clause", f"FMI 2.0.x {meta.clause}" if meta else ""),
+                          ("outcome", outcome))
+            text = "\n".join(f.line(profile) for f in items)
+            counting = [f for f in items if f.failed and f.counts_as(profile) in levels]
+            if counting:
+                case = Case(rule, fmu.stem, failure=text, message=counting[0].line(profile),
+                            properties=properties)
+            elif outcome in ("not run", "waived"):
+                case = Case(rule, fmu.stem, skipped=text, message=items[0].line(profile),
+                            properties=properties)
+            else:
+                case = Case(rule, fmu.stem, output=text or None, properties=properties)
+            cases.append(case)
     return suites
 
 
-def summary_table(findings: list[Finding], paths: list[Path]) -> str:
-    rows = [("FMU", "rules", "passed", "waived", "failed", "result")]
+COLUMNS = ("ok", ERROR, WARNING, INFO, "not run", "waived")
+
+
+def summary_table(findings: list[Finding], paths: list[Path], profile: str = "fmi",
+                  strict: bool = False) -> str:
+    """A row per FMU: how many rules ended ok, with an error, warning or info, not run, waived; and the
+    result (FAIL when a finding counts)."""
+    rows = [("FMU", "rules", "passed", "errors", "warnings", "info", "not run", "waived", "result")]
+    grouped = _by_fmu_and_rule(findings)
     for path in paths:
-        items = [f for f in findings if f.fmu == path]
-        failed = {f.rule for f in failures(items)}
-        waived = {f.rule for f in items if f.waiver} - failed
-        rules = {f.rule for f in items}
-        rows.append(
-            (
-                str(path),
-                str(len(rules)),
-                str(len(rules - failed - waived)),
-                str(len(waived)),
-                str(len(failed)),
-                "FAIL" if failed else "pass",
-            )
-        )
+        rules = grouped.get(path, {})
+        outcomes = [rule_outcome(items, profile) for items in rules.values()]
+        failing = counted([f for items in rules.values() for f in items], profile, strict)
+        rows.append((str(path), str(len(rules)), *(str(outcomes.count(c)) for c in COLUMNS),
+                     "FAIL" if failing else "pass"))
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     lines = [
         "  ".join(
@@ -145,6 +153,32 @@ def summary_table(findings: list[Finding], paths: list[Path]) -> str:
     ]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
+
+
+def findings_json(findings: list[Finding], paths: list[Path], profile: str = "fmi",
+                  strict: bool = False) -> dict:
+    """The report as JSON data: the options, a result per FMU, and every finding with its rule,
+    clause, severity (as counted under `profile`), status, element, message and measured values."""
+    grouped = _by_fmu_and_rule(findings)
+    fmus = []
+    for path in paths:
+        rules = grouped.get(path, {})
+        outcomes = [rule_outcome(items, profile) for items in rules.values()]
+        failing = counted([f for items in rules.values() for f in items], profile, strict)
+        fmus.append({"fmu": str(path), "result": "FAIL" if failing else "pass",
+                     "rules": {c: outcomes.count(c) for c in COLUMNS}})
+    items = []
+    for f in findings:
+        meta = RULES.get(f.rule)
+        kind = f.counts_as(profile)
+        items.append({
+            "fmu": str(f.fmu), "rule": f.rule, "clause": f"FMI 2.0.x {meta.clause}" if meta else "",
+            "severity": kind if kind in (ERROR, WARNING, INFO) else (meta.severity if meta else ERROR),
+            "status": {"ok": "passed", "waived": "waived", "not run": "not run"}.get(kind, "failed"),
+            "element": f.element, "message": f.message, "values": dict(f.values),
+            **({"waiver": f.waiver} if f.waiver else {}),
+        })
+    return {"profile": profile, "strict": strict, "fmus": fmus, "findings": items}
 
 
 def add_check_arguments(
@@ -161,6 +195,14 @@ def add_check_arguments(
                                                        "every *.fmu in ./fmus/") + ")")
     parser.add_argument("--static-only", action="store_true", help="only the rules on the archive and XML")
     parser.add_argument("--failures-only", action="store_true", help="print failed findings only")
+    parser.add_argument("--list-rules", action="store_true",
+                        help="print every rule (its FMI 2.0.x clause, severity, remedy) and exit")
+    parser.add_argument("--format", choices=("text", "json", "junit"), default="text",
+                        help="stdout: finding lines and a table (text), JSON, or a JUnit XML report")
+    parser.add_argument("--profile", choices=PROFILES, default="fmi",
+                        help="fmi (default): the standard's severities; project: our policy rules "
+                        "(units on every Real, robustness, fmpy's validator) are errors too")
+    parser.add_argument("--strict", action="store_true", help="warnings fail the check too")
     parser.add_argument("--junit", type=Path, metavar="FILE", help="also write a JUnit XML report")
     parser.add_argument("--jobs", type=int, default=4, help="FMUs checked at the same time (default 4)")
     parser.add_argument(
@@ -189,9 +231,13 @@ def add_check_arguments(
 
 
 def run_check(args: argparse.Namespace, prog: str = "check") -> int:
-    """The command: findings and a summary table on stdout; 0 if every rule passed on every FMU, 1
-    otherwise, 2 if there is nothing to check or an input is wrong (one line `PROG: error: ...` on
-    stderr; the statuses of `cosim.exits`)."""
+    """The command: the report on stdout (`--format`); 0 if no finding counts as an error (under
+    `--profile`, with warnings when `--strict`), 1 otherwise, 2 if there is nothing to check or an
+    input is wrong (one line `PROG: error: ...` on stderr; the statuses of `cosim.exits`)."""
+    if getattr(args, "list_rules", False):
+        print(rules_table())
+        return 0
+    profile, strict = getattr(args, "profile", "fmi"), getattr(args, "strict", False)
     default_fmus = getattr(args, "default_fmus", None)
     try:
         paths = list(getattr(args, "fmus", None) or
@@ -236,15 +282,24 @@ def run_check(args: argparse.Namespace, prog: str = "check") -> int:
         from .waivers import apply_waivers
 
         findings = apply_waivers(findings, waivers)
-    for f in findings:
-        if not (f.passed and getattr(args, "failures_only", False)):
-            print(f.line())
-    print()
-    print(summary_table(findings, [Path(p) for p in paths]))
+    paths = [Path(p) for p in paths]
+    output = getattr(args, "format", "text")
+    if output == "json":
+        import json
+
+        print(json.dumps(findings_json(findings, paths, profile, strict), indent=1))
+    elif output == "junit":
+        sys.stdout.write(junit_xml(JUNIT_NAME, junit_cases(findings, profile, strict)).decode("utf-8"))
+    else:
+        for f in findings:
+            if not (f.passed and getattr(args, "failures_only", False)):
+                print(f.line(profile))
+        print()
+        print(summary_table(findings, paths, profile, strict))
     junit = getattr(args, "junit", None)
     if junit:
-        write_junit(junit, JUNIT_NAME, junit_cases(findings))
-    return 1 if failures(findings) else 0
+        write_junit(junit, JUNIT_NAME, junit_cases(findings, profile, strict))
+    return 1 if counted(findings, profile, strict) else 0
 
 
 def main(argv: list[str] | None = None) -> int:

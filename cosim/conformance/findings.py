@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .dynamic import DYNAMIC_RULES
-from .rules import ERROR, RULES as RULE_TABLE, WARNING, severity
+from .rules import ERROR, WARNING, severity
+from .rules import RULES as RULE_TABLE
 from .static import STATIC_RULES
 
 RULES = (*STATIC_RULES, *DYNAMIC_RULES)

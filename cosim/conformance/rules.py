@@ -212,7 +212,8 @@ def rules_table() -> str:
     the requirement and the remedy."""
     lines = []
     for r in _ALL:
-        lines.append(f"{r.id}  [{r.kind}, {r.severity}{', policy' if r.policy else ''}]  FMI 2.0.x {r.clause}")
+        policy = ", policy" if r.policy else ""
+        lines.append(f"{r.id}  [{r.kind}, {r.severity}{policy}]  FMI 2.0.x {r.clause}")
         lines.append(f"    checks:      {r.summary}")
         lines.append(f"    requirement: {r.requirement}")
         lines.append(f"    remedy:      {r.remedy}")

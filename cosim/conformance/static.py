@@ -37,6 +37,7 @@ from lxml import etree
 from ..errors import SystemFileError
 from ..fmi.description import NAME, binary_member, description_root
 from ..ssp.archive import check_members
+from .rules import WARNING
 
 FMI2_SCHEMA = (
     Path(__import__("fmpy").__file__).resolve().parent / "schema" / "fmi2" / "fmi2ModelDescription.xsd"
@@ -208,7 +209,8 @@ def _at_line(line: int | None) -> str:
     return f" (line {line})" if line else ""
 
 
-Problems = list[tuple[str, str]]
+# (element, message) for an error of the rule, (element, message, severity) for a lower severity
+Problems = list[tuple[str, ...]]
 
 
 # -- rules on the archive and the document ---------------------------------------------------------
@@ -271,11 +273,38 @@ def binary_problems(md: Description, path: Path) -> Problems:
 
 
 # -- rules on ModelVariables -------------------------------------------------------------------------
+def _unit_of(md: Description, v: Variable) -> str | None:
+    return _declared(md, v, "unit") if v.type == "Real" else None
+
+
+def _alias_set_problem(md: Description, members: list[Variable]) -> str:
+    """Why `members` (one base type, one value reference) cannot be an alias set under FMI 2.0 2.2.7's
+    restrictions, or "" if they can: (1) not two variables the environment sets (inputs, parameters,
+    and non-constants with a start value: (2) at most one of them has a start), nor a settable one with
+    the independent variable; (3) constants only with constants, all of the same start; (4) one unit."""
+    constants = [m for m in members if m.variability == "constant"]
+    if constants and len(constants) < len(members):
+        return "a constant can only be aliased to constants"
+    if constants:
+        starts = {m.start for m in constants}
+        return f"aliased constants must have identical start values ({', '.join(sorted(map(str, starts)))})" \
+            if len(starts) > 1 else ""
+    settable = [m for m in members if m.causality in ("input", "parameter") or m.start is not None]
+    if len(settable) > 1:
+        names = ", ".join(f'"{m.name}"' for m in settable)
+        return f"{names} can each be set (inputs, parameters or start values): at most one may be"
+    if settable and any(m.causality == "independent" for m in members):
+        return f'"{settable[0].name}" can be set and is aliased to the independent variable'
+    units = {_unit_of(md, m) for m in members}
+    if len(units) > 1:
+        return f"their units differ ({', '.join(sorted(u or 'none' for u in units))})"
+    return ""
+
+
 def value_reference_problems(md: Description) -> Problems:
     """A value reference identifies one value per base type (Real, Integer/Enumeration, Boolean, String).
-    FMI 2.0 lets alias variables (identical values) share one; a set that cannot be an alias (more than
-    one variable the environment sets, i.e. inputs and parameters, or different variabilities) is an
-    error."""
+    Variables sharing one are aliases, allowed within FMI 2.0 2.2.7's restrictions (`_alias_set_problem`);
+    their variabilities may differ (a tunable parameter and a continuous alias of it, say)."""
     groups: dict[tuple[str, int], list[Variable]] = defaultdict(list)
     for v in md.variables:
         if v.type is not None and v.value_reference is not None:
@@ -284,15 +313,9 @@ def value_reference_problems(md: Description) -> Problems:
     for (base, vr), members in groups.items():
         if len(members) < 2:
             continue
-        settable = [m for m in members if m.causality in ("input", "parameter")]
-        variabilities = {m.variability for m in members}
-        if len(settable) < 2 and len(variabilities) == 1:
-            continue  # an alias set
-        why = (
-            f"{len(settable)} of them are set by the environment (inputs/parameters)"
-            if len(settable) > 1
-            else f"their variabilities differ ({', '.join(sorted(variabilities))})"
-        )
+        why = _alias_set_problem(md, members)
+        if not why:
+            continue
         names = ", ".join(f'"{m.name}"{_at_line(m.line)}' for m in members)
         for m in members[1:]:
             problems.append(
@@ -477,7 +500,9 @@ def initial_unknowns_problems(md: Description) -> Problems:
                 (
                     u.label,
                     f'"{v.name}" (causality {v.causality}, initial {v.effective_initial}) is '
-                    f"not an initial unknown{_at_line(u.line)}",
+                    f"not an initial unknown: listed in excess (harmless: the importer asks for one "
+                    f"more value){_at_line(u.line)}",
+                    WARNING,
                 )
             )
     for i in sorted(expected - set(indices)):
@@ -549,14 +574,17 @@ def dependency_problems(md: Description) -> Problems:
                 else:
                     known = v.causality in ("input", "independent") or v.index in states
                     what = "an input, a continuous-time state or the independent variable"
-                if not known:
-                    problems.append(
-                        (
-                            u.label,
-                            f'dependency {n} ("{v.name}", causality {v.causality}, '
-                            f"initial {v.effective_initial}) is not {what}{where}",
-                        )
-                    )
+                if known:
+                    continue
+                message = (f'dependency {n} ("{v.name}", causality {v.causality}, variability '
+                           f"{v.variability}, initial {v.effective_initial}) is not {what}")
+                if section != "InitialUnknowns" and v.variability in ("constant", "fixed", "tunable"):
+                    # 2.2.8: dependencies on what is fixed at communication points "are not shown";
+                    # listing one over-states the dependency, which no importer is hurt by
+                    harmless = f"{message}: harmless, parameters are not shown{where}"
+                    problems.append((u.label, harmless, WARNING))
+                else:
+                    problems.append((u.label, f"{message}{where}"))
     return problems
 
 
@@ -600,8 +628,8 @@ def check_static(path: Path, emit) -> Description | None:
     description (None if the archive or its XML cannot be read safely: later rules are then not run)."""
 
     def run(rule: str, element: str, problems: Problems, ok: str = "") -> bool:
-        for where, message in problems:
-            emit(where, rule, message, False)
+        for where, message, *lower in problems:
+            emit(where, rule, message, False, severity=lower[0] if lower else "")
         if not problems:
             emit(element, rule, ok, True)
         return not problems

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import argparse
 import re
-import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
 import pytest
 from cfmu_build import patched_c_fmu
+from fmu_edit import edited_copy
 
 from cosim.conformance.check import (
     JUNIT_NAME,
@@ -177,22 +177,6 @@ def test_a_leaking_instance_is_measured(checked):
 
 
 # -- model descriptions broken on purpose ---------------------------------------------------------------
-def edited_copy(fmu: Path, out: Path, old: str, new: str) -> Path:
-    """A copy of `fmu` whose modelDescription.xml has `old` (exactly once) replaced by `new`."""
-    with zipfile.ZipFile(fmu) as source:
-        xml = source.read("modelDescription.xml").decode("utf-8")
-        assert xml.count(old) == 1, old
-        with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as target:
-            for info in source.infolist():
-                data = (
-                    xml.replace(old, new).encode()
-                    if info.filename == "modelDescription.xml"
-                    else source.read(info)
-                )
-                target.writestr(info, data)
-    return out
-
-
 LOAD_FORCE = '<Real unit="N" start="0.0"/>'
 BROKEN = {  # case: (old, new, {failing rule: [elements]})
     "duplicate value reference": (
@@ -287,13 +271,24 @@ def test_the_command_prints_findings_and_a_table_and_fails_on_a_finding(
     )
     assert run_check(args) == 1
     out = capsys.readouterr().out
-    assert f'{broken}: ScalarVariable "load_force": unit-defined: FAILED: unit "kN" is not defined' in out
+    assert f'{broken}: ScalarVariable "load_force": unit-defined: ERROR: unit "kN" is not defined' in out
+    # fmpy's validator agrees, as a second opinion (info): it does not count twice
+    assert f"{broken}: modelDescription.xml: fmpy-validation: INFO: " in out
     assert f"{c_fmus['ActuatorMM']}: UnitDefinitions: unit-defined: ok" in out
     table = out.split("\n\n")[-1]
-    assert re.search(rf"{re.escape(str(broken))}\s+15\s+13\s+0\s+2\s+FAIL", table)
-    assert re.search(rf"{re.escape(str(c_fmus['ActuatorMM']))}\s+15\s+15\s+0\s+0\s+pass", table)
+    # rules, passed, errors, warnings, info, not run, waived, result
+    assert re.search(rf"{re.escape(str(broken))}\s+15\s+13\s+1\s+0\s+1\s+0\s+0\s+FAIL", table)
+    assert re.search(rf"{re.escape(str(c_fmus['ActuatorMM']))}\s+15\s+15(\s+0){{5}}\s+pass", table)
     suites = ElementTree.parse(report).getroot().findall("testsuite")
-    assert [(s.get("tests"), s.get("failures")) for s in suites] == [("15", "0"), ("15", "2")]
+    assert [(s.get("tests"), s.get("failures")) for s in suites] == [("15", "0"), ("15", "1")]
+    (case,) = [c for c in suites[1].iter("testcase") if c.find("failure") is not None]
+    properties = {p.get("name"): p.get("value") for p in case.iter("property")}
+    assert case.get("name") == "unit-defined" and properties["severity"] == "error"
+    assert properties["clause"].startswith("FMI 2.0.x 2.2")
+    # under the project profile fmpy's finding is an error too
+    assert run_check(parser.parse_args([str(broken), "--static-only", "--profile", "project",
+                                        "--failures-only"])) == 1
+    assert f"{broken}: modelDescription.xml: fmpy-validation: ERROR: " in capsys.readouterr().out
 
     assert run_check(parser.parse_args([str(c_fmus["ActuatorMM"]), "--static-only"])) == 0
     monkeypatch.chdir(tmp_path)  # no ./fmus/ here

@@ -1,0 +1,72 @@
+"""The checker's report: `--list-rules`, `--format json|junit`, `--profile`, `--strict`, and the exit
+status (1 only when a finding counts as an error)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from xml.etree import ElementTree
+
+import pytest
+from fmu_edit import edited_copy
+
+from cosim.conformance.check import add_check_arguments, run_check
+from cosim.conformance.rules import RULES
+
+# the ClutchActuator's `current` output (index 5) made to depend on a fixed parameter (index 14): a
+# warning of dependencies-valid (FMI 2.0 2.2.8 does not show parameters; harmless)
+ON_A_PARAMETER = ('dependencies="2" dependenciesKind', 'dependencies="14" dependenciesKind')
+
+
+@pytest.fixture
+def parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser()
+    add_check_arguments(parser)
+    return parser
+
+
+@pytest.fixture
+def warned(actuator_fmu, tmp_path):
+    return edited_copy(actuator_fmu, tmp_path / "Warned.fmu", *ON_A_PARAMETER)
+
+
+def test_list_rules_prints_every_rule_with_its_clause_severity_and_remedy(parser, capsys):
+    assert run_check(parser.parse_args(["--list-rules"])) == 0
+    out = capsys.readouterr().out
+    for rule in RULES.values():
+        assert f"{rule.id}  [{rule.kind}, {rule.severity}" in out and f"FMI 2.0.x {rule.clause}" in out
+        assert f"remedy:      {rule.remedy}" in out
+
+
+def test_a_warning_fails_only_when_strict(parser, warned, capsys):
+    assert run_check(parser.parse_args([str(warned), "--static-only"])) == 0
+    out = capsys.readouterr().out
+    assert f"{warned}: ModelStructure/Outputs/Unknown[index=7]: dependencies-valid: WARNING: " in out
+    assert run_check(parser.parse_args([str(warned), "--static-only", "--strict"])) == 1
+
+
+def test_json_lists_each_finding_with_rule_clause_severity_and_status(parser, warned, capsys):
+    assert run_check(parser.parse_args([str(warned), "--static-only", "--format", "json"])) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["profile"] == "fmi" and report["strict"] is False
+    assert report["fmus"] == [{"fmu": str(warned), "result": "pass", "rules": {
+        "ok": 14, "error": 0, "warning": 1, "info": 0, "not run": 0, "waived": 0}}]
+    (warning,) = [f for f in report["findings"] if f["status"] != "passed"]
+    assert warning["rule"] == "dependencies-valid" and warning["severity"] == "warning"
+    assert warning["clause"] == f"FMI 2.0.x {RULES['dependencies-valid'].clause}"
+    assert warning["element"] == "ModelStructure/Outputs/Unknown[index=7]"
+    assert "harmless" in warning["message"]
+    passed = [f for f in report["findings"] if f["status"] == "passed"]
+    assert {f["severity"] for f in passed} <= {"error", "warning", "info"} and len(passed) == 14
+
+
+def test_junit_on_stdout_is_a_testcase_per_rule_with_its_severity_and_clause(parser, warned, capsys):
+    assert run_check(parser.parse_args([str(warned), "--static-only", "--format", "junit", "--strict"])) == 1
+    root = ElementTree.fromstring(capsys.readouterr().out.encode())
+    cases = list(root.iter("testcase"))
+    assert len(cases) == 15 and len({c.get("name") for c in cases}) == 15  # one per rule
+    (failed,) = [c for c in cases if c.find("failure") is not None]
+    properties = {p.get("name"): p.get("value") for p in failed.iter("property")}
+    assert failed.get("name") == "dependencies-valid" and failed.get("classname") == "Warned"
+    assert properties["severity"] == "warning" and properties["clause"].startswith("FMI 2.0.x 2.2.8")
+    assert "WARNING" in failed.find("failure").get("message")

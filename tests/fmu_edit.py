@@ -1,0 +1,22 @@
+"""Copies of an FMU with its modelDescription.xml edited: for the checker's and the readers' tests."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+
+def edited_copy(fmu: Path, out: Path, old: str, new: str) -> Path:
+    """A copy of `fmu` whose modelDescription.xml has `old` (exactly once) replaced by `new`."""
+    with zipfile.ZipFile(fmu) as source:
+        xml = source.read("modelDescription.xml").decode("utf-8")
+        assert xml.count(old) == 1, old
+        with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as target:
+            for info in source.infolist():
+                data = (
+                    xml.replace(old, new).encode()
+                    if info.filename == "modelDescription.xml"
+                    else source.read(info)
+                )
+                target.writestr(info, data)
+    return out
