@@ -169,7 +169,7 @@ def test_a_missed_requirement_and_a_failed_check_exit_1(cwd, fmu_dir, capsys):
     assert "FAILED" in captured.out and captured.err == ""
     assert cli.main(["check", "--no-waivers", str(fmu_dir / "PIDController.fmu")]) == 1
     captured = capsys.readouterr()
-    assert ": no-leak: FAILED:" in captured.out and captured.err == ""
+    assert ": no-leak: ERROR:" in captured.out and captured.err == ""
 
 
 @pytest.mark.parametrize(("main", "name"), [(cli.main, "clutch-fmu"), (cosim_cli.main, "cosim")])

@@ -135,7 +135,7 @@ def test_a_tampered_reference_column_fails_naming_fmu_and_column(fmu_dir, refere
     assert "301 of 301 samples" in failed.message and str(files.ref_csv) in failed.message
     assert run_check(check_args("--static-only", "--reference", tmp_path, fmu)) == 1
     out = capsys.readouterr().out
-    assert f"{fmu}: output force_estimate: {RULE}: FAILED: " in out
+    assert f"{fmu}: output force_estimate: {RULE}: ERROR: " in out
 
 
 def test_the_band_is_fmpys_ten_percent_of_the_range(fmu_dir, reference_dir):
