@@ -131,10 +131,18 @@ def junit_cases(findings: Iterable[Finding], profile: str = "fmi", strict: bool 
 COLUMNS = ("ok", ERROR, WARNING, INFO, "not run", "waived")
 
 
+def _result(failing: list[Finding], outcomes: list[str]) -> str:
+    """FAIL when a finding counts; "partial" when none does but some rules could not run (no evidence
+    for them: for instance no linux64 binary); else "pass"."""
+    if failing:
+        return "FAIL"
+    return "partial" if "not run" in outcomes else "pass"
+
+
 def summary_table(findings: list[Finding], paths: list[Path], profile: str = "fmi",
                   strict: bool = False) -> str:
     """A row per FMU: how many rules ended ok, with an error, warning or info, not run, waived; and the
-    result (FAIL when a finding counts)."""
+    result (`_result`)."""
     rows = [("FMU", "rules", "passed", "errors", "warnings", "info", "not run", "waived", "result")]
     grouped = _by_fmu_and_rule(findings)
     for path in paths:
@@ -142,7 +150,7 @@ def summary_table(findings: list[Finding], paths: list[Path], profile: str = "fm
         outcomes = [rule_outcome(items, profile) for items in rules.values()]
         failing = counted([f for items in rules.values() for f in items], profile, strict)
         rows.append((str(path), str(len(rules)), *(str(outcomes.count(c)) for c in COLUMNS),
-                     "FAIL" if failing else "pass"))
+                     _result(failing, outcomes)))
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     lines = [
         "  ".join(
@@ -165,7 +173,7 @@ def findings_json(findings: list[Finding], paths: list[Path], profile: str = "fm
         rules = grouped.get(path, {})
         outcomes = [rule_outcome(items, profile) for items in rules.values()]
         failing = counted([f for items in rules.values() for f in items], profile, strict)
-        fmus.append({"fmu": str(path), "result": "FAIL" if failing else "pass",
+        fmus.append({"fmu": str(path), "result": _result(failing, outcomes),
                      "rules": {c: outcomes.count(c) for c in COLUMNS}})
     items = []
     for f in findings:

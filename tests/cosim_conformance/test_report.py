@@ -11,6 +11,7 @@ import pytest
 from fmu_edit import edited_copy
 
 from cosim.conformance.check import add_check_arguments, run_check
+from cosim.conformance.dynamic import DYNAMIC_RULES
 from cosim.conformance.rules import RULES
 
 # the ClutchActuator's `current` output (index 5) made to depend on a fixed parameter (index 14): a
@@ -70,3 +71,23 @@ def test_junit_on_stdout_is_a_testcase_per_rule_with_its_severity_and_clause(par
     assert failed.get("name") == "dependencies-valid" and failed.get("classname") == "Warned"
     assert properties["severity"] == "warning" and properties["clause"].startswith("FMI 2.0.x 2.2.8")
     assert "WARNING" in failed.find("failure").get("message")
+
+
+def test_a_windows_only_fmu_is_partial_not_failed_and_fails_the_project_profile(parser, actuator_mm_fmu,
+                                                                                tmp_path, capsys):
+    """Its binary moved to binaries/win64 (valid FMI: no platform is required): the static rules run,
+    the dynamic ones are NOT RUN (counted apart), the result is partial, exit 0; under the project
+    profile the missing linux64 binary is an error."""
+    import zipfile
+
+    windows = tmp_path / "WindowsOnly.fmu"
+    with zipfile.ZipFile(actuator_mm_fmu) as source, zipfile.ZipFile(windows, "w") as target:
+        for info in source.infolist():
+            name = info.filename.replace("binaries/linux64/", "binaries/win64/").replace(".so", ".dll")
+            target.writestr(name, source.read(info))
+    assert run_check(parser.parse_args([str(windows)])) == 0
+    out = capsys.readouterr().out
+    assert f"{windows}: binaries/linux64: lifecycle: NOT RUN: not run: linux64-binary failed" in out
+    row = out.split("\n\n")[-1].splitlines()[-1].split()
+    assert row[-3:] == [str(len(DYNAMIC_RULES)), "0", "partial"] and row[5] == "1"  # info: linux64-binary
+    assert run_check(parser.parse_args([str(windows), "--profile", "project"])) == 1
