@@ -128,6 +128,27 @@ def junit_cases(findings: Iterable[Finding], profile: str = "fmi", strict: bool 
     return suites
 
 
+def report_lines(findings: list[Finding], profile: str = "fmi", failures_only: bool = False) -> list[str]:
+    """The text report: a line per finding (`Finding.line`; the passed ones left out when
+    `failures_only`), except that the rules of one FMU not run for one reason share one line, in the
+    place of the first: `FILE: element: NOT RUN (N rules: a, b, ...): reason`."""
+    groups: dict[tuple[Path, str, str], list[Finding]] = {}
+    for f in findings:
+        if f.not_run:
+            groups.setdefault((f.fmu, f.element, f.message), []).append(f)
+    lines = []
+    for f in findings:
+        if f.not_run:
+            group = groups.pop((f.fmu, f.element, f.message), None)
+            if group is not None:
+                rules = ", ".join(g.rule for g in group)
+                what = f"{len(group)} rules: {rules}" if len(group) > 1 else rules
+                lines.append(f"{f.fmu}: {f.element}: NOT RUN ({what}): {' '.join(f.message.split())}")
+        elif not (f.passed and failures_only):
+            lines.append(f.line(profile))
+    return lines
+
+
 COLUMNS = ("ok", ERROR, WARNING, INFO, "not run", "waived")
 
 
@@ -299,9 +320,8 @@ def run_check(args: argparse.Namespace, prog: str = "check") -> int:
     elif output == "junit":
         sys.stdout.write(junit_xml(JUNIT_NAME, junit_cases(findings, profile, strict)).decode("utf-8"))
     else:
-        for f in findings:
-            if not (f.passed and getattr(args, "failures_only", False)):
-                print(f.line(profile))
+        for line in report_lines(findings, profile, getattr(args, "failures_only", False)):
+            print(line)
         print()
         print(summary_table(findings, paths, profile, strict))
     junit = getattr(args, "junit", None)
