@@ -58,7 +58,7 @@ def check_fmu(
         blocking = {"archive-safe", "xml-safe", "fmi2-cosimulation", "linux64-binary"}
         blocked = sorted({f.rule for f in failures(findings)} & blocking)
         if md is None or blocked:
-            reason = f"not run: {', '.join(blocked) or 'reading the description'} failed"
+            reason = f"{', '.join(blocked) or 'reading the description'} failed"
             for rule in DYNAMIC_RULES:
                 emit("binaries/linux64", rule, reason, False, not_run=True)
         else:
@@ -143,7 +143,8 @@ def report_lines(findings: list[Finding], profile: str = "fmi", failures_only: b
             if group is not None:
                 rules = ", ".join(g.rule for g in group)
                 what = f"{len(group)} rules: {rules}" if len(group) > 1 else rules
-                lines.append(f"{f.fmu}: {f.element}: NOT RUN ({what}): {' '.join(f.message.split())}")
+                reason = " ".join(f.message.split()).removeprefix("not run: ")
+                lines.append(f"{f.fmu}: {f.element}: NOT RUN ({what}): {reason}")
         elif not (f.passed and failures_only):
             lines.append(f.line(profile))
     return lines

@@ -89,7 +89,7 @@ def test_a_windows_only_fmu_is_partial_not_failed_and_fails_the_project_profile(
     out = capsys.readouterr().out
     (line,) = [line for line in out.splitlines() if "NOT RUN" in line]  # the reason once
     assert line == (f"{windows}: binaries/linux64: NOT RUN ({len(DYNAMIC_RULES)} rules: "
-                    f"{', '.join(DYNAMIC_RULES)}): not run: linux64-binary failed")
+                    f"{', '.join(DYNAMIC_RULES)}): linux64-binary failed")
     row = out.split("\n\n")[-1].splitlines()[-1].split()
     assert row[-3:] == [str(len(DYNAMIC_RULES)), "0", "partial"] and row[5] == "1"  # info: linux64-binary
     assert run_check(parser.parse_args([str(windows), "--profile", "project"])) == 1
