@@ -3,8 +3,9 @@
 The file is untrusted. It is read from the archive after the archive's member checks
 (`cosim.ssp.archive.check_members`), or from a folder the FMU was extracted into, and refused, like
 every XML file here, if it is larger than `cosim.ssp.xmlsafe.MAX_XML_BYTES` or declares a document
-type (`cosim.ssp.xmlsafe.parse_xml`). Then:
+type, in whatever encoding it is (`cosim.ssp.xmlsafe.parse_xml`). Then:
 
+- `description_bytes(fmu)`: the file as stored (its encoding: `cosim.ssp.xmlsafe.document_encoding`);
 - `description_root(fmu)`: the parsed lxml root, with line numbers (the static conformance rules, the
   generationTool a waiver matches);
 - `model_description(fmu)`: fmpy's `ModelDescription` (`fmpy.read_model_description`, not validated
@@ -65,15 +66,27 @@ def _member(fmu: Path, where: str) -> bytes:
         raise SystemFileError(fmu, "not a zip archive") from None
 
 
-def description_root(fmu: Path, origin: object | None = None) -> etree._Element:
-    """The root element of modelDescription.xml of `fmu` (an archive or the folder it was extracted
-    into), parsed safely; errors name `origin` (default `fmu`)."""
+def description_bytes(fmu: Path, origin: object | None = None) -> bytes:
+    """modelDescription.xml of `fmu` (an archive or the folder it was extracted into) as it is stored, after
+    the archive's member checks and within the size bound (not parsed: `cosim.ssp.xmlsafe.document_encoding`
+    tells its encoding); errors name `origin` (default `fmu`)."""
     fmu = Path(fmu)
     where = _origin(fmu, origin)
     try:
         if fmu.is_dir():
-            return xmlsafe.read_xml(fmu / NAME, where)
-        return xmlsafe.parse_xml(_member(fmu, where), where)
+            return xmlsafe.read_bytes(fmu / NAME, where)
+        return _member(fmu, where)
+    except SystemFileError as exc:
+        raise DescriptionError(exc.path, exc.reason, line=exc.line) from None
+
+
+def description_root(fmu: Path, origin: object | None = None) -> etree._Element:
+    """The root element of modelDescription.xml of `fmu` (an archive or the folder it was extracted
+    into), parsed safely (any encoding; a DTD refused); errors name `origin` (default `fmu`)."""
+    fmu = Path(fmu)
+    data = description_bytes(fmu, origin)
+    try:
+        return xmlsafe.parse_xml(data, _origin(fmu, origin))
     except SystemFileError as exc:
         raise DescriptionError(exc.path, exc.reason, line=exc.line) from None
 
