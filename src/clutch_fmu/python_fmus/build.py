@@ -163,23 +163,25 @@ def _requirements() -> str:
             f"numpy>={numpy.__version__.split('.')[0]}.0\nscipy>={'.'.join(scipy.__version__.split('.')[:2])}\n")
 
 
-def compile_shim(dest: Path, package: str) -> None:
+def compile_shim(dest: Path, package: str, guid: str) -> None:
     """Compile the status shim to `dest` with the system's C compiler (gcc or cc); its fast calls
-    take the slaves' methods from `package`.python_fmus.slave_base (`claim_fast_calls`).
+    take the slaves' methods from `package`.python_fmus.slave_base (`claim_fast_calls`), and its
+    fmi2Instantiate refuses any GUID but `guid` (pythonfmu's library takes any).
 
     Without the shim a pythonfmu FMU cannot report bad input as fmi2Error, so there is no fallback:
     the build stops. Only linux64 is built: the shim is not compiled for other platforms.
     """
     registry = f"{package}.python_fmus.slave_base"
     cmd = [c_compiler("the FMU's status shim"), "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror",
-           f"-I{FMI2_HEADERS}", f'-DSLAVE_REGISTRY="{registry}"', "-o", str(dest), str(SHIM_SOURCE), "-ldl"]
+           f"-I{FMI2_HEADERS}", f'-DSLAVE_REGISTRY="{registry}"', f'-DMODEL_GUID="{guid}"', "-o", str(dest),
+           str(SHIM_SOURCE), "-ldl"]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
         raise BuildError(f"{SHIM_SOURCE}: compiling the status shim failed: {result.stderr.strip()}")
 
 
-def _files(spec: FmuSpec, workdir: Path) -> dict[str, bytes]:
-    """Archive name -> content, everything but modelDescription.xml."""
+def _files(spec: FmuSpec) -> tuple[dict[str, bytes], str]:
+    """(archive name -> content, everything but modelDescription.xml and the binary; the package name)."""
     files: dict[str, bytes] = {}
     # the code is read once: its hash names the package and the entry module imports that name
     code = package_code()
@@ -199,20 +201,27 @@ def _files(spec: FmuSpec, workdir: Path) -> dict[str, bytes]:
             raise BuildError(f"{source}: data file of {spec.name} not found")
         files[f"resources/models/{name}"] = source.read_bytes()
     wrapper = PYTHONFMU_DIR / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
-    shim = workdir / f"{spec.name}.so"
-    compile_shim(shim, package)
-    files[f"binaries/linux64/{spec.name}.so"] = shim.read_bytes()
     files["binaries/linux64/pythonfmu-export.so"] = wrapper.read_bytes()
-    return files
+    return files, package
 
 
 def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
-    """Build one FMU into out_dir; return its path."""
+    """Build one FMU into out_dir; return its path.
+
+    The GUID covers the description, the files and the shim's source, not the shim's binary: the binary
+    is compiled with the GUID in it (as the C FMUs' build does), so that it refuses any other.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="clutch_fmu_build_") as tmp:
-        files = _files(spec, Path(tmp))
+    files, package = _files(spec)
     info = ModelInfo(model_name=spec.name, description=spec.description,
                      generation_tool=f"clutch-fmu {__version__} (pythonfmu {pythonfmu.__version__})",
                      version=__version__, default_step=spec.default_step)
-    files["modelDescription.xml"] = model_description_xml(info, spec.variables(), content_digest(files))
+    provisional = {**files, "status_shim.c": SHIM_SOURCE.read_bytes()}
+    description = model_description_xml(info, spec.variables(), content_digest(provisional))
+    guid = description.split(b'guid="', 1)[1].split(b'"', 1)[0].decode()
+    with tempfile.TemporaryDirectory(prefix="clutch_fmu_build_") as tmp:
+        shim = Path(tmp) / f"{spec.name}.so"
+        compile_shim(shim, package, guid)
+        files[f"binaries/linux64/{spec.name}.so"] = shim.read_bytes()
+    files["modelDescription.xml"] = description
     return write_archive(out_dir / f"{spec.name}.fmu", files)

@@ -36,6 +36,12 @@
  * fmi2GetRealStatus. The Python C API is found with dlsym in the process (never linked: a C host
  * provides libpython, see tests/python_fmus/test_c_host.py); without it, with more than FAST_MAX_VR value
  * references, or with CLUTCH_FMU_FAST_CALLS=0 in the environment, every call goes through pythonfmu.
+ *
+ * The GUID. pythonfmu 0.7.0's library instantiates whatever fmuGUID the host passes (it never compares
+ * it, and does not hand it to the Python slave). The build compiles the GUID of the FMU's
+ * modelDescription.xml in (MODEL_GUID); fmi2Instantiate compares the host's with it first, and on a
+ * difference logs an error naming both through the host's logger and returns NULL, before pythonfmu
+ * or Python is touched.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -47,6 +53,10 @@
 #include "fmi2Functions.h"
 
 #define INNER_LIBRARY "pythonfmu-export.so"
+
+#ifndef MODEL_GUID
+#error "MODEL_GUID: the GUID of the FMU's modelDescription.xml, -DMODEL_GUID=\"{...}\" (python_fmus/build.py)"
+#endif
 
 #ifndef SLAVE_REGISTRY
 #define SLAVE_REGISTRY "" /* no fast calls */
@@ -438,6 +448,13 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn)
 {
+    if (guid == NULL || strcmp(guid, MODEL_GUID) != 0) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError",
+                              "fmi2Instantiate: GUID %s does not match this FMU's %s (its modelDescription.xml)",
+                              guid ? guid : "(null)", MODEL_GUID);
+        return NULL;
+    }
     const char *problem = load_inner();
     if (problem) {
         if (functions && functions->logger)
