@@ -97,6 +97,14 @@ def test_a_dtd_is_refused_in_every_encoding(case, codec, declared, bom, dtd):
     assert one_line_refusal(data) == f"doc.xml: {DTD_REFUSED}"
 
 
+def test_a_dtd_spelled_in_utf7_is_refused():
+    """libxml2 reads UTF-7 (through iconv), where '<' can be '+ADw-': no DTD reaches it unlooked-at."""
+    data = document(*DTDS["external entity"]).replace("UTF-8", "UTF-7").encode("utf-7")
+    data = data.replace(b"<!", b"+ADw-!")
+    assert b"<!DOCTYPE" not in data and document_encoding(data) == "utf-7"
+    assert one_line_refusal(data) == f"doc.xml: {DTD_REFUSED}"
+
+
 BAD = [
     ("declared UTF-16, bytes UTF-8", document().replace("UTF-8", "UTF-16").encode("utf-8"),
      "doc.xml: declares encoding 'UTF-16' but its bytes are in an ASCII-compatible encoding"),
