@@ -22,27 +22,18 @@ from cosim.conformance.rules import RULES
 
 # What the checker of this branch gets wrong, by case: these expectations fail until the checker is
 # rewired (issue 16); strict, so each one turns red the day the checker passes it, to be removed here.
-CASCADE = ("a check that cannot run (the dynamic rules after a blocked archive or XML, or after "
-           "fmi2Instantiate fails) is counted as a failure instead of not run (issue 16 item 3)")
-DEPENDENCY_ON_PARAMETER = "a fixed parameter in Outputs/Derivatives dependencies is an error, not a warning"
+CASCADE = ("after fmi2Instantiate fails (a licence limit), the dynamic rules that need an instance are "
+           "failed ('not checked') instead of not run (issue 16 item 3)")
 LONG_RUN = "the dynamic run is 10 steps of the default step, not the DefaultExperiment (issue 16 item 4)"
 PENDING = {
-    "Feedthrough": DEPENDENCY_ON_PARAMETER,
-    "EnumerationContinuous": DEPENDENCY_ON_PARAMETER,
-    "ParameterDependency": DEPENDENCY_ON_PARAMETER,
-    "FirstOrderLag": "unique-value-references refuses aliases of differing variabilities (2.2.7 allows them)",
-    "MemberOutsideArchive": CASCADE,
-    "DoctypeDescription": CASCADE,
-    "ModelExchangeOnly": CASCADE,
-    "NoLinuxBinary": CASCADE,
-    "LicenceLimit50": CASCADE,
     "Utf16Description": "no rule utf8-encoding yet",
-    "Utf16Doctype": "a DTD in UTF-16 passes xml-safe; no rule utf8-encoding yet",
+    "Utf16Doctype": "no rule utf8-encoding yet",
     "GuidNotChecked": "no rule guid-checked yet",
     "FailsAfterHalfSecond": LONG_RUN,
     "CrashAfter50ms": LONG_RUN,
     "NaNAfterHalfSecond": LONG_RUN + "; no rule finite-outputs yet",
     "OnlyDefaultStep": "no rule step-sizes yet",
+    "LicenceLimit50": CASCADE,
 }
 
 
