@@ -119,6 +119,25 @@ def defect(name: str, base: str, what: str, expected: dict[str, str], *replace: 
                 **options)
 
 
+# Simulink Coder's habit (generated code on static data): one instance at a time, declared so
+ONCE_PER_PROCESS = Case(
+    "DiscreteIntegratorOnce", "simulink_discrete_integrator", "Simulink Coder (grt-based FMU export)",
+    "(as DiscreteIntegrator)",
+    "canBeInstantiatedOnlyOncePerProcess true, and fmi2Instantiate refuses a second instance while one "
+    "exists: the checker must never hold two at once", MODEL_FINDINGS["simulink_discrete_integrator"],
+    (xml('canBeInstantiatedOnlyOncePerProcess="false"', 'canBeInstantiatedOnlyOncePerProcess="true"'),
+     cfmu(FILE_SCOPE, "static int live_instances; /* generated code on static data: one at a time */\n"
+          + FILE_SCOPE),
+     cfmu("    c = (CfmuInstance *)calloc(1, sizeof *c);\n",
+          "    if (live_instances > 0) {\n"
+          '        fail(&probe, "fmi2Instantiate", "one instance per process");\n'
+          "        return NULL;\n    }\n    c = (CfmuInstance *)calloc(1, sizeof *c);\n"),
+     cfmu(INSTANTIATED, INSTANTIATED + "    live_instances++;\n"),
+     cfmu("    free(c->name);\n    free(c);\n}\n",
+          "    free(c->name);\n    free(c);\n    live_instances--;\n}\n")),
+)
+GOOD = (*GOOD, ONCE_PER_PROCESS)
+
 DEFECTS = (
     # -- the real defects issue 16 found in third-party FMUs ------------------------------------------------
     defect("GetRealUnknownVR", "Dahlquist", "fmi2GetReal of a value reference no variable has returns fmi2OK",

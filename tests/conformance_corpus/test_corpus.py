@@ -207,3 +207,26 @@ def test_discrete_integrator_integrates_its_input(conformance_corpus, step):
 def test_discrete_integrator_refuses_a_step_off_its_sample_time(conformance_corpus):
     with pytest.raises(Exception, match="fmi2DoStep"):
         run(conformance_corpus["DiscreteIntegrator"], 1.0, 0.015, ["Out1"])
+
+
+def test_the_once_per_process_integrator_refuses_a_second_instance_at_a_time(conformance_corpus, tmp_path):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    fmu = conformance_corpus["DiscreteIntegratorOnce"]
+    md, folder = read_model_description(str(fmu)), extract(str(fmu), unzipdir=str(tmp_path / "fmu"))
+    slaves = [FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier="DiscreteIntegrator",
+                        instanceName=f"i{k}") for k in range(2)]
+    slaves[0].instantiate()
+    with pytest.raises(Exception, match="Failed to instantiate"):  # fmi2Instantiate returned NULL
+        slaves[1].instantiate()
+    slaves[0].freeInstance()
+    slaves[1].instantiate()  # one at a time: after the free, another may come
+    slaves[1].freeInstance()
+
+
+@pytest.mark.slow
+def test_under_the_project_profile_a_real_without_unit_is_an_error(checked):
+    """The unitless Reals of the Reference FMUs are info by the standard and errors by our own policy."""
+    assert errors(checked["Dahlquist"]) == []
+    assert {f.rule for f in errors(checked["Dahlquist"], "project")} == {"real-unit-declared"}
