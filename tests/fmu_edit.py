@@ -20,3 +20,17 @@ def edited_copy(fmu: Path, out: Path, old: str, new: str) -> Path:
                 )
                 target.writestr(info, data)
     return out
+
+
+def reencoded_copy(fmu: Path, out: Path, encoding: str, declared: str, prefix: str = "") -> Path:
+    """A copy of `fmu` whose modelDescription.xml is declared `declared` and stored in Python's
+    `encoding` (a codec, "utf-16" with its byte order mark), `prefix` written after the declaration."""
+    with zipfile.ZipFile(fmu) as source:
+        xml = source.read("modelDescription.xml").decode("utf-8")
+        head, body = xml.split("?>", 1)
+        text = f'<?xml version="1.0" encoding="{declared}"?>' + prefix + body
+        with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as target:
+            for info in source.infolist():
+                data = text.encode(encoding) if info.filename == "modelDescription.xml" else source.read(info)
+                target.writestr(info, data)
+    return out

@@ -35,8 +35,9 @@ from pathlib import Path
 from lxml import etree
 
 from ..errors import SystemFileError
-from ..fmi.description import NAME, binary_member, description_root
+from ..fmi.description import NAME, binary_member, description_bytes, description_root
 from ..ssp.archive import check_members
+from ..ssp.xmlsafe import declared_encoding, document_encoding
 from .rules import WARNING
 
 FMI2_SCHEMA = (
@@ -226,6 +227,27 @@ def archive_problems(path: Path) -> Problems:
     if NAME not in names:
         return [("archive", "no modelDescription.xml at the archive's root")]
     return []
+
+
+def encoding_problems(path: Path) -> Problems:
+    """FMI 2.0 2.2: modelDescription.xml is UTF-8. A document declared in another encoding whose bytes
+    are the same in UTF-8 (all ASCII) is a warning: only its declaration is wrong."""
+    try:
+        data = description_bytes(path, origin=path.name)
+    except SystemFileError as exc:
+        return [("modelDescription.xml", exc.reason)]
+    try:
+        encoding = document_encoding(data)
+    except ValueError as exc:
+        return [("modelDescription.xml", f"its encoding cannot be told: {exc}")]
+    if encoding == "utf-8":
+        return []
+    declared = declared_encoding(data)
+    message = f"encoded in {declared or encoding.upper()}, not UTF-8"
+    if data.decode(encoding, "replace").encode("utf-8") == data:
+        return [("modelDescription.xml", f"{message}; every byte is ASCII, which reads the same in UTF-8: "
+                 'declare encoding="UTF-8"', WARNING)]
+    return [("modelDescription.xml", message)]
 
 
 _SCHEMAS = threading.local()  # lxml validators are not shared between threads (check_fmus runs several)
@@ -620,7 +642,9 @@ DESCRIPTION_RULES = {
     "dependencies-valid": ("ModelStructure", lambda md, _: dependency_problems(md)),
     "capability-flags": ("CoSimulation", lambda md, _: capability_problems(md)),
 }
-STATIC_RULES = ("archive-safe", "xml-safe", "xsd-schema", "fmpy-validation", *DESCRIPTION_RULES)
+STATIC_RULES = (
+    "archive-safe", "utf8-encoding", "xml-safe", "xsd-schema", "fmpy-validation", *DESCRIPTION_RULES
+)
 
 
 def check_static(path: Path, emit) -> Description | None:
@@ -636,6 +660,7 @@ def check_static(path: Path, emit) -> Description | None:
 
     if not run("archive-safe", "archive", archive_problems(path)):
         return None
+    run("utf8-encoding", "modelDescription.xml", encoding_problems(path))
     try:
         root = description_root(path, origin=path.name)
     except SystemFileError as exc:

@@ -51,21 +51,21 @@ def test_json_lists_each_finding_with_rule_clause_severity_and_status(parser, wa
     report = json.loads(capsys.readouterr().out)
     assert report["profile"] == "fmi" and report["strict"] is False
     assert report["fmus"] == [{"fmu": str(warned), "result": "pass", "rules": {
-        "ok": 14, "error": 0, "warning": 1, "info": 0, "not run": 0, "waived": 0}}]
+        "ok": 15, "error": 0, "warning": 1, "info": 0, "not run": 0, "waived": 0}}]
     (warning,) = [f for f in report["findings"] if f["status"] != "passed"]
     assert warning["rule"] == "dependencies-valid" and warning["severity"] == "warning"
     assert warning["clause"] == f"FMI 2.0.x {RULES['dependencies-valid'].clause}"
     assert warning["element"] == "ModelStructure/Outputs/Unknown[index=7]"
     assert "harmless" in warning["message"]
     passed = [f for f in report["findings"] if f["status"] == "passed"]
-    assert {f["severity"] for f in passed} <= {"error", "warning", "info"} and len(passed) == 14
+    assert {f["severity"] for f in passed} <= {"error", "warning", "info"} and len(passed) == 15
 
 
 def test_junit_on_stdout_is_a_testcase_per_rule_with_its_severity_and_clause(parser, warned, capsys):
     assert run_check(parser.parse_args([str(warned), "--static-only", "--format", "junit", "--strict"])) == 1
     root = ElementTree.fromstring(capsys.readouterr().out.encode())
     cases = list(root.iter("testcase"))
-    assert len(cases) == 15 and len({c.get("name") for c in cases}) == 15  # one per rule
+    assert len(cases) == 16 and len({c.get("name") for c in cases}) == 16  # one per rule
     (failed,) = [c for c in cases if c.find("failure") is not None]
     properties = {p.get("name"): p.get("value") for p in failed.iter("property")}
     assert failed.get("name") == "dependencies-valid" and failed.get("classname") == "Warned"
@@ -93,3 +93,30 @@ def test_a_windows_only_fmu_is_partial_not_failed_and_fails_the_project_profile(
     row = out.split("\n\n")[-1].splitlines()[-1].split()
     assert row[-3:] == [str(len(DYNAMIC_RULES)), "0", "partial"] and row[5] == "1"  # info: linux64-binary
     assert run_check(parser.parse_args([str(windows), "--profile", "project"])) == 1
+
+
+ENCODINGS = {  # case: (codec, declaration, text after the declaration, {rule: counted severity})
+    "UTF-16 with a byte order mark": ("utf-16", "UTF-16", "", {"utf8-encoding": "error"}),
+    "UTF-32 big-endian": ("utf-32-be", "UTF-32", "", {"utf8-encoding": "error"}),
+    "ISO-8859-1 with only ASCII in it": ("iso-8859-1", "ISO-8859-1", "", {"utf8-encoding": "warning"}),
+    "ISO-8859-1 with a Latin-1 letter": ("iso-8859-1", "ISO-8859-1", "<!-- Förster -->",
+                                         {"utf8-encoding": "error"}),
+    "UTF-16 with a DTD": ("utf-16", "UTF-16", '<!DOCTYPE fmiModelDescription [<!ENTITY x "y">]>',
+                          {"utf8-encoding": "error", "xml-safe": "error"}),
+}
+
+
+@pytest.mark.parametrize("case", ENCODINGS)
+def test_a_description_not_in_utf8_is_an_error_and_a_dtd_is_refused_in_any_encoding(case, actuator_mm_fmu,
+                                                                                   tmp_path):
+    from fmu_edit import reencoded_copy
+
+    from cosim.conformance.check import check_fmu
+
+    codec, declared, prefix, expected = ENCODINGS[case]
+    fmu = reencoded_copy(actuator_mm_fmu, tmp_path / "Encoded.fmu", codec, declared, prefix)
+    findings = check_fmu(fmu, dynamic=False)
+    assert {f.rule: f.counts_as() for f in findings if f.failed} == expected, [f.line() for f in findings]
+    if "xml-safe" in expected:
+        (refused,) = [f for f in findings if f.rule == "xml-safe"]
+        assert "DTD" in refused.message or "DOCTYPE" in refused.message, refused.message
