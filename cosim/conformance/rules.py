@@ -178,7 +178,8 @@ _ALL = (
           "instantiate, setupExperiment, initialization, doSteps over the DefaultExperiment, terminate, "
           "free: no call fails",
           "Called in the sequence of 4.2.4 (instantiate, setup experiment, enter and exit "
-          "initialization, steps from the start time over the DefaultExperiment, terminate, free) with "
+          "initialization, steps from the start time over the DefaultExperiment, or 1 s without one, "
+          "terminate, free) with "
           "its start values, every call returns fmi2OK or fmi2Warning, and each fmi2DoStep computes the "
           "whole step: the slave integrates to tc + h (4.2.2), fmi2Discard means it managed only part. "
           "A crash, a hang or a worse status fails.",
