@@ -141,7 +141,8 @@ _ALL = (
           "<InitialUnknowns> consists of the outputs with initial approx or calculated, the "
           "calculatedParameters, and the continuous-time states and state derivatives (of "
           "<Derivatives>) with initial approx or calculated; no duplicates, ordered by ScalarVariable "
-          "index.",
+          "index. A missing unknown is an error; one listed in excess breaks the definition but only "
+          "costs the importer one more value: a warning.",
           "add the missing unknowns (or remove the extra ones), sorted by index"),
     _rule("dependencies-valid", "static", ERROR, "2.2.8 (Unknown: dependencies, dependenciesKind)",
           "dependency indices exist, increase, and are knowns of their section",
@@ -149,8 +150,9 @@ _ALL = (
           "continuous-time states and the independent variable for Outputs and Derivatives; inputs, "
           "variables with initial exact and the independent variable for InitialUnknowns. "
           "dependenciesKind needs dependencies, one entry each (only dependent or constant in "
-          "InitialUnknowns). A fixed parameter named for an output is no known there (2.2.8 leaves out "
-          "what is fixed at communication points) but hides no dependency: a warning.",
+          "InitialUnknowns). A constant, fixed or tunable variable named for an output or a derivative "
+          "is no known there (2.2.8 does not show what is fixed at communication points) but hides no "
+          "dependency: a warning.",
           "list only knowns, in increasing order, one dependenciesKind each"),
     _rule("capability-flags", "static", ERROR, "4.3.1 (canSerializeFMUstate)",
           "canSerializeFMUstate only with canGetAndSetFMUstate",
@@ -276,7 +278,8 @@ def rules_table() -> str:
     the requirement and the remedy."""
     lines = []
     for r in _ALL:
-        lines.append(f"{r.id}  [{r.kind}, {r.severity}{', policy' if r.policy else ''}]  FMI 2.0.x {r.clause}")
+        policy = ", policy" if r.policy else ""
+        lines.append(f"{r.id}  [{r.kind}, {r.severity}{policy}]  FMI 2.0.x {r.clause}")
         lines.append(f"    checks:      {r.summary}")
         lines.append(f"    requirement: {r.requirement}")
         lines.append(f"    remedy:      {r.remedy}")

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT
 from cosim.conformance import rules
+
+from conftest import ROOT
 
 SPEC = Path(ROOT).parent / "shared" / "fmi2"
 CHAPTERS = {"2_1": "2.1", "2_2": "2.2", "4_2": "4.2"}  # file name prefix -> section
