@@ -442,10 +442,12 @@ def unit_definition_problems(md: Description) -> Problems:
         unit, display = _declared(md, v, "unit"), _declared(md, v, "displayUnit")
         if unit is not None and unit not in md.units:
             problems.append((v.label, f'unit "{unit}" is not defined in UnitDefinitions{_at_line(v.line)}'))
-        elif display is not None and (unit is None or display not in md.units.get(unit, ())):
-            problems.append(
-                (v.label, f'displayUnit "{display}" is not a DisplayUnit of unit "{unit}"{_at_line(v.line)}')
-            )
+        elif display is not None and unit is None:
+            problems.append((v.label, f'displayUnit "{display}" without a unit{_at_line(v.line)}'))
+        elif display is not None and display not in md.units.get(unit, ()):
+            # 2.2.3: a displayUnit its unit does not define is ignored
+            problems.append((v.label, f'displayUnit "{display}" is not a DisplayUnit of unit "{unit}": '
+                             f"ignored{_at_line(v.line)}", WARNING))
     return problems
 
 

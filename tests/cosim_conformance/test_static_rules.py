@@ -112,3 +112,14 @@ def test_initial_unknowns_in_excess_warn_and_missing_ones_fail():
     problems = initial_unknowns_problems(read_description(description(variables, missing)))
     assert [(p[0], len(p)) for p in problems] == [('ModelStructure/InitialUnknowns/Unknown[index=2]', 3),
                                                  ('ScalarVariable "y"', 2)]  # the extra: a warning
+
+
+def test_a_display_unit_its_unit_lacks_is_ignored_a_warning_and_one_without_unit_an_error():
+    from cosim.conformance.static import unit_definition_problems
+
+    ignored = sv("x", 1, "output", body='<Real unit="m" displayUnit="mm"/>')
+    ((_, message, level),) = unit_definition_problems(read_description(description(ignored)))
+    assert level == WARNING and 'displayUnit "mm" is not a DisplayUnit of unit "m": ignored' in message
+    orphan = sv("x", 1, "output", body='<Real displayUnit="mm"/>')
+    (problem,) = unit_definition_problems(read_description(description(orphan)))
+    assert len(problem) == 2 and 'displayUnit "mm" without a unit' in problem[1]
