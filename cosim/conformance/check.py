@@ -112,7 +112,7 @@ def junit_cases(findings: Iterable[Finding], profile: str = "fmi", strict: bool 
             properties = (("severity", outcome if outcome in (ERROR, WARNING, INFO) else
                            (meta.severity if meta else ERROR)),
                           ("rule-severity", meta.severity if meta else ERROR),
-                          ("clause", f"FMI 2.0.x {meta.clause}" if meta else ""),
+                          ("clause", meta.citation if meta else ""),
                           ("outcome", outcome))
             text = "\n".join(f.line(profile) for f in items)
             counting = [f for f in items if f.failed and f.counts_as(profile) in levels]
@@ -202,7 +202,7 @@ def findings_json(findings: list[Finding], paths: list[Path], profile: str = "fm
         meta = RULES.get(f.rule)
         kind = f.counts_as(profile)
         items.append({
-            "fmu": str(f.fmu), "rule": f.rule, "clause": f"FMI 2.0.x {meta.clause}" if meta else "",
+            "fmu": str(f.fmu), "rule": f.rule, "clause": meta.citation if meta else "",
             "severity": kind if kind in (ERROR, WARNING, INFO) else (meta.severity if meta else ERROR),
             "status": {"ok": "passed", "waived": "waived", "not run": "not run"}.get(kind, "failed"),
             "element": f.element, "message": f.message, "values": dict(f.values),

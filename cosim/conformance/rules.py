@@ -42,6 +42,12 @@ class Rule:
     remedy: str
     policy: bool = False
 
+    @property
+    def citation(self) -> str:
+        """The clause as printed: "FMI 2.0.x 2.2.7 (...)", or the clause alone for a rule no FMI clause
+        grounds (written in parentheses)."""
+        return self.clause if self.clause.startswith("(") else f"FMI 2.0.x {self.clause}"
+
 
 def _rule(id: str, kind: str, severity: str, clause: str, summary: str, requirement: str, remedy: str,
           policy: bool = False) -> Rule:
@@ -279,7 +285,7 @@ def rules_table() -> str:
     lines = []
     for r in _ALL:
         policy = ", policy" if r.policy else ""
-        lines.append(f"{r.id}  [{r.kind}, {r.severity}{policy}]  FMI 2.0.x {r.clause}")
+        lines.append(f"{r.id}  [{r.kind}, {r.severity}{policy}]  {r.citation}")
         lines.append(f"    checks:      {r.summary}")
         lines.append(f"    requirement: {r.requirement}")
         lines.append(f"    remedy:      {r.remedy}")

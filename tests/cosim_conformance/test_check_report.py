@@ -33,9 +33,10 @@ def warned(actuator_fmu, tmp_path):
 
 def test_list_rules_prints_every_rule_with_its_clause_severity_and_remedy(parser, capsys):
     assert run_check(parser.parse_args(["--list-rules"])) == 0
+    assert RULES["cross-check-reference"].citation.startswith("(none")  # no FMI clause grounds it
     out = capsys.readouterr().out
     for rule in RULES.values():
-        assert f"{rule.id}  [{rule.kind}, {rule.severity}" in out and f"FMI 2.0.x {rule.clause}" in out
+        assert f"{rule.id}  [{rule.kind}, {rule.severity}" in out and rule.citation in out
         assert f"remedy:      {rule.remedy}" in out
 
 
@@ -54,7 +55,7 @@ def test_json_lists_each_finding_with_rule_clause_severity_and_status(parser, wa
         "ok": 15, "error": 0, "warning": 1, "info": 0, "not run": 0, "waived": 0}}]
     (warning,) = [f for f in report["findings"] if f["status"] != "passed"]
     assert warning["rule"] == "dependencies-valid" and warning["severity"] == "warning"
-    assert warning["clause"] == f"FMI 2.0.x {RULES['dependencies-valid'].clause}"
+    assert warning["clause"] == RULES["dependencies-valid"].citation
     assert warning["element"] == "ModelStructure/Outputs/Unknown[index=7]"
     assert "harmless" in warning["message"]
     passed = [f for f in report["findings"] if f["status"] == "passed"]
