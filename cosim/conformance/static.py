@@ -35,8 +35,9 @@ from pathlib import Path
 from lxml import etree
 
 from ..errors import SystemFileError
-from ..fmi.description import NAME, binary_member, description_root
+from ..fmi.description import NAME, binary_member, description_bytes, description_root
 from ..ssp.archive import check_members
+from ..ssp.xmlsafe import declared_encoding, document_encoding
 from .rules import WARNING
 
 FMI2_SCHEMA = (
@@ -226,6 +227,27 @@ def archive_problems(path: Path) -> Problems:
     if NAME not in names:
         return [("archive", "no modelDescription.xml at the archive's root")]
     return []
+
+
+def encoding_problems(path: Path) -> Problems:
+    """FMI 2.0 2.2: modelDescription.xml is UTF-8. A document declared in another encoding whose bytes
+    are the same in UTF-8 (all ASCII) is a warning: only its declaration is wrong."""
+    try:
+        data = description_bytes(path, origin=path.name)
+    except SystemFileError as exc:
+        return [("modelDescription.xml", exc.reason)]
+    try:
+        encoding = document_encoding(data)
+    except ValueError as exc:
+        return [("modelDescription.xml", f"its encoding cannot be told: {exc}")]
+    if encoding == "utf-8":
+        return []
+    declared = declared_encoding(data)
+    message = f"encoded in {declared or encoding.upper()}, not UTF-8"
+    if data.decode(encoding, "replace").encode("utf-8") == data:
+        return [("modelDescription.xml", f"{message}; every byte is ASCII, which reads the same in UTF-8: "
+                 'declare encoding="UTF-8"', WARNING)]
+    return [("modelDescription.xml", message)]
 
 
 _SCHEMAS = threading.local()  # lxml validators are not shared between threads (check_fmus runs several)
@@ -420,10 +442,12 @@ def unit_definition_problems(md: Description) -> Problems:
         unit, display = _declared(md, v, "unit"), _declared(md, v, "displayUnit")
         if unit is not None and unit not in md.units:
             problems.append((v.label, f'unit "{unit}" is not defined in UnitDefinitions{_at_line(v.line)}'))
-        elif display is not None and (unit is None or display not in md.units.get(unit, ())):
-            problems.append(
-                (v.label, f'displayUnit "{display}" is not a DisplayUnit of unit "{unit}"{_at_line(v.line)}')
-            )
+        elif display is not None and unit is None:
+            problems.append((v.label, f'displayUnit "{display}" without a unit{_at_line(v.line)}'))
+        elif display is not None and display not in md.units.get(unit, ()):
+            # 2.2.3: a displayUnit its unit does not define is ignored
+            problems.append((v.label, f'displayUnit "{display}" is not a DisplayUnit of unit "{unit}": '
+                             f"ignored{_at_line(v.line)}", WARNING))
     return problems
 
 
@@ -620,7 +644,9 @@ DESCRIPTION_RULES = {
     "dependencies-valid": ("ModelStructure", lambda md, _: dependency_problems(md)),
     "capability-flags": ("CoSimulation", lambda md, _: capability_problems(md)),
 }
-STATIC_RULES = ("archive-safe", "xml-safe", "xsd-schema", "fmpy-validation", *DESCRIPTION_RULES)
+STATIC_RULES = (
+    "archive-safe", "utf8-encoding", "xml-safe", "xsd-schema", "fmpy-validation", *DESCRIPTION_RULES
+)
 
 
 def check_static(path: Path, emit) -> Description | None:
@@ -636,6 +662,7 @@ def check_static(path: Path, emit) -> Description | None:
 
     if not run("archive-safe", "archive", archive_problems(path)):
         return None
+    run("utf8-encoding", "modelDescription.xml", encoding_problems(path))
     try:
         root = description_root(path, origin=path.name)
     except SystemFileError as exc:
