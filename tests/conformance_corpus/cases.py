@@ -211,7 +211,7 @@ DEFECTS = (
            xml('<Unknown index="5" dependencies="2 4" dependenciesKind="dependent dependent"/>',
                '<Unknown index="5" dependencies="4 2" dependenciesKind="dependent dependent"/>')),
     defect("SerializeWithoutState", "Dahlquist", "canSerializeFMUstate without canGetAndSetFMUstate",
-           {"capability-flags": WARNING},
+           {"capability-flags": ERROR},
            xml('canHandleVariableCommunicationStepSize="true">',
                'canHandleVariableCommunicationStepSize="true" canSerializeFMUstate="true">')),
     defect("MissingFunction", "Dahlquist", "the binary does not export fmi2CancelStep",

@@ -26,8 +26,6 @@ CASCADE = ("after fmi2Instantiate fails (a licence limit), the dynamic rules tha
            "failed ('not checked') instead of not run (issue 16 item 3)")
 LONG_RUN = "the dynamic run is 10 steps of the default step, not the DefaultExperiment (issue 16 item 4)"
 PENDING = {
-    "Utf16Description": "no rule utf8-encoding yet",
-    "Utf16Doctype": "no rule utf8-encoding yet",
     "GuidNotChecked": "no rule guid-checked yet",
     "FailsAfterHalfSecond": LONG_RUN,
     "CrashAfter50ms": LONG_RUN,
