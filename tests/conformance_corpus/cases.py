@@ -53,10 +53,12 @@ GOOD = (
          "stopTime only (the String parameter left out: cfmu has no String type)",
          MODEL_FINDINGS["reference_feedthrough"]),
     Case("FirstOrderLag", "openmodelica_first_order", "OpenModelica 1.22 (FMI 2.0 CS export)",
-         "OpenModelica/OpenModelica: OMCompiler/Compiler/Template/CodegenFMU.tpl (the XML it writes)",
+         "OpenModelica/OpenModelica: OMCompiler/Compiler/Template/CodegenFMUCommon.tpl (ScalarVariable "
+         "attributes, aliases given the aliased variable's valueReference and no start)",
          "aliases sharing a value reference (output y = state lag.y, input u = local lag.u, tunable "
          "parameter k = calculatedParameter lag.k = continuous local lag.gain), variableNamingConvention "
-         "structured, every capability flag written out (needsExecutionTool false, canGetAndSetFMUstate "
+         "structured, the defaults left out (no causality on locals, no variability on continuous "
+         "ones), every capability flag written out (needsExecutionTool false, canGetAndSetFMUstate "
          "false), index comments, a unit only where the model declares one",
          MODEL_FINDINGS["openmodelica_first_order"]),
     Case("MassSpring", "dymola_mass_spring", "Dymola 2023x (FMI 2.0 CS export)",

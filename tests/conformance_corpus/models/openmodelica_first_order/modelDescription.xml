@@ -50,8 +50,6 @@
     name="lag.y"
     valueReference="0"
     description="Connector of Real output signal"
-    variability="continuous"
-    causality="local"
     initial="exact">
     <Real start="0.0"/>
   </ScalarVariable>
@@ -60,8 +58,6 @@
     name="der(lag.y)"
     valueReference="1"
     description="der(Connector of Real output signal)"
-    variability="continuous"
-    causality="local"
     initial="calculated">
     <Real derivative="1"/>
   </ScalarVariable>
@@ -69,7 +65,6 @@
   <ScalarVariable
     name="u"
     valueReference="2"
-    variability="continuous"
     causality="input">
     <Real start="1.0"/>
   </ScalarVariable>
@@ -78,8 +73,6 @@
     name="lag.u"
     valueReference="2"
     description="Connector of Real input signal"
-    variability="continuous"
-    causality="local"
     initial="calculated">
     <Real/>
   </ScalarVariable>
@@ -87,7 +80,6 @@
   <ScalarVariable
     name="y"
     valueReference="0"
-    variability="continuous"
     causality="output"
     initial="calculated">
     <Real/>
@@ -116,8 +108,6 @@
     name="lag.gain"
     valueReference="3"
     description="k as the block sees it"
-    variability="continuous"
-    causality="local"
     initial="calculated">
     <Real/>
   </ScalarVariable>
@@ -137,7 +127,6 @@
     valueReference="5"
     description="Type of initialization (1: no init, 2: steady state, 3/4: initial output)"
     variability="constant"
-    causality="local"
     initial="exact">
     <Integer start="4"/>
   </ScalarVariable>
