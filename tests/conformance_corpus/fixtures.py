@@ -3,6 +3,7 @@ FMUs of tests/conformance_corpus/cases.py, each built when a test first asks for
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -21,6 +22,15 @@ class Corpus:
         if name not in self.built:
             self.built[name] = build_case(CASES[name], self.folder)
         return self.built[name]
+
+    def all(self, jobs: int = 2) -> dict[str, Path]:
+        """Every case's FMU, the missing ones built `jobs` at a time (gcc runs in a subprocess)."""
+        missing = [name for name in CASES if name not in self.built]
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            for name, path in zip(missing, pool.map(lambda n: build_case(CASES[n], self.folder), missing),
+                                  strict=True):
+                self.built[name] = path
+        return {name: self.built[name] for name in CASES}
 
 
 @pytest.fixture(scope="session")

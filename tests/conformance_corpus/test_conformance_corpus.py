@@ -44,7 +44,7 @@ def cases(names: list[str], rule_tests: bool = True) -> list:
 @pytest.fixture(scope="module")
 def checked(conformance_corpus) -> dict[str, list]:
     """Case name -> its findings: the whole corpus checked once, two FMUs at a time."""
-    paths = {name: conformance_corpus[name] for name in CASES}
+    paths = conformance_corpus.all()
     findings = check_fmus(list(paths.values()), jobs=2)
     return {name: [f for f in findings if f.fmu == path] for name, path in paths.items()}
 
