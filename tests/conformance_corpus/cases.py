@@ -64,9 +64,10 @@ GOOD = (
     Case("MassSpring", "dymola_mass_spring", "Dymola 2023x (FMI 2.0 CS export)",
          "(no Dymola-exported file in the search index: written from Dymola's documented FMI 2.0 "
          "export layout)",
-         "Modelica.Units.SI declaredTypes, derivative aliases (der(mass.s) = mass.v = v share a value "
-         "reference), needsExecutionTool false, canGetAndSetFMUstate and canSerializeFMUstate, "
-         "DefaultExperiment with a tolerance and no stepSize, 'Index for next variable' comments",
+         "Modelica.Units.SI declaredTypes, a displayUnit (mm), derivative aliases (der(mass.s) = mass.v "
+         "= v share a value reference), needsExecutionTool false, canGetAndSetFMUstate and "
+         "canSerializeFMUstate, DefaultExperiment with a tolerance and no stepSize, 'Index for next "
+         "variable' comments",
          MODEL_FINDINGS["dymola_mass_spring"]),
     Case("DiscreteIntegrator", "simulink_discrete_integrator", "Simulink R2023b (FMU export, fixed step)",
          "(no Simulink-exported file in the search index: written from the Simulink FMU export layout)",
@@ -205,6 +206,9 @@ DEFECTS = (
     defect("UndefinedUnit", "BouncingBall", "the unit m/s2 (of the Acceleration type) is not defined",
            {"unit-defined": ERROR, "fmpy-validation": INFO},
            xml('    <Unit name="m/s2">\n      <BaseUnit m="1" s="-2"/>\n    </Unit>\n', "")),
+    defect("UnknownDisplayUnit", "MassSpring", 'mass.s shown in displayUnit="cm", which the unit m does '
+           "not define (2.2.3: ignored, a warning)", {"unit-defined": WARNING, "fmpy-validation": INFO},
+           xml('displayUnit="mm"', 'displayUnit="cm"')),
     defect("OutputNotListed", "VanDerPol", "the output x1 is missing from ModelStructure/Outputs",
            {"outputs-listed": ERROR, "fmpy-validation": INFO},
            xml('      <Unknown index="4" dependencies=""/>\n', "")),

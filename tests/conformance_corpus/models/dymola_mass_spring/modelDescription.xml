@@ -145,6 +145,7 @@
       initial="exact">
       <Real
         declaredType="Modelica.Units.SI.Position"
+        displayUnit="mm"
         start="0.1"/>
     </ScalarVariable>
     <!-- Index for next variable = 6 -->
