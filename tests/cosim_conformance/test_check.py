@@ -22,7 +22,7 @@ from cosim.conformance.check import (
     junit_cases,
     run_check,
 )
-from cosim.conformance.findings import RULES
+from cosim.conformance.findings import RULES, errors
 from cosim.conformance.waivers import WaiverError, apply_waivers, load_waivers
 from cosim.fmi import fmilog
 from cosim.junit import junit_xml
@@ -30,6 +30,14 @@ from cosim.junit import junit_xml
 OUR_FMUS = ("ClutchActuator", "TripleStepController", "PIDController")
 PYTHONFMU_LEAK = "no-leak"  # the known finding on our FMUs (see test_our_fmus_do_not_leak)
 OUR_WAIVERS = Path(__file__).resolve().parents[2] / "models" / "conformance-waivers.toml"
+# the warnings our FMUs have (none is an error): guid-checked, pythonfmu 0.7.0's fmi2Instantiate ignores
+# the GUID (until our FMUs compare it themselves); step-sizes, the controllers refuse a communication
+# step that spans a sample instant (sample_time = the 1 ms default step: 10 and 100 ms are refused)
+KNOWN_WARNINGS = {
+    "ClutchActuator": {"guid-checked"},
+    "TripleStepController": {"guid-checked", "step-sizes"},
+    "PIDController": {"guid-checked", "step-sizes"},
+}
 
 
 DO_STEP_END = "    comp->time = currentCommunicationPoint + communicationStepSize;\n    return fmi2OK;"
@@ -103,7 +111,14 @@ def by_rule(findings, rule):
 def test_our_fmus_pass_every_rule_but_the_known_leak(checked, name):
     findings = checked[name]
     assert {f.rule for f in findings} == set(RULES)  # every rule was checked and reported
-    assert set(failed(findings)) <= {PYTHONFMU_LEAK}, "\n".join(f.line() for f in failures(findings))
+    assert set(failed(findings)) <= {PYTHONFMU_LEAK} | KNOWN_WARNINGS[name], "\n".join(
+        f.line() for f in failures(findings))
+    assert {f.rule for f in errors(findings)} <= {PYTHONFMU_LEAK}
+    assert all(f.counts_as() == "warning" for f in failures(findings) if f.rule in KNOWN_WARNINGS[name])
+    assert not [f for f in findings if f.not_run]
+    for rule in ("lifecycle", "finite-outputs"):  # the default run: 1 s (no stopTime) of 1 ms steps
+        default = by_rule(findings, rule)[0]
+        assert default.passed and "1000 steps" in default.message, default.message
     identity = by_rule(findings, "fmu-state-identity")[0]
     assert identity.passed and "identical bit for bit" in identity.message and "weak" not in identity.message
     assert "identical bit for bit" in by_rule(findings, "fmu-state-serialize")[0].message
@@ -141,7 +156,9 @@ def test_an_error_in_do_step_is_a_lifecycle_finding(checked):
     findings = checked["ActuatorMMStepError"]
     assert failed(findings) == {"lifecycle": ["fmi2DoStep"]}
     (lifecycle,) = by_rule(findings, "lifecycle")
-    assert lifecycle.message.startswith("returned fmi2Error at t = 0 s (step 1 of 10")
+    assert lifecycle.message.startswith("returned fmi2Error at t = 0 s (step 1 of 500, h = 0.001 s)")
+    # the coarser runs are not run: the failure is counted once, in lifecycle
+    assert [f.not_run for f in by_rule(findings, "step-sizes")] == [True]
 
 
 @pytest.mark.slow
@@ -154,14 +171,18 @@ def test_a_crash_fails_its_rule_and_the_other_rules_still_run(checked):
 
 
 @pytest.mark.slow
-def test_a_refused_initialization_fails_lifecycle_and_the_rules_that_need_it(checked):
+def test_a_refused_initialization_fails_lifecycle_and_the_rules_that_need_it_are_not_run(checked):
     findings = checked["ActuatorMMInitError"]
     needs_init = ("invalid-vr-getReal", "invalid-vr-setReal", "invalid-step-size")
-    assert failed(findings) == {rule: ["fmi2ExitInitializationMode"] for rule in ("lifecycle", *needs_init)}
+    assert failed(findings) == {"lifecycle": ["fmi2ExitInitializationMode"]}  # counted once
     for rule in needs_init:
-        assert by_rule(findings, rule)[0].message == (
-            "not checked: fmi2ExitInitializationMode returned fmi2Error "
-            "(FMU log: [fmi2Error] fmi2ExitInitializationMode: refused on purpose)")
+        (finding,) = by_rule(findings, rule)
+        assert finding.not_run and finding.counts_as() == "not run" and finding.message == (
+            "not run: fmi2ExitInitializationMode returned fmi2Error "
+            "(FMU log: [fmi2Error] fmi2ExitInitializationMode: refused on purpose); as in lifecycle "
+            "(counted there)")
+    for rule in ("finite-outputs", "step-sizes"):  # the runs' other rules: not run either
+        assert all(f.not_run for f in by_rule(findings, rule))
     assert by_rule(findings, "wrong-state-doStep")[0].passed  # needs no initialization
 
 
@@ -300,8 +321,10 @@ def test_junit_lists_every_finding(checked):
     findings = checked["ActuatorMMStepError"]
     root = ElementTree.fromstring(junit_xml(JUNIT_NAME, junit_cases(findings)))
     cases = root.findall("testsuite/testcase")
-    assert len(cases) == len(findings)
-    assert [c.get("name") for c in cases if c.find("failure") is not None] == ["lifecycle [fmi2DoStep]"]
+    assert len(cases) == len({f.rule for f in findings})  # a case per rule
+    assert [c.get("name") for c in cases if c.find("failure") is not None] == ["lifecycle"]
+    # the coarser runs were not run (the failure is lifecycle's): skipped, not failed
+    assert "step-sizes" in [c.get("name") for c in cases if c.find("skipped") is not None]
 
 
 @pytest.mark.slow
@@ -333,23 +356,23 @@ def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys, monkeyp
     junit = tmp_path / "check.xml"
     status = cli.main(["check", "--junit", str(junit)])
     out = capsys.readouterr().out
-    assert status == 0 and ": FAILED" not in out
+    assert status == 0 and ": ERROR" not in out
     table = out.split("\n\n")[-1]
-    assert all(re.search(rf"fmus/{name}\.fmu\s+26\s+", table) for name in names), table
+    assert all(re.search(rf"fmus/{name}\.fmu\s+{len(RULES)}\s+", table) for name in names), table
     waived = [line for line in out.splitlines() if ": WAIVED:" in line]
     assert len(waived) == len(OUR_FMUS) and all(": no-leak: WAIVED:" in line for line in waived)
     assert {line.split(".fmu:")[0].split("/")[-1] for line in waived} == set(OUR_FMUS)
     assert all("pythonfmu 0.7.0" in line and "conformance-waivers.toml: waiver 1]" in line for line in waived)
     cases = list(ET.parse(junit).getroot().iter("testcase"))
-    assert len(cases) >= 26 * len(names)
+    assert len(cases) == len(RULES) * len(names)
     assert not [case for case in cases if case.find("failure") is not None]
     skipped = [case.get("name") for case in cases if case.find("skipped") is not None]
     assert len(skipped) == len(OUR_FMUS) and all("no-leak" in name for name in skipped), skipped
 
     fmu = str(fmu_dir / "ClutchActuator.fmu")
     status = cli.main(["check", fmu, "--no-waivers", "--failures-only"])
-    failed = [line for line in capsys.readouterr().out.splitlines() if ": FAILED" in line]
-    assert status == 1 and len(failed) == 1 and ": no-leak: FAILED:" in failed[0]
+    failed = [line for line in capsys.readouterr().out.splitlines() if ": ERROR" in line]
+    assert status == 1 and len(failed) == 1 and ": no-leak: ERROR:" in failed[0]
 
 
 # -- waivers ------------------------------------------------------------------------------------------
@@ -359,7 +382,7 @@ def test_the_waiver_covers_exactly_pythonfmus_leak(checked, name):
     """Waived: the one failure, within its bound; the measured leak is one Python object per instance
     (the MRO list pythonfmu's loader keeps) and a few KiB; nothing else grows."""
     findings = apply_waivers(checked[name], load_waivers(OUR_WAIVERS))
-    assert failures(findings) == []
+    assert [f for f in failures(findings) if f.rule not in KNOWN_WARNINGS[name]] == []
     (leak,) = [f for f in findings if f.waiver]
     assert leak.rule == "no-leak" and leak.passed and "pythonfmu 0.7.0" in leak.waiver
     values = dict(leak.values)

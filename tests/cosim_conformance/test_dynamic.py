@@ -145,7 +145,8 @@ def test_the_original_runs_its_default_experiment_at_three_step_sizes(checked):
     (lifecycle,) = by_rule(findings, "lifecycle")
     assert "500 steps of 0.001 s over 0..0.5 s (the DefaultExperiment's span; h = the DefaultExperiment's " \
         "stepSize)" in lifecycle.message
-    assert [f.element for f in by_rule(findings, "step-sizes")] == ["fmi2DoStep (h = 0.01 s)"]  # 0.1 s: 5 steps
+    # 10 ms: 50 steps; 100 ms would be 5 steps, too few
+    assert [f.element for f in by_rule(findings, "step-sizes")] == ["fmi2DoStep (h = 0.01 s)"]
     assert [f.element for f in by_rule(findings, "finite-outputs")] == [
         "Real outputs (h = 0.001 s)", "Real outputs (h = 0.01 s)"]
     assert "3 Real outputs finite after initialization and each of the 500 steps" in \
@@ -158,10 +159,10 @@ def test_the_original_runs_its_default_experiment_at_three_step_sizes(checked):
 @pytest.mark.slow
 def test_a_crash_after_50_ms_fails_lifecycle_naming_the_time(checked):
     findings = checked["ActuatorMMLateCrash"]
-    assert [(f.rule, f.element) for f in errors(findings)] == [("lifecycle", "fmi2Instantiate..fmi2FreeInstance")]
-    (lifecycle,) = by_rule(findings, "lifecycle")
-    assert re.search(r"crashed \(SIGSEGV\) in fmi2DoStep at t = 0\.05(1)? s \(step 5[12] of 500, h = 0\.001 s\)",
-                     lifecycle.message), lifecycle.message
+    (lifecycle,) = errors(findings)
+    assert (lifecycle.rule, lifecycle.element) == ("lifecycle", "fmi2Instantiate..fmi2FreeInstance")
+    assert re.search(r"crashed \(SIGSEGV\) in fmi2DoStep at t = 0\.05(1)? s \(step 5[12] of 500, "
+                     r"h = 0\.001 s\)", lifecycle.message), lifecycle.message
     # the default run's outputs and the coarser runs: not run (the crash is counted once, in lifecycle)
     assert all(f.not_run for rule in ("finite-outputs", "step-sizes") for f in by_rule(findings, rule))
     assert "(lifecycle, counted there)" in by_rule(findings, "finite-outputs")[0].message
@@ -191,7 +192,8 @@ def test_a_licence_limit_costs_only_repeated_instantiate(checked):
     # the earlier steps took 6 instances (lifecycle, one coarser run, four probes): 44 cycles succeeded
     assert re.match(r"cycle 45 of 110: fmi2Instantiate returned NULL", repeated.message), repeated.message
     (leak,) = by_rule(findings, "no-leak")
-    assert leak.not_run and leak.counts_as() == "not run" and "(repeated-instantiate, counted there)" in leak.message
+    assert leak.not_run and leak.counts_as() == "not run"
+    assert "(repeated-instantiate, counted there)" in leak.message
     ran = {f.rule for f in findings if f.passed}
     assert ran == set(RULES) - {"repeated-instantiate", "no-leak"}  # every other rule really ran and passed
 
@@ -201,8 +203,8 @@ def test_no_instance_at_all_is_one_lifecycle_error_and_the_rest_not_run(checked)
     findings = checked["ActuatorMMNoInstance"]
     (error,) = errors(findings)
     assert (error.rule, error.element) == ("lifecycle", "fmi2Instantiate")
-    assert error.message == ("fmi2Instantiate returned NULL (FMU log: [fmi2Error] fmi2Instantiate: refused on "
-                             "purpose)")
+    assert error.message == (
+        "fmi2Instantiate returned NULL (FMU log: [fmi2Error] fmi2Instantiate: refused on purpose)")
     assert [f for f in findings if f.failed] == [error]
     not_run = [f for f in findings if f.not_run]
     assert {f.rule for f in not_run} == set(NEED_INSTANCE)
