@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from cfmu_build import patched_c_fmu
+from fmu_edit import edited_copy
 
 from cosim.conformance.check import check_fmu, check_fmus
 from cosim.conformance.dynamic import (
@@ -58,13 +59,32 @@ VARIANTS = {
     "ActuatorMMHang": [(INTEGRATE, "    {\n        static volatile int spin = 0;\n"
                         "        while (currentCommunicationPoint > 0.05) spin++;\n    }\n" + INTEGRATE)],
 }
+CLOCK_CASE = "        case VR_SUPPLY_VOLTAGE: value[k] = comp->supplyVoltage; break;\n"
+CLOCKS = {  # an independent variable "time" (value reference 6): right, and half a second ahead
+    "ActuatorMMClock": "comp->time",
+    "ActuatorMMClockAhead": "comp->time + 0.5",
+}
+for _name, _value in CLOCKS.items():
+    VARIANTS[_name] = [(CLOCK_CASE, CLOCK_CASE + f"        case 6: value[k] = {_value}; break;\n")]
+# fmi2DoStep answers fmi2Discard once the communication point is past 0.3 s
+VARIANTS["ActuatorMMDiscard"] = [(INTEGRATE, (
+    "    if (currentCommunicationPoint > 0.3) {\n"
+    "        LOG_DISCARD(comp, \"fmi2DoStep: discarded on purpose after 0.3 s\");\n"
+    "        return fmi2Discard;\n    }\n") + INTEGRATE)]
+TIME_VARIABLE = ("  </ModelVariables>",
+                 '    <ScalarVariable name="time" valueReference="6" causality="independent" '
+                 'variability="continuous">\n      <Real/>\n    </ScalarVariable>\n  </ModelVariables>')
 HANG_TIMEOUT = 5.0  # s: the child timeout the hanging FMU is checked with
 
 
 @pytest.fixture(scope="module")
 def variants(tmp_path_factory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("dynamic")
-    return {name: patched_c_fmu(out, name, replacements) for name, replacements in VARIANTS.items()}
+    fmus = {name: patched_c_fmu(out, name, replacements) for name, replacements in VARIANTS.items()}
+    (out / "clock").mkdir()
+    for name in CLOCKS:  # the variable "time" in the description too
+        fmus[name] = edited_copy(fmus[name], out / "clock" / f"{name}.fmu", *TIME_VARIABLE)
+    return fmus
 
 
 @pytest.fixture(scope="module")
@@ -102,21 +122,6 @@ def test_a_run_computes_each_point_from_the_start_and_ends_at_the_stop():
     assert ragged.steps == 4 and ragged.point(4) == 1.0 and ragged.point(3) == pytest.approx(0.9)
 
 
-def edited_description(fmu: Path, out: Path, old: str, new: str) -> Path:
-    """A copy of `fmu` whose modelDescription.xml has `old` (once) replaced by `new`."""
-    import zipfile
-
-    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(out, "w") as target:
-        for info in source.infolist():
-            data = source.read(info)
-            if info.filename == "modelDescription.xml":
-                xml = data.decode()
-                assert xml.count(old) == 1
-                data = xml.replace(old, new).encode()
-            target.writestr(info, data)
-    return out
-
-
 @pytest.mark.parametrize(
     ("experiment", "start", "end", "h", "note"),
     [
@@ -128,7 +133,7 @@ def edited_description(fmu: Path, out: Path, old: str, new: str) -> Path:
 )
 def test_the_default_run_follows_the_default_experiment(actuator_mm_fmu, tmp_path, experiment, start, end, h,
                                                         note):
-    fmu = edited_description(actuator_mm_fmu, tmp_path / "ActuatorMM.fmu",
+    fmu = edited_copy(actuator_mm_fmu, tmp_path / "ActuatorMM.fmu",
                              '<DefaultExperiment startTime="0" stopTime="0.5" stepSize="0.001"/>',
                              f"<DefaultExperiment {experiment}/>")
     t = Target(fmu, tmp_path / "work")
@@ -220,6 +225,32 @@ def test_an_fmu_that_accepts_a_wrong_guid_fails_guid_checked(checked):
     (guid,) = by_rule(findings, "guid-checked")
     assert guid.counts_as() == "warning" and guid.counts_as("project") == "error"
     assert "it returned an instance" in guid.message and WRONG_GUID in guid.message
+
+
+@pytest.mark.slow
+def test_a_discarded_step_is_a_warning_naming_the_time_and_ends_the_run(checked):
+    findings = checked["ActuatorMMDiscard"]
+    assert errors(findings) == []
+    (lifecycle,) = by_rule(findings, "lifecycle")
+    assert lifecycle.failed and lifecycle.counts_as() == "warning" and lifecycle.element == "fmi2DoStep"
+    assert re.match(r"fmi2DoStep returned fmi2Discard at t = 0\.30?1? s \(step 30[12] of 500, h = 0\.001 s\) "
+                    r"\(FMU log: \[fmi2Discard\] fmi2DoStep: discarded on purpose after 0\.3 s\): "
+                    "the run ends there", lifecycle.message), lifecycle.message
+    finite = by_rule(findings, "finite-outputs")[0]
+    assert finite.passed, finite.message
+    assert re.search(r"each of the 30[01] steps \(the run ended at step 30[12]: lifecycle\)", finite.message)
+    (coarse,) = by_rule(findings, "step-sizes")  # the 10 ms run is discarded too: its own warning
+    assert coarse.counts_as() == "warning" and "fmi2Discard at t = 0.31 s (step 32 of 50" in coarse.message
+
+
+@pytest.mark.slow
+def test_the_independent_variable_is_checked_against_the_communication_point(checked):
+    assert all(f.passed for f in checked["ActuatorMMClock"] if f.rule in DYNAMIC_RULES)
+    findings = checked["ActuatorMMClockAhead"]
+    (ahead,) = [f for f in findings if f.rule == "lifecycle"]
+    assert ahead.failed and ahead.counts_as() == "warning" and ahead.element == 'ScalarVariable "time"'
+    assert ahead.message == "time = 0.5 s after initialization (t = 0 s), not the communication point"
+    assert [f.rule for f in findings if f.failed and f.rule in DYNAMIC_RULES] == ["lifecycle", "step-sizes"]
 
 
 @pytest.mark.slow
