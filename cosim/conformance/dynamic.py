@@ -677,7 +677,7 @@ def step_guid_checked(t: Target, emit: Emit) -> None:
     """fmi2Instantiate with a GUID that is not the description's: NULL expected."""
     rule, element = "guid-checked", ELEMENTS["guid-checked"]
     if NO_INSTANCE in t.facts:
-        emit(element, rule, f"not run: {t.facts[NO_INSTANCE]}, with the right GUID", False, not_run=True)
+        emit(element, rule, f"not run: {t.facts[NO_INSTANCE]}", False, not_run=True)  # with the right GUID
         return
     wrong = WRONG_GUID if t.md.guid != WRONG_GUID else WRONG_GUID.replace("0", "1")
     t.load()  # the anchor keeps the library loaded while the wrong-GUID slave loads and frees it
