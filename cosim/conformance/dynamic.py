@@ -16,7 +16,8 @@ repeated-instantiate, not the rules before it).
 
 No cascades: a rule that needs an instance, an initialized instance or a working run is "not run"
 (`not_run=True`, the reason in the message) when an earlier rule already counted that failure. What
-one step learns for the later ones (`FACTS`) travels to the next child process with `--facts`.
+one step learns for the later ones (the facts `NO_INSTANCE`, `NO_INIT`, `RUN_FAILED`) travels to the
+next child process with `--facts`.
 
 `check_dynamic` runs the steps in a child process (`python -m cosim.conformance.dynamic`, through
 `cosim.conformance.child`): a crash or a hang of the FMU then becomes a finding of the step it happened
@@ -1063,7 +1064,7 @@ def run_steps(
 ) -> str:
     """Run the dynamic steps not in `skip`: "complete", "fatal" (an fmi2Fatal ended them) or "stopped"
     (the binary is unusable: the remaining steps are reported not run). `facts`: what earlier steps
-    learnt (`FACTS`), `on_fact` told what these learn; `progress_file`: where the child keeps its
+    learnt (fact -> reason), `on_fact` told what these learn; `progress_file`: where the child keeps its
     `Progress`."""
     todo = [step for step in STEPS if step not in skip]
     try:

@@ -74,6 +74,9 @@ VARIANTS["ActuatorMMDiscard"] = [(INTEGRATE, (
 TIME_VARIABLE = ("  </ModelVariables>",
                  '    <ScalarVariable name="time" valueReference="6" causality="independent" '
                  'variability="continuous">\n      <Real/>\n    </ScalarVariable>\n  </ModelVariables>')
+# the binary says it implements FMI 1.0
+VARIANTS["ActuatorMMVersion"] = [("const char *fmi2GetVersion(void) { return fmi2Version; }",
+                                  'const char *fmi2GetVersion(void) { return "1.0"; }')]
 HANG_TIMEOUT = 5.0  # s: the child timeout the hanging FMU is checked with
 
 
@@ -251,6 +254,16 @@ def test_the_independent_variable_is_checked_against_the_communication_point(che
     assert ahead.failed and ahead.counts_as() == "warning" and ahead.element == 'ScalarVariable "time"'
     assert ahead.message == "time = 0.5 s after initialization (t = 0 s), not the communication point"
     assert [f.rule for f in findings if f.failed and f.rule in DYNAMIC_RULES] == ["lifecycle", "step-sizes"]
+
+
+@pytest.mark.slow
+def test_an_unusable_binary_is_one_error_and_the_other_dynamic_rules_not_run(checked):
+    findings = checked["ActuatorMMVersion"]
+    (error,) = errors(findings)
+    assert error.rule == "binary-interface" and "fmi2GetVersion returns b'1.0', not '2.0'" in error.message
+    not_run = {f.rule for f in findings if f.not_run}
+    assert not_run == set(DYNAMIC_RULES) - {"binary-interface", "clean-exit"}
+    assert all("binary-interface, counted there" in f.message for f in findings if f.not_run)
 
 
 @pytest.mark.slow
