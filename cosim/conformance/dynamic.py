@@ -354,7 +354,8 @@ class Target:
 
         start, stop, step = number("startTime") or 0.0, number("stopTime"), number("stepSize")
         self.tolerance = number("tolerance")
-        if stop is not None and stop > start:
+        self.stop_time = stop if stop is not None and stop > start else None  # for fmi2SetupExperiment
+        if self.stop_time is not None:
             span, spanned = stop - start, "the DefaultExperiment's span"
         else:
             span, spanned = DEFAULT_SPAN, f"{DEFAULT_SPAN:g} s: no DefaultExperiment stopTime"
@@ -476,12 +477,13 @@ def _at_step(plan: Plan, k: int) -> str:
 
 
 def _simulate(t: Target, inst: CheckedInstance, plan: Plan) -> RunOutcome:
-    """One run of `plan` on `inst` as a master makes it: setupExperiment (the DefaultExperiment's
-    tolerance, the plan's start and stop), initialization with the start inputs, the doSteps with the
-    inputs set before each, every Real, Integer and Boolean output read after initialization and each
-    step (Real ones checked finite, the independent variable against the communication point),
-    fmi2Terminate. Every status is checked; the instance is the caller's to free."""
-    out, at, tol = RunOutcome(plan), t.progress.at, t.tolerance
+    """One run of `plan` on `inst` as a master makes it: setupExperiment (the plan's start, the
+    DefaultExperiment's stop time and tolerance where it gives them), initialization with the start
+    inputs, the doSteps with the inputs set before each, every Real, Integer and Boolean output read
+    after initialization and each step (Real ones checked finite, the independent variable against the
+    communication point), fmi2Terminate. Every status is checked; the instance is the caller's to
+    free."""
+    out, at, tol, stop = RunOutcome(plan), t.progress.at, t.tolerance, t.stop_time
 
     def failed(function: str, status: int, when: str = "") -> RunOutcome:
         out.failed = (function, f"returned {status_name(status)}{when}{inst.detail()}")
@@ -502,29 +504,38 @@ def _simulate(t: Target, inst: CheckedInstance, plan: Plan) -> RunOutcome:
 
     def observe(k: int) -> bool:
         """Read the outputs after step k (0: initialization); False if a read failed."""
-        when = f"after the step to t = {plan.point(k):.9g} s (step {k} of {plan.steps}, h = {plan.h:g} s)" \
-            if k else f"after initialization (t = {plan.start:.9g} s)"
+        nonlocal clock
+
+        def when() -> str:
+            if not k:
+                return f"after initialization (t = {plan.start:.9g} s)"
+            return f"after the step to t = {plan.point(k):.9g} s (step {k} of {plan.steps}, h = {plan.h:g} s)"
+
         if outputs:
             if (status := inst.call("fmi2GetReal", *outputs)) > WARNING:
-                failed("fmi2GetReal", status, f" for the outputs {when}")
+                failed("fmi2GetReal", status, f" for the outputs {when()}")
                 return False
             if not out.non_finite:
                 for name, value in zip(t.real_output_names, outputs[2], strict=True):
                     if not math.isfinite(value):
-                        out.non_finite = f"{name} = {value} {when}"
+                        out.non_finite = f"{name} = {value} {when()}"
                         break
         for function, args in typed:
             if (status := inst.call(function, *args)) > WARNING:
-                failed(function, status, f" for the outputs {when}")
+                failed(function, status, f" for the outputs {when()}")
                 return False
-        if clock and not out.time_off and inst.call("fmi2GetReal", *clock) == OK:
+        if clock and not out.time_off:
+            if inst.call("fmi2GetReal", *clock) != OK:  # the FMU does not give its time: not checked
+                clock = None
+                return True
             value, point = clock[2][0], plan.point(k)
             if not abs(value - point) <= TIME_TOLERANCE * (1 + abs(point)):
-                out.time_off = f"{t.independent[0]} = {value:.17g} s {when}, not the communication point"
+                out.time_off = f"{t.independent[0]} = {value:.17g} s {when()}, not the communication point"
         return True
 
     for function, args in (
-        ("fmi2SetupExperiment", (int(tol is not None), tol or 0.0, plan.start, 1, plan.end)),
+        ("fmi2SetupExperiment", (int(tol is not None), tol or 0.0, plan.start, int(stop is not None),
+                                 stop or 0.0)),
         ("fmi2EnterInitializationMode", ()),
         ("fmi2SetReal", inputs),
         ("fmi2ExitInitializationMode", ()),
@@ -534,7 +545,7 @@ def _simulate(t: Target, inst: CheckedInstance, plan: Plan) -> RunOutcome:
         at(function)
         if (status := inst.call(function, *args)) > WARNING:
             out.init_failed = True
-            return failed(function, status, " (the inputs' start values)" * (function == "fmi2SetReal"))
+            return failed(function, status, " (the inputs)" * (function == "fmi2SetReal"))
         out.warnings += status == WARNING
     if not observe(0):
         return out
@@ -625,10 +636,12 @@ def step_lifecycle(t: Target, emit: Emit) -> None:
         if function:
             t.learn(RUN_FAILED, f"the run at the default step failed in lifecycle ({function}, "
                     "counted there)")
-        setup = f"tolerance {t.tolerance:g}, " if t.tolerance is not None else ""
+        setup = ", ".join((f"start {plan.start:g} s",
+                           f"stop {t.stop_time:g} s" if t.stop_time is not None else "no stop time",
+                           *([f"tolerance {t.tolerance:g}"] if t.tolerance is not None else [])))
         _report_run(
             t, emit, "lifecycle", out, "",
-            f"instantiate, setupExperiment ({setup}start {plan.start:g} s, stop {plan.end:g} s), "
+            f"instantiate, setupExperiment ({setup}), "
             "initialization, "
             f"{_describe(t, plan)} ({t.plan_note}), terminate, free",
         )

@@ -151,6 +151,7 @@ def test_the_original_runs_its_default_experiment_at_three_step_sizes(checked):
     assert {f.rule for f in findings} == set(RULES)
     assert [f for f in findings if not f.passed] == [], lines(f for f in findings if not f.passed)
     (lifecycle,) = by_rule(findings, "lifecycle")
+    assert lifecycle.message.startswith("instantiate, setupExperiment (start 0 s, stop 0.5 s), initial")
     assert "500 steps of 0.001 s over 0..0.5 s (the DefaultExperiment's span; h = the DefaultExperiment's " \
         "stepSize)" in lifecycle.message
     # 10 ms: 50 steps; 100 ms would be 5 steps, too few
