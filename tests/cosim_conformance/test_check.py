@@ -30,13 +30,12 @@ from cosim.junit import junit_xml
 OUR_FMUS = ("ClutchActuator", "TripleStepController", "PIDController")
 PYTHONFMU_LEAK = "no-leak"  # the known finding on our FMUs (see test_our_fmus_do_not_leak)
 OUR_WAIVERS = Path(__file__).resolve().parents[2] / "models" / "conformance-waivers.toml"
-# the warnings our FMUs have (none is an error): guid-checked, pythonfmu 0.7.0's fmi2Instantiate ignores
-# the GUID (until our FMUs compare it themselves); step-sizes, the controllers refuse a communication
-# step that spans a sample instant (sample_time = the 1 ms default step: 10 and 100 ms are refused)
+# the warnings our FMUs have (none is an error): step-sizes, the controllers refuse a communication step
+# that spans a sample instant (sample_time = the 1 ms default step: 10 and 100 ms are refused)
 KNOWN_WARNINGS = {
-    "ClutchActuator": {"guid-checked"},
-    "TripleStepController": {"guid-checked", "step-sizes"},
-    "PIDController": {"guid-checked", "step-sizes"},
+    "ClutchActuator": set(),
+    "TripleStepController": {"step-sizes"},
+    "PIDController": {"step-sizes"},
 }
 
 
@@ -116,6 +115,7 @@ def test_our_fmus_pass_every_rule_but_the_known_leak(checked, name):
     assert {f.rule for f in errors(findings)} <= {PYTHONFMU_LEAK}
     assert all(f.counts_as() == "warning" for f in failures(findings) if f.rule in KNOWN_WARNINGS[name])
     assert not [f for f in findings if f.not_run]
+    assert by_rule(findings, "guid-checked")[0].passed  # our FMUs refuse a wrong GUID
     for rule in ("lifecycle", "finite-outputs"):  # the default run: 1 s (no stopTime) of 1 ms steps
         default = by_rule(findings, rule)[0]
         assert default.passed and "1000 steps" in default.message, default.message
