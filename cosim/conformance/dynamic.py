@@ -583,11 +583,15 @@ def _report_run(t: Target, emit: Emit, rule: str, out: RunOutcome, element: str,
     `element` names the rule's findings ("": the failing call's name, as lifecycle's do)."""
     plan, problems = out.plan, []
     function, message = out.failed
+    # at a coarser step than the default, a refusal is a status 4.2.2 allows (the master may retry
+    # with another step size): info, shown; at the default step the run must go through
+    refused = rules.INFO if rule == "step-sizes" else ""
     if function:
-        problems.append((function, message if not element else f"{function} {message}", ""))
+        text = message if not element else f"{function} {message}"
+        problems.append((function, f"{text}: refused, as 4.2.2 allows" if refused else text, refused))
     if out.discard:
         problems.append(("fmi2DoStep", f"fmi2DoStep returned fmi2Discard {out.discard}: the run ends there",
-                         rules.WARNING))
+                         refused or rules.WARNING))
     if out.time_off:
         problems.append((f'ScalarVariable "{t.independent[0]}"', out.time_off, rules.WARNING))
     for name, text, severity in problems:

@@ -13,9 +13,10 @@ the standard's wording:
 
 A rule may give one finding a lower severity than its own when the standard's wording for that case
 is weaker (a dependency on a fixed parameter: harmless, a warning; a displayUnit the standard ignores:
-a warning). `policy` rules (the info ones and the robustness warnings) are errors under
-`--profile project`: what our own FMUs must pass. docs/conformance.md sets the rules beside fmpy's
-validator and the FMI Compliance Checker.
+a warning; a step size the FMU refuses with a status, as 4.2.2 allows: info, a fact to see).
+`policy` rules (the info ones and the robustness warnings) are errors under `--profile project`: what
+our own FMUs must pass. docs/conformance.md sets the rules beside fmpy's validator and the FMI
+Compliance Checker.
 """
 
 from __future__ import annotations
@@ -192,12 +193,14 @@ _ALL = (
           "whole step: the slave integrates to tc + h (4.2.2), fmi2Discard means it managed only part. "
           "A crash, a hang or a worse status fails.",
           "fix the call the message names, at the time it gives"),
-    _rule("step-sizes", "dynamic", WARNING, "4.2.2 (fmi2DoStep), 2.2.5 (stepSize)",
-          "the same run at coarser communication step sizes (multiples of the default) succeeds",
-          "DefaultExperiment/stepSize is only the preferred communication step (2.2.5); 4.2.2 asks the "
-          "slave to reach tc + h for any h > 0 and lets it return fmi2Discard when it manages part "
-          "only. So the same run at coarser steps should succeed; a failure is a warning.",
-          "support larger communication steps (sub-step internally)"),
+    _rule("step-sizes", "dynamic", ERROR, "4.2.2 (fmi2DoStep), 2.2.5 (stepSize)",
+          "the same run at coarser communication step sizes (multiples of the default): no crash or hang",
+          "DefaultExperiment/stepSize is only the preferred communication step (2.2.5); the master "
+          "defines the communication points and the slave integrates exactly to tc + h, or returns "
+          "fmi2Discard (a part done) or fmi2Error (not done: the master may retry with another step "
+          "size) (4.2.2). A refused size is such a status: info, shown; a crash or hang is no status: "
+          "an error.",
+          "return fmi2Error (with a message) for a step size the FMU cannot take, never crash"),
     _rule("finite-outputs", "dynamic", ERROR, "2.2.3 (min, max), 2.2.7",
           "every Real output is finite after every step of every run",
           "A Real's value lies within min..max, which default to the most negative and the most "

@@ -274,13 +274,14 @@ def test_closed_loop_equals_the_python_pid_fmu(fmu_dir, fmu, tmp_path):
 
 # -- conformance -----------------------------------------------------------------------------------------
 def test_clutch_fmu_check_passes(fmu):
-    """Every rule passes but step-sizes, a warning: the controller refuses a communication step that
-    spans a sample instant (10 and 100 times its 1 ms default step)."""
+    """Every rule passes but step-sizes, info: the controller refuses (fmi2Error, as FMI 2.0 4.2.2
+    allows) a communication step that spans a sample instant (10 and 100 times its 1 ms default step)."""
     from cosim.conformance.check import check_fmu, failures
 
     failed = failures(check_fmu(fmu))
-    assert [(f.rule, f.counts_as()) for f in failed] == [("step-sizes", "warning")] * 2
-    assert all("spans the sample instant" in f.message for f in failed)
+    assert [(f.rule, f.counts_as()) for f in failed] == [("step-sizes", "info")] * 2
+    assert all("spans the sample instant" in f.message and "refused, as 4.2.2 allows" in f.message
+               for f in failed)
 
 
 def test_the_c_and_the_python_pid_describe_each_gain_alike():

@@ -30,9 +30,9 @@ from cosim.junit import junit_xml
 OUR_FMUS = ("ClutchActuator", "TripleStepController", "PIDController")
 PYTHONFMU_LEAK = "no-leak"  # the known finding on our FMUs (see test_our_fmus_do_not_leak)
 OUR_WAIVERS = Path(__file__).resolve().parents[2] / "models" / "conformance-waivers.toml"
-# the warnings our FMUs have (none is an error): step-sizes, the controllers refuse a communication step
-# that spans a sample instant (sample_time = the 1 ms default step: 10 and 100 ms are refused)
-KNOWN_WARNINGS = {
+# what our FMUs fail without an error (info): step-sizes, the controllers refuse (fmi2Error, as FMI 2.0
+# 4.2.2 allows) a communication step that spans a sample instant (10 and 100 ms: their sample is 1 ms)
+KNOWN_INFO = {
     "ClutchActuator": set(),
     "TripleStepController": {"step-sizes"},
     "PIDController": {"step-sizes"},
@@ -110,10 +110,10 @@ def by_rule(findings, rule):
 def test_our_fmus_pass_every_rule_but_the_known_leak(checked, name):
     findings = checked[name]
     assert {f.rule for f in findings} == set(RULES)  # every rule was checked and reported
-    assert set(failed(findings)) <= {PYTHONFMU_LEAK} | KNOWN_WARNINGS[name], "\n".join(
+    assert set(failed(findings)) <= {PYTHONFMU_LEAK} | KNOWN_INFO[name], "\n".join(
         f.line() for f in failures(findings))
     assert {f.rule for f in errors(findings)} <= {PYTHONFMU_LEAK}
-    assert all(f.counts_as() == "warning" for f in failures(findings) if f.rule in KNOWN_WARNINGS[name])
+    assert all(f.counts_as() == "info" for f in failures(findings) if f.rule in KNOWN_INFO[name])
     assert not [f for f in findings if f.not_run]
     assert by_rule(findings, "guid-checked")[0].passed  # our FMUs refuse a wrong GUID
     for rule in ("lifecycle", "finite-outputs"):  # the default run: 1 s (no stopTime) of 1 ms steps
@@ -382,7 +382,7 @@ def test_the_waiver_covers_exactly_pythonfmus_leak(checked, name):
     """Waived: the one failure, within its bound; the measured leak is one Python object per instance
     (the MRO list pythonfmu's loader keeps) and a few KiB; nothing else grows."""
     findings = apply_waivers(checked[name], load_waivers(OUR_WAIVERS))
-    assert [f for f in failures(findings) if f.rule not in KNOWN_WARNINGS[name]] == []
+    assert [f for f in failures(findings) if f.rule not in KNOWN_INFO[name]] == []
     (leak,) = [f for f in findings if f.waiver]
     assert leak.rule == "no-leak" and leak.passed and "pythonfmu 0.7.0" in leak.waiver
     values = dict(leak.values)

@@ -243,8 +243,8 @@ def test_a_discarded_step_is_a_warning_naming_the_time_and_ends_the_run(checked)
     finite = by_rule(findings, "finite-outputs")[0]
     assert finite.passed, finite.message
     assert re.search(r"each of the 30[01] steps \(the run ended at step 30[12]: lifecycle\)", finite.message)
-    (coarse,) = by_rule(findings, "step-sizes")  # the 10 ms run is discarded too: its own warning
-    assert coarse.counts_as() == "warning" and "fmi2Discard at t = 0.31 s (step 32 of 50" in coarse.message
+    (coarse,) = by_rule(findings, "step-sizes")  # the 10 ms run is discarded too: a status, info there
+    assert coarse.counts_as() == "info" and "fmi2Discard at t = 0.31 s (step 32 of 50" in coarse.message
 
 
 @pytest.mark.slow
