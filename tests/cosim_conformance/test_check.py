@@ -337,10 +337,11 @@ def test_entry_module_does_not_grow_sys_path(checked):
 
 @pytest.mark.slow
 def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys, monkeypatch):
-    """What CI runs: `clutch-fmu check` (default: every FMU in fmus/) with JUnit on all six FMUs we
-    build. Every rule passes; pythonfmu's own per-instance leak is WAIVED on the three Python FMUs by
-    models/conformance-waivers.toml (printed, a skipped JUnit case), the C FMUs need no waiver; with
-    --no-waivers it fails, and only it."""
+    """What CI runs: `clutch-fmu check --profile project` (default: every FMU in fmus/; our policy
+    rules are errors) with JUnit on all six FMUs we build. No error; pythonfmu's own per-instance leak
+    is WAIVED on the three Python FMUs by models/conformance-waivers.toml (printed, a skipped JUnit
+    case), the C FMUs need no waiver; the controllers' refused coarse steps are info; with --no-waivers
+    it fails, and only by the leak."""
     from xml.etree import ElementTree as ET
 
     from clutch_fmu import cli
@@ -354,9 +355,13 @@ def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys, monkeyp
     for name in names:
         (tmp_path / "fmus" / f"{name}.fmu").symlink_to(fmu_dir / f"{name}.fmu")
     junit = tmp_path / "check.xml"
-    status = cli.main(["check", "--junit", str(junit)])
+    status = cli.main(["check", "--profile", "project", "--junit", str(junit)])
     out = capsys.readouterr().out
-    assert status == 0 and ": ERROR" not in out
+    assert status == 0 and ": ERROR" not in out and ": WARNING" not in out
+    infos = [line for line in out.splitlines() if ": INFO:" in line]
+    assert {line.split(".fmu:")[0].split("/")[-1] for line in infos} == {
+        "TripleStepController", "PIDController", "PIDControllerC"}
+    assert all(": step-sizes: INFO:" in line and "spans the sample instant" in line for line in infos)
     table = out.split("\n\n")[-1]
     assert all(re.search(rf"fmus/{name}\.fmu\s+{len(RULES)}\s+", table) for name in names), table
     waived = [line for line in out.splitlines() if ": WAIVED:" in line]
@@ -370,7 +375,7 @@ def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys, monkeyp
     assert len(skipped) == len(OUR_FMUS) and all("no-leak" in name for name in skipped), skipped
 
     fmu = str(fmu_dir / "ClutchActuator.fmu")
-    status = cli.main(["check", fmu, "--no-waivers", "--failures-only"])
+    status = cli.main(["check", fmu, "--profile", "project", "--no-waivers", "--failures-only"])
     failed = [line for line in capsys.readouterr().out.splitlines() if ": ERROR" in line]
     assert status == 1 and len(failed) == 1 and ": no-leak: ERROR:" in failed[0]
 
