@@ -102,6 +102,16 @@ _ALL = (
           "linux64 is one of the standard platform folders, not a required one. The dynamic rules run "
           "the linux64 shared library named after modelIdentifier, the only kind this machine loads.",
           "also build the FMU for linux64", policy=True),
+    _rule("unique-names", "static", ERROR, "2.2.7 (ScalarVariable name)",
+          "no two ScalarVariables have the same name",
+          "The name of a variable is its full, unique name: every variable of an FMU is identified by it "
+          "(or by its index).",
+          "rename one of the variables"),
+    _rule("independent-variable", "static", ERROR, "2.2.7 (causality, independent)",
+          "at most one independent variable, a Real",
+          "At most one variable of an FMU can be independent (usually time); one that is must be a Real "
+          "(without a start, which start-values checks).",
+          "keep one independent variable, of type Real"),
     _rule("unique-value-references", "static", ERROR, "2.2.7 (valueReference; alias variables)",
           "one value per reference and base type, except alias sets the alias rules allow",
           "A valueReference identifies one value per base type (Real, Integer/Enumeration, Boolean, "

@@ -295,6 +295,30 @@ def binary_problems(md: Description, path: Path) -> Problems:
 
 
 # -- rules on ModelVariables -------------------------------------------------------------------------
+def name_problems(md: Description) -> Problems:
+    """FMI 2.0 2.2.7 (name): every variable is uniquely identified by its name."""
+    first: dict[str, Variable] = {}
+    problems: Problems = []
+    for v in md.variables:
+        if v.name in first:
+            problems.append((v.label, f"the name is also that of ScalarVariable {first[v.name].index}"
+                             f"{_at_line(first[v.name].line)}: names must be unique{_at_line(v.line)}"))
+        else:
+            first[v.name] = v
+    return problems
+
+
+def independent_problems(md: Description) -> Problems:
+    """FMI 2.0 2.2.7 (causality independent): at most one independent variable, and it is a Real (its
+    start and variability are the rules start-values' and causality-variability-initial's)."""
+    independent = [v for v in md.variables if v.causality == "independent"]
+    problems: Problems = [(v.label, f"a second independent variable (the first: \"{independent[0].name}\"): "
+                           f"at most one is allowed{_at_line(v.line)}") for v in independent[1:]]
+    problems += [(v.label, f"the independent variable is a {v.type}, not a Real{_at_line(v.line)}")
+                 for v in independent if v.type not in (None, "Real")]
+    return problems
+
+
 def _unit_of(md: Description, v: Variable) -> str | None:
     return _declared(md, v, "unit") if v.type == "Real" else None
 
@@ -631,6 +655,8 @@ def capability_problems(md: Description) -> Problems:
 DESCRIPTION_RULES = {
     "fmi2-cosimulation": ("fmiModelDescription", cosimulation_problems),
     "linux64-binary": ("binaries/linux64", binary_problems),
+    "unique-names": ("ModelVariables", lambda md, _: name_problems(md)),
+    "independent-variable": ("ModelVariables", lambda md, _: independent_problems(md)),
     "unique-value-references": ("ModelVariables", lambda md, _: value_reference_problems(md)),
     "causality-variability-initial": ("ModelVariables", lambda md, _: combination_problems(md)),
     "start-values": ("ModelVariables", lambda md, _: start_problems(md)),

@@ -23,6 +23,7 @@ from cosim.conformance.check import (
     run_check,
 )
 from cosim.conformance.findings import RULES, errors
+from cosim.conformance.static import STATIC_RULES
 from cosim.conformance.waivers import WaiverError, apply_waivers, load_waivers
 from cosim.fmi import fmilog
 from cosim.junit import junit_xml
@@ -298,10 +299,11 @@ def test_the_command_prints_findings_and_a_table_and_fails_on_a_finding(
     assert f"{c_fmus['ActuatorMM']}: UnitDefinitions: unit-defined: ok" in out
     table = out.split("\n\n")[-1]
     # rules, passed, errors, warnings, info, not run, waived, result
-    assert re.search(rf"{re.escape(str(broken))}\s+16\s+14\s+1\s+0\s+1\s+0\s+0\s+FAIL", table)
-    assert re.search(rf"{re.escape(str(c_fmus['ActuatorMM']))}\s+16\s+16(\s+0){{5}}\s+pass", table)
+    n = len(STATIC_RULES)
+    assert re.search(rf"{re.escape(str(broken))}\s+{n}\s+{n - 2}\s+1\s+0\s+1\s+0\s+0\s+FAIL", table)
+    assert re.search(rf"{re.escape(str(c_fmus['ActuatorMM']))}\s+{n}\s+{n}(\s+0){{5}}\s+pass", table)
     suites = ElementTree.parse(report).getroot().findall("testsuite")
-    assert [(s.get("tests"), s.get("failures")) for s in suites] == [("16", "0"), ("16", "1")]
+    assert [(s.get("tests"), s.get("failures")) for s in suites] == [(str(n), "0"), (str(n), "1")]
     (case,) = [c for c in suites[1].iter("testcase") if c.find("failure") is not None]
     properties = {p.get("name"): p.get("value") for p in case.iter("property")}
     assert case.get("name") == "unit-defined" and properties["severity"] == "error"

@@ -13,6 +13,7 @@ from fmu_edit import edited_copy
 from cosim.conformance.check import add_check_arguments, run_check
 from cosim.conformance.dynamic import DYNAMIC_RULES
 from cosim.conformance.rules import RULES
+from cosim.conformance.static import STATIC_RULES
 
 # the ClutchActuator's `current` output (index 5) made to depend on a fixed parameter (index 14): a
 # warning of dependencies-valid (FMI 2.0 2.2.8 does not show parameters; harmless)
@@ -52,21 +53,22 @@ def test_json_lists_each_finding_with_rule_clause_severity_and_status(parser, wa
     report = json.loads(capsys.readouterr().out)
     assert report["profile"] == "fmi" and report["strict"] is False
     assert report["fmus"] == [{"fmu": str(warned), "result": "pass", "rules": {
-        "ok": 15, "error": 0, "warning": 1, "info": 0, "not run": 0, "waived": 0}}]
+        "ok": len(STATIC_RULES) - 1, "error": 0, "warning": 1, "info": 0, "not run": 0, "waived": 0}}]
     (warning,) = [f for f in report["findings"] if f["status"] != "passed"]
     assert warning["rule"] == "dependencies-valid" and warning["severity"] == "warning"
     assert warning["clause"] == RULES["dependencies-valid"].citation
     assert warning["element"] == "ModelStructure/Outputs/Unknown[index=7]"
     assert "harmless" in warning["message"]
     passed = [f for f in report["findings"] if f["status"] == "passed"]
-    assert {f["severity"] for f in passed} <= {"error", "warning", "info"} and len(passed) == 15
+    assert {f["severity"] for f in passed} <= {"error", "warning", "info"}
+    assert len(passed) == len(STATIC_RULES) - 1
 
 
 def test_junit_on_stdout_is_a_testcase_per_rule_with_its_severity_and_clause(parser, warned, capsys):
     assert run_check(parser.parse_args([str(warned), "--static-only", "--format", "junit", "--strict"])) == 1
     root = ElementTree.fromstring(capsys.readouterr().out.encode())
     cases = list(root.iter("testcase"))
-    assert len(cases) == 16 and len({c.get("name") for c in cases}) == 16  # one per rule
+    assert len(cases) == len({c.get("name") for c in cases}) == len(STATIC_RULES)  # one per rule
     (failed,) = [c for c in cases if c.find("failure") is not None]
     properties = {p.get("name"): p.get("value") for p in failed.iter("property")}
     assert failed.get("name") == "dependencies-valid" and failed.get("classname") == "Warned"

@@ -123,3 +123,17 @@ def test_a_display_unit_its_unit_lacks_is_ignored_a_warning_and_one_without_unit
     orphan = sv("x", 1, "output", body='<Real displayUnit="mm"/>')
     (problem,) = unit_definition_problems(read_description(description(orphan)))
     assert len(problem) == 2 and 'displayUnit "mm" without a unit' in problem[1]
+
+
+def test_names_are_unique_and_the_independent_variable_is_one_real():
+    from cosim.conformance.static import independent_problems, name_problems
+
+    twice = sv("x", 1, "output") + sv("y", 2) + sv("x", 3)
+    ((element, message),) = name_problems(read_description(description(twice)))
+    assert element == 'ScalarVariable "x"' and "also that of ScalarVariable 1" in message
+    assert name_problems(read_description(description(OUTPUTS))) == []
+    two_clocks = sv("time", 0, "independent") + sv("t2", 1, "independent", body="<Integer/>")
+    problems = independent_problems(read_description(description(two_clocks)))
+    assert [p[0] for p in problems] == ['ScalarVariable "t2"'] * 2
+    assert "a second independent variable" in problems[0][1] and "is a Integer, not a Real" in problems[1][1]
+    assert independent_problems(read_description(description(OUTPUTS))) == []
