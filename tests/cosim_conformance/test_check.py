@@ -22,7 +22,8 @@ from cosim.conformance.check import (
     junit_cases,
     run_check,
 )
-from cosim.conformance.findings import RULES
+from cosim.conformance.findings import RULES, errors
+from cosim.conformance.static import STATIC_RULES
 from cosim.conformance.waivers import WaiverError, apply_waivers, load_waivers
 from cosim.fmi import fmilog
 from cosim.junit import junit_xml
@@ -30,6 +31,13 @@ from cosim.junit import junit_xml
 OUR_FMUS = ("ClutchActuator", "TripleStepController", "PIDController")
 PYTHONFMU_LEAK = "no-leak"  # the known finding on our FMUs (see test_our_fmus_do_not_leak)
 OUR_WAIVERS = Path(__file__).resolve().parents[2] / "models" / "conformance-waivers.toml"
+# what our FMUs fail without an error (info): step-sizes, the controllers refuse (fmi2Error, as FMI 2.0
+# 4.2.2 allows) a communication step that spans a sample instant (10 and 100 ms: their sample is 1 ms)
+KNOWN_INFO = {
+    "ClutchActuator": set(),
+    "TripleStepController": {"step-sizes"},
+    "PIDController": {"step-sizes"},
+}
 
 
 DO_STEP_END = "    comp->time = currentCommunicationPoint + communicationStepSize;\n    return fmi2OK;"
@@ -103,7 +111,15 @@ def by_rule(findings, rule):
 def test_our_fmus_pass_every_rule_but_the_known_leak(checked, name):
     findings = checked[name]
     assert {f.rule for f in findings} == set(RULES)  # every rule was checked and reported
-    assert set(failed(findings)) <= {PYTHONFMU_LEAK}, "\n".join(f.line() for f in failures(findings))
+    assert set(failed(findings)) <= {PYTHONFMU_LEAK} | KNOWN_INFO[name], "\n".join(
+        f.line() for f in failures(findings))
+    assert {f.rule for f in errors(findings)} <= {PYTHONFMU_LEAK}
+    assert all(f.counts_as() == "info" for f in failures(findings) if f.rule in KNOWN_INFO[name])
+    assert not [f for f in findings if f.not_run]
+    assert by_rule(findings, "guid-checked")[0].passed  # our FMUs refuse a wrong GUID
+    for rule in ("lifecycle", "finite-outputs"):  # the default run: 1 s (no stopTime) of 1 ms steps
+        default = by_rule(findings, rule)[0]
+        assert default.passed and "1000 steps" in default.message, default.message
     identity = by_rule(findings, "fmu-state-identity")[0]
     assert identity.passed and "identical bit for bit" in identity.message and "weak" not in identity.message
     assert "identical bit for bit" in by_rule(findings, "fmu-state-serialize")[0].message
@@ -141,7 +157,9 @@ def test_an_error_in_do_step_is_a_lifecycle_finding(checked):
     findings = checked["ActuatorMMStepError"]
     assert failed(findings) == {"lifecycle": ["fmi2DoStep"]}
     (lifecycle,) = by_rule(findings, "lifecycle")
-    assert lifecycle.message.startswith("returned fmi2Error at t = 0 s (step 1 of 10")
+    assert lifecycle.message.startswith("returned fmi2Error at t = 0 s (step 1 of 500, h = 0.001 s)")
+    # the coarser runs are not run: the failure is counted once, in lifecycle
+    assert [f.not_run for f in by_rule(findings, "step-sizes")] == [True]
 
 
 @pytest.mark.slow
@@ -154,14 +172,18 @@ def test_a_crash_fails_its_rule_and_the_other_rules_still_run(checked):
 
 
 @pytest.mark.slow
-def test_a_refused_initialization_fails_lifecycle_and_the_rules_that_need_it(checked):
+def test_a_refused_initialization_fails_lifecycle_and_the_rules_that_need_it_are_not_run(checked):
     findings = checked["ActuatorMMInitError"]
     needs_init = ("invalid-vr-getReal", "invalid-vr-setReal", "invalid-step-size")
-    assert failed(findings) == {rule: ["fmi2ExitInitializationMode"] for rule in ("lifecycle", *needs_init)}
+    assert failed(findings) == {"lifecycle": ["fmi2ExitInitializationMode"]}  # counted once
     for rule in needs_init:
-        assert by_rule(findings, rule)[0].message == (
-            "not checked: fmi2ExitInitializationMode returned fmi2Error "
-            "(FMU log: [fmi2Error] fmi2ExitInitializationMode: refused on purpose)")
+        (finding,) = by_rule(findings, rule)
+        assert finding.not_run and finding.counts_as() == "not run" and finding.message == (
+            "not run: fmi2ExitInitializationMode returned fmi2Error "
+            "(FMU log: [fmi2Error] fmi2ExitInitializationMode: refused on purpose); as in lifecycle "
+            "(counted there)")
+    for rule in ("finite-outputs", "step-sizes"):  # the runs' other rules: not run either
+        assert all(f.not_run for f in by_rule(findings, rule))
     assert by_rule(findings, "wrong-state-doStep")[0].passed  # needs no initialization
 
 
@@ -277,10 +299,11 @@ def test_the_command_prints_findings_and_a_table_and_fails_on_a_finding(
     assert f"{c_fmus['ActuatorMM']}: UnitDefinitions: unit-defined: ok" in out
     table = out.split("\n\n")[-1]
     # rules, passed, errors, warnings, info, not run, waived, result
-    assert re.search(rf"{re.escape(str(broken))}\s+16\s+14\s+1\s+0\s+1\s+0\s+0\s+FAIL", table)
-    assert re.search(rf"{re.escape(str(c_fmus['ActuatorMM']))}\s+16\s+16(\s+0){{5}}\s+pass", table)
+    n = len(STATIC_RULES)
+    assert re.search(rf"{re.escape(str(broken))}\s+{n}\s+{n - 2}\s+1\s+0\s+1\s+0\s+0\s+FAIL", table)
+    assert re.search(rf"{re.escape(str(c_fmus['ActuatorMM']))}\s+{n}\s+{n}(\s+0){{5}}\s+pass", table)
     suites = ElementTree.parse(report).getroot().findall("testsuite")
-    assert [(s.get("tests"), s.get("failures")) for s in suites] == [("16", "0"), ("16", "1")]
+    assert [(s.get("tests"), s.get("failures")) for s in suites] == [(str(n), "0"), (str(n), "1")]
     (case,) = [c for c in suites[1].iter("testcase") if c.find("failure") is not None]
     properties = {p.get("name"): p.get("value") for p in case.iter("property")}
     assert case.get("name") == "unit-defined" and properties["severity"] == "error"
@@ -300,8 +323,10 @@ def test_junit_lists_every_finding(checked):
     findings = checked["ActuatorMMStepError"]
     root = ElementTree.fromstring(junit_xml(JUNIT_NAME, junit_cases(findings)))
     cases = root.findall("testsuite/testcase")
-    assert len(cases) == len(findings)
-    assert [c.get("name") for c in cases if c.find("failure") is not None] == ["lifecycle [fmi2DoStep]"]
+    assert len(cases) == len({f.rule for f in findings})  # a case per rule
+    assert [c.get("name") for c in cases if c.find("failure") is not None] == ["lifecycle"]
+    # the coarser runs were not run (the failure is lifecycle's): skipped, not failed
+    assert "step-sizes" in [c.get("name") for c in cases if c.find("skipped") is not None]
 
 
 @pytest.mark.slow
@@ -314,10 +339,11 @@ def test_entry_module_does_not_grow_sys_path(checked):
 
 @pytest.mark.slow
 def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys, monkeypatch):
-    """What CI runs: `clutch-fmu check` (default: every FMU in fmus/) with JUnit on all six FMUs we
-    build. Every rule passes; pythonfmu's own per-instance leak is WAIVED on the three Python FMUs by
-    models/conformance-waivers.toml (printed, a skipped JUnit case), the C FMUs need no waiver; with
-    --no-waivers it fails, and only it."""
+    """What CI runs: `clutch-fmu check --profile project` (default: every FMU in fmus/; our policy
+    rules are errors) with JUnit on all six FMUs we build. No error; pythonfmu's own per-instance leak
+    is WAIVED on the three Python FMUs by models/conformance-waivers.toml (printed, a skipped JUnit
+    case), the C FMUs need no waiver; the controllers' refused coarse steps are info; with --no-waivers
+    it fails, and only by the leak."""
     from xml.etree import ElementTree as ET
 
     from clutch_fmu import cli
@@ -331,25 +357,29 @@ def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys, monkeyp
     for name in names:
         (tmp_path / "fmus" / f"{name}.fmu").symlink_to(fmu_dir / f"{name}.fmu")
     junit = tmp_path / "check.xml"
-    status = cli.main(["check", "--junit", str(junit)])
+    status = cli.main(["check", "--profile", "project", "--junit", str(junit)])
     out = capsys.readouterr().out
-    assert status == 0 and ": FAILED" not in out
+    assert status == 0 and ": ERROR" not in out and ": WARNING" not in out
+    infos = [line for line in out.splitlines() if ": INFO:" in line]
+    assert {line.split(".fmu:")[0].split("/")[-1] for line in infos} == {
+        "TripleStepController", "PIDController", "PIDControllerC"}
+    assert all(": step-sizes: INFO:" in line and "spans the sample instant" in line for line in infos)
     table = out.split("\n\n")[-1]
-    assert all(re.search(rf"fmus/{name}\.fmu\s+26\s+", table) for name in names), table
+    assert all(re.search(rf"fmus/{name}\.fmu\s+{len(RULES)}\s+", table) for name in names), table
     waived = [line for line in out.splitlines() if ": WAIVED:" in line]
     assert len(waived) == len(OUR_FMUS) and all(": no-leak: WAIVED:" in line for line in waived)
     assert {line.split(".fmu:")[0].split("/")[-1] for line in waived} == set(OUR_FMUS)
     assert all("pythonfmu 0.7.0" in line and "conformance-waivers.toml: waiver 1]" in line for line in waived)
     cases = list(ET.parse(junit).getroot().iter("testcase"))
-    assert len(cases) >= 26 * len(names)
+    assert len(cases) == len(RULES) * len(names)
     assert not [case for case in cases if case.find("failure") is not None]
     skipped = [case.get("name") for case in cases if case.find("skipped") is not None]
     assert len(skipped) == len(OUR_FMUS) and all("no-leak" in name for name in skipped), skipped
 
     fmu = str(fmu_dir / "ClutchActuator.fmu")
-    status = cli.main(["check", fmu, "--no-waivers", "--failures-only"])
-    failed = [line for line in capsys.readouterr().out.splitlines() if ": FAILED" in line]
-    assert status == 1 and len(failed) == 1 and ": no-leak: FAILED:" in failed[0]
+    status = cli.main(["check", fmu, "--profile", "project", "--no-waivers", "--failures-only"])
+    failed = [line for line in capsys.readouterr().out.splitlines() if ": ERROR" in line]
+    assert status == 1 and len(failed) == 1 and ": no-leak: ERROR:" in failed[0]
 
 
 # -- waivers ------------------------------------------------------------------------------------------
@@ -359,7 +389,7 @@ def test_the_waiver_covers_exactly_pythonfmus_leak(checked, name):
     """Waived: the one failure, within its bound; the measured leak is one Python object per instance
     (the MRO list pythonfmu's loader keeps) and a few KiB; nothing else grows."""
     findings = apply_waivers(checked[name], load_waivers(OUR_WAIVERS))
-    assert failures(findings) == []
+    assert [f for f in failures(findings) if f.rule not in KNOWN_INFO[name]] == []
     (leak,) = [f for f in findings if f.waiver]
     assert leak.rule == "no-leak" and leak.passed and "pythonfmu 0.7.0" in leak.waiver
     values = dict(leak.values)
