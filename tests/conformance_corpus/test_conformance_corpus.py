@@ -21,18 +21,8 @@ from cosim.conformance.findings import errors, failures
 from cosim.conformance.rules import RULES
 
 # What the checker of this branch gets wrong, by case: these expectations fail until the checker is
-# rewired (issue 16); strict, so each one turns red the day the checker passes it, to be removed here.
-CASCADE = ("after fmi2Instantiate fails (a licence limit), the dynamic rules that need an instance are "
-           "failed ('not checked') instead of not run (issue 16 item 3)")
-LONG_RUN = "the dynamic run is 10 steps of the default step, not the DefaultExperiment (issue 16 item 4)"
-PENDING = {
-    "GuidNotChecked": "no rule guid-checked yet",
-    "FailsAfterHalfSecond": LONG_RUN,
-    "CrashAfter50ms": LONG_RUN,
-    "NaNAfterHalfSecond": LONG_RUN + "; no rule finite-outputs yet",
-    "OnlyDefaultStep": "no rule step-sizes yet",
-    "LicenceLimit50": CASCADE,
-}
+# fixed; strict, so each one turns red the day the checker passes it, to be removed here.
+PENDING: dict[str, str] = {}
 
 
 def cases(names: list[str], rule_tests: bool = True) -> list:
