@@ -8,7 +8,10 @@ corpus is made of working FMUs, not of descriptions only.
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -218,3 +221,23 @@ def test_under_the_project_profile_a_real_without_unit_is_an_error(checked):
     """The unitless Reals of the Reference FMUs are info by the standard and errors by our own policy."""
     assert errors(checked["Dahlquist"]) == []
     assert {f.rule for f in errors(checked["Dahlquist"], "project")} == {"real-unit-declared"}
+
+
+@pytest.mark.slow
+def test_the_command_passes_the_well_made_corpus_as_ci_runs_it(conformance_corpus):
+    """`python -m cosim.conformance.check --format json`: exit 0 on the well-made FMUs (the default
+    profile), 1 with --strict (Feedthrough's warning) and 1 with --profile project (Reals without units)."""
+    paths = [str(conformance_corpus[c.name]) for c in GOOD]
+
+    def check(*options: str) -> tuple[int, dict[str, str]]:
+        command = [sys.executable, "-m", "cosim.conformance.check", "--format", "json", "--jobs", "2"]
+        done = subprocess.run([*command, *options, *paths], capture_output=True, text=True, timeout=600)
+        report = json.loads(done.stdout)
+        return done.returncode, {Path(f["fmu"]).stem: f["result"] for f in report["fmus"]}
+
+    status, results = check()
+    assert status == 0 and set(results.values()) == {"pass"}, results
+    status, results = check("--strict")
+    assert status == 1 and {n for n, r in results.items() if r != "pass"} == {"Feedthrough"}, results
+    status, results = check("--profile", "project")
+    assert status == 1 and "pass" not in results.values(), results
