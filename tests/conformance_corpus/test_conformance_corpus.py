@@ -28,10 +28,10 @@ from cosim.conformance.rules import RULES
 PENDING: dict[str, str] = {}
 
 
-def cases(names: list[str], rule_tests: bool = True) -> list:
+def cases(names: list[str]) -> list:
     """The case names as parameters, those of PENDING marked as strict expected failures."""
-    return [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=PENDING[n]))
-            if rule_tests and n in PENDING else n for n in names]
+    return [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=PENDING[n])) if n in PENDING else n
+            for n in names]
 
 
 @pytest.fixture(scope="module")
@@ -59,6 +59,9 @@ def report(findings) -> str:
 @pytest.mark.parametrize("name", cases([c.name for c in GOOD]))
 def test_well_made_fmus_get_no_error(checked, name):
     assert errors(checked[name]) == [], report(checked[name])
+    # and every rule ran on them: none was left out or not run
+    assert {f.rule for f in checked[name]} == {rule for rule, r in RULES.items() if r.kind != "option"}
+    assert [f.line() for f in checked[name] if f.not_run] == []
 
 
 @pytest.mark.slow
