@@ -39,3 +39,15 @@ def instantiate_with(fmu: Path, guid: str, unzip_dir: Path) -> tuple[bool, list[
         slave.freeInstance()
         release(key)
     return True, messages
+
+
+def assert_guid_checked(fmu: Path, tmp_path: Path, refusal: str) -> None:
+    """`fmu` refuses WRONG_GUID with exactly one fmi2Error logged, `refusal` (with {wrong} and {guid}
+    for the two GUIDs), and runs with its own GUID without an error."""
+    guid = read_model_description(str(fmu)).guid
+    made, messages = instantiate_with(fmu, WRONG_GUID, tmp_path / "wrong")
+    assert not made
+    assert [(status, category) for status, category, _ in messages] == [(3, "logStatusError")]  # fmi2Error
+    assert messages[0][2] == refusal.format(wrong=WRONG_GUID, guid=guid)
+    made, messages = instantiate_with(fmu, guid, tmp_path / "right")
+    assert made and not [m for m in messages if m[0] >= 3]
