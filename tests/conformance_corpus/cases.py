@@ -139,7 +139,15 @@ ONCE_PER_PROCESS = Case(
      cfmu("    free(c->name);\n    free(c);\n}\n",
           "    free(c->name);\n    free(c);\n    live_instances--;\n}\n")),
 )
-GOOD = (*GOOD, ONCE_PER_PROCESS)
+# the Reference FMUs up to v0.0.14 declare ISO-8859-1 over pure ASCII (bytes that are UTF-8 anyway)
+LATIN1_DECLARED = Case(
+    "DahlquistLatin1", "reference_dahlquist", "Modelica Reference FMUs (up to v0.0.14)",
+    f"{REF}: Dahlquist/FMI2.xml (commit 00bd2dd)",
+    'encoding="ISO-8859-1" declared over ASCII bytes: not the UTF-8 declaration 2.2 asks for, but read '
+    "the same (a warning)", {**MODEL_FINDINGS["reference_dahlquist"], "utf8-encoding": WARNING},
+    (xml('<?xml version="1.0" encoding="UTF-8"?>', '<?xml version="1.0" encoding="ISO-8859-1"?>'),),
+)
+GOOD = (*GOOD, ONCE_PER_PROCESS, LATIN1_DECLARED)
 
 DEFECTS = (
     # -- the real defects issue 16 found in third-party FMUs ------------------------------------------------

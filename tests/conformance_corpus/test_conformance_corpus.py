@@ -229,7 +229,8 @@ def test_under_the_project_profile_a_real_without_unit_is_an_error(checked):
 @pytest.mark.slow
 def test_the_command_passes_the_well_made_corpus_as_ci_runs_it(conformance_corpus):
     """`python -m cosim.conformance.check --format json`: exit 0 on the well-made FMUs (the default
-    profile), 1 with --strict (Feedthrough's warning) and 1 with --profile project (Reals without units)."""
+    profile), 1 with --strict (the FMUs with a warning) and 1 with --profile project (Reals without
+    units)."""
     paths = [str(conformance_corpus[c.name]) for c in GOOD]
 
     def check(*options: str) -> tuple[int, dict[str, str]]:
@@ -241,6 +242,7 @@ def test_the_command_passes_the_well_made_corpus_as_ci_runs_it(conformance_corpu
     status, results = check()
     assert status == 0 and set(results.values()) == {"pass"}, results
     status, results = check("--strict")
-    assert status == 1 and {n for n, r in results.items() if r != "pass"} == {"Feedthrough"}, results
+    warned = {c.name for c in GOOD if "warning" in c.expected.values()}  # Feedthrough, DahlquistLatin1
+    assert status == 1 and {n for n, r in results.items() if r != "pass"} == warned, results
     status, results = check("--profile", "project")
     assert status == 1 and "pass" not in results.values(), results
