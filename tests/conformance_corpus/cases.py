@@ -173,6 +173,11 @@ DEFECTS = (
            {"causality-variability-initial": ERROR, "fmpy-validation": INFO},
            xml('name="Enumeration_output" valueReference="12" causality="output" variability="discrete"',
                'name="Enumeration_output" valueReference="12" causality="output" variability="continuous"')),
+    defect("IntegerDefaultContinuous", "Stair", "the counter without a variability, as the Reference FMUs' "
+           "Stair/FMI2.xml of commit 56ff93f writes it: an Integer defaulting to continuous",
+           {"causality-variability-initial": ERROR, "fmpy-validation": INFO},
+           xml('causality="output" variability="discrete" initial="exact"',
+               'causality="output" initial="exact"')),
     defect("OutputNotInitialUnknown", "MassSpring", "the output v (initial calculated) is missing from "
            "InitialUnknowns", {"initial-unknowns-complete": ERROR, "fmpy-validation": INFO},
            xml('      <Unknown index="3"\n        dependencies="7"\n'
