@@ -23,8 +23,8 @@ from pathlib import Path
 
 from ..errors import CosimError
 from ..fmi.description import description_root
-from .dynamic import LEAK_LIMITS, leak_verdict
 from .findings import Finding
+from .probes import LEAK_LIMITS, leak_verdict
 
 # rule -> (its limits by quantity, the verdict on values against limits)
 MEASURED_LIMITS = {"no-leak": (LEAK_LIMITS, leak_verdict)}

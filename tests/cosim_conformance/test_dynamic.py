@@ -13,17 +13,11 @@ from cfmu_build import patched_c_fmu
 from fmu_edit import edited_copy
 
 from cosim.conformance.check import check_fmu, check_fmus
-from cosim.conformance.dynamic import (
-    DYNAMIC_RULES,
-    MAX_STEPS,
-    STEPS,
-    WRONG_GUID,
-    Plan,
-    Target,
-    check_dynamic,
-)
+from cosim.conformance.dynamic import DYNAMIC_RULES, STEPS, check_dynamic
 from cosim.conformance.findings import RULES, errors
+from cosim.conformance.probes import WRONG_GUID
 from cosim.conformance.rules import RULES as RULE_TABLE
+from cosim.conformance.target import MAX_STEPS, Plan, Target
 
 SIGNAL = ("#include <math.h>\n", "#include <math.h>\n#include <signal.h>\n")
 INTEGRATE = "    integrate(comp, communicationStepSize);\n"
