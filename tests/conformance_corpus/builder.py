@@ -24,7 +24,7 @@ from pathlib import Path
 
 from lxml import etree
 
-from clutch_fmu.c_fmus.build import CAUSALITY, CFMU_DIR, COMMON, TYPES, CFmuSpec, _c_number, compile_c_fmu
+from clutch_fmu.c_fmus.build import CAUSALITY, CFMU_DIR, COMMON, TYPES, CFmuSpec, c_number, compile_c_fmu
 from clutch_fmu.errors import BuildError
 from clutch_fmu.fmi_export.archive import write_archive
 
@@ -125,8 +125,8 @@ def variables_header(xml: bytes, origin: str) -> str:
         rows.append(
             f'    {{"{owner_sv.get("name")}", {CFMU_TYPE[owner.tag]}, '
             f'{CAUSALITY.get(causality, "CFMU_LOCAL")}, {int(owner_sv.get("variability") == "tunable")}, '
-            f"{_c_number(start)}, {_c_number(-math.inf if low is None else low)}, "
-            f"{_c_number(math.inf if high is None else high)}}},"
+            f"{c_number(start)}, {c_number(-math.inf if low is None else low)}, "
+            f"{c_number(math.inf if high is None else high)}}},"
         )
     lines = [
         f"/* model_variables.h, generated from {origin} (tests/conformance_corpus/builder.py) */",

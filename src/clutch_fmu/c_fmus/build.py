@@ -59,7 +59,7 @@ class CFmuSpec:
         return [CFMU_DIR / "common" / name for name in COMMON] + [self.folder / n for n in self.sources]
 
 
-def _c_number(value: float) -> str:
+def c_number(value: float) -> str:
     if math.isinf(value):
         return "HUGE_VAL" if value > 0 else "-HUGE_VAL"
     if math.isnan(value):
@@ -89,17 +89,17 @@ def variables_header(spec: CFmuSpec, variables: list[Variable], guid: str) -> st
         high = math.inf if v.max is None else float(v.max)
         tunable = int(v.resolved_variability == "tunable")
         lines.append(f'    {{"{v.name}", {TYPES[v.type]}, {CAUSALITY[v.causality]}, {tunable}, '
-                     f"{_c_number(start)}, {_c_number(low)}, {_c_number(high)}}},")
+                     f"{c_number(start)}, {c_number(low)}, {c_number(high)}}},")
     lines += ["};", ""]
     for name, value in spec.constants().items():
         if not name.isidentifier() or name.upper() != name:
             raise BuildError(f"{spec.name}: constant name {name!r} must be an upper-case C identifier")
         if isinstance(value, list | tuple):
-            body = ", ".join(_c_number(x) for x in value)
+            body = ", ".join(c_number(x) for x in value)
             lines += [f"#define {name}_N {len(value)}",
                       f"static const double {name}[{len(value)}] = {{{body}}};"]
         else:
-            lines.append(f"#define {name} {_c_number(value)}")
+            lines.append(f"#define {name} {c_number(value)}")
     lines += ["", "#endif", ""]
     return "\n".join(lines)
 
