@@ -60,6 +60,7 @@ class CFmuSpec:
 
 
 def c_number(value: float) -> str:
+    """`value` as a C double literal (HUGE_VAL for an infinity; NaN refused)."""
     if math.isinf(value):
         return "HUGE_VAL" if value > 0 else "-HUGE_VAL"
     if math.isnan(value):
