@@ -22,6 +22,7 @@ import warnings
 from pathlib import Path
 
 from . import exits
+from .atomic import output_lock
 from .errors import CosimError
 from .master.algorithm import ALGORITHMS
 from .master.signals import INTERPOLATIONS, read_csv
@@ -101,7 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--record-interval", type=float, help="seconds, a multiple of the base step")
     add_swap_arguments(run)
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
-    run.add_argument("--out", type=Path, required=True, help="results CSV (streamed while it runs)")
+    run.add_argument("--out", type=Path, required=True,
+                     help="results CSV (streamed into OUT.partial while it runs, renamed at the end)")
+    run.add_argument("--wait", action="store_true",
+                     help="if another run writes the same CSV, wait for it (default: fail at once)")
     run.set_defaults(handler=run_command)
     inspect = sub.add_parser("inspect", help="print the flattened system a run would simulate",
                              description="print the flattened system (components, links with their unit "
@@ -162,7 +166,8 @@ def run_command(args: argparse.Namespace) -> int:
     replace = replacements(args.swaps or [])
     inputs = read_csv(args.input, args.interpolation) if args.input else None
     given = _given_starts(args.start)
-    with System.load(args.system, replace=replace, step=args.step) as system:
+    with output_lock(args.out, wait=args.wait, file=True), \
+            System.load(args.system, replace=replace, step=args.step) as system:
         start_values = system.parameters_file(args.parameters) if args.parameters else {}
         for unit, values in system.start_values(given).items():
             start_values.setdefault(unit, {}).update(values)

@@ -14,12 +14,13 @@ markup; characters XML 1.0 cannot carry at all (control characters, lone surroga
 from __future__ import annotations
 
 import math
-import os
 import re
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+
+from .atomic import atomic_write_bytes
 
 _NOT_XML = re.compile("[^\t\n\r\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
 
@@ -99,11 +100,7 @@ def write_junit(
     the path."""
     path = Path(path)
     data = junit_xml(suite_name, cases)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(path.name + ".partial")
-    partial.write_bytes(data)
-    os.replace(partial, path)
-    return path
+    return atomic_write_bytes(path, data)
 
 
 def _text(value: str) -> str:

@@ -8,7 +8,10 @@ only where it holds a comma, a quote or a line break). Values in SI. A numeric t
 `fmpy.util.read_csv` (and plots with `fmpy.util.plot_result`), with numpy or pandas.
 
 `X.json` beside it (the table's name with `.json` for its extension), written when the CSV is opened,
-so a run that fails midway leaves both:
+so a run that fails midway leaves both. Both are written atomically (`cosim.atomic`): the sidecar under
+`X.json.partial` then renamed; the CSV streams into `X.csv.partial` and is renamed to `X.csv` when the
+table is closed (the run's end, an error too), so a process killed midway leaves `X.csv.partial`,
+never a half-written `X.csv`:
 
     {"table": "X.csv",
      "columns": [{"name": "time", "unit": "s", "description": "..."}, ...],   # in the CSV's order
@@ -25,6 +28,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from .atomic import atomic_write_text, partial_path
 from .ssp.units import BASE, Unit
 
 FLUSH_ROWS = 200  # a streamed table is flushed every this many rows (and when closed)
@@ -115,8 +120,9 @@ def cell(value: Any) -> str:
 
 
 class TableWriter:
-    """A CSV table streamed row by row, its sidecar written at the start (`sidecar=False`: none, for a
-    format that fixes its own files, as the FMI cross-check's); close it (or use it as a context)."""
+    """A CSV table streamed row by row into `path`.partial, its sidecar written at the start
+    (`sidecar=False`: none, for a format that fixes its own files, as the FMI cross-check's); close it
+    (or use it as a context): then the CSV is renamed to `path`."""
 
     def __init__(self, path: str | Path, columns: Sequence[Column],
                  units: Units | None = None, *,
@@ -127,8 +133,9 @@ class TableWriter:
         info = sidecar_json(self.path.name, self.columns, units or {}, extra)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if sidecar:
-            sidecar_path(self.path).write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
-        self._file = open(self.path, "w", encoding="utf-8", newline="")  # noqa: SIM115 - closed in close()
+            atomic_write_text(sidecar_path(self.path), json.dumps(info, indent=2) + "\n")
+        self.partial = partial_path(self.path)
+        self._file = open(self.partial, "w", encoding="utf-8", newline="")  # noqa: SIM115 - closed in close()
         self._csv = csv.writer(self._file, lineterminator="\n")
         names = [c.name for c in self.columns]
         if quote_names:
@@ -156,8 +163,10 @@ class TableWriter:
             self._file.flush()
 
     def close(self) -> None:
+        """Flush, close and rename the CSV onto its final name (once)."""
         if not self._file.closed:
             self._file.close()
+            os.replace(self.partial, self.path)
 
     def __enter__(self) -> TableWriter:
         return self

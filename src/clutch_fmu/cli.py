@@ -113,6 +113,8 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sensor-noise", action="store_true",
                    help="seeded sensor noise (2 um, 50 mA rms) before the controller's ADC")
     p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default out/SCENARIO-CONTROLLER)")
+    p.add_argument("--wait", action="store_true",
+                   help="if another run writes into the output folder, wait for it (default: fail at once)")
     p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
 
 
@@ -121,27 +123,33 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.scenario in launch_names():
         return _run_launch(args)
+    from cosim.atomic import output_lock
+
     from .studies.experiment import Mismatch, metrics_table, run_scenario, write_run
 
     mismatch = Mismatch.parse(args.mismatch, battery_measured=args.battery == "measured")
-    result = run_scenario(args.scenario, args.controller, mismatch, args.fmus, args.sensor_noise)
     out = args.out or Path(f"out/{args.scenario}-{args.controller}")
-    write_run(result, out)
+    with output_lock(out, wait=args.wait):
+        result = run_scenario(args.scenario, args.controller, mismatch, args.fmus, args.sensor_noise)
+        write_run(result, out)
     print(metrics_table(result))
     print(_wrote(out, "results.csv", "results.json", "metrics.json", "figure.png"))
     return exits.OK
 
 
 def _run_launch(args: argparse.Namespace) -> int:
+    from cosim.atomic import output_lock
+
     from .studies.launch import launch_table, run_launch, write_launch
 
     if args.controller != "default" or args.mismatch or args.sensor_noise:
         return exits.error(PROG, "run: a launch runs the default controller on the nominal plant: "
                                  "--controller, --mismatch and --sensor-noise are for the clutch-loop "
                                  "scenarios")
-    result = run_launch(args.scenario, args.fmus)
     out = args.out or Path(f"out/{args.scenario}")
-    write_launch(result, out)
+    with output_lock(out, wait=args.wait):
+        result = run_launch(args.scenario, args.fmus)
+        write_launch(result, out)
     print(launch_table(result))
     print(_wrote(out, "results.csv", "results.json", "metrics.json", "figure.png"))
     return exits.OK
@@ -156,9 +164,13 @@ def _report_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _report(args: argparse.Namespace) -> int:
+    from cosim.atomic import output_lock
+
     from .studies.report import write_report
 
-    print(f"wrote {write_report(args.out, args.fmus, quick=args.quick)}")
+    with output_lock(args.out):
+        path = write_report(args.out, args.fmus, quick=args.quick)
+    print(f"wrote {path}")
     return exits.OK
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .figures import save_figure
 from .tables import Column, write_series
 
 
@@ -67,5 +68,5 @@ def _plot(result: np.ndarray, signal: np.ndarray, png: Path) -> None:
         ax.grid(True, alpha=0.3)
     fig.suptitle("ClutchActuator FMU, open-loop duty step (fmpy)")
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    save_figure(fig, png, dpi=110)
     plt.close(fig)

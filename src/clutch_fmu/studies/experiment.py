@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cosim.atomic import atomic_write_text
+
 from ..build import ensure_built
 from ..control.settings import VARIANTS
 from ..datafile import models_dir
@@ -302,7 +304,7 @@ def write_run(run: Run, out_dir: Path) -> None:
 
     out_dir.mkdir(parents=True, exist_ok=True)
     write_series(out_dir / "results.csv", run.data, RESULT_TABLE)
-    (out_dir / "metrics.json").write_text(json.dumps(run.metrics_json(), indent=2) + "\n")
+    atomic_write_text(out_dir / "metrics.json", json.dumps(run.metrics_json(), indent=2) + "\n")
     scenario_figure(run, out_dir / "figure.png")
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from cosim.atomic import atomic_path
+
 from .requirements import paper_spec
 
 
@@ -37,7 +39,7 @@ def scenario_figure(run, png: Path) -> None:
         ax.grid(True, alpha=0.3)
     fig.suptitle(f"{run.scenario.name}: {run.controller} controller, plant {run.mismatch.label()}")
     fig.tight_layout()
-    fig.savefig(png, dpi=100)
+    save_figure(fig, png, dpi=100)
     plt.close(fig)
 
 
@@ -80,5 +82,11 @@ def launch_figure(run, png: Path) -> None:
                                       "clutch never locked")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(png, dpi=100)
+    save_figure(fig, png, dpi=100)
     plt.close(fig)
+
+
+def save_figure(fig, path: Path, dpi: int) -> None:
+    """`fig.savefig` atomically: into PATH.partial (the format from PATH's suffix), then renamed."""
+    with atomic_path(path) as partial:
+        fig.savefig(partial, dpi=dpi, format=Path(path).suffix.lstrip(".") or "png")

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from cosim.atomic import atomic_write_text
+
 from ..build import ensure_built
 from ..datafile import models_dir, named_files, read_toml, reject_unknown, resolve_named
 from ..errors import ParameterError
@@ -252,5 +254,5 @@ def write_launch(run: LaunchRun, out_dir: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     write_series(out_dir / "results.csv", run.data, RESULT_TABLE)
     metrics = {"launch": run.launch.name, **run.metrics.to_json_dict(run.stall_speed)}
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+    atomic_write_text(out_dir / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     launch_figure(run, out_dir / "figure.png")

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.atomic import atomic_write_text
+
 from .closed_loop import CONTROLLERS
 from .experiment import Mismatch, Run, run_scenario, write_run
 from .metrics import SegmentMetrics, SineMetrics
@@ -292,7 +294,7 @@ def write_report(out_dir: Path, fmu_dir: Path | None = None, quick: bool = False
         sys.stderr.flush()
     elapsed = time.perf_counter() - started
     path = out_dir / "report.md"
-    path.write_text(render(results, quick, elapsed, len(jobs)), encoding="utf-8")
+    atomic_write_text(path, render(results, quick, elapsed, len(jobs)))
     return path
 
 

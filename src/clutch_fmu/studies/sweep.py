@@ -342,6 +342,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     """`clutch-fmu sweep`: 0 if the sweep ran (failed variants included), 2 for a bad spec, option or FMU
     folder, 1 if it could not run otherwise (the statuses of `cosim.exits`)."""
     from cosim import exits
+    from cosim.atomic import output_lock
 
     from ..build import ensure_built
 
@@ -355,16 +356,17 @@ def run_sweep(args: argparse.Namespace) -> int:
     try:
         spec = load_spec(args.spec)
         out = Path(args.out or f"out/sweep-{spec.name}")
-        fmu_dir = ensure_built(args.fmus, sorted({n for c in spec.controllers for n in loop_fmus(c)}))
-        result = sweep(spec, fmu_dir, serial=args.serial, workers=args.workers, scheduler=args.scheduler,
-                       progress=not args.no_progress)
-        out.mkdir(parents=True, exist_ok=True)
-        table = out / f"results.{args.format}"
-        if args.format == "parquet":
-            write_parquet(result.rows, table, spec)
-        else:
-            write_csv(result.rows, table, spec)
-        summary_figure(spec, result.rows, out / "summary.png")
+        with output_lock(out):
+            fmu_dir = ensure_built(args.fmus, sorted({n for c in spec.controllers for n in loop_fmus(c)}))
+            result = sweep(spec, fmu_dir, serial=args.serial, workers=args.workers, scheduler=args.scheduler,
+                           progress=not args.no_progress)
+            out.mkdir(parents=True, exist_ok=True)
+            table = out / f"results.{args.format}"
+            if args.format == "parquet":
+                write_parquet(result.rows, table, spec)
+            else:
+                write_csv(result.rows, table, spec)
+            summary_figure(spec, result.rows, out / "summary.png")
     except (ClutchFmuError, RuntimeError, OSError) as exc:
         return exits.fail("clutch-fmu", exc)
     runs = len(result.rows)

@@ -10,8 +10,10 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+from cosim.atomic import atomic_path, atomic_write_text
 from cosim.results import Column, sidecar_json, sidecar_path
 
+from .figures import save_figure
 from .requirements import paper_spec
 from .sweep_spec import PARAMETERS, SweepSpec
 from .tables import si_units, write_rows
@@ -63,9 +65,10 @@ def write_parquet(rows: list[dict[str, Any]], path: Path, spec: SweepSpec) -> No
 
     table = table_columns(spec.sensor_noise)
     names = [c.name for c in table]
-    pq.write_table(pa.Table.from_pylist([{n: r.get(n) for n in names} for r in rows]), path)
+    with atomic_path(path) as partial:
+        pq.write_table(pa.Table.from_pylist([{n: r.get(n) for n in names} for r in rows]), partial)
     info = sidecar_json(path.name, table, si_units(table), sidecar(spec, rows))
-    sidecar_path(path).write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
+    atomic_write_text(sidecar_path(path), json.dumps(info, indent=2) + "\n")
 
 
 def sidecar(spec: SweepSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -154,5 +157,5 @@ def summary_figure(spec: SweepSpec, rows: list[dict[str, Any]], path: Path) -> N
     lines = "; lines: worst at each value" if spec.kind == "grid" else ""
     fig.suptitle(f"sweep {spec.name}: {len(rows)} runs, {failed} failed (left out)\n▲ never settles{lines}",
                  fontsize=9)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
