@@ -74,7 +74,8 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
 def output_lock(target: str | Path, *, wait: bool = False, file: bool = False) -> Iterator[Path]:
     """Hold the lock of an output folder `target` (`DIR/.lock`; `file=True`: `target` is an output file,
     locked by `.NAME.lock` beside it) for the block; `OutputInUse` if another run holds it (`wait`:
-    block until it is released). Released when the block ends, on an error too."""
+    block until it is released). Released when the block ends, on an error too: the lock file is
+    removed, and so are the folders it created if nothing else was written into them."""
     target = Path(target)
     if file:
         lock = target.with_name("." + target.name + LOCK)
@@ -82,20 +83,35 @@ def output_lock(target: str | Path, *, wait: bool = False, file: bool = False) -
         if target.exists() and not target.is_dir():
             raise CosimError(f"{target}: not a folder (an output folder was expected)")
         lock = target / LOCK
+    created = [p for p in (lock.parent, *lock.parent.parents) if not p.exists()]
     lock.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    fd = _acquire(lock, target, wait)
     try:
+        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+        yield target
+    finally:
+        with contextlib.suppress(OSError):
+            lock.unlink()  # while held: a run that opened it before finds it gone and opens a new one
+        os.close(fd)
+        for folder in created:  # deepest first; a folder holding anything stays
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+
+
+def _acquire(lock: Path, target: Path, wait: bool) -> int:
+    """An open, flock-ed descriptor of `lock`, the file at that path (not one removed meanwhile)."""
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
         except BlockingIOError:
             owner = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+            os.close(fd)
             raise OutputInUse(target, owner) from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
         try:
-            yield target
-        finally:
-            os.ftruncate(fd, 0)
-            fcntl.flock(fd, fcntl.LOCK_UN)
-    finally:
-        os.close(fd)
+            same = os.stat(lock).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            return fd
+        os.close(fd)  # the holder removed it as we opened it: lock the new one

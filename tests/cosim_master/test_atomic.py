@@ -56,6 +56,10 @@ def test_a_locked_folder_refuses_a_second_run_and_is_released_after(tmp_path):
         raise ValueError("the run failed")
     with output_lock(out):  # released after a failure too
         pass
+    assert not out.exists()  # the lock file and the folder the lock made are gone (nothing was written)
+    with output_lock(out):
+        (out / "kept.txt").write_text("")
+    assert sorted(p.name for p in out.iterdir()) == ["kept.txt"]
 
 
 def test_an_output_folder_that_is_a_file_is_one_line(tmp_path):
