@@ -16,7 +16,7 @@ from ..fmi_export import descriptions as text
 from ..fmi_export.variables import Variable, plant_parameter_variables, solver_variables
 from ..plant.actuator import DEFAULT_TOLERANCES, EXACT, REGULARIZED, ActuatorPlant, SolverTolerances
 from ..plant.parameters import ActuatorParameters, check_value, from_values, load_actuator
-from .slave_base import STEPPING, SlaveBase
+from .slave_base import INF, STEPPING, SlaveBase
 
 FRICTION_MODEL_CODES = {0: REGULARIZED, 1: EXACT}
 
@@ -145,7 +145,7 @@ class ActuatorSlave(SlaveBase):
     def advance(self, current_time: float, step_size: float) -> None:
         plant = self.plant
         model_time = plant.time if plant else 0.0
-        if not (self.phase is STEPPING and step_size > 0.0  # check_step's test, inline: the hot path
+        if not (self.phase is STEPPING and 0.0 < step_size < INF  # check_step's test, inline: the hot path
                 and abs(current_time - model_time) <= 1e-9 * max(1.0, abs(model_time))):
             self.check_step(current_time, step_size, model_time)  # raises with the reason
         plant.time = current_time

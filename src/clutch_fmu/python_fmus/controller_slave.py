@@ -33,7 +33,7 @@ from ..errors import ClutchFmuError
 from ..fmi_export import descriptions as text
 from ..fmi_export.variables import Variable, plant_parameter_variables
 from ..plant.parameters import PLANT_SCHEMA, check_value, from_values
-from .slave_base import INITIALIZING, STEPPING, SlaveBase
+from .slave_base import INF, INITIALIZING, STEPPING, SlaveBase
 
 GRID_TOLERANCE = 1e-6  # samples: a time within 1e-6 sample periods of an instant is on it
 INPUTS = ("position_ref", "position", "current", "battery_voltage")
@@ -265,7 +265,7 @@ class SampledControllerSlave(SlaveBase):
 
     def advance(self, current_time: float, step_size: float) -> None:
         model_time = self.model_time
-        if not (self.phase is STEPPING and step_size > 0.0  # check_step's test, inline: the hot path
+        if not (self.phase is STEPPING and 0.0 < step_size < INF  # check_step's test, inline: the hot path
                 and abs(current_time - model_time) <= 1e-9 * max(1.0, abs(model_time))):
             self.check_step(current_time, step_size, model_time)  # raises with the reason
         if self.sample_due:

@@ -28,6 +28,7 @@ from ..fmi_export.variables import Variable
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 INSTANTIATED, INITIALIZING, STEPPING, TERMINATED = "instantiated", "initialization", "stepping", "terminated"
 PHASES = {phase: phase for phase in (INSTANTIATED, INITIALIZING, STEPPING, TERMINATED)}
+INF = math.inf  # the hot paths refuse a step size of inf (and NaN) with `0.0 < h < INF`
 _constructed = threading.local()  # .slave: weak reference to the slave constructed last on this thread
 
 
@@ -183,14 +184,31 @@ class SlaveBase(Fmi2Slave):
         """Hook after an input named in `feedthrough_inputs` was set."""
 
     # -- FMI phases ---------------------------------------------------------------------------
+    def _refuse_phase(self, function: str, allowed: str) -> bool:
+        """True (and an fmi2Error logged) if `function` is called outside phase `allowed`: as the
+        C FMUs (c_fmus/common/cfmu.c) refuse it, the state unchanged."""
+        if self.phase == allowed:
+            return False
+        self.report(self.fail(f"{function}: not allowed in phase '{self.phase}'"))
+        return True
+
     def setup_experiment(self, start_time: float = 0.0, *args) -> None:
+        if self._refuse_phase("fmi2SetupExperiment", INSTANTIATED):
+            return
+        if not math.isfinite(start_time):
+            self.report(self.fail(f"fmi2SetupExperiment: start time {start_time} s is not finite"))
+            return
         self.start_time = float(start_time)
 
     def enter_initialization_mode(self, *args) -> None:
+        if self._refuse_phase("fmi2EnterInitializationMode", INSTANTIATED):
+            return
         self.phase = INITIALIZING
         self._try_configure()
 
     def exit_initialization_mode(self) -> None:
+        if self._refuse_phase("fmi2ExitInitializationMode", INITIALIZING):
+            return
         try:
             self.configure()  # raises with the reason if the parameters are invalid
         except ClutchFmuError as exc:
@@ -219,15 +237,19 @@ class SlaveBase(Fmi2Slave):
             pass
 
     def check_step(self, current_time: float, step_size: float, model_time: float) -> None:
-        """Refuse a step out of phase, of non-positive size, or from a time the model is not at."""
-        if (self.phase is STEPPING and step_size > 0.0
+        """Refuse a step out of phase, from a non-finite time, of a non-finite or non-positive size, or
+        from a time the model is not at (tolerance 1e-9 s, relative beyond 1 s). Nothing changes on a
+        refusal, so the check stays armed for the next call."""
+        if not (self.phase is STEPPING and 0.0 < step_size < math.inf and math.isfinite(current_time)
                 and abs(current_time - model_time) <= 1e-9 * max(1.0, abs(model_time))):
-            return
-        if self.phase != STEPPING:
-            raise self.fail(f"doStep called in phase '{self.phase}' (exit initialization mode first)")
-        if not step_size > 0.0:
-            raise self.fail(f"communication step size must be > 0 s, got {step_size}")
-        if abs(current_time - model_time) > 1e-9 * max(1.0, abs(model_time)):
+            if self.phase != STEPPING:
+                raise self.fail(f"doStep called in phase '{self.phase}' (exit initialization mode first)")
+            if not math.isfinite(current_time):
+                raise self.fail(f"doStep: communication point {current_time} s is not finite")
+            if not math.isfinite(step_size):
+                raise self.fail(f"doStep: communication step size {step_size} s is not finite")
+            if not step_size > 0.0:
+                raise self.fail(f"communication step size must be > 0 s, got {step_size}")
             raise self.fail(f"doStep from t = {current_time!r} s, but the model is at t = {model_time!r} s")
 
     # -- FMU state ----------------------------------------------------------------------------
