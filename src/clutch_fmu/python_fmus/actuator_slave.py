@@ -139,6 +139,11 @@ class ActuatorSlave(SlaveBase):
     def snapshot(self) -> dict:
         return self.plant.snapshot()
 
+    def check_snapshot(self, snap) -> None:
+        super().check_snapshot(snap)
+        if snap["mode"] not in (-1, 0, 1) or snap["next_step"] < 0.0 or min(snap["stats"]) < 0:
+            raise ValueError(f"model: mode {snap['mode']!r} (not -1, 0, 1), next_step or stats out of range")
+
     def restore(self, snap: dict) -> None:
         self.plant.restore(snap)
 

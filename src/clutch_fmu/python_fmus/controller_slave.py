@@ -297,6 +297,12 @@ class SampledControllerSlave(SlaveBase):
         self.sample_due = snap["sample_due"]
         self.host_set = set(snap["host_set"])
 
+    def check_snapshot(self, snap) -> None:
+        super().check_snapshot(snap)
+        unknown = set(snap["host_set"]) - {v.name for v in self.interface if v.causality == "parameter"}
+        if unknown:
+            raise ValueError(f"model.host_set: {sorted(unknown)[:5]} are not parameters")
+
     def _restore_state(self, state: dict) -> None:
         if state["model"] is not None:
             self.host_set = set(state["model"]["host_set"])

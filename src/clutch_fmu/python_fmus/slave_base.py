@@ -13,6 +13,8 @@ itself, without pythonfmu's per-call glue (the shim's docstring says why and how
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import threading
 import weakref
@@ -33,15 +35,16 @@ _constructed = threading.local()  # .slave: weak reference to the slave construc
 
 
 def claim_fast_calls() -> tuple | None:
-    """(get_real, set_real, do_step, log_queue) of the slave constructed last on this thread, once;
-    None if there is none. The status shim calls this right after pythonfmu made the instance, on
-    the same thread, so it gets that instance's methods (a weak reference: never keeps one alive)."""
+    """(get_real, set_real, do_step, log_queue, state_bytes_problem) of the slave constructed last on
+    this thread, once; None if there is none. The status shim calls this right after pythonfmu made
+    the instance, on the same thread, so it gets that instance's methods (a weak reference: never
+    keeps one alive)."""
     ref = getattr(_constructed, "slave", None)
     _constructed.slave = None
     slave = ref() if ref is not None else None
     if slave is None:
         return None
-    return slave.get_real, slave.set_real, slave.do_step, slave.log_queue
+    return slave.get_real, slave.set_real, slave.do_step, slave.log_queue, slave.state_bytes_problem
 
 
 class SlaveBase(Fmi2Slave):
@@ -261,19 +264,154 @@ class SlaveBase(Fmi2Slave):
             "model": self.snapshot() if self.phase in (INITIALIZING, STEPPING) else None,
         }
 
-    def _set_fmu_state(self, state: dict) -> None:
+    # The serialized form: a format tag naming the slave class, the SHA-256 of the payload, the payload
+    # (JSON of `_get_fmu_state`). pythonfmu calls the two conversions on the class. Bytes that fail a
+    # check deserialize to an invalid marker (an exception here would be fmi2Fatal and end the
+    # instance) that fmi2SetFMUstate refuses; the shim asks `state_bytes_problem` first, so that
+    # fmi2DeSerializeFMUstate itself is fmi2Error with the reason.
+    STATE_FORMAT = b"clutch-fmu-state/1"
+
+    @classmethod
+    def _state_tag(cls) -> bytes:
+        return cls.STATE_FORMAT + b" " + cls.__name__.encode()
+
+    @classmethod
+    def _fmu_state_to_bytes(cls, state: dict) -> bytes:
+        payload = json.dumps(state, sort_keys=True).encode("utf-8")
+        return b"%s\n%s\n%s" % (cls._state_tag(), hashlib.sha256(payload).hexdigest().encode(), payload)
+
+    @classmethod
+    def _decode_state(cls, data: bytes) -> dict:
+        """The state in serialized bytes; ValueError naming the first problem."""
         try:
+            tag, digest, payload = bytes(data).split(b"\n", 2)
+        except ValueError:
+            raise ValueError("not a clutch-fmu FMU state (no format tag)") from None
+        if tag != cls._state_tag():
+            raise ValueError(f"format tag {tag[:60]!r} is not {cls._state_tag()!r}")
+        if digest != hashlib.sha256(payload).hexdigest().encode():
+            raise ValueError("checksum mismatch (corrupted bytes)")
+        try:
+            state = json.loads(payload.decode("utf-8"))
+        except ValueError as exc:  # UnicodeDecodeError, JSONDecodeError
+            raise ValueError(f"payload is not JSON: {exc}") from None
+        if not isinstance(state, dict):
+            raise ValueError("payload is not a JSON object")
+        return state
+
+    @classmethod
+    def _fmu_state_from_bytes(cls, data: bytes) -> dict:
+        try:
+            return cls._decode_state(data)
+        except ValueError as exc:
+            return {INVALID_STATE: str(exc)}
+
+    def state_bytes_problem(self, data: bytes) -> bool:
+        """True (the reason logged as fmi2Error) if `data` is not a state this instance can restore."""
+        saved = dict(self.__dict__)
+        try:
+            state = self._decode_state(data)
+            self._check_state(state)
+            self._restore_state(state)  # a trial: the model snapshot is checked against the parameters
+        except (ClutchFmuError, ValueError, TypeError, KeyError) as exc:
+            self.report(self.fail(f"fmi2DeSerializeFMUstate: invalid FMU state: {exc}"))
+            return True
+        finally:
+            self.__dict__.clear()
+            self.__dict__.update(saved)
+        return False
+
+    def _check_state(self, state: Any) -> None:
+        """Raise ValueError unless `state` has exactly the fields `_get_fmu_state` writes, each value of
+        its variable's type (Reals finite), and a model snapshot where the phase has one."""
+        if not isinstance(state, dict) or set(state) != {"phase", "start_time", "values", "model"}:
+            raise ValueError("not an FMU state of this slave (fields phase, start_time, values, model)")
+        if state["phase"] not in PHASES:
+            raise ValueError(f"unknown phase {state['phase']!r}")
+        if not _is_real(state["start_time"]):
+            raise ValueError(f"start_time {state['start_time']!r} is not a finite number")
+        values = state["values"]
+        if not isinstance(values, dict) or set(values) != set(self.by_name):
+            extra = sorted(set(values) - set(self.by_name)) if isinstance(values, dict) else []
+            unknown = f" (unknown: {extra[:5]})" if extra else ""
+            raise ValueError(f"values are not exactly this FMU's variables{unknown}")
+        for name, value in values.items():
+            kind = self.by_name[name].type
+            ok = (_is_real(value) if kind == "Real" else isinstance(value, bool) or value in (0, 1)
+                  if kind == "Boolean" else isinstance(value, int) and not isinstance(value, bool))
+            if not ok:
+                raise ValueError(f"{name} = {value!r} is not a valid {kind}")
+        if (state["model"] is None) != (state["phase"] not in (INITIALIZING, STEPPING)):
+            presence = "no" if state["model"] is None else "a"
+            raise ValueError(f"phase '{state['phase']}' with {presence} model snapshot")
+
+    def check_snapshot(self, snap: Any) -> None:
+        """Raise ValueError if `snap` (a saved `snapshot()`) cannot be restored. Default: it must have
+        the shape of this instance's own snapshot (same keys, list lengths, equal strings, numbers
+        finite). Called after `configure()`, so the domain objects match the restored parameters."""
+        _same_shape(snap, self.snapshot(), "model")
+
+    def _set_fmu_state(self, state: dict) -> None:
+        """All or nothing: the state is checked, then applied; if applying fails, every attribute is
+        put back as it was (configure() builds new domain objects, so the old ones are untouched)."""
+        if isinstance(state, dict) and INVALID_STATE in state:
+            self.report(self.fail(f"fmi2SetFMUstate: invalid FMU state: {state[INVALID_STATE]}"))
+            return
+        saved = dict(self.__dict__)
+        try:
+            self._check_state(state)
             self._restore_state(state)
         except (ClutchFmuError, KeyError, TypeError, ValueError) as exc:
-            self.report(self.fail(f"invalid FMU state: {exc}"))
+            self.__dict__.clear()
+            self.__dict__.update(saved)
+            self.report(self.fail(f"fmi2SetFMUstate: invalid FMU state: {exc}"))
 
     def _restore_state(self, state: dict) -> None:
         for name, value in state["values"].items():
             setattr(self, name, value)
         self.phase = PHASES[state["phase"]]  # the module's own string objects: hot paths compare with `is`
-        self.start_time = state["start_time"]
+        self.start_time = float(state["start_time"])
         if state["model"] is not None:
             self.configure()
+            self.check_snapshot(state["model"])
             self.restore(state["model"])
         for name, value in state["values"].items():  # outputs exactly as saved
             setattr(self, name, value)
+
+
+INVALID_STATE = "clutch-fmu: invalid state"  # the key of what undecodable bytes deserialize to
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _same_shape(value: Any, template: Any, where: str) -> None:
+    """Raise ValueError unless `value` has the shape of `template` (JSON values)."""
+    if isinstance(template, dict):
+        if not isinstance(value, dict) or set(value) != set(template):
+            raise ValueError(f"{where}: fields are not {sorted(template)}")
+        for key in template:
+            _same_shape(value[key], template[key], f"{where}.{key}")
+    elif isinstance(template, (list, tuple)):
+        if not isinstance(value, list) or (template and len(value) != len(template)):
+            raise ValueError(f"{where}: not a list of {len(template)}")
+        for k, item in enumerate(value):
+            if template:
+                _same_shape(item, template[k], f"{where}[{k}]")
+            elif not (isinstance(item, str) or _is_real(item)):
+                raise ValueError(f"{where}[{k}] = {item!r} is not a string or finite number")
+    elif isinstance(template, str):
+        if value != template:
+            raise ValueError(f"{where} = {value!r}, expected {template!r}")
+    elif isinstance(template, bool):
+        if not isinstance(value, bool):
+            raise ValueError(f"{where} = {value!r} is not a boolean")
+    elif isinstance(template, int):
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ValueError(f"{where} = {value!r} is not an integer")
+    elif isinstance(template, float) or template is None:
+        if not (_is_real(value) or (template is None and value is None)):
+            raise ValueError(f"{where} = {value!r} is not a finite number")
+    else:
+        raise ValueError(f"{where}: unexpected value {value!r}")

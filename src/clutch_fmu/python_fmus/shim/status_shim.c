@@ -72,7 +72,7 @@ typedef struct {
 } VrCache;
 
 typedef struct {
-    PyObj *get_real, *set_real, *do_step, *log_queue;
+    PyObj *get_real, *set_real, *do_step, *log_queue, *state_problem;
     VrCache get_refs[2], set_refs[2];
     int next_get, next_set;
 } Fast;
@@ -86,6 +86,8 @@ typedef struct {
     int fatal;
     fmi2Real last_successful_time;
     Fast *fast;
+    fmi2FMUstate *states; /* the FMU states this instance handed out and did not free */
+    size_t n_states, cap_states;
     char name[256];
 } Shim;
 
@@ -109,6 +111,7 @@ static struct {
     PyObj *(*List_GetItem)(PyObj *, long);
     PyObj *(*Long_FromUnsignedLong)(unsigned long);
     PyObj *(*Float_FromDouble)(double);
+    PyObj *(*Bytes_FromStringAndSize)(const char *, long);
     double (*Float_AsDouble)(PyObj *);
     int (*Object_IsTrue)(PyObj *);
     PyObj *(*Err_Occurred)(void);
@@ -228,6 +231,7 @@ static void resolve_python(void)
     FIND(List_GetItem, "PyList_GetItem")
     FIND(Long_FromUnsignedLong, "PyLong_FromUnsignedLong")
     FIND(Float_FromDouble, "PyFloat_FromDouble")
+    FIND(Bytes_FromStringAndSize, "PyBytes_FromStringAndSize")
     FIND(Float_AsDouble, "PyFloat_AsDouble")
     FIND(Object_IsTrue, "PyObject_IsTrue")
     FIND(Err_Occurred, "PyErr_Occurred")
@@ -250,6 +254,7 @@ static void fast_drop(Shim *s)
     py.DecRef(f->set_real);
     py.DecRef(f->do_step);
     py.DecRef(f->log_queue);
+    py.DecRef(f->state_problem);
     for (int i = 0; i < 2; i++) {
         if (f->get_refs[i].refs) py.DecRef(f->get_refs[i].refs);
         if (f->set_refs[i].refs) py.DecRef(f->set_refs[i].refs);
@@ -269,9 +274,9 @@ static void fast_claim(Shim *s)
     PyObj *calls = module ? py.Object_CallMethod(module, "claim_fast_calls", NULL) : NULL;
     if (module) py.DecRef(module);
     Fast *f = NULL;
-    if (calls && calls != py.none && py.Tuple_Size(calls) == 4 && (f = (Fast *)calloc(1, sizeof(Fast)))) {
-        PyObj **slots[4] = {&f->get_real, &f->set_real, &f->do_step, &f->log_queue};
-        for (long i = 0; i < 4; i++) {
+    if (calls && calls != py.none && py.Tuple_Size(calls) == 5 && (f = (Fast *)calloc(1, sizeof(Fast)))) {
+        PyObj **slots[5] = {&f->get_real, &f->set_real, &f->do_step, &f->log_queue, &f->state_problem};
+        for (long i = 0; i < 5; i++) {
             *slots[i] = py.Tuple_GetItem(calls, i);
             py.IncRef(*slots[i]);
         }
@@ -487,6 +492,7 @@ void fmi2FreeInstance(fmi2Component c)
     if (!s) return;
     fast_release(s);
     lib.FreeInstance(s->inner);
+    free(s->states);
     free(s);
     arm_finalizer();
 }
@@ -517,13 +523,6 @@ FORWARD(SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, c
         (S->inner, vr, n, v))
 FORWARD(SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]),
         (S->inner, vr, n, v))
-FORWARD(GetFMUstate, (fmi2Component c, fmi2FMUstate *st), (S->inner, st))
-FORWARD(SetFMUstate, (fmi2Component c, fmi2FMUstate st), (S->inner, st))
-FORWARD(FreeFMUstate, (fmi2Component c, fmi2FMUstate *st), (S->inner, st))
-FORWARD(SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate st, size_t *size), (S->inner, st, size))
-FORWARD(SerializeFMUstate, (fmi2Component c, fmi2FMUstate st, fmi2Byte b[], size_t size), (S->inner, st, b, size))
-FORWARD(DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t size, fmi2FMUstate *st),
-        (S->inner, b, size, st))
 FORWARD(GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu,
         const fmi2ValueReference z[], size_t nz, const fmi2Real du[], fmi2Real dz[]), (S->inner, u, nu, z, nz, du, dz))
 FORWARD(SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
@@ -582,4 +581,130 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *
         return fmi2OK;
     }
     return mapped(S, lib.GetRealStatus(S->inner, k, v));
+}
+
+/* -- FMU states: pythonfmu takes any pointer for a state of its own (a Python object) and crashes on a
+ * freed or foreign one, so the shim keeps the pointers it handed out to this instance and refuses
+ * every other one with fmi2Error before pythonfmu sees it. -------------------------------------- */
+static fmi2Status refuse(Shim *s, const char *function, const char *reason, const void *state)
+{
+    shim_logger(s, s->name, fmi2Error, "logStatusError", "%s: %s: FMU state %p %s", s->name, function, state,
+                reason);
+    s->call_error = 0;
+    return fmi2Error;
+}
+
+static size_t state_index(const Shim *s, fmi2FMUstate state)
+{
+    for (size_t i = 0; i < s->n_states; i++)
+        if (s->states[i] == state) return i;
+    return (size_t)-1;
+}
+
+static int issued(const Shim *s, fmi2FMUstate state) { return state && state_index(s, state) != (size_t)-1; }
+
+static int track(Shim *s, fmi2FMUstate state)
+{
+    if (!state || issued(s, state)) return 1;
+    if (s->n_states == s->cap_states) {
+        size_t cap = s->cap_states ? 2 * s->cap_states : 8;
+        fmi2FMUstate *grown = (fmi2FMUstate *)realloc(s->states, cap * sizeof *grown);
+        if (!grown) return 0;
+        s->states = grown;
+        s->cap_states = cap;
+    }
+    s->states[s->n_states++] = state;
+    return 1;
+}
+
+static void untrack(Shim *s, fmi2FMUstate state)
+{
+    size_t i = state_index(s, state);
+    if (i != (size_t)-1) s->states[i] = s->states[--s->n_states];
+}
+
+#define NOT_ISSUED "was not handed out by this instance (freed, or another instance's)"
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *st)
+{
+    if (!c) return fmi2Error;
+    if (!st) return refuse(S, "fmi2GetFMUstate", "pointer is NULL", NULL);
+    fmi2FMUstate old = *st;
+    if (old && !issued(S, old)) return refuse(S, "fmi2GetFMUstate", NOT_ISSUED, old);
+    fmi2Status status = mapped(S, lib.GetFMUstate(S->inner, st));
+    if (status <= fmi2Warning) {
+        if (old && *st != old) untrack(S, old);
+        if (!track(S, *st)) return refuse(S, "fmi2GetFMUstate", "cannot be tracked (out of memory)", *st);
+    }
+    return status;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate st)
+{
+    if (!c) return fmi2Error;
+    if (!issued(S, st)) return refuse(S, "fmi2SetFMUstate", NOT_ISSUED, st);
+    return mapped(S, lib.SetFMUstate(S->inner, st));
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *st)
+{
+    if (!c) return fmi2Error;
+    if (!st || !*st) return fmi2OK; /* FMI 2.0: a NULL state is ignored */
+    if (!issued(S, *st)) return refuse(S, "fmi2FreeFMUstate", NOT_ISSUED, *st);
+    fmi2FMUstate state = *st;
+    fmi2Status status = mapped(S, lib.FreeFMUstate(S->inner, st));
+    if (status <= fmi2Warning) {
+        untrack(S, state);
+        *st = NULL;
+    }
+    return status;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate st, size_t *size)
+{
+    if (!c) return fmi2Error;
+    if (!issued(S, st)) return refuse(S, "fmi2SerializedFMUstateSize", NOT_ISSUED, st);
+    return mapped(S, lib.SerializedFMUstateSize(S->inner, st, size));
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate st, fmi2Byte b[], size_t size)
+{
+    if (!c) return fmi2Error;
+    if (!issued(S, st)) return refuse(S, "fmi2SerializeFMUstate", NOT_ISSUED, st);
+    return mapped(S, lib.SerializeFMUstate(S->inner, st, b, size));
+}
+
+/* With fast calls, the slave checks the bytes first (format tag, checksum, its own fields and their
+ * values): a refusal is fmi2Error with the slave's reason, and pythonfmu makes no state of them.
+ * Without, pythonfmu's state of bad bytes is a marker fmi2SetFMUstate refuses (slave_base.py). */
+static int bytes_refused(Shim *s, const fmi2Byte b[], size_t size)
+{
+    Fast *f = s->fast;
+    if (!f || size > (size_t)0x7fffffff) return 0;
+    int gil = py.GILState_Ensure();
+    PyObj *data = py.Bytes_FromStringAndSize(b, (long)size);
+    PyObj *out = data ? call_with(f->state_problem, data, NULL) : NULL;
+    if (data) py.DecRef(data);
+    int refused = out ? py.Object_IsTrue(out) : -1;
+    if (out) py.DecRef(out);
+    if (refused < 0) py.Err_Clear(); /* leave it to pythonfmu's path */
+    int logged = py.List_Size(f->log_queue) > 0;
+    py.GILState_Release(gil);
+    if (refused > 0) (void)fast_finish(s, fmi2Error, logged);
+    return refused > 0;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t size, fmi2FMUstate *st)
+{
+    if (!c) return fmi2Error;
+    if (!st || (!b && size)) return refuse(S, "fmi2DeSerializeFMUstate", "or its bytes are NULL", NULL);
+    fmi2FMUstate old = *st;
+    if (old && !issued(S, old)) return refuse(S, "fmi2DeSerializeFMUstate", NOT_ISSUED, old);
+    if (bytes_refused(S, b, size)) return fmi2Error;
+    fmi2Status status = mapped(S, lib.DeSerializeFMUstate(S->inner, b, size, st));
+    if (status <= fmi2Warning) {
+        if (old && *st != old) untrack(S, old);
+        if (!track(S, *st)) return refuse(S, "fmi2DeSerializeFMUstate", "cannot be tracked (out of memory)", *st);
+    }
+    return status;
 }
