@@ -7,7 +7,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from ctypes import c_void_p
+from ctypes import byref, c_void_p
 
 import pytest
 from fmpy.fmi1 import FMICallException
@@ -264,4 +264,27 @@ def test_crafted_state_is_refused_without_fast_calls_too(fmu_dir, capsys, monkey
         host.slave.setFMUstate(c_void_p(state.value + 64))
     assert_still_works(host, before, 3e-3)
     host.slave.freeFMUstate(state)
+    host.close()
+
+
+def test_get_fmu_state_into_an_existing_state(actuator_fmu):
+    """fmi2GetFMUstate with *state set: pythonfmu hands out a new pointer; only that one is valid after."""
+    host = Host(actuator_fmu, "plant")
+    host.initialize()
+    host.set(u=0.5)
+    state = host.slave.getFMUstate()
+    old = state.value
+    host.slave.doStep(0.0, 1e-3)
+    assert host.slave.fmi2GetFMUstate(host.slave.component, byref(state)) == 0
+    saved = host.get("position")
+    host.slave.doStep(1e-3, 1e-3)
+    if state.value != old:
+        with pytest.raises(FMICallException, match=ERROR):
+            host.slave.setFMUstate(c_void_p(old))
+    host.slave.setFMUstate(state)
+    assert host.get("position") == saved
+    host.slave.freeFMUstate(state)
+    with pytest.raises(FMICallException, match=ERROR):
+        host.slave.fmi2GetFMUstate(host.slave.component, byref(c_void_p(old + 8)))  # not one of its states
+    host.slave.doStep(1e-3, 1e-3)
     host.close()

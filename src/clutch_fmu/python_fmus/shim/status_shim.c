@@ -42,6 +42,13 @@
  * modelDescription.xml in (MODEL_GUID); fmi2Instantiate compares the host's with it first, and on a
  * difference logs an error naming both through the host's logger and returns NULL, before pythonfmu
  * or Python is touched.
+ *
+ * FMU states. pythonfmu 0.7.0's library takes any fmi2FMUstate as one of its Python objects: a freed
+ * one or another instance's crashes the process. The shim keeps the states it handed out to each
+ * instance (fmi2GetFMUstate, fmi2DeSerializeFMUstate) until fmi2FreeFMUstate, and refuses every other
+ * pointer with fmi2Error before pythonfmu sees it. With fast calls, fmi2DeSerializeFMUstate first asks
+ * the slave (state_bytes_problem) whether the bytes are a state it can restore: a refusal is fmi2Error
+ * with the slave's reason (slave_base.py: format tag, checksum, own fields, values).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
