@@ -43,11 +43,13 @@ def test_two_runs_into_one_folder_one_wins_and_its_files_are_whole(fmu_dir, tmp_
     shared = tmp_path / "shared"
     first, second = (clutch_fmu(*run_args(fmu_dir, shared)) for _ in range(2))
     outcomes = [finish(first), finish(second)]
-    assert sorted(s for s, _ in outcomes) == [0, 2], outcomes
-    (loser,) = [err for s, err in outcomes if s == 2]
-    assert loser.strip().startswith(f"clutch-fmu: error: {shared} is in use by another run (pid ")
-    assert len(loser.strip().splitlines()) == 1
-    assert contents(shared) == expected  # exactly the winner's files, nothing mixed in
+    # they overlap (one exits 2) unless the machine ran them one after the other (both 0): either way
+    # the folder holds one run's files whole (the refusal itself: the locked-folder test below)
+    assert sorted(s for s, _ in outcomes) in ([0, 2], [0, 0]), outcomes
+    for loser in [err for s, err in outcomes if s == 2]:
+        assert loser.strip().startswith(f"clutch-fmu: error: {shared} is in use by another run (pid ")
+        assert len(loser.strip().splitlines()) == 1
+    assert contents(shared) == expected  # exactly one run's files, nothing mixed in
 
 
 def test_a_run_into_a_locked_folder_fails_at_once_and_writes_nothing(fmu_dir, tmp_path):
