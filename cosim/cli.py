@@ -26,6 +26,7 @@ from .errors import CosimError
 from .master.algorithm import ALGORITHMS
 from .master.signals import INTERPOLATIONS, read_csv
 from .master.system import System
+from .numbers import seconds_flag, step_flag
 from .ssp.ssd import SspWarning
 
 PROG = "cosim"
@@ -86,9 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     run = sub.add_parser("run", help="simulate a system (.ssd or .ssp)", description="simulate a system")
     run.add_argument("system", type=Path)
-    run.add_argument("--start-time", type=float, help="seconds (default: the DefaultExperiment's)")
-    run.add_argument("--stop-time", type=float, help="seconds (default: the DefaultExperiment's)")
-    run.add_argument("--step", type=float, help="step of units without an osp:StepSizeHint [s]")
+    run.add_argument("--start-time", type=seconds_flag, help="seconds (default: the DefaultExperiment's)")
+    run.add_argument("--stop-time", type=seconds_flag, help="seconds (default: the DefaultExperiment's)")
+    run.add_argument("--step", type=step_flag, help="step of units without an osp:StepSizeHint [s]")
     run.add_argument("--input", type=Path, help="CSV with a time column and one column per system input")
     run.add_argument("--interpolation", choices=INTERPOLATIONS, default="hold",
                      help="between input samples: hold (piecewise constant, default) or linear")
@@ -98,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a start value or parameter (repeatable; the variable's type: 2.5, 3, true)")
     run.add_argument("--record", nargs="+", default=None, metavar="VAR",
                      help="system outputs or Unit.variable (default: the system's outputs)")
-    run.add_argument("--record-interval", type=float, help="seconds, a multiple of the base step")
+    run.add_argument("--record-interval", type=step_flag, help="seconds, a multiple of the base step")
     add_swap_arguments(run)
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     run.add_argument("--out", type=Path, required=True, help="results CSV (streamed while it runs)")
@@ -108,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "conversions, start values and their origins, recorded outputs, warnings) "
                              "without instantiating an FMU")
     inspect.add_argument("system", type=Path)
-    inspect.add_argument("--step", type=float, help="step of units without an osp:StepSizeHint [s]")
+    inspect.add_argument("--step", type=step_flag, help="step of units without an osp:StepSizeHint [s]")
     inspect.add_argument("--parameters", type=Path, metavar="FILE.ssv",
                          help="parameter values for the top system (names Unit.variable), before --start")
     inspect.add_argument("--start", action="append", default=[], metavar="UNIT.VARIABLE=VALUE",

@@ -10,7 +10,6 @@ instance is registered in `LIVE_INSTANCES` until freed, so tests can prove nothi
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from ..errors import SimulationError, SystemFileError
 from ..fmi.description import binary_member, model_description
 from ..fmi.instance import Instance, InstantiateError, new_slave
 from ..fmi.status import FATAL, status_name
+from ..numbers import time_problem, value_problem
 from ..ssp.archive import safe_extract
 from ..ssp.units import Unit
 from .step_calls import FmiCallError, StepCalls, TypedCalls
@@ -102,8 +102,10 @@ def _number(path: Path, attribute: str, text: object) -> float | None:
         value = float(text)
     except (TypeError, ValueError):
         raise SystemFileError(path, f"DefaultExperiment {attribute}='{text}' is not a number") from None
-    if not math.isfinite(value):
-        raise SystemFileError(path, f"DefaultExperiment {attribute}='{text}' is not a finite number")
+    step = attribute == "stepSize"
+    problem = value_problem(value) if attribute == "tolerance" else time_problem(value, step)
+    if problem:
+        raise SystemFileError(path, f"DefaultExperiment {attribute}='{text}' {problem}")
     return value
 
 

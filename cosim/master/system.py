@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import CosimError, InterfaceError, SimulationError
+from ..numbers import checked_time
 from ..ssp.ssd import SystemStructure, read_ssd, read_ssv
 from ..ssp.units import UnitError, conversion
 from .algorithm import Master
@@ -90,6 +91,8 @@ class System:
         with `dropped` the component's input connectors the new FMU does not serve (their connections end
         there); `step` [s] is the step of components without a hint. `reuse_instances`: keep the instances
         between runs and fmi2Reset them instead of instantiating anew (module docstring)."""
+        if step is not None:
+            checked_time(step, "step", step=True)
         structure = read_ssd(path)
         workdir = tempfile.TemporaryDirectory(prefix="cosim_fmus_")
         try:
@@ -308,6 +311,7 @@ class System:
 
     def _started_at(self, start_time: float) -> Plan:
         """The plan with another start time [s] (checked again: a shorter last step)."""
+        checked_time(start_time, "start time")
         start_ns = round(start_time * NS_PER_S)
         if not math.isfinite(start_time) or abs(start_ns - start_time * NS_PER_S) > 1e-3:
             raise CosimError(f"start time {start_time!r} s is not a whole number of nanoseconds")
@@ -324,6 +328,9 @@ class System:
         stop = stop_time if stop_time is not None else (plan.stop_ns / NS_PER_S if plan.stop_ns else None)
         if stop is None:
             raise CosimError("no stop time: give stop_time (the system has no DefaultExperiment stopTime)")
+        checked_time(stop, "stop time")
+        if record_interval is not None:
+            checked_time(record_interval, "record interval", step=True)
         stop_ns = round(stop * NS_PER_S)
         if stop_ns <= plan.start_ns:
             raise CosimError(f"stop time {stop} s is not after the start time {plan.start_ns / NS_PER_S} s")

@@ -32,6 +32,7 @@ from pathlib import Path
 from lxml import etree
 
 from ..errors import SystemFileError
+from ..numbers import time_problem, value_problem
 from .archive import safe_extract
 from .units import Unit
 from .xmlsafe import read_xml, ssp_version, validate
@@ -170,15 +171,21 @@ def _float(
     text = element.get(attribute)
     if text is None:
         return default
-    try:
-        return float(text)
-    except ValueError:
-        raise SystemFileError(
-            origin,
-            f"{attribute}='{text}' is not a number",
-            etree.QName(element).localname,
-            element.sourceline,
-        ) from None
+    problem = value_problem(text)  # a number, finite (NaN or INF make no factor, offset or time)
+    if problem:
+        raise SystemFileError(origin, f"{attribute}='{text}' {problem}", etree.QName(element).localname,
+                              element.sourceline)
+    return float(text)
+
+
+def _seconds(element: etree._Element, attribute: str, origin: object, step: bool = False) -> float | None:
+    """A time attribute [s] (None if absent): a number, finite, within the master's clock (> 0 if `step`)."""
+    value = _float(element, attribute, origin)
+    problem = time_problem(value, step) if value is not None else None
+    if problem:
+        raise SystemFileError(origin, f"{attribute}='{element.get(attribute)}' {problem}",
+                              etree.QName(element).localname, element.sourceline)
+    return value
 
 
 def xs_boolean(text: str | None) -> bool | None:
@@ -243,6 +250,10 @@ def _value(typed: etree._Element, name: str, origin: object) -> float | int | bo
         raise _refuse(origin, typed, "array values are", f"parameter '{name}'")
     try:
         if kind == "Real":
+            problem = value_problem(text) if text is not None else None
+            if problem and problem != "is not a number":  # NaN or INF: no parameter value
+                raise SystemFileError(origin, f"parameter '{name}': value '{text}' {problem}", kind,
+                                      typed.sourceline)
             return float(text)
         if kind == "Integer":
             return int(text.strip())
@@ -502,7 +513,7 @@ def _system(element: etree._Element, origin: object, base: Path, reader: _Reader
         if c.get("implementation") == "ModelExchange":
             raise _refuse(origin, c, "implementation='ModelExchange' is", f"component '{c.get('name')}'")
         hint = _osp_annotation(c, "StepSizeHint")
-        step = _float(hint, "value", origin) if hint is not None else None
+        step = _seconds(hint, "value", origin) if hint is not None else None
         if step is not None and not step > 0.0:
             raise SystemFileError(
                 origin,
@@ -672,11 +683,11 @@ def _read(ssd_path: Path, origin: Path, reader: _Reader) -> SystemStructure:
                                 version=version, warnings=reader.warnings)
     experiment = root.find("ssd:DefaultExperiment", NS)
     if experiment is not None:
-        structure.start_time = _float(experiment, "startTime", shown)
-        structure.stop_time = _float(experiment, "stopTime", shown)
+        structure.start_time = _seconds(experiment, "startTime", shown)
+        structure.stop_time = _seconds(experiment, "stopTime", shown)
         algorithm = _osp_annotation(experiment, "FixedStepAlgorithm")
         if algorithm is not None:
-            structure.base_step = _float(algorithm, "baseStepSize", shown)
+            structure.base_step = _seconds(algorithm, "baseStepSize", shown, step=True)
     return structure
 
 

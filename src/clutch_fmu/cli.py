@@ -17,6 +17,7 @@ from pathlib import Path
 
 from cosim import exits
 from cosim.errors import CosimError
+from cosim.numbers import number_flag, seconds_flag
 
 from .build import FMUS_HELP
 from .datafile import MODELS_ENV, using_models_dir
@@ -61,8 +62,8 @@ def _demo_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
     p.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR",
                    help="folder for demo.csv and demo.png (default out/demo)")
-    p.add_argument("--duty", type=float, default=0.15, help="duty after the step (default 0.15)")
-    p.add_argument("--stop-time", type=float, default=1.5, help="simulated time [s] (default 1.5)")
+    p.add_argument("--duty", type=number_flag, default=0.15, help="duty after the step (default 0.15)")
+    p.add_argument("--stop-time", type=seconds_flag, default=1.5, help="simulated time [s] (default 1.5)")
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -78,7 +79,7 @@ def _demo(args: argparse.Namespace) -> int:
 def _analyze_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", action="extend", nargs="+", metavar="NAME",
                    help="triple-step variant(s) to analyze (default: all four)")
-    p.add_argument("--position", type=float, default=8.0, metavar="MM",
+    p.add_argument("--position", type=number_flag, default=8.0, metavar="MM",
                    help="operating point at rest [mm] (default 8)")
     p.add_argument("--controller", metavar="PATH", help="controller file (default: models/controller.toml)")
 

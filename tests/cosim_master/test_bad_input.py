@@ -1,0 +1,233 @@
+"""Bad input of every kind is ONE line naming the flag or file, the element and the reason, exit status 2
+(issue 17, item 5): numbers that are NaN, infinite, beyond the master's nanosecond clock or a step that
+is not positive, from flags, system files, FMU DefaultExperiments and parameter values; directories
+where a file is expected; archive members with a bad CRC or a lying size; binaries that do not load.
+
+Each case runs `cosim run` (or `clutch-fmu`) in-process and asserts the status and the exact stderr line.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from clutch_fmu import cli as clutch_cli
+from cosim import cli
+from cosim.master import fmu
+
+from conftest import ROOT
+
+LOOP_SSD = ROOT / "models" / "systems" / "clutch_loop.ssd"
+REFERENCE_CSV = ROOT / "models" / "systems" / "clutch_reference.csv"
+CLOCK = "is beyond the master's nanosecond clock (at most 9.2e+09 s)"
+
+
+def loop_text(fmu_dir: Path) -> str:
+    text = LOOP_SSD.read_text(encoding="utf-8")
+    return text.replace('source="../../fmus/', f'source="{fmu_dir.resolve()}/')
+
+
+def line_of(text: str, needle: str) -> int:
+    assert text.count(needle) == 1, f"expected one {needle!r}"
+    return text[: text.index(needle)].count("\n") + 1
+
+
+def error_line(capsys, main, argv: list[str], prog: str = "cosim") -> str:
+    """Run `main(argv)` expecting status 2; its one stderr line without `PROG: error: `."""
+    capsys.readouterr()
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and captured.err.endswith("\n"), repr(captured.err)
+    assert lines[0].startswith(f"{prog}: error: "), lines[0]
+    assert not fmu.LIVE_INSTANCES
+    return lines[0][len(f"{prog}: error: "):]
+
+
+def run_argv(system: Path, out: Path, *extra: str) -> list[str]:
+    return ["run", str(system), "--input", str(REFERENCE_CSV), "--out", str(out), *extra]
+
+
+# -- 1. numbers from flags ------------------------------------------------------------------------
+FLAG_CASES = {
+    "stop nan": (["--stop-time", "nan"], "argument --stop-time: 'nan' is not a finite number"),
+    "stop inf": (["--stop-time", "inf"], "argument --stop-time: 'inf' is not a finite number"),
+    "stop -inf": (["--stop-time=-inf"], "argument --stop-time: '-inf' is not a finite number"),
+    "stop 1e300": (["--stop-time", "1e300"], f"argument --stop-time: '1e300' {CLOCK}"),
+    "stop 1e10": (["--stop-time", "1e10"], f"argument --stop-time: '1e10' {CLOCK}"),
+    "start nan": (["--start-time", "NaN"], "argument --start-time: 'NaN' is not a finite number"),
+    "start 1e300": (["--start-time", "1e300"], f"argument --start-time: '1e300' {CLOCK}"),
+    "step nan": (["--step", "nan"], "argument --step: 'nan' is not a finite number"),
+    "step negative": (["--step=-0.001"], "argument --step: '-0.001' is not a positive step"),
+    "step zero": (["--step", "0"], "argument --step: '0' is not a positive step"),
+    "step inf": (["--step", "inf"], "argument --step: 'inf' is not a finite number"),
+    "record interval nan": (["--record-interval", "nan"],
+                            "argument --record-interval: 'nan' is not a finite number"),
+    "record interval negative": (["--record-interval=-1"],
+                                 "argument --record-interval: '-1' is not a positive step"),
+    "stop text": (["--stop-time", "soon"], "argument --stop-time: invalid float value: 'soon'"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(FLAG_CASES))
+def test_cosim_run_refuses_a_bad_number_flag(tmp_path, fmu_dir, capsys, case):
+    extra, expected = FLAG_CASES[case]
+    system = tmp_path / "loop.ssd"
+    system.write_text(loop_text(fmu_dir), encoding="utf-8")
+    out = tmp_path / "o.csv"
+    message = error_line(capsys, cli.main, run_argv(system, out, *extra))
+    assert message == f"{expected} (see `cosim run --help`)"
+    assert not out.exists()
+
+
+def test_cosim_inspect_refuses_a_bad_step(tmp_path, fmu_dir, capsys):
+    system = tmp_path / "loop.ssd"
+    system.write_text(loop_text(fmu_dir), encoding="utf-8")
+    assert error_line(capsys, cli.main, ["inspect", str(system), "--step", "nan"]) == (
+        "argument --step: 'nan' is not a finite number (see `cosim inspect --help`)")
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["demo", "--stop-time", "nan"], "argument --stop-time: 'nan' is not a finite number "
+                                         "(see `clutch-fmu demo --help`)"),
+        (["demo", "--stop-time", "1e300"], f"argument --stop-time: '1e300' {CLOCK} "
+                                           "(see `clutch-fmu demo --help`)"),
+        (["demo", "--duty", "inf"], "argument --duty: 'inf' is not a finite number "
+                                    "(see `clutch-fmu demo --help`)"),
+        (["analyze", "--position", "nan"], "argument --position: 'nan' is not a finite number "
+                                           "(see `clutch-fmu analyze --help`)"),
+    ],
+    ids=["demo-stop-nan", "demo-stop-1e300", "demo-duty-inf", "analyze-position-nan"],
+)
+def test_clutch_fmu_refuses_a_bad_number_flag(tmp_path, monkeypatch, capsys, argv, expected):
+    monkeypatch.chdir(tmp_path)
+    assert error_line(capsys, clutch_cli.main, argv, prog="clutch-fmu") == expected
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_python_api_refuses_the_same_numbers(tmp_path, fmu_dir):
+    from cosim.errors import CosimError
+    from cosim.master.system import System
+
+    system_file = tmp_path / "loop.ssd"
+    system_file.write_text(loop_text(fmu_dir), encoding="utf-8")
+    with pytest.raises(CosimError) as info:
+        System.load(system_file, step=float("nan"))
+    assert str(info.value) == "step nan s is not a finite number"
+    with System.load(system_file) as system:
+        for kwargs, expected in [
+            ({"stop_time": float("inf")}, "stop time inf s is not a finite number"),
+            ({"stop_time": 1e300}, f"stop time 1e+300 s {CLOCK}"),
+            ({"stop_time": 0.01, "start_time": float("nan")}, "start time nan s is not a finite number"),
+            ({"stop_time": 0.01, "record_interval": -0.001},
+             "record interval -0.001 s is not a positive step"),
+        ]:
+            with pytest.raises(CosimError) as info:
+                system.run(inputs={"position_ref": 0.0}, out=tmp_path / "o.csv", **kwargs)
+            assert str(info.value) == expected
+    assert not fmu.LIVE_INSTANCES
+    assert not (tmp_path / "o.csv").exists()
+
+
+# -- 1. numbers from files ------------------------------------------------------------------------
+EXPERIMENT = '<ssd:DefaultExperiment startTime="0.0" stopTime="1.25"/>'
+HINT = '<osp:StepSizeHint value="0.001"/>'
+MASS = ('<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
+        '<ssv:ParameterSet version="1.0" name="bad"><ssv:Parameters><ssv:Parameter name="mass">'
+        '<ssv:Real value="{value}" unit="kg"/></ssv:Parameter></ssv:Parameters></ssv:ParameterSet>'
+        '</ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>')
+BASE_STEP = ('<ssd:DefaultExperiment startTime="0.0" stopTime="1.25"><ssd:Annotations>'
+             '<ssc:Annotation type="com.opensimulationplatform">'
+             '<osp:FixedStepAlgorithm baseStepSize="{value}"/>'
+             '</ssc:Annotation></ssd:Annotations></ssd:DefaultExperiment>')
+
+# (what to replace, its replacement, the element named in the line, the expected reason)
+SSD_CASES = {
+    "stopTime INF": (EXPERIMENT, '<ssd:DefaultExperiment startTime="0.0" stopTime="INF"/>',
+                     "DefaultExperiment", "stopTime='INF' is not a finite number"),
+    "stopTime -INF": (EXPERIMENT, '<ssd:DefaultExperiment startTime="0.0" stopTime="-INF"/>',
+                      "DefaultExperiment", "stopTime='-INF' is not a finite number"),
+    "stopTime NaN": (EXPERIMENT, '<ssd:DefaultExperiment startTime="0.0" stopTime="NaN"/>',
+                     "DefaultExperiment", "stopTime='NaN' is not a finite number"),
+    "stopTime 1e300": (EXPERIMENT, '<ssd:DefaultExperiment startTime="0.0" stopTime="1e300"/>',
+                       "DefaultExperiment", f"stopTime='1e300' {CLOCK}"),
+    "startTime NaN": (EXPERIMENT, '<ssd:DefaultExperiment startTime="NaN" stopTime="1.25"/>',
+                      "DefaultExperiment", "startTime='NaN' is not a finite number"),
+    "startTime -1e300": (EXPERIMENT, '<ssd:DefaultExperiment startTime="-1e300" stopTime="1.25"/>',
+                         "DefaultExperiment", f"startTime='-1e300' {CLOCK}"),
+    "baseStepSize NaN": (EXPERIMENT, BASE_STEP.format(value="NaN"), "FixedStepAlgorithm",
+                         "baseStepSize='NaN' is not a finite number"),
+    "baseStepSize negative": (EXPERIMENT, BASE_STEP.format(value="-0.001"), "FixedStepAlgorithm",
+                              "baseStepSize='-0.001' is not a positive step"),
+    "StepSizeHint INF": (HINT, '<osp:StepSizeHint value="INF"/>', "StepSizeHint",
+                         "value='INF' is not a finite number"),
+    "parameter NaN": ('name="Plant" source', "@mass:NaN", "Real", "parameter 'mass': value 'NaN' is not "
+                                                                 "a finite number"),
+    "parameter INF": ('name="Plant" source', "@mass:INF", "Real", "parameter 'mass': value 'INF' is not "
+                                                                 "a finite number"),
+}
+
+
+def _edit_ssd(text: str, old: str, new: str) -> tuple[str, str]:
+    """The edited system text and the text whose line the error names."""
+    if new.startswith("@mass:"):
+        head, plant = text.split('name="Plant" source', 1)
+        binding = MASS.format(value=new.removeprefix("@mass:"))
+        plant = plant.replace("<ssd:Annotations>", binding + "<ssd:Annotations>", 1)
+        return head + 'name="Plant" source' + plant, binding
+    if old == HINT:  # the second hint (the Plant's)
+        first = text.index(HINT) + len(HINT)
+        return text[:first] + text[first:].replace(HINT, new, 1), new
+    assert text.count(old) == 1
+    return text.replace(old, new), new
+
+
+@pytest.mark.parametrize("case", sorted(SSD_CASES))
+def test_a_bad_number_in_the_system_file_is_one_line(tmp_path, fmu_dir, capsys, case):
+    old, new, element, reason = SSD_CASES[case]
+    text, marker = _edit_ssd(loop_text(fmu_dir), old, new)
+    system = tmp_path / "system.ssd"
+    system.write_text(text, encoding="utf-8")
+    line = line_of(text, marker)
+    out = tmp_path / "o.csv"
+    assert error_line(capsys, cli.main, run_argv(system, out)) == f"{system}:{line}: <{element}>: {reason}"
+    assert not out.exists()
+
+
+def with_default_experiment(source: Path, out: Path, attributes: str) -> Path:
+    """A copy of `source` whose modelDescription's DefaultExperiment has `attributes`."""
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(out, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "modelDescription.xml":
+                start = data.index(b"<DefaultExperiment")
+                end = data.index(b"/>", start) + 2
+                data = data[:start] + f"<DefaultExperiment {attributes}/>".encode() + data[end:]
+            zout.writestr(info, data)
+    return out
+
+
+FMU_CASES = {
+    "stopTime INF": ('stepSize="0.001" stopTime="INF"', "stopTime='INF' is not a finite number"),
+    "stopTime 1e300": ('stepSize="0.001" stopTime="1e300"', f"stopTime='1e300' {CLOCK}"),
+    "startTime NaN": ('stepSize="0.001" startTime="NaN"', "startTime='NaN' is not a finite number"),
+    "stepSize -1": ('stepSize="-1"', "stepSize='-1' is not a positive step"),
+    "tolerance NaN": ('stepSize="0.001" tolerance="NaN"', "tolerance='NaN' is not a finite number"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(FMU_CASES))
+def test_a_bad_number_in_an_fmu_default_experiment_is_one_line(tmp_path, fmu_dir, capsys, case):
+    attributes, reason = FMU_CASES[case]
+    plant = with_default_experiment(fmu_dir / "ClutchActuator.fmu", tmp_path / "Plant.fmu", attributes)
+    text = loop_text(fmu_dir).replace(str(fmu_dir.resolve() / "ClutchActuator.fmu"), str(plant))
+    system = tmp_path / "system.ssd"
+    system.write_text(text, encoding="utf-8")
+    out = tmp_path / "o.csv"
+    assert error_line(capsys, cli.main, run_argv(system, out)) == f"{plant}: DefaultExperiment {reason}"
+    assert not out.exists()
