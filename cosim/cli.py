@@ -27,6 +27,7 @@ from .master.algorithm import ALGORITHMS
 from .master.signals import INTERPOLATIONS, read_csv
 from .master.system import System
 from .numbers import seconds_flag, step_flag
+from .paths import file_flag
 from .ssp.ssd import SspWarning
 
 PROG = "cosim"
@@ -90,10 +91,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--start-time", type=seconds_flag, help="seconds (default: the DefaultExperiment's)")
     run.add_argument("--stop-time", type=seconds_flag, help="seconds (default: the DefaultExperiment's)")
     run.add_argument("--step", type=step_flag, help="step of units without an osp:StepSizeHint [s]")
-    run.add_argument("--input", type=Path, help="CSV with a time column and one column per system input")
+    run.add_argument("--input", type=file_flag, help="CSV with a time column and one column per system input")
     run.add_argument("--interpolation", choices=INTERPOLATIONS, default="hold",
                      help="between input samples: hold (piecewise constant, default) or linear")
-    run.add_argument("--parameters", type=Path, metavar="FILE.ssv",
+    run.add_argument("--parameters", type=file_flag, metavar="FILE.ssv",
                      help="parameter values for the top system (names Unit.variable), before --start")
     run.add_argument("--start", action="append", default=[], metavar="UNIT.VARIABLE=VALUE",
                      help="a start value or parameter (repeatable; the variable's type: 2.5, 3, true)")
@@ -102,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--record-interval", type=step_flag, help="seconds, a multiple of the base step")
     add_swap_arguments(run)
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
-    run.add_argument("--out", type=Path, required=True, help="results CSV (streamed while it runs)")
+    run.add_argument("--out", type=file_flag, required=True, help="results CSV (streamed while it runs)")
     run.set_defaults(handler=run_command)
     inspect = sub.add_parser("inspect", help="print the flattened system a run would simulate",
                              description="print the flattened system (components, links with their unit "
@@ -110,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "without instantiating an FMU")
     inspect.add_argument("system", type=Path)
     inspect.add_argument("--step", type=step_flag, help="step of units without an osp:StepSizeHint [s]")
-    inspect.add_argument("--parameters", type=Path, metavar="FILE.ssv",
+    inspect.add_argument("--parameters", type=file_flag, metavar="FILE.ssv",
                          help="parameter values for the top system (names Unit.variable), before --start")
     inspect.add_argument("--start", action="append", default=[], metavar="UNIT.VARIABLE=VALUE",
                          help="a start value or parameter (repeatable)")
@@ -120,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
                           description="write a self-contained SSP archive: the .ssd as SystemStructure.ssd, "
                           "its FMUs, .ssv and .ssm files under resources/ with the sources rewritten")
     pack.add_argument("system", type=Path, metavar="SYSTEM.ssd")
-    pack.add_argument("out", type=Path, metavar="OUT.ssp")
+    pack.add_argument("out", type=file_flag, metavar="OUT.ssp")
     pack.set_defaults(handler=pack_command)
     return parser
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from cosim import exits
 from cosim.errors import CosimError
 from cosim.numbers import number_flag, seconds_flag
+from cosim.paths import folder_flag
 
 from .build import FMUS_HELP
 from .datafile import MODELS_ENV, using_models_dir
@@ -34,9 +35,9 @@ DEFAULT_SCENARIO = "step-0-10-11-0"
 # -- the subcommands: arguments, then what they do ----------------------------------------------------------
 def _build_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("names", nargs="*", help="FMUs to build (default: all)")
-    p.add_argument("--out", type=Path, metavar="DIR",
+    p.add_argument("--out", type=folder_flag, metavar="DIR",
                    help="output folder (default: the project's build folder, where the other commands look)")
-    p.add_argument("--cross-check", metavar="DIR", type=Path,
+    p.add_argument("--cross-check", metavar="DIR", type=folder_flag,
                    help="also write the FMI cross-check files DIR/<Model>/<Model>_in.csv, _ref.csv, _ref.opt "
                         "from a reference run of each built FMU")
 
@@ -60,7 +61,7 @@ def _build(args: argparse.Namespace) -> int:
 
 def _demo_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
-    p.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR",
+    p.add_argument("--out", type=folder_flag, default=Path("out/demo"), metavar="DIR",
                    help="folder for demo.csv and demo.png (default out/demo)")
     p.add_argument("--duty", type=number_flag, default=0.15, help="duty after the step (default 0.15)")
     p.add_argument("--stop-time", type=seconds_flag, default=1.5, help="simulated time [s] (default 1.5)")
@@ -113,7 +114,8 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
                    help="whether the controller measures the battery voltage (default measured)")
     p.add_argument("--sensor-noise", action="store_true",
                    help="seeded sensor noise (2 um, 50 mA rms) before the controller's ADC")
-    p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default out/SCENARIO-CONTROLLER)")
+    p.add_argument("--out", type=folder_flag, metavar="DIR",
+                   help="output folder (default out/SCENARIO-CONTROLLER)")
     p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
 
 
@@ -149,7 +151,7 @@ def _run_launch(args: argparse.Namespace) -> int:
 
 
 def _report_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", type=Path, default=Path("out/report"), metavar="DIR",
+    p.add_argument("--out", type=folder_flag, default=Path("out/report"), metavar="DIR",
                    help="output folder (default out/report)")
     p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
     p.add_argument("--quick", action="store_true",

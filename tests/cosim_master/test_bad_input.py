@@ -231,3 +231,58 @@ def test_a_bad_number_in_an_fmu_default_experiment_is_one_line(tmp_path, fmu_dir
     out = tmp_path / "o.csv"
     assert error_line(capsys, cli.main, run_argv(system, out)) == f"{plant}: DefaultExperiment {reason}"
     assert not out.exists()
+
+
+# -- 2. a directory where a file is expected, a file where a folder is ------------------------------
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["run", "@loop", "--stop-time", "0.01", "--input", "folder", "--out", "o.csv"],
+         "argument --input: 'folder' is a directory, not a file (see `cosim run --help`)"),
+        (["run", "@loop", "--stop-time", "0.01", "--input", "@ref", "--out", "folder"],
+         "argument --out: 'folder' is a directory, not a file (see `cosim run --help`)"),
+        (["run", "@loop", "--stop-time", "0.01", "--input", "@ref", "--out", "plain/o.csv"],
+         "argument --out: 'plain/o.csv': 'plain' is a file, not a folder (see `cosim run --help`)"),
+        (["run", "@loop", "--input", "@ref", "--parameters", "folder", "--out", "o.csv"],
+         "argument --parameters: 'folder' is a directory, not a file (see `cosim run --help`)"),
+        (["inspect", "@loop", "--parameters", "folder"],
+         "argument --parameters: 'folder' is a directory, not a file (see `cosim inspect --help`)"),
+        (["pack", "@loop", "folder"], "argument OUT.ssp: 'folder' is a directory, not a file "
+                                      "(see `cosim pack --help`)"),
+    ],
+    ids=["run-input", "run-out", "run-out-under-a-file", "run-parameters", "inspect-parameters", "pack-out"],
+)
+def test_cosim_refuses_a_directory_where_a_file_is_expected(tmp_path, fmu_dir, monkeypatch, capsys, argv,
+                                                            expected):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "plain").write_text("a file", encoding="utf-8")
+    system = tmp_path / "loop.ssd"
+    system.write_text(loop_text(fmu_dir), encoding="utf-8")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    argv = [str(system) if a == "@loop" else str(REFERENCE_CSV) if a == "@ref" else a for a in argv]
+    assert error_line(capsys, cli.main, argv) == expected
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert list((tmp_path / "folder").iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["run", "--out", "plain"], "argument --out: 'plain' is a file, not a folder "
+                                    "(see `clutch-fmu run --help`)"),
+        (["demo", "--out", "plain/demo"], "argument --out: 'plain/demo': 'plain' is a file, not a folder "
+                                          "(see `clutch-fmu demo --help`)"),
+        (["report", "--out", "plain"], "argument --out: 'plain' is a file, not a folder "
+                                       "(see `clutch-fmu report --help`)"),
+        (["build", "--out", "plain"], "argument --out: 'plain' is a file, not a folder "
+                                      "(see `clutch-fmu build --help`)"),
+    ],
+    ids=["run", "demo-under-a-file", "report", "build"],
+)
+def test_clutch_fmu_refuses_a_file_where_a_folder_is_expected(tmp_path, monkeypatch, capsys, argv, expected):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "plain").write_text("a file", encoding="utf-8")
+    assert error_line(capsys, clutch_cli.main, argv, prog="clutch-fmu") == expected
+    assert [p.name for p in tmp_path.iterdir()] == ["plain"]
+    assert (tmp_path / "plain").read_text(encoding="utf-8") == "a file"
