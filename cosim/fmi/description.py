@@ -17,7 +17,6 @@ the XML is unsafe or missing, `FMU: modelDescription.xml: fmpy's reason` when fm
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 from fmpy import read_model_description
@@ -26,7 +25,7 @@ from lxml import etree
 
 from ..errors import SystemFileError
 from ..ssp import xmlsafe
-from ..ssp.archive import check_members
+from ..ssp.archive import check_members, open_archive, read_checked
 
 NAME = "modelDescription.xml"
 BINARY_FOLDER = "binaries/linux64"
@@ -51,19 +50,14 @@ def _origin(fmu: Path, origin: object | None) -> str:
 
 def _member(fmu: Path, where: str) -> bytes:
     """modelDescription.xml from the archive, after the member checks and within the size bound."""
-    try:
-        with zipfile.ZipFile(fmu) as archive:
-            check_members(archive, fmu)
-            try:
-                info = archive.getinfo(NAME)
-            except KeyError:
-                raise SystemFileError(fmu, f"archive has no '{NAME}'") from None
-            xmlsafe.check_size(info.file_size, where)  # before it is read into memory
-            return archive.read(info)
-    except FileNotFoundError:
-        raise SystemFileError(fmu, "file not found") from None
-    except zipfile.BadZipFile:
-        raise SystemFileError(fmu, "not a zip archive") from None
+    with open_archive(fmu) as archive:
+        check_members(archive, fmu)
+        try:
+            info = archive.getinfo(NAME)
+        except KeyError:
+            raise SystemFileError(fmu, f"archive has no '{NAME}'") from None
+        xmlsafe.check_size(info.file_size, where)  # before it is read into memory
+        return read_checked(archive, info, fmu)
 
 
 def description_bytes(fmu: Path, origin: object | None = None) -> bytes:

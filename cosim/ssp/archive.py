@@ -8,9 +8,11 @@ resolved paths inside the target; `zipfile.extractall` is not used.
 
 from __future__ import annotations
 
-import shutil
+import contextlib
 import stat
 import zipfile
+import zlib
+from collections.abc import Iterator
 from pathlib import Path, PurePosixPath
 
 from ..errors import SystemFileError
@@ -18,6 +20,54 @@ from ..errors import SystemFileError
 MAX_MEMBERS = 20_000
 MAX_TOTAL_BYTES = 2 * 1024**3
 MAX_RATIO = 1000
+CHUNK = 1024**2  # [bytes] copied at a time
+
+
+@contextlib.contextmanager
+def member_errors(origin: Path, name: str) -> Iterator[None]:
+    """Reading member `name`: a damaged member (a bad CRC, a lying size, a broken stream, an unsupported
+    method, encryption) is one `SystemFileError` naming the archive and the member."""
+    try:
+        yield
+    except SystemFileError:
+        raise
+    except zipfile.BadZipFile as exc:
+        reason = "its data do not match the CRC-32 and size its header gives" if "CRC" in str(exc) else exc
+        raise SystemFileError(origin, f"archive member '{name}' is damaged: {reason}") from None
+    except (EOFError, zlib.error) as exc:
+        raise SystemFileError(origin, f"archive member '{name}' is damaged: {exc or 'its data end early'}"
+                              ) from None
+    except NotImplementedError as exc:  # an unsupported compression method
+        raise SystemFileError(origin, f"archive member '{name}' cannot be read: {exc}") from None
+    except RuntimeError as exc:  # zipfile: an encrypted member without a password
+        raise SystemFileError(origin, f"archive member '{name}' cannot be read: {exc}") from None
+
+
+def read_checked(archive: zipfile.ZipFile, info: zipfile.ZipInfo, origin: Path) -> bytes:
+    """Member `info`'s bytes (already within the size bounds of `check_members`), checked against the CRC
+    and the size its header gives."""
+    with member_errors(origin, info.filename):
+        data = archive.read(info)
+    _check_size(origin, info, len(data))
+    return data
+
+
+def _check_size(origin: Path, info: zipfile.ZipInfo, size: int) -> None:
+    if size != info.file_size:
+        raise SystemFileError(origin, f"archive member '{info.filename}' is damaged: it holds {size} bytes, "
+                                      f"its header says {info.file_size}")
+
+
+def open_archive(path: Path) -> zipfile.ZipFile:
+    """The zip archive at `path`; a missing file, a directory or what is no zip: one `SystemFileError`."""
+    try:
+        return zipfile.ZipFile(path)
+    except FileNotFoundError:
+        raise SystemFileError(path, "file not found") from None
+    except IsADirectoryError:
+        raise SystemFileError(path, "is a directory, not a zip archive") from None
+    except (zipfile.BadZipFile, EOFError, ValueError):
+        raise SystemFileError(path, "not a zip archive") from None
 
 
 def check_members(archive: zipfile.ZipFile, origin: Path) -> list[zipfile.ZipInfo]:
@@ -42,13 +92,7 @@ def check_members(archive: zipfile.ZipFile, origin: Path) -> list[zipfile.ZipInf
 
 def safe_extract(path: Path, target: Path) -> Path:
     """Extract the archive at `path` into `target` (created); return `target`."""
-    try:
-        archive = zipfile.ZipFile(path)
-    except FileNotFoundError:
-        raise SystemFileError(path, "file not found") from None
-    except zipfile.BadZipFile:
-        raise SystemFileError(path, "not a zip archive") from None
-    with archive:
+    with open_archive(path) as archive:
         members = check_members(archive, path)
         root = target.resolve()
         root.mkdir(parents=True, exist_ok=True)
@@ -60,8 +104,14 @@ def safe_extract(path: Path, target: Path) -> Path:
                 dest.mkdir(parents=True, exist_ok=True)
                 continue
             dest.parent.mkdir(parents=True, exist_ok=True)
-            with archive.open(info) as source, open(dest, "wb") as sink:
-                shutil.copyfileobj(source, sink)
+            size = 0
+            with member_errors(path, info.filename), archive.open(info) as source, open(dest, "wb") as sink:
+                while chunk := source.read(CHUNK):
+                    size += len(chunk)
+                    if size > info.file_size:  # zipfile stops at the header's size; a guard all the same
+                        break
+                    sink.write(chunk)
+            _check_size(path, info, size)
             mode = (info.external_attr >> 16) & 0o777
             if mode:
                 dest.chmod(mode | 0o600)
@@ -70,14 +120,10 @@ def safe_extract(path: Path, target: Path) -> Path:
 
 def read_member(path: Path, name: str) -> bytes:
     """One member's bytes (after the same member checks)."""
-    try:
-        with zipfile.ZipFile(path) as archive:
-            check_members(archive, path)
-            try:
-                return archive.read(name)
-            except KeyError:
-                raise SystemFileError(path, f"archive has no '{name}'") from None
-    except FileNotFoundError:
-        raise SystemFileError(path, "file not found") from None
-    except zipfile.BadZipFile:
-        raise SystemFileError(path, "not a zip archive") from None
+    with open_archive(path) as archive:
+        check_members(archive, path)
+        try:
+            info = archive.getinfo(name)
+        except KeyError:
+            raise SystemFileError(path, f"archive has no '{name}'") from None
+        return read_checked(archive, info, path)

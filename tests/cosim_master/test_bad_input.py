@@ -286,3 +286,75 @@ def test_clutch_fmu_refuses_a_file_where_a_folder_is_expected(tmp_path, monkeypa
     assert error_line(capsys, clutch_cli.main, argv, prog="clutch-fmu") == expected
     assert [p.name for p in tmp_path.iterdir()] == ["plain"]
     assert (tmp_path / "plain").read_text(encoding="utf-8") == "a file"
+
+
+# -- 3. archive members with a bad CRC or a lying size ----------------------------------------------
+def damaged_copy(source: Path, out: Path, member: str, damage: str) -> Path:
+    """A copy of the zip `source` with `member` stored uncompressed and damaged: 'crc' flips a byte of its
+    data, 'smaller' / 'larger' make the central directory's size half / twice the true one."""
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(out, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == member:
+                info.compress_type = zipfile.ZIP_STORED
+            zout.writestr(info, data)
+    raw = bytearray(out.read_bytes())
+    with zipfile.ZipFile(out) as z:
+        info = z.getinfo(member)
+    name = member.encode()
+    if damage == "crc":
+        start = info.header_offset
+        name_len, extra_len = int.from_bytes(raw[start + 26:start + 28], "little"), int.from_bytes(
+            raw[start + 28:start + 30], "little")
+        raw[start + 30 + name_len + extra_len + info.file_size // 2] ^= 0xFF
+    else:
+        entry = raw.index(b"PK\x01\x02")  # the central directory's first entry
+        while raw[entry + 46:entry + 46 + len(name)] != name:
+            entry = raw.index(b"PK\x01\x02", entry + 4)
+        size = info.file_size // 2 if damage == "smaller" else info.file_size * 2
+        raw[entry + 24:entry + 28] = size.to_bytes(4, "little")
+    out.write_bytes(bytes(raw))
+    return out
+
+
+CRC = "its data do not match the CRC-32 and size its header gives"
+LIE = "it holds {size} bytes, its header says {lie}"
+ARCHIVE_CASES = {
+    "modelDescription crc": ("modelDescription.xml", "crc", CRC),
+    "modelDescription smaller": ("modelDescription.xml", "smaller", CRC),
+    "modelDescription larger": ("modelDescription.xml", "larger", LIE),
+    "binary crc": ("binaries/linux64/ClutchActuator.so", "crc", CRC),
+    "binary smaller": ("binaries/linux64/ClutchActuator.so", "smaller", CRC),
+    "binary larger": ("binaries/linux64/ClutchActuator.so", "larger", LIE),
+}
+
+
+@pytest.mark.parametrize("case", sorted(ARCHIVE_CASES))
+def test_a_damaged_fmu_member_is_one_line(tmp_path, fmu_dir, capsys, case):
+    member, damage, reason = ARCHIVE_CASES[case]
+    source = fmu_dir / "ClutchActuator.fmu"
+    plant = damaged_copy(source, tmp_path / "Plant.fmu", member, damage)
+    with zipfile.ZipFile(source) as z:
+        size = z.getinfo(member).file_size
+    text = loop_text(fmu_dir).replace(str(fmu_dir.resolve() / "ClutchActuator.fmu"), str(plant))
+    system = tmp_path / "system.ssd"
+    system.write_text(text, encoding="utf-8")
+    out = tmp_path / "o.csv"
+    expected = f"{plant}: archive member '{member}' is damaged: " + reason.format(size=size, lie=size * 2)
+    assert error_line(capsys, cli.main, run_argv(system, out, "--stop-time", "0.01")) == expected
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("damage", ["crc", "larger"])
+def test_a_damaged_ssp_member_is_one_line(tmp_path, fmu_dir, capsys, damage):
+    text = loop_text(fmu_dir)
+    ssp = tmp_path / "loop.ssp"
+    with zipfile.ZipFile(ssp, "w") as z:
+        z.writestr("SystemStructure.ssd", text)
+    damaged = damaged_copy(ssp, tmp_path / "damaged.ssp", "SystemStructure.ssd", damage)
+    size = len(text.encode())
+    reason = CRC if damage == "crc" else f"it holds {size} bytes, its header says {size * 2}"
+    out = tmp_path / "o.csv"
+    assert error_line(capsys, cli.main, run_argv(damaged, out, "--stop-time", "0.01")) == (
+        f"{damaged}: archive member 'SystemStructure.ssd' is damaged: {reason}")
+    assert not out.exists()
