@@ -10,26 +10,98 @@ instance on a library kept loaded for several instances does not).
 from __future__ import annotations
 
 import collections
+import os
+import platform
+import struct
 from pathlib import Path
 
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.model_description import ModelDescription
 
+from .description import binary_member
 from .fmilog import release, routed_callbacks
 from .status import FATAL, OK, status_label, status_name
 
 LOG_LINES = 20
+ELF_MACHINES = {"x86_64": 62, "amd64": 62, "aarch64": 183, "arm64": 183}  # e_machine of the host's libraries
+ELF_HEADER, PROGRAM_HEADER, SECTION_HEADER = 64, 56, 64  # [bytes] ELF64
+PT_LOAD, PT_DYNAMIC, ET_DYN = 1, 2, 3
+
+
+def library_problem(library: Path) -> str | None:
+    """Why the linux64 shared library `library` cannot be given to dlopen safely, or None: it must be a
+    64-bit little-endian ELF shared object for this machine whose program headers, loaded segments and
+    section headers lie inside the file (a truncated library would be mapped past its end: SIGBUS)."""
+    try:
+        size = library.stat().st_size
+        with open(library, "rb") as f:
+            head = f.read(ELF_HEADER)
+            if len(head) < ELF_HEADER or head[:4] != b"\x7fELF":
+                return "is not an ELF shared library (no ELF header)"
+            if head[4] != 2 or head[5] != 1:
+                return "is not a 64-bit little-endian ELF library (not linux64)"
+            e_type, e_machine = struct.unpack_from("<HH", head, 16)
+            phoff, shoff = struct.unpack_from("<QQ", head, 32)
+            phentsize, phnum, shentsize, shnum = struct.unpack_from("<HHHH", head, 54)
+            if e_type != ET_DYN:
+                return f"is not a shared library (ELF type {e_type})"
+            machine = ELF_MACHINES.get(platform.machine().lower())
+            if machine is not None and e_machine != machine:
+                return f"is built for another machine (ELF machine {e_machine}, this one is {machine})"
+            if phentsize != PROGRAM_HEADER or phnum == 0:
+                return "has no ELF program headers"
+            if phoff + phnum * PROGRAM_HEADER > size:
+                return f"is truncated: its program headers end at byte {phoff + phnum * PROGRAM_HEADER}, " \
+                       f"the file has {size} bytes"
+            if shoff and (shentsize != SECTION_HEADER or shoff + shnum * SECTION_HEADER > size):
+                return f"is truncated: its section headers end at byte {shoff + shnum * shentsize}, " \
+                       f"the file has {size} bytes"
+            f.seek(phoff)
+            table = f.read(phnum * PROGRAM_HEADER)
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    for k in range(phnum):
+        p_type, _, p_offset, _, _, p_filesz = struct.unpack_from("<IIQQQQ", table, k * PROGRAM_HEADER)
+        if p_type in (PT_LOAD, PT_DYNAMIC) and p_offset + p_filesz > size:
+            end = p_offset + p_filesz
+            return f"is truncated: its segment {k} ends at byte {end}, the file has {size} bytes"
+    return None
+
+
+class LibraryError(OSError):
+    """A library `library_problem` refuses before dlopen: `problem` says why (`str()`: path: problem)."""
+
+    def __init__(self, library: Path, problem: str):
+        super().__init__(f"{library}: {problem}")
+        self.library, self.problem = library, problem
 
 
 def new_slave(description: ModelDescription, directory: Path, name: str) -> FMU2Slave:
-    """fmpy's FMU2Slave of the extracted FMU in `directory` (loads its library; nothing instantiated)."""
-    return FMU2Slave(
-        guid=description.guid,
-        unzipDirectory=str(directory),
-        modelIdentifier=description.coSimulation.modelIdentifier,
-        instanceName=name,
-    )
+    """fmpy's FMU2Slave of the extracted FMU in `directory` (loads its library; nothing instantiated).
+    A library that cannot be loaded safely (`library_problem`) is a `LibraryError` (an OSError, as
+    dlopen's own refusals are) before dlopen."""
+    identifier = description.coSimulation.modelIdentifier
+    library = Path(directory) / binary_member(identifier)
+    problem = library_problem(library) if library.is_file() else None
+    if problem:
+        raise LibraryError(library, problem)
+    cwd = os.getcwd()  # fmpy changes into the library's folder and, when dlopen fails, stays there
+    try:
+        return FMU2Slave(
+            guid=description.guid,
+            unzipDirectory=str(directory),
+            modelIdentifier=identifier,
+            instanceName=name,
+        )
+    except OSError:
+        raise
+    except Exception as exc:  # fmpy wraps dlopen's OSError in an Exception: the OSError, its reason
+        if isinstance(exc.__context__, OSError):
+            raise OSError(str(exc.__context__)) from exc
+        raise
+    finally:
+        os.chdir(cwd)
 
 
 class InstantiateError(RuntimeError):

@@ -17,7 +17,7 @@ from fmpy.fmi1 import FMICallException
 
 from ..errors import SimulationError, SystemFileError
 from ..fmi.description import binary_member, model_description
-from ..fmi.instance import Instance, InstantiateError, new_slave
+from ..fmi.instance import Instance, InstantiateError, LibraryError, new_slave
 from ..fmi.status import FATAL, status_name
 from ..numbers import time_problem, value_problem
 from ..ssp.archive import safe_extract
@@ -114,8 +114,16 @@ class FmuInstance(Instance):
 
     def __init__(self, model: FmuModel, name: str, logging: bool = False):
         self.model = model
+        binary = binary_member(model.identifier)
         try:
-            super().__init__(new_slave(model.description, model.directory, name), name, logging)
+            slave = new_slave(model.description, model.directory, name)
+        except LibraryError as exc:  # refused before dlopen
+            raise SystemFileError(model.path, f"binary {binary} {exc.problem}") from None
+        except OSError as exc:  # dlopen's reason, with the member for the extracted path
+            reason = str(exc).replace(str(model.directory / binary), "").lstrip(": ") or str(exc)
+            raise SystemFileError(model.path, f"binary {binary} cannot be loaded: {reason}") from None
+        try:
+            super().__init__(slave, name, logging)
         except InstantiateError:
             raise SimulationError(name, "fmi2Instantiate", "no instance", 0.0, self.last_log()) from None
         LIVE_INSTANCES.add(self)

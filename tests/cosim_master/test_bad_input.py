@@ -358,3 +358,97 @@ def test_a_damaged_ssp_member_is_one_line(tmp_path, fmu_dir, capsys, damage):
     assert error_line(capsys, cli.main, run_argv(damaged, out, "--stop-time", "0.01")) == (
         f"{damaged}: archive member 'SystemStructure.ssd' is damaged: {reason}")
     assert not out.exists()
+
+
+# -- 4. a binary that cannot be loaded --------------------------------------------------------------
+BINARY = "binaries/linux64/ClutchActuator.so"
+
+
+def _garbage(data: bytes) -> bytes:
+    return b"this is not a shared library\n" * 100
+
+
+def _truncated(data: bytes) -> bytes:
+    return data[: len(data) // 2]
+
+
+def _truncated_without_section_headers(data: bytes) -> bytes:
+    """Half the library, e_shoff and e_shnum zeroed: only the loaded segments run past the end (the case
+    dlopen maps beyond the end of the file: SIGBUS)."""
+    cut = bytearray(data[: len(data) // 2])
+    cut[40:48], cut[60:62] = bytes(8), bytes(2)
+    return bytes(cut)
+
+
+def _elf32(data: bytes) -> bytes:
+    return data[:4] + b"\x01" + data[5:]
+
+
+def _executable(data: bytes) -> bytes:
+    return data[:16] + (2).to_bytes(2, "little") + data[18:]
+
+
+def _other_machine(data: bytes) -> bytes:
+    return data[:18] + (40).to_bytes(2, "little") + data[20:]  # ARM (32-bit)
+
+
+def _bad_ident_version(data: bytes) -> bytes:  # passes our checks: dlopen refuses it
+    return data[:6] + b"\x00" + data[7:]
+
+
+BINARY_CASES = {
+    "garbage": (_garbage, "is not an ELF shared library (no ELF header)"),
+    "empty": (lambda data: b"", "is not an ELF shared library (no ELF header)"),
+    "truncated": (_truncated, "is truncated: its section headers end at byte {size}, "
+                              "the file has {half} bytes"),
+    "truncated segments": (_truncated_without_section_headers,
+                           "is truncated: its segment {segment} ends at byte {end}, "
+                           "the file has {half} bytes"),
+    "32-bit": (_elf32, "is not a 64-bit little-endian ELF library (not linux64)"),
+    "executable": (_executable, "is not a shared library (ELF type 2)"),
+    "other machine": (_other_machine, "is built for another machine (ELF machine 40, "
+                                      "this one is {machine})"),
+    "dlopen refuses": (_bad_ident_version, "cannot be loaded: ELF file version ident does not match "
+                                           "current one"),
+}
+
+
+def _first_segment_past(data: bytes, size: int) -> tuple[int, int]:
+    """(index, end) of the first PT_LOAD/PT_DYNAMIC segment of `data` that ends past `size` bytes."""
+    import struct
+
+    phoff, = struct.unpack_from("<Q", data, 32)
+    phnum, = struct.unpack_from("<H", data, 56)
+    for k in range(phnum):
+        p_type, _, p_offset, _, _, p_filesz = struct.unpack_from("<IIQQQQ", data, phoff + 56 * k)
+        if p_type in (1, 2) and p_offset + p_filesz > size:
+            return k, p_offset + p_filesz
+    raise AssertionError("no segment past the cut")
+
+
+@pytest.mark.parametrize("case", sorted(BINARY_CASES))
+def test_a_binary_that_cannot_be_loaded_is_one_line(tmp_path, fmu_dir, capsys, case):
+    import platform
+
+    from cosim.fmi.instance import ELF_MACHINES
+
+    damage, reason = BINARY_CASES[case]
+    source = fmu_dir / "ClutchActuator.fmu"
+    plant = tmp_path / "Plant.fmu"
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(plant, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == BINARY:
+                original, data = data, damage(data)
+            zout.writestr(info, data)
+    segment, end = _first_segment_past(original, len(original) // 2)
+    reason = reason.format(size=len(original), half=len(original) // 2, segment=segment, end=end,
+                           machine=ELF_MACHINES.get(platform.machine().lower()))
+    text = loop_text(fmu_dir).replace(str(fmu_dir.resolve() / "ClutchActuator.fmu"), str(plant))
+    system = tmp_path / "system.ssd"
+    system.write_text(text, encoding="utf-8")
+    out = tmp_path / "o.csv"
+    cwd = Path.cwd()
+    assert error_line(capsys, cli.main, run_argv(system, out, "--stop-time", "0.01")) == (
+        f"{plant}: binary {BINARY} {reason}")
+    assert Path.cwd() == cwd  # fmpy's chdir into the (removed) library folder undone
