@@ -452,3 +452,18 @@ def test_a_binary_that_cannot_be_loaded_is_one_line(tmp_path, fmu_dir, capsys, c
     assert error_line(capsys, cli.main, run_argv(system, out, "--stop-time", "0.01")) == (
         f"{plant}: binary {BINARY} {reason}")
     assert Path.cwd() == cwd  # fmpy's chdir into the (removed) library folder undone
+
+
+def test_a_bad_number_in_a_parameter_file_is_one_line(tmp_path, fmu_dir, capsys):
+    ssv = tmp_path / "bad.ssv"
+    ssv.write_text('<?xml version="1.0" encoding="UTF-8"?>\n<ssv:ParameterSet '
+                   'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
+                   'version="1.0" name="bad">\n<ssv:Parameters><ssv:Parameter name="Plant.mass">\n'
+                   '<ssv:Real value="INF" unit="kg"/></ssv:Parameter></ssv:Parameters></ssv:ParameterSet>\n',
+                   encoding="utf-8")
+    system = tmp_path / "loop.ssd"
+    system.write_text(loop_text(fmu_dir), encoding="utf-8")
+    out = tmp_path / "o.csv"
+    assert error_line(capsys, cli.main, run_argv(system, out, "--parameters", str(ssv))) == (
+        f"{ssv}:4: <Real>: parameter 'Plant.mass': value 'INF' is not a finite number")
+    assert not out.exists()
