@@ -27,6 +27,8 @@ from .errors import CosimError
 from .master.algorithm import ALGORITHMS
 from .master.signals import INTERPOLATIONS, read_csv
 from .master.system import System
+from .numbers import seconds_flag, step_flag
+from .paths import file_flag
 from .ssp.ssd import SspWarning
 
 PROG = "cosim"
@@ -87,22 +89,22 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     run = sub.add_parser("run", help="simulate a system (.ssd or .ssp)", description="simulate a system")
     run.add_argument("system", type=Path)
-    run.add_argument("--start-time", type=float, help="seconds (default: the DefaultExperiment's)")
-    run.add_argument("--stop-time", type=float, help="seconds (default: the DefaultExperiment's)")
-    run.add_argument("--step", type=float, help="step of units without an osp:StepSizeHint [s]")
-    run.add_argument("--input", type=Path, help="CSV with a time column and one column per system input")
+    run.add_argument("--start-time", type=seconds_flag, help="seconds (default: the DefaultExperiment's)")
+    run.add_argument("--stop-time", type=seconds_flag, help="seconds (default: the DefaultExperiment's)")
+    run.add_argument("--step", type=step_flag, help="step of units without an osp:StepSizeHint [s]")
+    run.add_argument("--input", type=file_flag, help="CSV with a time column and one column per system input")
     run.add_argument("--interpolation", choices=INTERPOLATIONS, default="hold",
                      help="between input samples: hold (piecewise constant, default) or linear")
-    run.add_argument("--parameters", type=Path, metavar="FILE.ssv",
+    run.add_argument("--parameters", type=file_flag, metavar="FILE.ssv",
                      help="parameter values for the top system (names Unit.variable), before --start")
     run.add_argument("--start", action="append", default=[], metavar="UNIT.VARIABLE=VALUE",
                      help="a start value or parameter (repeatable; the variable's type: 2.5, 3, true)")
     run.add_argument("--record", nargs="+", default=None, metavar="VAR",
                      help="system outputs or Unit.variable (default: the system's outputs)")
-    run.add_argument("--record-interval", type=float, help="seconds, a multiple of the base step")
+    run.add_argument("--record-interval", type=step_flag, help="seconds, a multiple of the base step")
     add_swap_arguments(run)
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
-    run.add_argument("--out", type=Path, required=True,
+    run.add_argument("--out", type=file_flag, required=True,
                      help="results CSV (streamed into OUT.partial while it runs, renamed at the end)")
     run.add_argument("--wait", action="store_true",
                      help="if another run writes the same CSV, wait for it (default: fail at once)")
@@ -112,8 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "conversions, start values and their origins, recorded outputs, warnings) "
                              "without instantiating an FMU")
     inspect.add_argument("system", type=Path)
-    inspect.add_argument("--step", type=float, help="step of units without an osp:StepSizeHint [s]")
-    inspect.add_argument("--parameters", type=Path, metavar="FILE.ssv",
+    inspect.add_argument("--step", type=step_flag, help="step of units without an osp:StepSizeHint [s]")
+    inspect.add_argument("--parameters", type=file_flag, metavar="FILE.ssv",
                          help="parameter values for the top system (names Unit.variable), before --start")
     inspect.add_argument("--start", action="append", default=[], metavar="UNIT.VARIABLE=VALUE",
                          help="a start value or parameter (repeatable)")
@@ -123,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
                           description="write a self-contained SSP archive: the .ssd as SystemStructure.ssd, "
                           "its FMUs, .ssv and .ssm files under resources/ with the sources rewritten")
     pack.add_argument("system", type=Path, metavar="SYSTEM.ssd")
-    pack.add_argument("out", type=Path, metavar="OUT.ssp")
+    pack.add_argument("out", type=file_flag, metavar="OUT.ssp")
     pack.set_defaults(handler=pack_command)
     return parser
 
