@@ -15,12 +15,10 @@ MAX_SECONDS = 9.2e9  # [s], about 292 years: 2**63 ns is 9.22e9 s
 
 def time_problem(value: object, step: bool = False) -> str | None:
     """Why `value` is not a usable time [s] (a step if `step`: also > 0), or None if it is."""
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError, OverflowError):
-        return "is not a number"
-    if not math.isfinite(number):
-        return "is not a finite number"
+    problem = value_problem(value)
+    if problem:
+        return problem
+    number = float(value)  # type: ignore[arg-type]
     if abs(number) > MAX_SECONDS:
         return f"is beyond the master's nanosecond clock (at most {MAX_SECONDS:g} s)"
     if step and not number > 0.0:

@@ -25,7 +25,7 @@ from lxml import etree
 
 from ..errors import SystemFileError
 from ..ssp import xmlsafe
-from ..ssp.archive import check_members, open_archive, read_checked
+from ..ssp.archive import read_member
 
 NAME = "modelDescription.xml"
 BINARY_FOLDER = "binaries/linux64"
@@ -50,14 +50,7 @@ def _origin(fmu: Path, origin: object | None) -> str:
 
 def _member(fmu: Path, where: str) -> bytes:
     """modelDescription.xml from the archive, after the member checks and within the size bound."""
-    with open_archive(fmu) as archive:
-        check_members(archive, fmu)
-        try:
-            info = archive.getinfo(NAME)
-        except KeyError:
-            raise SystemFileError(fmu, f"archive has no '{NAME}'") from None
-        xmlsafe.check_size(info.file_size, where)  # before it is read into memory
-        return read_checked(archive, info, fmu)
+    return read_member(fmu, NAME, lambda size: xmlsafe.check_size(size, where))
 
 
 def description_bytes(fmu: Path, origin: object | None = None) -> bytes:

@@ -12,7 +12,7 @@ import contextlib
 import stat
 import zipfile
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path, PurePosixPath
 
 from ..errors import SystemFileError
@@ -118,12 +118,15 @@ def safe_extract(path: Path, target: Path) -> Path:
     return target
 
 
-def read_member(path: Path, name: str) -> bytes:
-    """One member's bytes (after the same member checks)."""
+def read_member(path: Path, name: str, check_size: Callable[[int], None] | None = None) -> bytes:
+    """One member's bytes (after the same member checks); `check_size(its size)` first, before it is read
+    into memory, when given (it raises to refuse)."""
     with open_archive(path) as archive:
         check_members(archive, path)
         try:
             info = archive.getinfo(name)
         except KeyError:
             raise SystemFileError(path, f"archive has no '{name}'") from None
+        if check_size is not None:
+            check_size(info.file_size)
         return read_checked(archive, info, path)
