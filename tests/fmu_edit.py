@@ -34,3 +34,16 @@ def reencoded_copy(fmu: Path, out: Path, encoding: str, declared: str, prefix: s
                 data = text.encode(encoding) if info.filename == "modelDescription.xml" else source.read(info)
                 target.writestr(info, data)
     return out
+
+
+def with_default_experiment(fmu: Path, out: Path, attributes: str) -> Path:
+    """A copy of `fmu` whose modelDescription's DefaultExperiment element has `attributes` instead."""
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(out, "w") as target:
+        for info in source.infolist():
+            data = source.read(info)
+            if info.filename == "modelDescription.xml":
+                start = data.index(b"<DefaultExperiment")
+                end = data.index(b"/>", start) + 2
+                data = data[:start] + f"<DefaultExperiment {attributes}/>".encode() + data[end:]
+            target.writestr(info, data)
+    return out

@@ -12,6 +12,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from fmu_edit import with_default_experiment
 
 from clutch_fmu import cli as clutch_cli
 from cosim import cli
@@ -198,18 +199,6 @@ def test_a_bad_number_in_the_system_file_is_one_line(tmp_path, fmu_dir, capsys, 
     assert error_line(capsys, cli.main, run_argv(system, out)) == f"{system}:{line}: <{element}>: {reason}"
     assert not out.exists()
 
-
-def with_default_experiment(source: Path, out: Path, attributes: str) -> Path:
-    """A copy of `source` whose modelDescription's DefaultExperiment has `attributes`."""
-    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(out, "w") as zout:
-        for info in zin.infolist():
-            data = zin.read(info)
-            if info.filename == "modelDescription.xml":
-                start = data.index(b"<DefaultExperiment")
-                end = data.index(b"/>", start) + 2
-                data = data[:start] + f"<DefaultExperiment {attributes}/>".encode() + data[end:]
-            zout.writestr(info, data)
-    return out
 
 
 FMU_CASES = {

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from fmu_edit import with_default_experiment
 from typed_systems import SIGNALS, element, link, ssd, typed_connector
 
 from clutch_fmu.c_fmus.build import build_c_fmu
@@ -157,18 +158,6 @@ def test_type_mismatches_are_all_listed_before_anything_runs(tmp_path, signals_f
         "A.x_out -> B.k_in: a Real value reaches the Integer input 'B.k_in'",
     ]
 
-
-def with_default_experiment(fmu: Path, out: Path, attributes: str) -> Path:
-    """A copy of `fmu` whose DefaultExperiment has `attributes`."""
-    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(out, "w") as target:
-        for info in source.infolist():
-            data = source.read(info)
-            if info.filename == "modelDescription.xml":
-                start = data.index(b"<DefaultExperiment")
-                end = data.index(b"/>", start) + 2
-                data = data[:start] + f"<DefaultExperiment {attributes}/>".encode() + data[end:]
-            target.writestr(info, data)
-    return out
 
 
 def test_default_experiment_step_and_stop_are_numbers_and_used(tmp_path, signals_fmu):
