@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 from conformance_corpus.fixtures import conformance_corpus  # noqa: F401  (the conformance corpus' fixture)
+from fault_corpus.fixtures import fault_corpus  # noqa: F401  (the fault corpus' fixture)
 from ssp_corpus.fixtures import blocks, corpus  # noqa: F401  (the SSP corpus' fixtures)
 
 from clutch_fmu.plant.parameters import load_actuator
