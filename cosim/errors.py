@@ -31,3 +31,16 @@ class SimulationError(CosimError):
         detail = f" ({log})" if log else ""
         super().__init__(f"unit '{unit}': {function} returned {status} at t = {time:.9g} s{detail}")
         self.unit, self.function, self.status, self.time = unit, function, status, time
+
+
+class NonFiniteOutput(SimulationError):
+    """An FMU gave a Real output that is NaN or infinite (`cosim.master.algorithm.check_finite`): the
+    unit, the variable, its value and the time, as `unit 'U': fmi2GetReal at t = T s: REASON`."""
+
+    def __init__(self, unit: str, variable: str, value: float, time: float):
+        CosimError.__init__(
+            self, f"unit '{unit}': fmi2GetReal at t = {time:.9g} s: output '{variable}' is {value!r}, not a "
+            "finite number (FMI 2.0 section 2.2.7: a Real lies within its min and max, by default the "
+            "largest finite numbers)")
+        self.unit, self.function, self.status, self.time = unit, "fmi2GetReal", "fmi2OK", time
+        self.variable, self.value = variable, value

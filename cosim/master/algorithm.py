@@ -25,6 +25,16 @@ and observers (`cosim.master.observers`: the recording) at fixed points: manipul
 are in initialization mode and before the exchange at every base-step time; observers once the values
 at the start are exchanged and after every step once the values at the new time are. The master
 itself knows no signal and no recording.
+
+Non-finite outputs: FMI 2.0 section 2.2.7 bounds every Real by its min and max, which default to the
+largest finite numbers, and asks fmi2GetReal for values in that range, so NaN and +-inf are never a
+valid output. The master checks every Real it gets, where it gets them (`check_finite`: one
+`isfinite(sum(values))` per component and exchange, the values looked at one by one only when the sum
+is not finite), and stops with `NonFiniteOutput` naming the unit, the variable and the time. Checking
+there, not in the recorder, catches an output no one records (a NaN current fed to the controller would
+otherwise be blamed on the controller that refuses it, or pass silently into one that does not), costs
+one sum of a few doubles per component and step (about 0.1 us through `StepCalls.output_view`,
+under 1 % of a step of the clutch loop), and covers the recorded values too: they are these outputs, scaled.
 """
 
 from __future__ import annotations
@@ -33,7 +43,7 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-from ..errors import CosimError, SimulationError
+from ..errors import CosimError, NonFiniteOutput, SimulationError
 from ..fmi.status import DISCARD, WARNING
 from .fmu import FmuInstance
 from .manipulators import Manipulator
@@ -90,6 +100,14 @@ class Runtime:
     @property
     def name(self) -> str:
         return self.plan.name
+
+
+def check_finite(runtime: Runtime, t: float) -> None:
+    """NonFiniteOutput for the first of the component's Real outputs (as last got) that is NaN or
+    infinite; nothing if all are finite (a sum of finite values that overflowed included)."""
+    for name, value in zip(runtime.outputs, runtime.calls.output_values, strict=True):
+        if not math.isfinite(value):
+            raise NonFiniteOutput(runtime.name, name, value, t)
 
 
 def feedthrough_order(plan: Plan) -> list[str]:
@@ -257,6 +275,8 @@ class Master:
         try:
             if runtime.outputs:
                 runtime.calls.get_outputs()
+                if not math.isfinite(sum(runtime.calls.output_view)):
+                    check_finite(runtime, t)
             if runtime.typed_outputs:
                 runtime.typed.get_outputs()
         except FmiCallError as exc:
@@ -440,6 +460,7 @@ class Master:
         if entries is None:
             entries = self._pattern(self.time_ns)
         gauss_seidel = self.gauss_seidel
+        isfinite = math.isfinite
         runtime = None
         try:
             if not gauss_seidel:
@@ -458,6 +479,8 @@ class Master:
                         if status > WARNING:
                             raise FmiCallError(calls.instance, "fmi2GetReal", status)
                 out = calls.output_values
+                if not isfinite(sum(calls.output_view)):  # a NaN or inf among them, or a sum that overflowed
+                    check_finite(runtime, t)
                 for target, values, target_index, source_index, scale, offset in feeds:
                     values[target_index] = (
                         out[source_index] if scale is None else scale * out[source_index] + offset
@@ -475,6 +498,8 @@ class Master:
                     if runtime.reread:  # a recorded input or feedthrough output
                         if runtime.outputs:
                             runtime.calls.get_outputs()
+                            if not isfinite(sum(runtime.calls.output_view)):
+                                check_finite(runtime, t)
                         if runtime.typed_outputs:
                             runtime.typed.get_outputs()
         except FmiCallError as exc:  # from a get call (_set converts its own)

@@ -56,7 +56,8 @@ FAULTS = {f.name: f for f in (
     Fault("NaNOutput", "FAULT_NAN", "fmi2DoStep returns fmi2OK, then the output current is NaN"),
     Fault("Discard", "FAULT_DISCARD", "fmi2DoStep returns fmi2Discard"),
     Fault("Fatal", "FAULT_FATAL", "fmi2DoStep returns fmi2Fatal"),
-    Fault("SlowStep", "FAULT_SLOW", f"the first {SLOW_STEPS} steps sleep {SLOW_SECONDS} s each, then it behaves"),
+    Fault("SlowStep", "FAULT_SLOW",
+          f"the first {SLOW_STEPS} steps sleep {SLOW_SECONDS} s each, then it behaves"),
 )}
 
 
