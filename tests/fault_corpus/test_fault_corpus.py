@@ -1,0 +1,195 @@
+"""Every fault-corpus FMU (tests/fault_corpus/README.md) as the clutch loop's Plant, through the tools as
+a user runs them: `python -m cosim run`, `clutch-fmu run`, `clutch-fmu verify`, `clutch-fmu sweep`.
+
+Each command runs in a child process (an FMU that exits or crashes in-process must not take pytest
+with it) with TMPDIR set to a fresh folder that must be empty afterwards (the extracted FMUs removed,
+whatever the end). A failure is exit status 1 with one line `PROG: error: MESSAGE`, the CSV complete up
+to its last full row and marked incomplete in its sidecar, for verify the JUnit file with the failure.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from fault_corpus.builder import FAULT_TIME, FAULTS, SLOW_SECONDS, SLOW_STEPS
+
+from cosim.atomic import partial_path
+from cosim.results import sidecar_path
+
+ROOT = Path(__file__).resolve().parents[2]
+LOOP = ROOT / "models" / "systems" / "clutch_loop.ssd"
+REFERENCE = ROOT / "models" / "systems" / "clutch_reference.csv"
+SCENARIO = "step-1-11"  # 1.25 s: the fault at 0.3 s is in every run
+STEP = 1e-3  # s, the loop's step
+BIN = Path(sys.executable).parent
+
+# an in-process failure's line (the master's SimulationError), by FMU
+IN_PROCESS = {
+    "Discard": r"unit 'Plant': fmi2DoStep returned fmi2Discard at t = 0\.3 s \(.*discarded.*\)",
+    "Fatal": r"unit 'Plant': fmi2DoStep returned fmi2Fatal at t = 0\.3 s \(.*fatal error.*\)",
+    "NaNOutput": r"unit 'Plant': fmi2GetReal at t = 0\.301 s: output 'current' is nan, not a finite number "
+                 r"\(FMI 2\.0 section 2\.2\.7: .*\)",
+}
+# what the supervisor says of a process that ended inside fmi2DoStep at the fault, by FMU
+ENDED = {
+    "ExitZero": r"exited with status 0",
+    "ExitThree": r"exited with status 3",
+    "Abort": r"crashed \(SIGABRT\)",
+    "Segfault": r"crashed \(SIGSEGV\)",
+}
+HANG_TIMEOUT = 4.0  # s: --timeout for the hangs (the child's start-up and 0.3 s simulated fit well within)
+
+
+def supervised_line(fault: str, timeout: float | None = None) -> str:
+    """The expected message (a regex) of a supervised failure of `fault` at the fault time."""
+    reason = ENDED.get(fault) or rf"no result within (--timeout )?{timeout:g} s"
+    return rf"unit 'Plant': fmi2DoStep at t = 0\.3 s: .*{reason}.*"
+
+
+def expected_line(fault: str, timeout: float | None = None) -> str:
+    return IN_PROCESS[fault] if fault in IN_PROCESS else supervised_line(fault, timeout)
+
+
+# -- running the tools ---------------------------------------------------------------------------------------
+@dataclass
+class Done:
+    status: int
+    stdout: str
+    stderr: str
+    tmp: Path  # the TMPDIR the command had
+
+    def error(self, prog: str) -> str:
+        """The one error line's message (after `PROG: error: `); fails unless there is exactly one."""
+        lines = [line for line in self.stderr.splitlines() if line.startswith(f"{prog}: error: ")]
+        assert len(lines) == 1, self.stderr
+        return lines[0].removeprefix(f"{prog}: error: ")
+
+
+def tool(tmp_path: Path, argv: list[str], label: str) -> Done:
+    """Run a command line (argv[0]: cosim or clutch-fmu) in a child with a fresh TMPDIR; cwd the project."""
+    tmp = tmp_path / f"tmpdir-{label}"
+    tmp.mkdir()
+    program = [sys.executable, "-m", "cosim"] if argv[0] == "cosim" else [str(BIN / argv[0])]
+    env = {**os.environ, "TMPDIR": str(tmp), "PYTHONDONTWRITEBYTECODE": "1"}
+    done = subprocess.run([*program, *argv[1:]], capture_output=True, text=True, env=env, cwd=ROOT,
+                          timeout=300, check=False)
+    return Done(done.returncode, done.stdout, done.stderr, tmp)
+
+
+def assert_clean(done: Done) -> None:
+    left = sorted(p.name for p in done.tmp.iterdir())
+    assert left == [], f"left in TMPDIR: {left}\n{done.stderr}"
+
+
+def read_rows(csv: Path) -> tuple[list[str], list[list[float]]]:
+    """Header and rows of a time-series CSV; every line must have every column, every cell a number."""
+    lines = csv.read_text(encoding="utf-8").split("\n")
+    assert lines[-1] == "", f"{csv}: the last line is not complete: {lines[-1]!r}"
+    header = lines[0].split(",")
+    rows = [[float(v) for v in line.split(",")] for line in lines[1:-1]]
+    assert all(len(row) == len(header) for row in rows), f"{csv}: a row without every column"
+    return header, rows
+
+
+def assert_incomplete(csv: Path, message: str, last: float | None = None) -> list[list[float]]:
+    """The CSV holds full rows from t = 0 in 1 ms steps, none after the fault (`last`: the last row's
+    time, exactly); its sidecar says incomplete with the error line."""
+    assert csv.is_file() and not partial_path(csv).exists()
+    header, rows = read_rows(csv)
+    assert header[0] == "time" and rows, "the rows before the fault exist"
+    times = [row[0] for row in rows]
+    assert times[0] == 0.0 and all(math.isclose(b - a, STEP, abs_tol=1e-12) for a, b in zip(times, times[1:]))
+    assert times[-1] <= FAULT_TIME + 1e-12
+    if last is not None:
+        assert times[-1] == pytest.approx(last, abs=1e-12)
+    side = json.loads(sidecar_path(csv).read_text(encoding="utf-8"))
+    assert side["status"] == "incomplete" and side["error"] == message
+    return rows
+
+
+def assert_complete(csv: Path, stop: float) -> None:
+    _, rows = read_rows(csv)
+    assert rows[-1][0] == pytest.approx(stop) and len(rows) == round(stop / STEP) + 1
+    assert all(math.isfinite(v) for row in rows for v in row)
+    side = json.loads(sidecar_path(csv).read_text(encoding="utf-8"))
+    assert side["status"] == "complete" and "error" not in side
+
+
+# -- fixtures --------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def controller(fmu_dir) -> Path:
+    return fmu_dir / "TripleStepController.fmu"
+
+
+@pytest.fixture(scope="module")
+def plant_folders(fault_corpus, fmu_dir, tmp_path_factory) -> dict[str, Path]:
+    """Fault -> a --fmus folder holding its FMU as ClutchActuator.fmu and our controllers."""
+    root = tmp_path_factory.mktemp("fault_fmus")
+    folders = {}
+    for name, fmu in fault_corpus.items():
+        folder = root / name
+        folder.mkdir()
+        shutil.copy(fmu, folder / "ClutchActuator.fmu")
+        for other in ("TripleStepController.fmu", "PIDController.fmu"):
+            os.link(fmu_dir / other, folder / other)
+        folders[name] = folder
+    return folders
+
+
+def cosim_run(tmp_path: Path, fault_corpus, controller: Path, fault: str, *extra: str) -> tuple[Done, Path]:
+    out = tmp_path / f"{fault}.csv"
+    done = tool(tmp_path, ["cosim", "run", str(LOOP), "--replace", f"Controller={controller}",
+                           "--replace", f"Plant={fault_corpus[fault]}", "--input", str(REFERENCE),
+                           "--out", str(out), *extra], fault)
+    return done, out
+
+
+# -- the corpus itself -----------------------------------------------------------------------------------------
+def test_every_fault_fmu_has_the_plant_interface_and_a_fault_time(fault_corpus):
+    from cosim.fmi.description import model_description
+
+    def starts(fmu: Path) -> dict[str, str | None]:
+        return {v.name: v.start for v in model_description(fmu).modelVariables}
+
+    assert set(fault_corpus) == set(FAULTS)
+    for name, fmu in fault_corpus.items():
+        variables = starts(fmu)
+        assert {"u", "position", "velocity", "current", "position_start", "current_start"} <= set(variables)
+        assert float(variables["fault_time"]) == FAULT_TIME, name
+    slow = starts(fault_corpus["SlowStep"])
+    assert float(slow["slow_seconds"]) == SLOW_SECONDS and int(slow["slow_steps"]) == SLOW_STEPS
+
+
+# -- python -m cosim run ---------------------------------------------------------------------------------------
+def test_the_healthy_plant_runs_the_loop_to_the_end(tmp_path, fault_corpus, controller):
+    done, out = cosim_run(tmp_path, fault_corpus, controller, "Healthy")
+    assert done.status == 0, done.stderr
+    assert_complete(out, 1.25)
+    assert_clean(done)
+
+
+@pytest.mark.parametrize("fault", sorted(IN_PROCESS))
+def test_cosim_run_stops_at_an_in_process_failure(tmp_path, fault_corpus, controller, fault):
+    done, out = cosim_run(tmp_path, fault_corpus, controller, fault)
+    assert done.status == 1, done.stderr
+    message = done.error("cosim")
+    assert re.fullmatch(IN_PROCESS[fault], message), message
+    assert_incomplete(out, message, last=FAULT_TIME)
+    assert_clean(done)
+
+
+def test_the_slow_step_without_a_timeout_completes(tmp_path, fault_corpus, controller):
+    done, out = cosim_run(tmp_path, fault_corpus, controller, "SlowStep", "--stop-time", "0.5")
+    assert done.status == 0, done.stderr
+    assert_complete(out, 0.5)
+    assert_clean(done)
