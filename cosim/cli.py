@@ -4,19 +4,25 @@
         [--parameters FILE.ssv] [--start UNIT.VARIABLE=VALUE ...]
         [--record VAR ...] [--record-interval DT] [--algorithm gauss-seidel|jacobi]
         [--replace NAME=FMU [--map INNER=OUTER ...] [--drop CONNECTOR ...]] ... --out results.csv
+        [--timeout S] [--in-process] [--wait]
     cosim inspect SYSTEM [--step H] [--parameters FILE.ssv] [--start UNIT.VARIABLE=VALUE ...]
         [--replace NAME=FMU [--map INNER=OUTER ...] [--drop CONNECTOR ...]] ...
     cosim pack SYSTEM.ssd OUT.ssp
     cosim --version
 
 The convention of `cosim.exits`: exit status 0 on success; 1 when an FMU fails during the run (the CSV
-then holds the rows computed so far); 2 for a refused system, input or option. The summary goes to
-stdout; notes and the one-line error `cosim: error: REASON` to stderr.
+then holds the rows computed so far and its JSON says "incomplete"); 2 for a refused system, input or
+option. The summary goes to stdout; notes and the one-line error `cosim: error: REASON` to stderr.
+
+`cosim run` simulates in a supervised child process (`cosim.supervisor`): an FMU that crashes, exits
+or hangs past `--timeout` ends the run with one line naming the unit, the FMI call and the time, exit
+status 1, the CSV kept up to its last full row; `--in-process` runs in this process (for a debugger).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import warnings
 from pathlib import Path
@@ -61,6 +67,23 @@ def add_swap_arguments(parser: argparse.ArgumentParser, unit_help: str = "swap a
     parser.add_argument("--drop", dest="swaps", action=SwapAction, default=None, metavar="CONNECTOR",
                         help="an input connector of the replaced unit the new FMU does not serve: "
                              "its connections end")
+
+
+def add_supervision_arguments(parser: argparse.ArgumentParser, default: float | None = None) -> None:
+    """--timeout SECONDS and --in-process (`cosim.supervisor`) on `parser`."""
+    limit = f"default {default:g} s" if default is not None else "default: none"
+    parser.add_argument("--timeout", type=step_flag, default=default, metavar="SECONDS",
+                        help=f"wall seconds a simulation run may take before it counts as hung ({limit})")
+    parser.add_argument("--in-process", action="store_true",
+                        help="simulate in this process, not in a supervised child (for a debugger: a "
+                             "crashing FMU then takes the command with it)")
+
+
+def supervisor_of(args: argparse.Namespace):
+    """The `Supervisor` the options ask for, or None with --in-process."""
+    from .supervisor import Supervisor
+
+    return None if args.in_process else Supervisor(args.timeout)
 
 
 def replacements(swaps: list[tuple[str, str, str]]) -> dict:
@@ -108,6 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="results CSV (streamed into OUT.partial while it runs, renamed at the end)")
     run.add_argument("--wait", action="store_true",
                      help="if another run writes the same CSV, wait for it (default: fail at once)")
+    add_supervision_arguments(run)
     run.set_defaults(handler=run_command)
     inspect = sub.add_parser("inspect", help="print the flattened system a run would simulate",
                              description="print the flattened system (components, links with their unit "
@@ -164,25 +188,40 @@ def pack_command(args: argparse.Namespace) -> int:
 
 
 def run_command(args: argparse.Namespace) -> int:
-    """`cosim run`: simulate, stream the CSV, print one summary line."""
+    """`cosim run`: simulate (in a supervised child unless --in-process), stream the CSV, print one
+    summary line."""
+    from .supervisor import call_in
+
     replace = replacements(args.swaps or [])
     inputs = read_csv(args.input, args.interpolation) if args.input else None
     given = _given_starts(args.start)
-    with output_lock(args.out, wait=args.wait, file=True), \
-            System.load(args.system, replace=replace, step=args.step) as system:
-        start_values = system.parameters_file(args.parameters) if args.parameters else {}
-        for unit, values in system.start_values(given).items():
-            start_values.setdefault(unit, {}).update(values)
+    options = {"stop_time": args.stop_time, "inputs": inputs, "record": args.record,
+               "record_interval": args.record_interval, "out": args.out, "algorithm": args.algorithm,
+               "start_time": args.start_time}
+    supervisor = supervisor_of(args)
+    with output_lock(args.out, wait=args.wait, file=True), supervisor or contextlib.nullcontext():
+        steps, end, rows, wall = call_in(supervisor, simulate, args.system, replace, args.step,
+                                         args.parameters, given, options, outputs=[args.out])
+    print(f"{args.system}: {steps} steps to t = {end:g} s in {wall:.3f} s; {rows} rows -> {args.out}")
+    return exits.OK
+
+
+def simulate(path: Path, replace: dict, step: float | None, parameters: Path | None,
+             given: dict[str, str], options: dict) -> tuple[int, float, int, float]:
+    """Load the system, apply the parameter file then the --start values, run it with `options`
+    (`System.run`'s): (steps, last recorded time [s], rows, wall seconds of the stepping). The notes
+    of dropped connectors go to stderr once the system is loaded."""
+    from .supervisor import tell
+
+    with System.load(path, replace=replace, step=step) as system:
         for name, (fmu, _, dropped) in replace.items():
             for connector in sorted(dropped):
-                print(f"note: --replace {name}={fmu}: connector '{connector}' dropped, its connections end",
-                      file=sys.stderr)
-        result = system.run(args.stop_time, inputs=inputs, record=args.record,
-                            record_interval=args.record_interval, out=args.out, algorithm=args.algorithm,
-                            start_values=start_values, start_time=args.start_time)
-    print(f"{args.system}: {result.steps} steps to t = {result.data['time'][-1]:g} s "
-          f"in {result.wall_time:.3f} s; {len(result.data)} rows -> {args.out}")
-    return exits.OK
+                tell(f"note: --replace {name}={fmu}: connector '{connector}' dropped, its connections end")
+        start_values = system.parameters_file(parameters) if parameters else {}
+        for unit, values in system.start_values(given).items():
+            start_values.setdefault(unit, {}).update(values)
+        result = system.run(**options, start_values=start_values)
+    return result.steps, float(result.data["time"][-1]), len(result.data), result.wall_time
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -20,7 +20,11 @@ never a half-written `X.csv`:
 `unit` is an FMI/Modelica unit name ("1": dimensionless; "": no unit: labels, flags, counts, or a unit
 nobody declared); `units` defines each named unit as an FMI 2.0 BaseUnit (SI base-unit exponents kg, m, s,
 A, K, mol, cd, rad, and `factor`, `offset` when not 1 and 0: value in SI = factor * value + offset).
-A writer may add its own keys to the JSON (the sweep's spec and counts).
+A writer may add its own keys to the JSON (the sweep's spec and counts). `status` says whether the CSV
+is whole: "running" while it is written, "complete" once closed after the last row, "incomplete" (with
+`error`, the reason in one line) when the run that wrote it failed or its process died (then the
+supervisor, `cosim.supervisor`, trims `X.csv.partial` to its last full row and renames it:
+`finish_incomplete`).
 """
 
 from __future__ import annotations
@@ -39,7 +43,8 @@ import numpy as np
 from .atomic import atomic_write_text, partial_path
 from .ssp.units import BASE, Unit
 
-FLUSH_ROWS = 200  # a streamed table is flushed every this many rows (and when closed)
+FLUSH_ROWS = 50  # a streamed table is flushed after its header, every this many rows and when closed
+# (a process that dies loses at most the rows since the last flush: a write of about 5 kB per 50 rows)
 Units = Mapping[str, "Unit | Mapping[str, Any] | None"]  # unit name -> its Unit or base_unit dict
 
 
@@ -130,10 +135,11 @@ class TableWriter:
         self.path = Path(path)
         self.columns = list(columns)
         self.rows = 0
-        info = sidecar_json(self.path.name, self.columns, units or {}, extra)
+        self._info = sidecar_json(self.path.name, self.columns, units or {}, extra) if sidecar else None
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        if sidecar:
-            atomic_write_text(sidecar_path(self.path), json.dumps(info, indent=2) + "\n")
+        if self._info is not None:
+            self._info["status"] = "running"
+            _write_sidecar(self.path, self._info)
         self.partial = partial_path(self.path)
         self._file = open(self.partial, "w", encoding="utf-8", newline="")  # noqa: SIM115 - closed in close()
         self._csv = csv.writer(self._file, lineterminator="\n")
@@ -142,6 +148,7 @@ class TableWriter:
             self._file.write(",".join('"' + n.replace('"', '""') + '"' for n in names) + "\n")
         else:
             self._csv.writerow(names)
+        self._file.flush()
 
     def write(self, values: Sequence[Any]) -> None:
         """One row, a value per column."""
@@ -162,17 +169,59 @@ class TableWriter:
         if self.rows % FLUSH_ROWS == 0:
             self._file.flush()
 
-    def close(self) -> None:
-        """Flush, close and rename the CSV onto its final name (once)."""
+    def close(self, error: str | None = None) -> None:
+        """Flush, close and rename the CSV onto its final name (once); the sidecar's status "complete",
+        or "incomplete" with `error` (one line) when the run that wrote it failed."""
         if not self._file.closed:
             self._file.close()
             os.replace(self.partial, self.path)
+            if self._info is not None:
+                _write_sidecar(self.path, {**self._info, **_status(error)})
 
     def __enter__(self) -> TableWriter:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, kind, value, traceback) -> None:
+        self.close(None if value is None else " ".join(str(value).split()) or type(value).__name__)
+
+
+def _status(error: str | None) -> dict[str, str]:
+    return {"status": "complete"} if error is None else {"status": "incomplete", "error": error}
+
+
+def _write_sidecar(path: Path, info: Mapping[str, Any]) -> None:
+    atomic_write_text(sidecar_path(path), json.dumps(info, indent=2) + "\n")
+
+
+def finish_incomplete(path: str | Path, error: str) -> bool:
+    """After the process streaming table `path` died: `path`.partial trimmed to its last full row
+    (its last line end) and renamed to `path`, the sidecar's status "incomplete" with `error`. False if
+    there was no partial file (the table was closed, or never opened)."""
+    path = Path(path)
+    partial = partial_path(path)
+    if not partial.is_file():
+        return False
+    with open(partial, "r+b") as f:
+        size = f.seek(0, os.SEEK_END)
+        end, block = size, 65536
+        while end > 0:  # back from the end to the last b"\n"
+            start = max(0, end - block)
+            f.seek(start)
+            cut = f.read(end - start).rfind(b"\n")
+            if cut >= 0:
+                end = start + cut + 1
+                break
+            end = start
+        f.truncate(end)
+    os.replace(partial, path)
+    sidecar = sidecar_path(path)
+    try:
+        info = json.loads(sidecar.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return True  # no sidecar (a table without one) or an unreadable one: nothing to mark
+    if isinstance(info, dict):
+        _write_sidecar(path, {**info, **_status(" ".join(error.split()))})
+    return True
 
 
 def write_table(path: str | Path, columns: Sequence[Column], rows: Iterable[Sequence[Any]],

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 from ..errors import CosimError, SimulationError
 from ..fmi.status import DISCARD, WARNING
+from . import progress
 from .fmu import FmuInstance
 from .manipulators import Manipulator
 from .observers import Observer
@@ -43,6 +44,7 @@ from .step_calls import FmiCallError, StepCalls, TypedCalls
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 MAX_INIT_ITERATIONS = 20
+EXCHANGE_CALLS = "fmi2SetReal/fmi2GetReal"  # the progress record's name of a unit's exchange
 
 
 @dataclass
@@ -86,6 +88,8 @@ class Runtime:
     set_typed: TypedCalls | None = None  # `typed` if it has typed inputs
     in_slots: dict[str, tuple] = field(default_factory=dict)  # variable -> (ctypes array, index)
     out_slots: dict[str, tuple] = field(default_factory=dict)
+    at_exchange: int = -1  # progress codes (`cosim.master.progress`) of its exchange and its fmi2DoStep
+    at_step: int = -1
 
     @property
     def name(self) -> str:
@@ -228,6 +232,11 @@ class Master:
             else:
                 source.typed_feeds.append(TypedFeed(target, link.source.variable, link.target.variable))
         self.order = list(self.runtimes.values())
+        record = progress.current()
+        self.where = record.words  # [code, time_ns]: stored before each exchange and step (hot loop)
+        for runtime in self.order:
+            runtime.at_exchange = record.code(runtime.name, EXCHANGE_CALLS)
+            runtime.at_step = record.code(runtime.name, "fmi2DoStep")
         self.time_ns = plan.start_ns
         self.steps = 0
         steps = [c.step_ns // plan.base_ns for c in plan.components.values()]
@@ -352,9 +361,11 @@ class Master:
         for manipulator in self.manipulators:
             manipulator.simulation_initializing(self)
         previous = None
+        self.where[1] = self.plan.start_ns
         for _ in range(MAX_INIT_ITERATIONS):
             parameters = self._parameter_values(t0)
             for runtime in self.order:
+                self.where[0] = runtime.at_exchange
                 self._set(runtime, t0)
                 self._get(runtime, t0)
                 self._feed(runtime, None)
@@ -370,6 +381,7 @@ class Master:
                 f"{', '.join(changing)})"
             )
         for runtime in self.order:
+            self.where[0] = runtime.at_exchange
             self._set(runtime, t0)
             runtime.instance.call("exitInitializationMode", t0)
             runtime.dirty = True
@@ -440,10 +452,13 @@ class Master:
         if entries is None:
             entries = self._pattern(self.time_ns)
         gauss_seidel = self.gauss_seidel
+        where = self.where
+        where[1] = self.time_ns
         runtime = None
         try:
             if not gauss_seidel:
                 for runtime, _, typed in entries:
+                    where[0] = runtime.at_exchange
                     if runtime.outputs:
                         runtime.calls.get_outputs()
                     if typed is not None:
@@ -451,6 +466,7 @@ class Master:
             for runtime, feeds, typed in entries:
                 calls = runtime.calls
                 if gauss_seidel:
+                    where[0] = runtime.at_exchange
                     if runtime.dirty:
                         self._set(runtime, t)
                     if runtime.outputs:
@@ -471,6 +487,7 @@ class Master:
                         target.dirty = True
             for runtime, _, _ in entries:
                 if runtime.dirty or not gauss_seidel:
+                    where[0] = runtime.at_exchange
                     self._set(runtime, t)
                     if runtime.reread:  # a recorded input or feedthrough output
                         if runtime.outputs:
@@ -486,9 +503,11 @@ class Master:
         t_ns = self.time_ns
         t = t_ns / NS_PER_S
         remaining = stop_ns - t_ns
+        where = self.where
         for runtime, _, _ in self._active:
             h_ns = runtime.plan.step_ns if runtime.plan.step_ns <= remaining else remaining
             calls = runtime.calls
+            where[0] = runtime.at_step
             calls.time.value, calls.step.value = t, h_ns / NS_PER_S
             status = calls.step_call()
             if status > DISCARD:

@@ -22,6 +22,7 @@ from ..fmi.status import FATAL, status_name
 from ..numbers import time_problem, value_problem
 from ..ssp.archive import safe_extract
 from ..ssp.units import Unit
+from . import progress
 from .step_calls import FmiCallError, StepCalls, TypedCalls
 
 LIVE_INSTANCES: set[FmuInstance] = set()
@@ -115,6 +116,7 @@ class FmuInstance(Instance):
     def __init__(self, model: FmuModel, name: str, logging: bool = False):
         self.model = model
         binary = binary_member(model.identifier)
+        progress.current().at(name, "fmi2Instantiate", None)  # loading the library included
         try:
             slave = new_slave(model.description, model.directory, name)
         except LibraryError as exc:  # refused before dlopen
@@ -130,12 +132,13 @@ class FmuInstance(Instance):
 
     # -- calls that raise SimulationError naming the component ------------------------------------
     def call(self, function: str, time: float, *args):
+        progress.current().at(self.name, _fmi_name(function), time)
         try:
             return getattr(self.slave, function)(*args)
         except FMICallException as exc:
             status = getattr(exc, "status", 3)
             self.fatal = self.fatal or status == FATAL
-            name = f"fmi2{function[0].upper()}{function[1:]}"
+            name = _fmi_name(function)
             raise SimulationError(self.name, name, status_name(status), time, self.last_log()) from None
 
     def failed(self, exc: FmiCallError, time: float) -> SimulationError:
@@ -196,4 +199,17 @@ class FmuInstance(Instance):
     def free(self) -> None:
         """Terminate (if it was initialized and is not broken) and free; never raises."""
         LIVE_INSTANCES.discard(self)
+        if not self.freed:
+            progress.current().at(self.name, "fmi2Terminate/fmi2FreeInstance", None)
         super().free()
+
+
+_FMI_NAMES: dict[str, str] = {}  # fmpy's method name -> the FMI function's (`_fmi_name`, cached)
+
+
+def _fmi_name(function: str) -> str:
+    """fmpy's FMU2Slave method name as the FMI function's: setupExperiment -> fmi2SetupExperiment."""
+    name = _FMI_NAMES.get(function)
+    if name is None:
+        name = _FMI_NAMES[function] = f"fmi2{function[0].upper()}{function[1:]}"
+    return name

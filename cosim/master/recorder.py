@@ -44,8 +44,9 @@ class Recorder:
         if self._table is not None:
             self._table.write_numbers((time, *values))
 
-    def close(self) -> np.ndarray:
+    def close(self, error: str | None = None) -> np.ndarray:
+        """The rows recorded; the CSV closed, "incomplete" with `error` if the run failed."""
         if self._table is not None:
-            self._table.close()
+            self._table.close(error)
             self._table = None
         return np.array(self.rows, dtype=self.dtype)

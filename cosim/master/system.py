@@ -290,7 +290,7 @@ class System:
                             units=[c[:2] for c in columns] if columns else None,
                             descriptions=[c[2] for c in columns] if columns else None)
         recording = TimeSeriesObserver(recorder.write, sources, plan.start_ns, interval_ns, stop_ns)
-        completed, failed_component = False, None
+        completed, failed_component, error = False, None, None
         try:
             for name, component in plan.components.items():
                 instances[name] = self._instance(name, component.model, logging)
@@ -302,10 +302,13 @@ class System:
             wall = clock.perf_counter() - start
             completed = True
         except SimulationError as exc:
-            failed_component = exc.unit
+            failed_component, error = exc.unit, str(exc)
+            raise
+        except BaseException as exc:
+            error = " ".join(str(exc).split()) or type(exc).__name__
             raise
         finally:
-            data = recorder.close()
+            data = recorder.close(error)
             self._after_run(instances, completed, failed_component, logging)
         return Result(data, recorder.path, wall, master.steps)
 
