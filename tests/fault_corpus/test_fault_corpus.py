@@ -52,7 +52,7 @@ HANG_TIMEOUT = 4.0  # s: --timeout for the hangs (the child's start-up and 0.3 s
 
 def supervised_line(fault: str, timeout: float | None = None) -> str:
     """The expected message (a regex) of a supervised failure of `fault` at the fault time."""
-    reason = ENDED.get(fault) or rf"no result within (--timeout )?{timeout:g} s"
+    reason = ENDED.get(fault) or rf"no result within the timeout of {timeout:g} s \(hung\)"
     return rf"unit 'Plant': fmi2DoStep at t = 0\.3 s: .*{reason}.*"
 
 
@@ -190,6 +190,37 @@ def test_cosim_run_stops_at_an_in_process_failure(tmp_path, fault_corpus, contro
 
 def test_the_slow_step_without_a_timeout_completes(tmp_path, fault_corpus, controller):
     done, out = cosim_run(tmp_path, fault_corpus, controller, "SlowStep", "--stop-time", "0.5")
+    assert done.status == 0, done.stderr
+    assert_complete(out, 0.5)
+    assert_clean(done)
+
+
+@pytest.mark.parametrize("fault", sorted(ENDED))
+def test_cosim_run_survives_an_fmu_that_ends_the_process(tmp_path, fault_corpus, controller, fault):
+    done, out = cosim_run(tmp_path, fault_corpus, controller, fault)
+    assert done.status == 1, done.stderr
+    message = done.error("cosim")
+    assert re.fullmatch(supervised_line(fault), message), message
+    assert_incomplete(out, message)
+    assert_clean(done)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("fault", "extra"), [("EndlessLoop", ()),
+                                              ("SlowStep", ("--start", "Plant.slow_seconds=60"))])
+def test_cosim_run_ends_a_hang_at_the_timeout(tmp_path, fault_corpus, controller, fault, extra):
+    done, out = cosim_run(tmp_path, fault_corpus, controller, fault, "--timeout", f"{HANG_TIMEOUT:g}", *extra)
+    assert done.status == 1, done.stderr
+    message = done.error("cosim")
+    assert re.fullmatch(supervised_line(fault, HANG_TIMEOUT), message), message
+    assert_incomplete(out, message)
+    assert_clean(done)
+
+
+def test_the_slow_step_within_its_timeout_completes(tmp_path, fault_corpus, controller):
+    # 3 x 0.2 s of sleep: a generous timeout is not a hang
+    done, out = cosim_run(tmp_path, fault_corpus, controller, "SlowStep", "--stop-time", "0.5",
+                          "--timeout", "120")
     assert done.status == 0, done.stderr
     assert_complete(out, 0.5)
     assert_clean(done)
