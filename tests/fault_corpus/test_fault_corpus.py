@@ -108,7 +108,8 @@ def assert_incomplete(csv: Path, message: str, last: float | None = None) -> lis
     header, rows = read_rows(csv)
     assert header[0] == "time" and rows, "the rows before the fault exist"
     times = [row[0] for row in rows]
-    assert times[0] == 0.0 and all(math.isclose(b - a, STEP, abs_tol=1e-12) for a, b in zip(times, times[1:]))
+    steps = [b - a for a, b in zip(times, times[1:], strict=False)]
+    assert times[0] == 0.0 and all(math.isclose(h, STEP, abs_tol=1e-12) for h in steps)
     assert times[-1] <= FAULT_TIME + 1e-12
     if last is not None:
         assert times[-1] == pytest.approx(last, abs=1e-12)
@@ -125,7 +126,7 @@ def assert_complete(csv: Path, stop: float) -> None:
     assert side["status"] == "complete" and "error" not in side
 
 
-# -- fixtures --------------------------------------------------------------------------------------------------
+# -- fixtures ------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def controller(fmu_dir) -> Path:
     return fmu_dir / "TripleStepController.fmu"
@@ -154,7 +155,7 @@ def cosim_run(tmp_path: Path, fault_corpus, controller: Path, fault: str, *extra
     return done, out
 
 
-# -- the corpus itself -----------------------------------------------------------------------------------------
+# -- the corpus itself ---------------------------------------------------------------------------------------
 def test_every_fault_fmu_has_the_plant_interface_and_a_fault_time(fault_corpus):
     from cosim.fmi.description import model_description
 
@@ -170,7 +171,7 @@ def test_every_fault_fmu_has_the_plant_interface_and_a_fault_time(fault_corpus):
     assert float(slow["slow_seconds"]) == SLOW_SECONDS and int(slow["slow_steps"]) == SLOW_STEPS
 
 
-# -- python -m cosim run ---------------------------------------------------------------------------------------
+# -- python -m cosim run -------------------------------------------------------------------------------------
 def test_the_healthy_plant_runs_the_loop_to_the_end(tmp_path, fault_corpus, controller):
     done, out = cosim_run(tmp_path, fault_corpus, controller, "Healthy")
     assert done.status == 0, done.stderr
@@ -223,4 +224,141 @@ def test_the_slow_step_within_its_timeout_completes(tmp_path, fault_corpus, cont
                           "--timeout", "120")
     assert done.status == 0, done.stderr
     assert_complete(out, 0.5)
+    assert_clean(done)
+
+
+# -- clutch-fmu verify ---------------------------------------------------------------------------------------
+REQUIREMENTS = """description = "fault corpus: one scenario, a bound any loop that runs meets"
+controller = "default"
+scenarios = ["step-1-11"]
+
+[requirements.steady-error]
+metric = "steady_state_error"
+bound = 100
+unit = "mm"
+source = "tests/fault_corpus: the loop ran"
+"""
+ALL_FAULTS = [f for f in FAULTS if f not in ("Healthy", "SlowStep", "EndlessLoop")]
+
+
+def verify(tmp_path: Path, fmu_dir: Path, fault_corpus, fault: str, *extra: str) -> tuple[Done, Path]:
+    spec = tmp_path / "faults.toml"
+    spec.write_text(REQUIREMENTS, encoding="utf-8")
+    junit = tmp_path / f"{fault}.xml"
+    done = tool(tmp_path, ["clutch-fmu", "verify", str(spec), "--fmus", str(fmu_dir),
+                           "--replace", f"Plant={fault_corpus[fault]}", "--junit", str(junit), *extra], fault)
+    return done, junit
+
+
+def junit_failures(junit: Path) -> list[str]:
+    """Each <failure>'s message and text, and the cases' count."""
+    root = ET.parse(junit).getroot()
+    return [(f.get("message") or "") + "\n" + (f.text or "") for f in root.iter("failure")]
+
+
+def test_verify_passes_with_the_healthy_plant(tmp_path, fmu_dir, fault_corpus):
+    done, junit = verify(tmp_path, fmu_dir, fault_corpus, "Healthy")
+    assert done.status == 0, done.stderr
+    assert junit_failures(junit) == [] and "3 checks: all passed" in done.stdout
+    assert_clean(done)
+
+
+@pytest.mark.parametrize("fault", sorted(ALL_FAULTS))
+def test_verify_fails_with_the_line_and_a_junit_failure(tmp_path, fmu_dir, fault_corpus, fault):
+    done, junit = verify(tmp_path, fmu_dir, fault_corpus, fault)
+    assert done.status == 1, done.stderr
+    message = done.error("clutch-fmu")
+    assert re.fullmatch(expected_line(fault), message), message
+    failures = junit_failures(junit)
+    assert len(failures) == 1 and message in failures[0], failures
+    assert_clean(done)
+
+
+@pytest.mark.slow
+def test_verify_ends_a_hang_at_the_timeout(tmp_path, fmu_dir, fault_corpus):
+    done, junit = verify(tmp_path, fmu_dir, fault_corpus, "EndlessLoop", "--timeout", f"{HANG_TIMEOUT:g}")
+    assert done.status == 1, done.stderr
+    message = done.error("clutch-fmu")
+    assert re.fullmatch(supervised_line("EndlessLoop", HANG_TIMEOUT), message), message
+    failures = junit_failures(junit)
+    assert len(failures) == 1 and message in failures[0], failures
+    assert_clean(done)
+
+
+# -- clutch-fmu run ------------------------------------------------------------------------------------------
+def clutch_run(tmp_path: Path, plant_folders, fault: str, *extra: str) -> tuple[Done, Path]:
+    out = tmp_path / f"run-{fault}"
+    done = tool(tmp_path, ["clutch-fmu", "run", SCENARIO, "--fmus", str(plant_folders[fault]),
+                           "--out", str(out), *extra], fault)
+    return done, out
+
+
+def test_clutch_fmu_run_with_the_healthy_plant(tmp_path, plant_folders):
+    done, out = clutch_run(tmp_path, plant_folders, "Healthy")
+    assert done.status == 0, done.stderr
+    assert_complete(out / "results.csv", 1.25)
+    assert_clean(done)
+
+
+@pytest.mark.parametrize("fault", sorted(ALL_FAULTS))
+def test_clutch_fmu_run_fails_with_the_line(tmp_path, plant_folders, fault):
+    done, out = clutch_run(tmp_path, plant_folders, fault)
+    assert done.status == 1, done.stderr
+    message = done.error("clutch-fmu")
+    assert re.fullmatch(expected_line(fault), message), message
+    assert_incomplete(out / "results.csv", message)
+    assert not (out / "figure.png").exists() and not (out / "metrics.json").exists()
+    assert_clean(done)
+
+
+# -- clutch-fmu sweep ----------------------------------------------------------------------------------------
+SWEEP = """name = "faults"
+description = "fault corpus: the nominal plant point, two controllers"
+kind = "grid"
+scenarios = ["step-1-11"]
+controllers = ["default", "pid"]
+battery = "measured"
+
+[parameters.mass]
+unit = "%"
+values = [0]
+"""
+
+
+def sweep(tmp_path: Path, plant_folders, fault: str, *extra: str) -> tuple[Done, list[dict]]:
+    import csv
+
+    spec = tmp_path / "faults-sweep.toml"
+    spec.write_text(SWEEP, encoding="utf-8")
+    out = tmp_path / f"sweep-{fault}"
+    done = tool(tmp_path, ["clutch-fmu", "sweep", str(spec), "--fmus", str(plant_folders[fault]),
+                           "--out", str(out), "--no-progress", *extra], fault)
+    rows = []
+    if (out / "results.csv").exists():
+        with open(out / "results.csv", encoding="utf-8", newline="") as handle:
+            rows = list(csv.DictReader(handle))
+    return done, rows
+
+
+@pytest.mark.parametrize("fault", ["Healthy", *sorted(IN_PROCESS)])
+def test_a_serial_sweep_gives_an_error_row_per_failing_run(tmp_path, plant_folders, fault):
+    done, rows = sweep(tmp_path, plant_folders, fault, "--serial")
+    assert done.status == 0, done.stderr
+    assert [row["controller"] for row in rows] == ["default", "pid"]
+    for row in rows:
+        if fault == "Healthy":
+            assert row["status"] == "ok" and row["error"] == ""
+        else:
+            assert row["status"] == "error" and re.search(IN_PROCESS[fault], row["error"]), row
+    assert_clean(done)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault", sorted(ENDED))
+def test_a_sweep_survives_a_plant_that_ends_its_process(tmp_path, plant_folders, fault):
+    done, rows = sweep(tmp_path, plant_folders, fault, "--serial")
+    assert done.status == 0, done.stderr
+    assert [row["controller"] for row in rows] == ["default", "pid"]
+    for row in rows:
+        assert row["status"] == "error" and re.search(supervised_line(fault), row["error"]), row
     assert_clean(done)
