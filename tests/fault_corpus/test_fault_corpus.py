@@ -362,3 +362,39 @@ def test_a_sweep_survives_a_plant_that_ends_its_process(tmp_path, plant_folders,
     for row in rows:
         assert row["status"] == "error" and re.search(supervised_line(fault), row["error"]), row
     assert_clean(done)
+
+
+# -- the master's check of non-finite outputs, through the API ---------------------------------------------
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_a_nan_output_stops_the_run_naming_the_plant(tmp_path, fault_corpus, controller, algorithm):
+    from cosim.errors import NonFiniteOutput
+    from cosim.master.system import System
+
+    out = tmp_path / "nan.csv"
+    with System.load(LOOP, replace={"Controller": controller, "Plant": fault_corpus["NaNOutput"]}) as system:
+        with pytest.raises(NonFiniteOutput) as info:
+            system.run(1.25, inputs={"position_ref": 0.005}, out=out, algorithm=algorithm,
+                       record=["position", "Plant.velocity"])  # current, the NaN, is not recorded
+    exc = info.value
+    assert (exc.unit, exc.variable, exc.function) == ("Plant", "current", "fmi2GetReal")
+    assert math.isnan(exc.value) and exc.time == pytest.approx(FAULT_TIME + STEP)
+    assert_incomplete(out, str(exc), last=FAULT_TIME)
+
+
+def test_the_finiteness_check_looks_at_each_value_only_when_the_sum_is_not_finite():
+    from ctypes import c_double
+    from types import SimpleNamespace
+
+    from cosim.errors import NonFiniteOutput
+    from cosim.master.algorithm import check_finite
+
+    def runtime(*values: float) -> SimpleNamespace:
+        calls = SimpleNamespace(output_values=(c_double * len(values))(*values))
+        return SimpleNamespace(name="U", outputs=[f"y{i}" for i in range(len(values))], calls=calls)
+
+    check_finite(runtime(1e308, 1e308, -0.0), 0.5)  # finite values whose sum overflows: no error
+    for bad in (math.inf, -math.inf, math.nan):
+        with pytest.raises(NonFiniteOutput) as info:
+            check_finite(runtime(1.0, bad, math.nan), 0.5)
+        assert info.value.variable == "y1" and str(info.value).startswith(
+            f"unit 'U': fmi2GetReal at t = 0.5 s: output 'y1' is {bad!r}, not a finite number")
