@@ -398,3 +398,42 @@ def test_the_finiteness_check_looks_at_each_value_only_when_the_sum_is_not_finit
             check_finite(runtime(1.0, bad, math.nan), 0.5)
         assert info.value.variable == "y1" and str(info.value).startswith(
             f"unit 'U': fmi2GetReal at t = 0.5 s: output 'y1' is {bad!r}, not a finite number")
+
+
+# -- Ctrl-C and SIGTERM while the plant hangs ----------------------------------------------------------------
+@pytest.mark.slow
+@pytest.mark.parametrize(("signal_name", "reason"), [("SIGINT", r"interrupted \(Ctrl-C\)"),
+                                                     ("SIGTERM", r"terminated \(SIGTERM\)")])
+def test_ctrl_c_or_sigterm_ends_a_hanging_cosim_run(tmp_path, fault_corpus, controller, signal_name, reason):
+    """The signal goes to the command's process group, as a terminal's Ctrl-C does, once the progress
+    record of the supervised child says it is inside the Plant's fmi2DoStep at the fault."""
+    import signal
+    import time
+
+    from cosim.master.progress import Progress, Where
+
+    tmp = tmp_path / "tmpdir"
+    tmp.mkdir()
+    out = tmp_path / "hang.csv"
+    argv = [sys.executable, "-m", "cosim", "run", str(LOOP), "--replace", f"Controller={controller}",
+            "--replace", f"Plant={fault_corpus['EndlessLoop']}", "--input", str(REFERENCE), "--out", str(out)]
+    process = subprocess.Popen(argv, cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp)}, text=True,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        hanging = Where("Plant", "fmi2DoStep", FAULT_TIME)
+        while not any(Progress.read(p) == hanging for p in tmp.glob("*/progress")):
+            assert process.poll() is None and time.monotonic() < deadline, "never reached the hang"
+            time.sleep(0.05)
+        os.killpg(process.pid, getattr(signal, signal_name))
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    done = Done(process.returncode, "", stderr, tmp)
+    assert done.status == 1, stderr
+    message = done.error("cosim")
+    assert re.fullmatch(rf"unit 'Plant': fmi2DoStep at t = 0\.3 s: {reason}", message), message
+    assert_incomplete(out, message)
+    assert_clean(done)
