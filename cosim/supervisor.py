@@ -27,7 +27,8 @@ FMU status fmi2Error: `SimulationError`) leaves the child alive for the next cal
 
 The child is forked when this process has one thread (fast: it inherits the imported modules),
 else started by multiprocessing's forkserver (a worker of a Dask cluster has threads), or spawned
-where there is no fork (Windows). On Linux the child dies with its parent (PR_SET_PDEATHSIG).
+where there is no fork (Windows); each call takes this process's working folder, environment and
+import path with it. On Linux the child dies with its parent (PR_SET_PDEATHSIG).
 """
 
 from __future__ import annotations
@@ -159,8 +160,9 @@ def _child(conn, workdir: str, progress_path: str) -> None:
             return
         if message is None:
             return
-        function, args, kwargs = message
+        function, args, kwargs, (cwd, environ, path) = message
         try:
+            _adopt(cwd, environ, path, workdir)
             value = function(*args, **kwargs)
         except BaseException as exc:  # noqa: BLE001 - every failure goes back to the parent
             reply = ("raised", _portable(exc))
@@ -171,6 +173,19 @@ def _child(conn, workdir: str, progress_path: str) -> None:
         except Exception as exc:  # noqa: BLE001 - a value that does not pickle
             conn.send(("raised", (RuntimeError, f"the result of {function.__name__} cannot be sent "
                                                 f"back: {exc}", {})))
+
+
+def _adopt(cwd: str, environ: dict[str, str], path: list[str], workdir: str) -> None:
+    """Take the parent's working folder, environment and import path of this call (a forkserver or
+    spawned child has its own), the temporary folder staying the child's."""
+    if os.getcwd() != cwd:
+        os.chdir(cwd)
+    if os.environ != environ:
+        os.environ.clear()
+        os.environ.update(environ)
+    os.environ["TMPDIR"] = workdir
+    if sys.path != path:
+        sys.path[:] = path
 
 
 def _pickles(value: object) -> bool:
@@ -257,7 +272,7 @@ class Supervisor:
         deadline = None if self.timeout is None else time.monotonic() + self.timeout
         with _sigterm_raises():
             try:
-                self._conn.send((function, args, kwargs))
+                self._conn.send((function, args, kwargs, (os.getcwd(), dict(os.environ), list(sys.path))))
                 return self._wait(deadline, outputs)
             except (KeyboardInterrupt, _Terminated) as exc:
                 what = ("interrupted (Ctrl-C)" if isinstance(exc, KeyboardInterrupt)

@@ -23,7 +23,7 @@ import math
 import re
 import tempfile
 import time as clock
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -257,7 +257,7 @@ class System:
         self,
         stop_time: float | None = None,
         inputs: Mapping[str, float | Callable | Signal] | None = None,
-        record: list[str] | None = None,
+        record: Sequence[str] | Mapping[str, str] | None = None,
         record_interval: float | None = None,
         out: str | Path | None = None,
         algorithm: str = "gauss-seidel",
@@ -270,9 +270,11 @@ class System:
         """Simulate from the start time to `stop_time` [s] (default: the DefaultExperiment's).
 
         `inputs`: signals for the system's input connectors; `record`: names (default: the system's
-        outputs); `record_interval` [s] (default: the base step); `out`: CSV path streamed while it
-        runs; `start_values`: {component: {variable: value}} applied before initialization; `observers`
-        and `manipulators`: called by the master after the recording and the inputs
+        outputs), or {column: name} for columns (and `Result.data` fields) named otherwise;
+        `record_interval` [s] (default: the base step); `out`: CSV path streamed while it runs (its
+        JSON says "complete" at the end, "incomplete" with the error if the run fails);
+        `start_values`: {component: {variable: value}} applied before initialization; `observers` and
+        `manipulators`: called by the master after the recording and the inputs
         (`cosim.master.observers`, `cosim.master.manipulators`); `start_time` [s]: in place of the
         system's (DefaultExperiment startTime).
         """
@@ -280,12 +282,13 @@ class System:
         stop_ns, interval_ns = self._run_times(plan, stop_time, record_interval)
         self._check_input_names(inputs)
         names = list(record) if record else list(plan.outputs)
-        sources = [self._resolve_record(n) for n in names]
+        recorded = [record[n] for n in names] if isinstance(record, Mapping) else names
+        sources = [self._resolve_record(n) for n in recorded]
         if self._workdir is None:
             raise CosimError("the system is closed")
         system_inputs = SystemInputs(plan, {k: as_signal(v) for k, v in (inputs or {}).items()})
         instances: dict[str, FmuInstance] = {}
-        columns = [self._record_column(n) for n in names] if out is not None else None
+        columns = [self._record_column(n) for n in recorded] if out is not None else None
         recorder = Recorder(names, Path(out) if out is not None else None,
                             units=[c[:2] for c in columns] if columns else None,
                             descriptions=[c[2] for c in columns] if columns else None)

@@ -10,12 +10,14 @@ user names is used as it is. `--models DIR` (or `$CLUTCH_FMU_MODELS`) reads a co
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from cosim import exits
+from cosim.cli import add_supervision_arguments, add_swap_arguments, replacements, supervisor_of
 from cosim.errors import CosimError
 from cosim.numbers import number_flag, seconds_flag
 from cosim.paths import folder_flag
@@ -119,6 +121,8 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--wait", action="store_true",
                    help="if another run writes into the output folder, wait for it (default: fail at once)")
     p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
+    add_swap_arguments(p, "swap a unit of the clutch loop (Plant, Controller) for this FMU")
+    add_supervision_arguments(p)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -127,13 +131,22 @@ def _run(args: argparse.Namespace) -> int:
     if args.scenario in launch_names():
         return _run_launch(args)
     from cosim.atomic import output_lock
+    from cosim.supervisor import call_in
 
-    from .studies.experiment import Mismatch, metrics_table, run_scenario, write_run
+    from .build import ensure_built
+    from .studies.experiment import Mismatch, loop_fmus, metrics_table, run_scenario_noted, write_run
 
     mismatch = Mismatch.parse(args.mismatch, battery_measured=args.battery == "measured")
+    replace = replacements(args.swaps or [])
     out = args.out or Path(f"out/{args.scenario}-{args.controller}")
-    with output_lock(out, wait=args.wait):
-        result = run_scenario(args.scenario, args.controller, mismatch, args.fmus, args.sensor_noise)
+    fmu_dir = ensure_built(args.fmus, loop_fmus(args.controller, replace))
+    supervisor = supervisor_of(args)
+    with output_lock(out, wait=args.wait), supervisor or contextlib.nullcontext():
+        result, notes = call_in(supervisor, run_scenario_noted, args.scenario, args.controller, mismatch,
+                                fmu_dir, args.sensor_noise, replace=replace or None,
+                                out=out / "results.csv", outputs=[out / "results.csv"])
+        for note in notes:
+            print(f"note: {note}", file=sys.stderr)
         write_run(result, out)
     print(metrics_table(result))
     print(_wrote(out, "results.csv", "results.json", "metrics.json", "figure.png"))
@@ -142,6 +155,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def _run_launch(args: argparse.Namespace) -> int:
     from cosim.atomic import output_lock
+    from cosim.supervisor import call_in
 
     from .studies.launch import launch_table, run_launch, write_launch
 
@@ -149,9 +163,14 @@ def _run_launch(args: argparse.Namespace) -> int:
         return exits.error(PROG, "run: a launch runs the default controller on the nominal plant: "
                                  "--controller, --mismatch and --sensor-noise are for the clutch-loop "
                                  "scenarios")
+    if args.swaps:
+        return exits.error(PROG, "run: --replace is for the clutch-loop scenarios (a launch runs "
+                                 "models/systems/launch.ssd with our FMUs)")
     out = args.out or Path(f"out/{args.scenario}")
-    with output_lock(out, wait=args.wait):
-        result = run_launch(args.scenario, args.fmus)
+    supervisor = supervisor_of(args)
+    with output_lock(out, wait=args.wait), supervisor or contextlib.nullcontext():
+        result = call_in(supervisor, run_launch, args.scenario, args.fmus, out=out / "results.csv",
+                         outputs=[out / "results.csv"])
         write_launch(result, out)
     print(launch_table(result))
     print(_wrote(out, "results.csv", "results.json", "metrics.json", "figure.png"))
@@ -164,6 +183,7 @@ def _report_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
     p.add_argument("--quick", action="store_true",
                    help="only step-0-10-11-0 with default and pid and one mismatch (seconds)")
+    add_supervision_arguments(p)
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -171,8 +191,9 @@ def _report(args: argparse.Namespace) -> int:
 
     from .studies.report import write_report
 
-    with output_lock(args.out):
-        path = write_report(args.out, args.fmus, quick=args.quick)
+    supervisor = supervisor_of(args)
+    with output_lock(args.out), supervisor or contextlib.nullcontext():
+        path = write_report(args.out, args.fmus, quick=args.quick, supervisor=supervisor)
     print(f"wrote {path}")
     return exits.OK
 

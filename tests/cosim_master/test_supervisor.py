@@ -135,3 +135,35 @@ def test_ctrl_c_or_sigterm_in_the_parent_kills_the_child_and_names_its_place(tmp
     assert parent.returncode == 1
     assert err.strip() == f"error: unit 'Plant': fmi2DoStep at t = 0.25 s: {reason}"
     assert list(tmp_path.iterdir()) == []  # the child's folder is gone
+
+
+THREADED = textwrap.dedent("""
+    import os, sys, threading, time
+    sys.path.insert(0, {tests!r})
+    import supervised_calls as calls
+    from cosim.supervisor import ChildFailed, Supervisor
+
+    if __name__ == "__main__":
+        threading.Thread(target=time.sleep, args=(60,), daemon=True).start()  # no fork now
+        os.chdir({cwd!r})
+        os.environ["SUPERVISED_TEST"] = "here"
+        with Supervisor() as supervisor:
+            print(supervisor.call(os.getcwd), supervisor.call(os.getenv, "SUPERVISED_TEST"))
+            try:
+                supervisor.call(calls.die, "abort")
+            except ChildFailed as exc:
+                print(exc)
+            print(supervisor.call(calls.add, 2, 3), supervisor.started)
+""")
+
+
+def test_a_process_with_threads_gets_a_forkserver_child_with_its_folder_and_environment(tmp_path):
+    """A Dask worker has threads, so its child is not forked: each call still runs in the caller's
+    working folder and environment, and a crash is the same one line."""
+    script = tmp_path / "threaded.py"
+    script.write_text(THREADED.format(tests=str(Path(__file__).resolve().parents[1]), cwd=str(tmp_path)))
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
+                          check=False)
+    assert done.returncode == 0, done.stderr
+    crash = "unit 'Plant': fmi2DoStep at t = 0.25 s: the process crashed (SIGABRT)"
+    assert done.stdout.splitlines() == [f"{tmp_path} here", crash, "5 2"]

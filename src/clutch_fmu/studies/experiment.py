@@ -214,6 +214,7 @@ def run_scenario(
     noise_seed: int | None = None,
     replace: Mapping[str, Replacement] | None = None,
     notes: list[str] | None = None,
+    out: Path | None = None,
 ) -> Run:
     """Simulate a scenario with a controller through the FMUs and the master at 1 ms; with
     `sensor_noise` the controller's sensors add seeded noise (2 um, 50 mA rms) before its ADC
@@ -222,7 +223,10 @@ def run_scenario(
 
     `replace`: {unit: Replacement} swaps the Plant or the Controller for another FMU (as
     `System.load`). A start value the swapped FMU has no variable for (after its map) is not set and
-    described in `notes` (if given, each once); a result column it has no variable for is NaN."""
+    described in `notes` (if given, each once); a result column it has no variable for is NaN.
+
+    `out`: a CSV the master streams the result columns into while it runs (the rows computed so far
+    kept if the run fails, its JSON then "incomplete"; `write_run` writes the whole table after)."""
     check_controller(controller)
     if system is not None and replace:
         raise ParameterError("run_scenario: swap units (replace) in a fresh load, not in a loaded system")
@@ -244,12 +248,12 @@ def run_scenario(
     if system is None:
         fmu_dir = ensure_built(fmu_dir, loop_fmus(controller, replace))
         with load_loop(controller, fmu_dir, replace=replace) as loop:
-            record = list(RECORDED.values())
+            record = dict(RECORDED)
             if replace:
                 start_values = _swapped_start_values(loop, start_values, replace, notes)
                 recordable = set(loop.recordable())
-                record = [name for name in record if name in recordable]
-            result = _run_loop(loop, scenario, start_values, record)
+                record = {column: name for column, name in record.items() if name in recordable}
+            result = _run_loop(loop, scenario, start_values, record, out)
     else:
         expected = {unit: path.name for unit, path in loop_replacements(controller, Path()).items()}
         units = system.plan.units
@@ -257,15 +261,21 @@ def run_scenario(
         if loaded != expected:
             raise ParameterError(f"run_scenario: the system given runs {loaded}, controller '{controller}' "
                                  f"needs {expected}")
-        result = _run_loop(system, scenario, start_values, list(RECORDED.values()))
+        result = _run_loop(system, scenario, start_values, dict(RECORDED), out)
     raw = result.data
     data = np.full(len(raw), np.nan, dtype=[(c, float) for c in RESULT_COLUMNS])
     data["time"] = raw["time"]
-    for column, source in RECORDED.items():
-        if source in raw.dtype.names:
-            data[column] = raw[source]
+    for column in RECORDED:
+        if column in raw.dtype.names:
+            data[column] = raw[column]
     metrics = scenario_metrics(scenario, data["time"], data["reference"], data["position"], data["u"])
     return Run(scenario, controller, mismatch, data, metrics)
+
+
+def run_scenario_noted(*args, **kwargs) -> tuple[Run, list[str]]:
+    """`run_scenario(*args, **kwargs)` and the notes it gave (what a supervised child sends back)."""
+    notes: list[str] = []
+    return run_scenario(*args, notes=notes, **kwargs), notes
 
 
 def _swapped_start_values(system: System, start_values: dict[str, dict[str, object]],
@@ -292,9 +302,9 @@ def _swapped_start_values(system: System, start_values: dict[str, dict[str, obje
 
 
 def _run_loop(system: System, scenario: Scenario, start_values: dict[str, dict[str, object]],
-              record: list[str]) -> Result:
+              record: dict[str, str], out: Path | None = None) -> Result:
     return system.run(scenario.stop_time, inputs={"position_ref": scenario.reference}, record=record,
-                      start_values=start_values)
+                      start_values=start_values, out=out)
 
 
 def write_run(run: Run, out_dir: Path) -> None:

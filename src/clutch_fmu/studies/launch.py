@@ -172,8 +172,10 @@ LAUNCH_UNITS = (("Controller", "TripleStepController"), ("Plant", "ClutchActuato
                 ("Driveline", "VehicleDriveline"))
 
 
-def run_launch(name: str, fmu_dir: Path | None = None, controller_start: dict | None = None) -> LaunchRun:
-    """Simulate a launch through the FMUs and the master at 1 ms (the FMUs built first if stale)."""
+def run_launch(name: str, fmu_dir: Path | None = None, controller_start: dict | None = None,
+               out: Path | None = None) -> LaunchRun:
+    """Simulate a launch through the FMUs and the master at 1 ms (the FMUs built first if stale);
+    `out`: a CSV the master streams the result columns into while it runs (kept if the run fails)."""
     from cosim.master.system import System
 
     from ..c_fmus.driveline import driveline_variables
@@ -192,14 +194,12 @@ def run_launch(name: str, fmu_dir: Path | None = None, controller_start: dict | 
         result = system.run(
             launch.stop_time,
             inputs={"clutch_ref": launch.clutch_reference, "throttle": launch.throttle},
-            record=list(RECORD.values()),
+            record=RECORD,
             start_values={"Plant": plant_start, "Controller": dict(controller_start or {}),
                           "Driveline": {"gear": launch.gear}},
+            out=out,
         )
-    raw = result.data
-    data = np.zeros(len(raw), dtype=[("time", float), *((c, float) for c in RECORD)])
-    for column, source in zip(data.dtype.names, raw.dtype.names, strict=True):
-        data[column] = raw[source]
+    data = result.data
     return LaunchRun(launch, data, launch_metrics(data, stall_speed), stall_speed)
 
 

@@ -17,6 +17,7 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,6 +28,9 @@ from .experiment import Mismatch, Run, run_scenario, write_run
 from .metrics import SegmentMetrics, SineMetrics
 from .requirements import paper_spec
 from .scenarios import Scenario, scenario_names
+
+if TYPE_CHECKING:
+    from cosim.supervisor import Supervisor
 
 QUICK_SCENARIOS = ("step-0-10-11-0",)
 QUICK_CONTROLLERS = ("default", "pid")
@@ -268,12 +272,16 @@ class Results:
         return step_segments(r for s in self.step_scenarios() if (r := self.get(s, controller)) is not None)
 
 
-def write_report(out_dir: Path, fmu_dir: Path | None = None, quick: bool = False) -> Path:
+def write_report(out_dir: Path, fmu_dir: Path | None = None, quick: bool = False,
+                 supervisor: Supervisor | None = None) -> Path:
     """Run the report's scenarios through the FMUs, write every run and DIR/report.md; returns its path.
 
     One progress line per run goes to stderr. `quick`: step-0-10-11-0 with default and pid and one
-    mismatch (mass +20 %, friction -50 %), for tests.
+    mismatch (mass +20 %, friction -50 %), for tests. `supervisor`: each run in its child (else
+    here); a run that fails ends the report with its error, its results.csv kept as far as it got.
     """
+    from cosim.supervisor import call_in
+
     from ..build import ensure_built
 
     out_dir = Path(out_dir)
@@ -287,7 +295,9 @@ def write_report(out_dir: Path, fmu_dir: Path | None = None, quick: bool = False
         sys.stderr.write(f"[{i:{width}d}/{len(jobs)}] {job.label} ... ")
         sys.stderr.flush()
         t0 = time.perf_counter()
-        run = run_scenario(job.scenario, job.controller, job.mismatch, fmu_dir, job.sensor_noise)
+        table = out_dir / job.folder / "results.csv"
+        run = call_in(supervisor, run_scenario, job.scenario, job.controller, job.mismatch, fmu_dir,
+                      job.sensor_noise, out=table, outputs=[table])
         write_run(run, out_dir / job.folder)
         results.add(job, run)
         sys.stderr.write(f"{time.perf_counter() - t0:.1f} s\n")

@@ -15,11 +15,17 @@ table and exits 0 if all pass, 1 if any is missed, 2 if it cannot verify (bad fi
 `replace` (nominal plant, battery voltage measured): the start values `run_scenario` gives the
 swapped unit are set where its FMU has the variable (after `--map`), and reported as skipped where it
 has not.
+
+Each scenario runs in a supervised child (`cosim.supervisor`, `--timeout` per run, default 300 s;
+`--in-process` to run here): a run whose FMU fails, crashes, exits or hangs fails every check of
+that scenario with the run's one-line error (in the table, in the JUnit file, on stderr), and the
+other scenarios still run; the exit status is then 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 import time
@@ -29,11 +35,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from cosim import exits
-from cosim.cli import add_swap_arguments, replacements
+from cosim.cli import add_supervision_arguments, add_swap_arguments, replacements, supervisor_of
+from cosim.errors import SimulationError
 
-from ..build import FMUS_HELP
+from ..build import FMUS_HELP, ensure_built
 from ..errors import ClutchFmuError, ParameterError
 from .closed_loop import CONTROLLERS
+from .experiment import loop_fmus
 from .metrics import SETTLING_TOLERANCE, SegmentMetrics, SineMetrics
 from .requirements import (  # noqa: F401 - requirements_dir: verify's API as before
     DEFAULT_REQUIREMENTS,
@@ -43,9 +51,12 @@ from .requirements import (  # noqa: F401 - requirements_dir: verify's API as be
 )
 
 if TYPE_CHECKING:
+    from cosim.supervisor import Supervisor
+
     from .experiment import Replacement
 
 EXIT_PASSED, EXIT_MISSED, EXIT_ERROR = 0, 1, 2
+DEFAULT_TIMEOUT = 300.0  # s of wall time per scenario run: a CI gate must not wait forever on a hang
 
 
 @dataclass(frozen=True)
@@ -62,6 +73,7 @@ class Outcome:
     passed: bool
     controller: str
     seconds: float = 0.0  # this check's share of its scenario's wall time
+    error: str = ""  # the scenario's run failed: its one-line error (then measured is None)
 
     @property
     def bound(self) -> float:
@@ -69,7 +81,9 @@ class Outcome:
 
     @property
     def case_name(self) -> str:
-        """`step-1-11 step 2 (0.450 s, to 1 mm)`, or the scenario's name for a sine."""
+        """`step-1-11 step 2 (0.450 s, to 1 mm)`, or the scenario's name for a sine or a failed run."""
+        if self.error:
+            return f"{self.scenario} (run failed)"
         if self.step is None:
             return self.scenario
         return f"{self.scenario} step {self.step} ({self.start:.3f} s, to {self.target * 1e3:g} mm)"
@@ -79,6 +93,9 @@ class Outcome:
         if self.passed:
             return None
         r = self.requirement
+        if self.error:
+            return (f"the run failed: {self.error}\nrequirement {r.name}: {r.source}\n"
+                    f"scenario {self.scenario}, controller {self.controller}")
         where = f"scenario {self.scenario}" + (f", step {self.step} at {self.start:.3f} s to "
                                                f"{self.target * 1e3:g} mm" if self.step is not None else "")
         value = (f"never (not within {SETTLING_TOLERANCE * 1e3:g} mm at the step's end)"
@@ -90,14 +107,15 @@ class Outcome:
 # -- running and checking --------------------------------------------------------------------------------
 def verify(requirements_path: str | Path | None = None, controller: str | None = None,
            fmu_dir: Path | None = None, replace: Mapping[str, Replacement] | None = None, *,
-           notes: list[str] | None = None) -> list[Outcome]:
+           notes: list[str] | None = None, supervisor: Supervisor | None = None) -> list[Outcome]:
     """Run the file's scenarios with `controller` (default the file's) and check every requirement on
     every step segment: the outcomes in the order requirement, scenario, segment.
 
     `fmu_dir`: the built FMUs (default fmus/, built when stale). `replace`: {unit: FMU} or
     {unit: (FMU, {inner: outer}[, dropped input connectors])} swaps units of the clutch loop
     (`experiment.run_scenario`'s `replace`); start values the swapped FMU lacks are skipped and
-    described in `notes` (if given).
+    described in `notes` (if given). `supervisor`: runs each scenario in its child (else here); a run
+    that fails (`SimulationError`, a crash or hang in the child included) fails the scenario's checks.
     """
     spec = load_requirements(requirements_path)
     controller = spec.controller if controller is None else controller
@@ -105,20 +123,27 @@ def verify(requirements_path: str | Path | None = None, controller: str | None =
         raise ParameterError(f"--controller: unknown controller '{controller}'; choose one of "
                              f"{', '.join(CONTROLLERS)}")
     notes = [] if notes is None else notes
-    measured: dict[str, tuple[list[SegmentMetrics] | SineMetrics, float]] = {}
+    measured: dict[str, tuple[list[SegmentMetrics] | SineMetrics | str, float]] = {}
     for name in spec.scenarios:
         start = time.perf_counter()
-        metrics = _run(name, controller, fmu_dir, dict(replace or {}), notes)
+        try:
+            metrics = _run(name, controller, fmu_dir, dict(replace or {}), notes, supervisor)
+        except SimulationError as exc:
+            metrics = " ".join(str(exc).split())  # the run failed: its error stands for its metrics
         measured[name] = (metrics, time.perf_counter() - start)
     checks = {}  # outcomes per scenario, to share its wall time among them
     for name, (metrics, _) in measured.items():
-        per_requirement = 1 if isinstance(metrics, SineMetrics) else len(metrics)
-        checks[name] = per_requirement * sum(name in r.scenarios for r in spec.requirements)
+        per_requirement = len(metrics) if isinstance(metrics, list) else 1
+        checks[name] = max(1, per_requirement * sum(name in r.scenarios for r in spec.requirements))
     outcomes = []
     for requirement in spec.requirements:
         for name in requirement.scenarios:
             metrics, seconds = measured[name]
             share = seconds / checks[name]
+            if isinstance(metrics, str):
+                outcomes.append(Outcome(requirement, name, None, None, None, None, False, controller, share,
+                                        error=metrics))
+                continue
             if isinstance(metrics, SineMetrics):
                 value = getattr(metrics, requirement.metric)
                 outcomes.append(Outcome(requirement, name, None, None, None, value,
@@ -136,10 +161,15 @@ def _passes(value: float | None, bound: float) -> bool:
 
 
 def _run(name: str, controller: str, fmu_dir: Path | None, replace: dict[str, Replacement],
-         notes: list[str]) -> list[SegmentMetrics] | SineMetrics:
-    from .experiment import run_scenario
+         notes: list[str], supervisor: Supervisor | None) -> list[SegmentMetrics] | SineMetrics:
+    from cosim.supervisor import call_in
 
-    return run_scenario(name, controller, fmu_dir=fmu_dir, replace=replace or None, notes=notes).metrics
+    from .experiment import run_scenario_noted
+
+    run, said = call_in(supervisor, run_scenario_noted, name, controller, fmu_dir=fmu_dir,
+                        replace=replace or None)
+    notes.extend(note for note in said if note not in notes)
+    return run.metrics
 
 
 # -- reporting -----------------------------------------------------------------------------------------------
@@ -153,7 +183,8 @@ def outcomes_table(outcomes: Sequence[Outcome], title: str = "") -> str:
         rows.append((r.name, o.scenario, "-" if o.step is None else str(o.step),
                      "-" if o.start is None else f"{o.start:.3f}",
                      "-" if o.target is None else f"{o.target * 1e3:.2f}",
-                     r.shown(o.measured), f"< {r.shown(r.bound)}", "PASS" if o.passed else "FAIL"))
+                     "run failed" if o.error else r.shown(o.measured), f"< {r.shown(r.bound)}",
+                     "PASS" if o.passed else "FAIL"))
     widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
     left = {0, 1}
     lines = [title] if title else []
@@ -195,6 +226,7 @@ def add_verify_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
                         help="default, paper, full, filtered (triple-step variants) or pid "
                              "(default: the file's controller)")
     add_swap_arguments(parser, "swap a unit of the clutch loop (Plant, Controller) for this FMU")
+    add_supervision_arguments(parser, default=DEFAULT_TIMEOUT)
     parser.add_argument("--junit", default=None, metavar="FILE",
                         help="write a JUnit XML report: a test case per requirement, scenario and step")
     parser.add_argument("--fmus", default=None, metavar="DIR", help=FMUS_HELP)
@@ -209,9 +241,14 @@ def run_verify(args: argparse.Namespace) -> int:
         controller = args.controller or spec.controller
         replace = replacements(args.swaps or [])
         notes: list[str] = []
-        outcomes = verify(spec.path, controller, Path(args.fmus) if args.fmus else None, replace, notes=notes)
+        fmu_dir = ensure_built(Path(args.fmus) if args.fmus else None, loop_fmus(controller, replace))
+        supervisor = supervisor_of(args)
+        with supervisor or contextlib.nullcontext():
+            outcomes = verify(spec.path, controller, fmu_dir, replace, notes=notes, supervisor=supervisor)
         for note in notes:
             print(f"note: {note}", file=sys.stderr)
+        for o in {o.scenario: o for o in outcomes if o.error}.values():
+            exits.error("clutch-fmu", f"scenario {o.scenario}: {o.error}", exits.FAILED)
         swapped = "".join(f", {unit} swapped for {fmu}" for unit, (fmu, *_) in replace.items())
         print(outcomes_table(outcomes, f"verify {spec.name} ({spec.path}): controller {controller}{swapped}"))
         if args.junit:
