@@ -221,8 +221,8 @@ def add_check_arguments(
     called only when needed, after the command line is read."""
     parser.set_defaults(default_waivers=default_waivers, default_fmus=default_fmus)
     parser.add_argument("fmus", nargs="*", type=Path,
-                        help="FMU files (default: " + ("the project's FMUs" if default_fmus else
-                                                       "every *.fmu in ./fmus/") + ")")
+                        help="FMU files, or folders of them (default: " + (
+                            "the project's FMUs" if default_fmus else "every *.fmu in ./fmus/") + ")")
     parser.add_argument("--static-only", action="store_true", help="only the rules on the archive and XML")
     parser.add_argument("--failures-only", action="store_true", help="print failed findings only")
     parser.add_argument("--list-rules", action="store_true",
@@ -276,6 +276,10 @@ def run_check(args: argparse.Namespace, prog: str = "check") -> int:
         return exits.fail(prog, exc)
     if not paths:
         return exits.error(prog, "no FMU given and no *.fmu in ./fmus/")
+    empty = [str(p) for p in paths if Path(p).is_dir() and not any(Path(p).glob("*.fmu"))]
+    if empty:
+        return exits.error(prog, f"{', '.join(empty)}: a folder with no *.fmu in it")
+    paths = [f for p in paths for f in (sorted(Path(p).glob("*.fmu")) if Path(p).is_dir() else [p])]
     missing = [p for p in paths if not Path(p).is_file()]
     if missing:
         return exits.error(prog, f"FMU not found: {', '.join(map(str, missing))}")

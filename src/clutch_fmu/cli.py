@@ -135,9 +135,11 @@ def _run(args: argparse.Namespace) -> int:
 
     from .build import ensure_built
     from .studies.experiment import Mismatch, loop_fmus, metrics_table, run_scenario_noted, write_run
+    from .studies.scenarios import load_scenario
 
     mismatch = Mismatch.parse(args.mismatch, battery_measured=args.battery == "measured")
     replace = replacements(args.swaps or [])
+    load_scenario(args.scenario)  # an unknown name refused before anything is built
     out = args.out or Path(f"out/{args.scenario}-{args.controller}")
     fmu_dir = ensure_built(args.fmus, loop_fmus(args.controller, replace))
     supervisor = supervisor_of(args)

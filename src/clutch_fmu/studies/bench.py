@@ -346,6 +346,9 @@ def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scaling", action="store_true",
                         help="also the sweep's runs per second on a Dask LocalCluster of 1 and 2 workers, "
                              "and the parallel efficiency (about 15 s)")
+    parser.add_argument("--supervision", action="store_true",
+                        help="also `clutch-fmu run` end to end supervised and --in-process, the overhead of "
+                             "the supervising child (about 2 x (repeat + 1) runs of 2 s)")
 
 
 def run_bench_command(args: argparse.Namespace) -> int:
@@ -369,6 +372,13 @@ def run_bench_command(args: argparse.Namespace) -> int:
 
         scaling = measure_scaling(fmu_dir, echo=False)
         print(f"  {scaling.line()}")
+    supervision = None
+    if args.supervision:
+        from ..build import ensure_built
+        from .bench_supervision import measure_supervision
+
+        supervision = measure_supervision(ensure_built(fmu_dir, BENCH_FMUS[:2]), args.repeat)
+        print(f"  {supervision.line()}")
     if args.json:
         args.json.write_text(json.dumps({
             "scenario": result.scenario, "stop_time": result.stop_time, "repeat": result.repeat,
@@ -379,7 +389,10 @@ def run_bench_command(args: argparse.Namespace) -> int:
             "real_time_factor": result.real_time_factor,
             "scaling": None if scaling is None else {
                 "runs": scaling.runs, "runs_per_second_1": scaling.runs_per_second_1,
-                "runs_per_second_2": scaling.runs_per_second_2, "efficiency": scaling.efficiency}},
+                "runs_per_second_2": scaling.runs_per_second_2, "efficiency": scaling.efficiency},
+            "supervision": None if supervision is None else {
+                "supervised": supervision.supervised, "in_process": supervision.in_process,
+                "overhead": supervision.overhead}},
             indent=2) + "\n")
     return 0
 
