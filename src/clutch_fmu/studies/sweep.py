@@ -1,4 +1,4 @@
-"""`clutch-fmu sweep SPEC.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--serial]`.
+"""`clutch-fmu sweep SPEC.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--serial] [--max-runs N]`.
 
 A grid or a Monte Carlo over plant parameters, controllers and scenarios (`sweep_spec.py`), each run
 through the FMUs and the cosim master (`experiment.run_scenario`), on Dask: a `LocalCluster` of N
@@ -14,7 +14,8 @@ sorted by run index, SI; `results.parquet` with `--format parquet`, which needs 
 settling time and steady error against each swept parameter per controller, with the spec bounds; mm
 on the axes). A run that fails (the plant refuses its parameters, an FMU call fails) is a row with
 status "error" and its message; the sweep goes on. Same spec, same table, byte for byte: with any
-number of workers, or serially.
+number of workers, or serially. A sweep of more than `sweep_spec.MAX_RUNS` runs (100 000) is refused
+before anything is planned, built or allocated; `--max-runs N` raises the limit.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ from .sweep_output import (
     write_csv,
     write_parquet,
 )
-from .sweep_spec import PARAMETERS, SweepSpec, load_spec, mismatch_of
+from .sweep_spec import MAX_RUNS, PARAMETERS, SweepSpec, check_size, load_spec, mismatch_of
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -289,6 +290,8 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--format", choices=("csv", "parquet"), default="csv",
                         help="table format (default csv; parquet needs pyarrow)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.add_argument("--max-runs", type=int, default=MAX_RUNS, metavar="N",
+                        help=f"refuse a sweep of more than N runs before planning it (default {MAX_RUNS})")
 
 
 @dataclass(frozen=True)
@@ -306,10 +309,13 @@ class SweepResult:
 
 
 def sweep(spec: SweepSpec, fmu_dir: Path, *, serial: bool = False, workers: int | None = None,
-          scheduler: str | None = None, progress: bool = True, cluster: Cluster | None = None) -> SweepResult:
-    """Run every job of `spec` (serially, on `cluster`, or on a cluster started for it and closed)."""
+          scheduler: str | None = None, progress: bool = True, cluster: Cluster | None = None,
+          max_runs: int = MAX_RUNS) -> SweepResult:
+    """Run every job of `spec` (serially, on `cluster`, or on a cluster started for it and closed); a
+    ParameterError before planning if it has more than `max_runs` runs (`sweep_spec.check_size`)."""
     from tqdm import tqdm
 
+    check_size(spec, max_runs)
     jobs = plan_jobs(spec, fmu_dir)
     bar = tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="run", file=sys.stderr, disable=not progress,
                dynamic_ncols=True)
@@ -348,6 +354,8 @@ def run_sweep(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         return exits.error("clutch-fmu", f"--workers must be >= 1, got {args.workers}")
+    if args.max_runs < 1:
+        return exits.error("clutch-fmu", f"--max-runs must be >= 1, got {args.max_runs}")
     if args.format == "parquet":
         try:
             import pyarrow  # noqa: F401
@@ -355,11 +363,12 @@ def run_sweep(args: argparse.Namespace) -> int:
             return exits.error("clutch-fmu", "--format parquet needs pyarrow (pip install pyarrow)")
     try:
         spec = load_spec(args.spec)
+        check_size(spec, args.max_runs)  # before the lock, the build and the planning
         out = Path(args.out or f"out/sweep-{spec.name}")
         with output_lock(out):
             fmu_dir = ensure_built(args.fmus, sorted({n for c in spec.controllers for n in loop_fmus(c)}))
             result = sweep(spec, fmu_dir, serial=args.serial, workers=args.workers, scheduler=args.scheduler,
-                           progress=not args.no_progress)
+                           progress=not args.no_progress, max_runs=args.max_runs)
             out.mkdir(parents=True, exist_ok=True)
             table = out / f"results.{args.format}"
             if args.format == "parquet":

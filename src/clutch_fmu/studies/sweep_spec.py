@@ -32,6 +32,10 @@ varying fastest; monte-carlo: `samples` draws), each scenario, each controller, 
 file; the run index counts them from 0. Monte Carlo draws each parameter from its own stream,
 `numpy.random.default_rng(SeedSequence(seed, spawn_key=(k,)))` with k the parameter's position above,
 so adding a parameter leaves the others' samples as they were.
+
+Size: `check_size` counts the runs from the spec alone (the grid's axis lengths or `samples`, times
+scenarios and controllers; nothing expanded) and refuses more than `MAX_RUNS` (`--max-runs N` raises
+the limit) before a run is planned.
 """
 
 from __future__ import annotations
@@ -52,6 +56,12 @@ from .scenarios import _as_number, _require, _string, scenario_names
 
 KINDS = ("grid", "monte-carlo")
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std")}
+MAX_RUNS = 100_000
+"""The default limit on a sweep's runs. 100 000 runs of the clutch loop are hours of computing (about
+1.2 h at the measured 23 runs/s on 2 workers) and about 80 MB of planned jobs (760 B each, measured)
+plus the result rows: the largest sweep one starts without a second thought. A typo
+(`samples = 10000000`) is then one line at once, not gigabytes of planning; a deliberate bigger sweep
+passes `--max-runs N`."""
 _TOP_KEYS = {"name", "description", "kind", "scenarios", "controllers", "battery", "sensor_noise", "seed",
              "samples", "parameters"}
 
@@ -130,8 +140,33 @@ class SweepSpec:
         return [{p: float(columns[p][i]) for p in names} for i in range(self.samples or 0)]
 
     def run_count(self) -> int:
+        """The number of runs, from the axis lengths or `samples` (nothing expanded; Python integers,
+        so no product overflows)."""
         points = math.prod(len(v) for v in self.grid.values()) if self.kind == "grid" else self.samples or 0
         return points * len(self.scenarios) * len(self.controllers)
+
+    def size_text(self) -> str:
+        """How the run count is made up: "3 mass x 2 spring_scale values x 1 scenario x 2 controllers"
+        or "40 samples x 1 scenario x 2 controllers"."""
+        if self.kind == "grid":
+            swept = self.swept
+            points = (" x ".join(f"{len(self.grid[p])} {p}" for p in swept) + " values") if swept \
+                else "1 nominal point"
+        else:
+            points = f"{self.samples} sample{'s' if self.samples != 1 else ''}"
+        scenarios, controllers = len(self.scenarios), len(self.controllers)
+        return (f"{points} x {scenarios} scenario{'s' if scenarios != 1 else ''} x {controllers} "
+                f"controller{'s' if controllers != 1 else ''}")
+
+
+def check_size(spec: SweepSpec, max_runs: int = MAX_RUNS) -> int:
+    """The spec's run count; a ParameterError naming the file, the count and how it is made up if it is
+    above `max_runs` (checked before anything is planned)."""
+    count = spec.run_count()
+    if count > max_runs:
+        raise ParameterError(f"{spec.path}: {count} runs ({spec.size_text()}) exceed the limit of "
+                             f"{max_runs} runs; raise it with --max-runs N")
+    return count
 
 
 def mismatch_of(point: dict[str, float], battery_measured: bool) -> Mismatch:
