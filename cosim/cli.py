@@ -164,7 +164,7 @@ def pack_command(args: argparse.Namespace) -> int:
 
 
 def run_command(args: argparse.Namespace) -> int:
-    """`cosim run`: simulate, stream the CSV, print one summary line."""
+    """`cosim run`: simulate, stream the CSV (no rows kept in memory), print one summary line."""
     replace = replacements(args.swaps or [])
     inputs = read_csv(args.input, args.interpolation) if args.input else None
     given = _given_starts(args.start)
@@ -179,9 +179,9 @@ def run_command(args: argparse.Namespace) -> int:
                       file=sys.stderr)
         result = system.run(args.stop_time, inputs=inputs, record=args.record,
                             record_interval=args.record_interval, out=args.out, algorithm=args.algorithm,
-                            start_values=start_values, start_time=args.start_time)
-    print(f"{args.system}: {result.steps} steps to t = {result.data['time'][-1]:g} s "
-          f"in {result.wall_time:.3f} s; {len(result.data)} rows -> {args.out}")
+                            start_values=start_values, start_time=args.start_time, keep_data=False)
+    print(f"{args.system}: {result.steps} steps to t = {result.last_time:g} s "
+          f"in {result.wall_time:.3f} s; {result.rows} rows -> {args.out}")
     return exits.OK
 
 

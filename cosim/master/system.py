@@ -54,13 +54,16 @@ Replacement = (
 
 @dataclass
 class Result:
-    """Recorded values (`data`: structured array with `time` [s] and one field per recorded name),
-    the CSV written (if any), wall seconds of the stepping, and base steps taken."""
+    """Recorded values (`data`: structured array with `time` [s] and one field per recorded name; empty
+    with those fields when run with `keep_data=False`), the CSV written (if any), wall seconds of the
+    stepping, base steps taken, rows recorded and the time of the last one [s]."""
 
     data: np.ndarray
     path: Path | None
     wall_time: float
     steps: int
+    rows: int = 0
+    last_time: float = math.nan
 
 
 class System:
@@ -266,6 +269,7 @@ class System:
         observers: Iterable[Observer] = (),
         manipulators: Iterable[Manipulator] = (),
         start_time: float | None = None,
+        keep_data: bool = True,
     ) -> Result:
         """Simulate from the start time to `stop_time` [s] (default: the DefaultExperiment's).
 
@@ -274,7 +278,8 @@ class System:
         runs; `start_values`: {component: {variable: value}} applied before initialization; `observers`
         and `manipulators`: called by the master after the recording and the inputs
         (`cosim.master.observers`, `cosim.master.manipulators`); `start_time` [s]: in place of the
-        system's (DefaultExperiment startTime).
+        system's (DefaultExperiment startTime); `keep_data=False`: the rows only go to `out` (needed),
+        none stay in memory (`Result.data` empty, `Result.rows` and `last_time` say what was written).
         """
         plan = self.plan if start_time is None else self._started_at(start_time)
         stop_ns, interval_ns = self._run_times(plan, stop_time, record_interval)
@@ -288,7 +293,7 @@ class System:
         columns = [self._record_column(n) for n in names] if out is not None else None
         recorder = Recorder(names, Path(out) if out is not None else None,
                             units=[c[:2] for c in columns] if columns else None,
-                            descriptions=[c[2] for c in columns] if columns else None)
+                            descriptions=[c[2] for c in columns] if columns else None, keep=keep_data)
         recording = TimeSeriesObserver(recorder.write, sources, plan.start_ns, interval_ns, stop_ns)
         completed, failed_component = False, None
         try:
@@ -307,7 +312,7 @@ class System:
         finally:
             data = recorder.close()
             self._after_run(instances, completed, failed_component, logging)
-        return Result(data, recorder.path, wall, master.steps)
+        return Result(data, recorder.path, wall, master.steps, recorder.count, recorder.last_time)
 
     def _started_at(self, start_time: float) -> Plan:
         """The plan with another start time [s] (checked again: a shorter last step)."""

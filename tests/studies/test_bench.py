@@ -171,3 +171,37 @@ def test_the_plain_way_times_the_stepping_alone():
     data = run_closed_loop(load_scenario("step-0-10-11-0"), stop_time=0.05, timing=timing)
     total = time.perf_counter() - begin
     assert len(data) == 51 and 0.0 < timing["stepping"] < total
+
+
+def test_recording_memory_is_measured_in_three_children(fmu_dir):
+    """`--recording`: the same run recorded three ways, each in its own child, all rows counted; the
+    printed lines carry each child's peak and growth (no threshold asserted: the bench prints numbers)."""
+    from clutch_fmu.studies.bench import RECORDED, RECORDING_MODES, measure_recording, recording_lines
+
+    recordings = measure_recording(fmu_dir, 3.0)
+    assert list(recordings) == list(RECORDING_MODES)
+    for r in recordings.values():
+        assert r.error is None, (r.mode, r.error)
+        assert r.rows == 3001 and r.values == 1 + len(RECORDED) and r.peak_kib >= r.setup_kib > 10 * 1024
+    lines = recording_lines(recordings, 3.0)
+    assert lines[0] == ("recording 3 s of the C clutch loop at 1 ms (3001 rows x 6 values) streamed to CSV, "
+                        "peak memory")
+    for line, r in zip(lines[1:], recordings.values(), strict=True):
+        assert f"{r.peak_kib / 1024:7.1f} MiB, {r.growth_mib:+7.1f} MiB over the set-up" in line
+    assert [line.split()[0] for line in lines[1:]] == ["keep_data=False", "kept,", "row"]
+
+
+@pytest.mark.slow
+def test_the_command_prints_and_writes_the_recording_memory(fmu_dir, tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert cli.main(["bench", "--fmus", str(fmu_dir), "--repeat", "1", "--ways", "plain", "--recording", "2",
+                     "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    recording = json.loads(out.read_text())["recording"]
+    assert recording["stop_time"] == 2.0
+    assert "  recording 2 s of the C clutch loop at 1 ms (2001 rows x 6 values)" in printed
+    for mode, label in (("streamed", "keep_data=False"), ("kept", "kept, float64"), ("tuples", "row tuples")):
+        assert recording[mode]["rows"] == 2001 and recording[mode]["error"] is None
+        assert f"{recording[mode]['peak_kib'] / 1024:7.1f} MiB" in printed.split(label, 1)[1].splitlines()[0]
+    assert cli.main(["bench", "--recording", "0.5"]) == 2
+    assert "--recording must be > 1 and < 1e6 s, got 0.5" in capsys.readouterr().err

@@ -14,8 +14,11 @@ resident memory is its own); the children set up first (and run one warm-up repe
 their `repeat` repetitions in turn, a b c d e a b c d e ..., so a slow spell of this shared machine falls
 on every way alike instead of on one. The table shows the median, min and max, the ratios
 a/b, a/c, a/d, a/e against the aims, the plant's solver work per simulated second and each child's
-peak memory. `--scaling` adds the sweep's runs per second on 1 and 2 Dask workers. Nothing is
-asserted: the numbers are printed, and returned by `run_bench`.
+peak memory. `--scaling` adds the sweep's runs per second on 1 and 2 Dask workers. `--recording [S]`
+adds the peak memory of one long recorded run (S simulated seconds, default 500, of the clutch loop with
+the C plant and the C PID at 1 ms, six values a row streamed to CSV), each in its own child: with
+`keep_data=False`, kept in memory (8 bytes a value), and with every row a tuple as the recorder held
+them before issue 17. Nothing is asserted: the numbers are printed, and returned by `run_bench`.
 """
 
 from __future__ import annotations
@@ -192,6 +195,125 @@ def way_plain(_fmu_dir: Path) -> Repetitions:
                      "final_position": float(data["position"][-1])}
 
 
+# -- the memory of a long recorded run (`--recording`: python -m clutch_fmu.studies.bench --record ...) -----
+RECORDING_MODES = ("streamed", "kept", "tuples")
+RECORDED = ["position", "u", "Plant.current", "Plant.speed_mm_s", "Plant.load_force_N"]
+C_PID_MAP = {"ref_mm": "position_ref", "pos_mm": "position", "duty_percent": "u"}
+
+
+@dataclass
+class Recording:
+    """One recorded run's memory: its child's peak resident memory after the set-up and at the end."""
+
+    mode: str
+    rows: int = 0
+    values: int = 0  # per row, time included
+    wall: float = 0.0
+    setup_kib: float = 0.0
+    peak_kib: float = 0.0
+    error: str | None = None
+
+    @property
+    def growth_mib(self) -> float:
+        return (self.peak_kib - self.setup_kib) / 1024.0
+
+    @property
+    def bytes_per_row(self) -> float:
+        return (self.peak_kib - self.setup_kib) * 1024.0 / self.rows if self.rows else 0.0
+
+
+def _record_child(mode: str, fmu_dir: str, stop_time: float) -> None:
+    """One recorded run in this process (the C clutch loop, a square-wave reference between 1 and 6 mm),
+    after a 1 s warm-up run that sets the baseline; prints one JSON line."""
+    import numpy as np
+
+    import cosim.master.system as system_module
+    from cosim.master.recorder import Recorder
+
+    from .experiment import loop_system_path
+
+    class TupleRecorder(Recorder):
+        """The recorder before issue 17: every row kept as a tuple, one array built at the end."""
+
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **{**kwargs, "keep": False})
+            self.tuples: list[tuple] = []
+
+        def write(self, time: float, values: list[float]) -> None:
+            self.tuples.append((time, *values))
+            super().write(time, values)
+
+        def close(self) -> np.ndarray:
+            super().close()
+            return np.array(self.tuples, dtype=self.dtype)
+
+    try:
+        folder = Path(fmu_dir)
+        replace = {"Plant": (folder / "ClutchActuatorC.fmu", C_PLANT_MAP),
+                   "Controller": (folder / "PIDControllerC.fmu", C_PID_MAP, ["current"])}
+        if mode == "tuples":
+            system_module.Recorder = TupleRecorder
+        with tempfile.TemporaryDirectory(prefix="bench_recording_") as tmp, \
+                system_module.System.load(loop_system_path(), replace=replace) as system:
+            def run(stop: float):
+                square = {"position_ref": lambda t: 0.006 if t % 2.0 >= 1.0 else 0.001}
+                return system.run(stop, inputs=square, record=RECORDED, out=Path(tmp) / "recorded.csv",
+                                  keep_data=mode != "streamed")
+            run(1.0)
+            setup = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+            start = time.perf_counter()
+            result = run(stop_time)
+            wall = time.perf_counter() - start
+            peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        record = {"rows": result.rows, "values": 1 + len(RECORDED), "wall": wall, "setup_kib": setup,
+                  "peak_kib": peak}
+    except Exception as exc:  # noqa: BLE001 - reported by the parent
+        record = {"error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
+    sys.stdout.write(json.dumps(record) + "\n")
+    sys.stdout.flush()
+    os._exit(0)  # no interpreter teardown with FMUs loaded
+
+
+def measure_recording(fmu_dir: Path | None = None, stop_time: float = 500.0,
+                      timeout: float = 1200.0) -> dict[str, Recording]:
+    """The peak memory of a `stop_time` s recorded run, each mode in its own child process."""
+    from ..build import ensure_built
+
+    fmu_dir = ensure_built(fmu_dir, ["ClutchActuatorC", "PIDControllerC"]).resolve()
+    out = {}
+    for mode in RECORDING_MODES:
+        cmd = [sys.executable, "-m", "clutch_fmu.studies.bench", "--record", mode, str(fmu_dir),
+               repr(float(stop_time))]
+        try:
+            done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
+        except subprocess.TimeoutExpired:
+            out[mode] = Recording(mode, error=f"no end within {timeout:g} s")
+            continue
+        lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
+        if not lines:
+            tail = " | ".join(done.stderr.strip().splitlines()[-3:])
+            out[mode] = Recording(mode, error=f"the child process failed (exit {done.returncode}): {tail}")
+            continue
+        out[mode] = Recording(mode, **json.loads(lines[-1]))
+    return out
+
+
+def recording_lines(recordings: dict[str, Recording], stop_time: float) -> list[str]:
+    """The printed lines: one per mode, its peak and its growth over the set-up."""
+    first = next((r for r in recordings.values() if r.error is None), None)
+    shape = f"{first.rows} rows x {first.values} values" if first else "not measured"
+    lines = [f"recording {stop_time:g} s of the C clutch loop at 1 ms ({shape}) streamed to CSV, peak memory"]
+    what = {"streamed": "keep_data=False", "kept": "kept, float64", "tuples": "row tuples (before)"}
+    for mode in RECORDING_MODES:
+        r = recordings[mode]
+        if r.error:
+            lines.append(f"  {what[mode]:20} not measured: {r.error}")
+            continue
+        lines.append(f"  {what[mode]:20} {r.peak_kib / 1024:7.1f} MiB, {r.growth_mib:+7.1f} MiB over the "
+                     f"set-up, {r.bytes_per_row:5.0f} B/row ({r.wall:.1f} s)")
+    return lines
+
+
 RUNNERS = {"master": way_master, "libcosim": way_libcosim, "fmpy": way_fmpy, "plain": way_plain,
            "c-plant": lambda d: way_master(d, plant="c")}
 
@@ -346,6 +468,9 @@ def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scaling", action="store_true",
                         help="also the sweep's runs per second on a Dask LocalCluster of 1 and 2 workers, "
                              "and the parallel efficiency (about 15 s)")
+    parser.add_argument("--recording", type=float, nargs="?", const=500.0, default=None, metavar="SECONDS",
+                        help="also the peak memory of a long recorded run (default 500 simulated s) streamed "
+                             "to CSV: rows not kept, kept, and as the old row tuples (about a minute)")
 
 
 def run_bench_command(args: argparse.Namespace) -> int:
@@ -357,6 +482,8 @@ def run_bench_command(args: argparse.Namespace) -> int:
 
     if args.repeat < 1:
         return exits.error("clutch-fmu", f"--repeat must be >= 1, got {args.repeat}")
+    if args.recording is not None and not 1.0 < args.recording < 1e6:
+        return exits.error("clutch-fmu", f"--recording must be > 1 and < 1e6 s, got {args.recording:g}")
     fmu_dir = Path(args.fmus) if args.fmus else None
     try:
         result = run_bench(fmu_dir, args.repeat, tuple(args.ways))
@@ -369,6 +496,10 @@ def run_bench_command(args: argparse.Namespace) -> int:
 
         scaling = measure_scaling(fmu_dir, echo=False)
         print(f"  {scaling.line()}")
+    recordings = None
+    if args.recording is not None:
+        recordings = measure_recording(fmu_dir, args.recording)
+        print("\n".join("  " + line for line in recording_lines(recordings, args.recording)))
     if args.json:
         args.json.write_text(json.dumps({
             "scenario": result.scenario, "stop_time": result.stop_time, "repeat": result.repeat,
@@ -379,7 +510,12 @@ def run_bench_command(args: argparse.Namespace) -> int:
             "real_time_factor": result.real_time_factor,
             "scaling": None if scaling is None else {
                 "runs": scaling.runs, "runs_per_second_1": scaling.runs_per_second_1,
-                "runs_per_second_2": scaling.runs_per_second_2, "efficiency": scaling.efficiency}},
+                "runs_per_second_2": scaling.runs_per_second_2, "efficiency": scaling.efficiency},
+            "recording": None if recordings is None else {
+                "stop_time": args.recording,
+                **{r.mode: {"rows": r.rows, "values": r.values, "wall": r.wall, "setup_kib": r.setup_kib,
+                            "peak_kib": r.peak_kib, "bytes_per_row": r.bytes_per_row, "error": r.error}
+                   for r in recordings.values()}}},
             indent=2) + "\n")
     return 0
 
@@ -387,4 +523,6 @@ def run_bench_command(args: argparse.Namespace) -> int:
 if __name__ == "__main__":
     if len(sys.argv) == 4 and sys.argv[1] == "--child":
         _child(sys.argv[2], sys.argv[3])
+    if len(sys.argv) == 5 and sys.argv[1] == "--record":
+        _record_child(sys.argv[2], sys.argv[3], float(sys.argv[4]))
     sys.exit("usage: python -m clutch_fmu.studies.bench --child WAY FMU_DIR (run by clutch-fmu bench)")
