@@ -82,11 +82,11 @@ class Recorder:
         self.stored = end
         self.pending = []
 
-    def close(self) -> np.ndarray:
-        """Close the CSV; the kept rows as a structured array (`time` [s] and a field per name; empty
-        with those fields when not kept)."""
+    def close(self, error: str | None = None) -> np.ndarray:
+        """Close the CSV ("incomplete" with `error` if the run failed); the kept rows as a structured
+        array (`time` [s] and a field per name; empty with those fields when not kept)."""
         if self._table is not None:
-            self._table.close()
+            self._table.close(error)
             self._table = None
         if self._data is None:
             self._store()

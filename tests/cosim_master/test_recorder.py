@@ -112,7 +112,7 @@ def test_not_kept_without_a_csv_is_refused(loop_file, tmp_path):
 def test_cosim_run_keeps_no_rows_and_prints_the_summary(loop_file, tmp_path, capsys, spied):
     out, signal = tmp_path / "run.csv", tmp_path / "ref.csv"
     signal.write_text("time,position_ref\n0,0.001\n0.02,0.006\n")
-    status = cli.main(["run", str(loop_file), "--stop-time", "0.03", "--input", str(signal),
+    status = cli.main(["run", str(loop_file), "--in-process", "--stop-time", "0.03", "--input", str(signal),
                        "--record", *RECORD, "--out", str(out)])
     captured = capsys.readouterr()
     assert status == 0, captured.err

@@ -243,8 +243,8 @@ def _record_child(mode: str, fmu_dir: str, stop_time: float) -> None:
             self.tuples.append((time, *values))
             super().write(time, values)
 
-        def close(self) -> np.ndarray:
-            super().close()
+        def close(self, error: str | None = None) -> np.ndarray:
+            super().close(error)
             return np.array(self.tuples, dtype=self.dtype)
 
     try:
