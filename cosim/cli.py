@@ -188,8 +188,8 @@ def pack_command(args: argparse.Namespace) -> int:
 
 
 def run_command(args: argparse.Namespace) -> int:
-    """`cosim run`: simulate (in a supervised child unless --in-process), stream the CSV, print one
-    summary line."""
+    """`cosim run`: simulate (in a supervised child unless --in-process), stream the CSV (no rows kept
+    in memory), print one summary line."""
     from .supervisor import call_in
 
     replace = replacements(args.swaps or [])
@@ -220,8 +220,8 @@ def simulate(path: Path, replace: dict, step: float | None, parameters: Path | N
         start_values = system.parameters_file(parameters) if parameters else {}
         for unit, values in system.start_values(given).items():
             start_values.setdefault(unit, {}).update(values)
-        result = system.run(**options, start_values=start_values)
-    return result.steps, float(result.data["time"][-1]), len(result.data), result.wall_time
+        result = system.run(**options, start_values=start_values, keep_data=False)
+    return result.steps, result.last_time, result.rows, result.wall_time
 
 
 def main(argv: list[str] | None = None) -> int:
