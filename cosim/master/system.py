@@ -23,7 +23,7 @@ import math
 import re
 import tempfile
 import time as clock
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -54,13 +54,16 @@ Replacement = (
 
 @dataclass
 class Result:
-    """Recorded values (`data`: structured array with `time` [s] and one field per recorded name),
-    the CSV written (if any), wall seconds of the stepping, and base steps taken."""
+    """Recorded values (`data`: structured array with `time` [s] and one field per recorded name; empty
+    with those fields when run with `keep_data=False`), the CSV written (if any), wall seconds of the
+    stepping, base steps taken, rows recorded and the time of the last one [s]."""
 
     data: np.ndarray
     path: Path | None
     wall_time: float
     steps: int
+    rows: int = 0
+    last_time: float = math.nan
 
 
 class System:
@@ -257,7 +260,7 @@ class System:
         self,
         stop_time: float | None = None,
         inputs: Mapping[str, float | Callable | Signal] | None = None,
-        record: list[str] | None = None,
+        record: Sequence[str] | Mapping[str, str] | None = None,
         record_interval: float | None = None,
         out: str | Path | None = None,
         algorithm: str = "gauss-seidel",
@@ -266,29 +269,34 @@ class System:
         observers: Iterable[Observer] = (),
         manipulators: Iterable[Manipulator] = (),
         start_time: float | None = None,
+        keep_data: bool = True,
     ) -> Result:
         """Simulate from the start time to `stop_time` [s] (default: the DefaultExperiment's).
 
         `inputs`: signals for the system's input connectors; `record`: names (default: the system's
-        outputs); `record_interval` [s] (default: the base step); `out`: CSV path streamed while it
-        runs; `start_values`: {component: {variable: value}} applied before initialization; `observers`
-        and `manipulators`: called by the master after the recording and the inputs
+        outputs), or {column: name} for columns (and `Result.data` fields) named otherwise;
+        `record_interval` [s] (default: the base step); `out`: CSV path streamed while it runs (its
+        JSON says "complete" at the end, "incomplete" with the error if the run fails);
+        `start_values`: {component: {variable: value}} applied before initialization; `observers` and
+        `manipulators`: called by the master after the recording and the inputs
         (`cosim.master.observers`, `cosim.master.manipulators`); `start_time` [s]: in place of the
-        system's (DefaultExperiment startTime).
+        system's (DefaultExperiment startTime); `keep_data=False`: the rows only go to `out` (needed),
+        none stay in memory (`Result.data` empty, `Result.rows` and `last_time` say what was written).
         """
         plan = self.plan if start_time is None else self._started_at(start_time)
         stop_ns, interval_ns = self._run_times(plan, stop_time, record_interval)
         self._check_input_names(inputs)
         names = list(record) if record else list(plan.outputs)
-        sources = [self._resolve_record(n) for n in names]
+        recorded = [record[n] for n in names] if isinstance(record, Mapping) else names
+        sources = [self._resolve_record(n) for n in recorded]
         if self._workdir is None:
             raise CosimError("the system is closed")
         system_inputs = SystemInputs(plan, {k: as_signal(v) for k, v in (inputs or {}).items()})
         instances: dict[str, FmuInstance] = {}
-        columns = [self._record_column(n) for n in names] if out is not None else None
+        columns = [self._record_column(n) for n in recorded] if out is not None else None
         recorder = Recorder(names, Path(out) if out is not None else None,
                             units=[c[:2] for c in columns] if columns else None,
-                            descriptions=[c[2] for c in columns] if columns else None)
+                            descriptions=[c[2] for c in columns] if columns else None, keep=keep_data)
         recording = TimeSeriesObserver(recorder.write, sources, plan.start_ns, interval_ns, stop_ns)
         completed, failed_component, error = False, None, None
         try:
@@ -310,7 +318,7 @@ class System:
         finally:
             data = recorder.close(error)
             self._after_run(instances, completed, failed_component, logging)
-        return Result(data, recorder.path, wall, master.steps)
+        return Result(data, recorder.path, wall, master.steps, recorder.count, recorder.last_time)
 
     def _started_at(self, start_time: float) -> Plan:
         """The plan with another start time [s] (checked again: a shorter last step)."""
