@@ -256,6 +256,14 @@ def junit_failures(junit: Path) -> list[str]:
     return [(f.get("message") or "") + "\n" + (f.text or "") for f in root.iter("failure")]
 
 
+def assert_junit_failure(junit: Path, message: str) -> None:
+    """The one check fails in the JUnit file with the run's error (unit, call, time) and the scenario."""
+    failures = junit_failures(junit)
+    error = message.removeprefix(f"scenario {SCENARIO}: ")
+    assert len(failures) == 1 and f"the run failed: {error}" in failures[0], failures
+    assert f"scenario {SCENARIO}" in failures[0]
+
+
 def test_verify_passes_with_the_healthy_plant(tmp_path, fmu_dir, fault_corpus):
     done, junit = verify(tmp_path, fmu_dir, fault_corpus, "Healthy")
     assert done.status == 0, done.stderr
@@ -268,9 +276,8 @@ def test_verify_fails_with_the_line_and_a_junit_failure(tmp_path, fmu_dir, fault
     done, junit = verify(tmp_path, fmu_dir, fault_corpus, fault)
     assert done.status == 1, done.stderr
     message = done.error("clutch-fmu")
-    assert re.fullmatch(expected_line(fault), message), message
-    failures = junit_failures(junit)
-    assert len(failures) == 1 and message in failures[0], failures
+    assert re.fullmatch(rf"scenario {SCENARIO}: {expected_line(fault)}", message), message
+    assert_junit_failure(junit, message)
     assert_clean(done)
 
 
@@ -279,9 +286,9 @@ def test_verify_ends_a_hang_at_the_timeout(tmp_path, fmu_dir, fault_corpus):
     done, junit = verify(tmp_path, fmu_dir, fault_corpus, "EndlessLoop", "--timeout", f"{HANG_TIMEOUT:g}")
     assert done.status == 1, done.stderr
     message = done.error("clutch-fmu")
-    assert re.fullmatch(supervised_line("EndlessLoop", HANG_TIMEOUT), message), message
-    failures = junit_failures(junit)
-    assert len(failures) == 1 and message in failures[0], failures
+    expected = supervised_line("EndlessLoop", HANG_TIMEOUT)
+    assert re.fullmatch(rf"scenario {SCENARIO}: {expected}", message), message
+    assert_junit_failure(junit, message)
     assert_clean(done)
 
 
