@@ -318,6 +318,39 @@ def test_clutch_fmu_run_fails_with_the_line(tmp_path, plant_folders, fault):
     assert_clean(done)
 
 
+@pytest.mark.parametrize("fault", ["Healthy", "ExitZero", "Segfault", "NaNOutput"])
+def test_clutch_fmu_run_with_the_plant_replaced(tmp_path, fmu_dir, fault_corpus, fault):
+    out = tmp_path / "run"
+    done = tool(tmp_path, ["clutch-fmu", "run", SCENARIO, "--fmus", str(fmu_dir),
+                           "--replace", f"Plant={fault_corpus[fault]}", "--out", str(out)], fault)
+    if fault == "Healthy":
+        assert done.status == 0, done.stderr
+        assert_complete(out / "results.csv", 1.25)
+    else:
+        assert done.status == 1, done.stderr
+        message = done.error("clutch-fmu")
+        assert re.fullmatch(expected_line(fault), message), message
+        assert_incomplete(out / "results.csv", message)
+    assert_clean(done)
+
+
+@pytest.mark.slow
+def test_clutch_fmu_run_ends_a_hang_at_the_timeout(tmp_path, plant_folders):
+    done, out = clutch_run(tmp_path, plant_folders, "EndlessLoop", "--timeout", f"{HANG_TIMEOUT:g}")
+    assert done.status == 1, done.stderr
+    message = done.error("clutch-fmu")
+    assert re.fullmatch(supervised_line("EndlessLoop", HANG_TIMEOUT), message), message
+    assert_incomplete(out / "results.csv", message)
+    assert_clean(done)
+
+
+def test_clutch_fmu_run_with_the_slow_plant_completes(tmp_path, plant_folders):
+    done, out = clutch_run(tmp_path, plant_folders, "SlowStep", "--timeout", "120")
+    assert done.status == 0, done.stderr
+    assert_complete(out / "results.csv", 1.25)
+    assert_clean(done)
+
+
 # -- clutch-fmu sweep ----------------------------------------------------------------------------------------
 SWEEP = """name = "faults"
 description = "fault corpus: the nominal plant point, two controllers"
