@@ -236,6 +236,8 @@ def main(argv: list[str] | None = None) -> int:
             return args.handler(args)
     except (CosimError, OSError, ValueError) as exc:
         return exits.fail(PROG, exc)
+    except KeyboardInterrupt:  # outside a supervised run (which names where it was)
+        return exits.error(PROG, "interrupted (Ctrl-C)", exits.FAILED)
 
 
 def _one_line_warnings(show):

@@ -311,7 +311,7 @@ class Supervisor:
         process = self._process
         process.join(5.0)
         code = process.exitcode
-        return code if code is not None else -signal.SIGKILL
+        return code if code is not None else -getattr(signal, "SIGKILL", 9)
 
     def _ended(self) -> tuple[str, str]:
         code = self._exitcode()

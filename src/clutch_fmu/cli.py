@@ -316,6 +316,8 @@ def main(argv: list[str] | None = None) -> int:
             return args.handler(args)
     except (ClutchFmuError, CosimError, RuntimeError, OSError) as exc:
         return exits.fail(PROG, exc)
+    except KeyboardInterrupt:  # outside a supervised run (which names where it was)
+        return exits.error(PROG, "interrupted (Ctrl-C)", exits.FAILED)
 
 
 if __name__ == "__main__":

@@ -132,6 +132,22 @@ def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path
     assert f"parallel efficiency {s['efficiency']:.2f}" in printed
 
 
+@pytest.mark.slow
+def test_supervision_prints_both_end_to_end_times_and_the_overhead(fmu_dir, tmp_path, capsys):
+    """`bench --supervision`: `clutch-fmu run` end to end, supervised and --in-process, each run a
+    fresh process; the overhead is the ratio of the medians."""
+    out = tmp_path / "bench.json"
+    assert cli.main(["bench", "--fmus", str(fmu_dir), "--repeat", "1", "--ways", "plain", "--supervision",
+                     "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    s = json.loads(out.read_text())["supervision"]
+    assert len(s["supervised"]) == len(s["in_process"]) == 1
+    assert min(s["supervised"] + s["in_process"]) > 0.1  # a whole command: imports, FMUs, figure
+    assert s["overhead"] == pytest.approx(s["supervised"][0] / s["in_process"][0] - 1, rel=1e-12)
+    assert (f"{s['supervised'][0]:.3f} s supervised, {s['in_process'][0]:.3f} s in-process (median of 1): "
+            f"overhead {s['overhead']:+.1%}") in printed
+
+
 def test_libcosim_refuses_a_plan_that_needs_unit_conversion(fmu_dir):
     """libcosim converts no units: a link with a scale (the C plant's mm and percent) is refused with
     the link named, before anything runs."""
