@@ -300,29 +300,26 @@ def clutch_run(tmp_path: Path, plant_folders, fault: str, *extra: str) -> tuple[
     return done, out
 
 
-def test_clutch_fmu_run_with_the_healthy_plant(tmp_path, plant_folders):
-    done, out = clutch_run(tmp_path, plant_folders, "Healthy")
-    assert done.status == 0, done.stderr
-    assert_complete(out / "results.csv", 1.25)
-    assert_clean(done)
-
-
-@pytest.mark.parametrize("fault", sorted(ALL_FAULTS))
-def test_clutch_fmu_run_fails_with_the_line(tmp_path, plant_folders, fault):
-    done, out = clutch_run(tmp_path, plant_folders, fault)
-    assert done.status == 1, done.stderr
-    message = done.error("clutch-fmu")
-    assert re.fullmatch(expected_line(fault), message), message
-    assert_incomplete(out / "results.csv", message)
-    assert not (out / "figure.png").exists() and not (out / "metrics.json").exists()
-    assert_clean(done)
-
-
-@pytest.mark.parametrize("fault", ["Healthy", "ExitZero", "Segfault", "NaNOutput"])
+@pytest.mark.parametrize("fault", ["Healthy", *sorted(ALL_FAULTS)])
 def test_clutch_fmu_run_with_the_plant_replaced(tmp_path, fmu_dir, fault_corpus, fault):
     out = tmp_path / "run"
     done = tool(tmp_path, ["clutch-fmu", "run", SCENARIO, "--fmus", str(fmu_dir),
                            "--replace", f"Plant={fault_corpus[fault]}", "--out", str(out)], fault)
+    if fault == "Healthy":
+        assert done.status == 0, done.stderr
+        assert_complete(out / "results.csv", 1.25)
+    else:
+        assert done.status == 1, done.stderr
+        message = done.error("clutch-fmu")
+        assert re.fullmatch(expected_line(fault), message), message
+        assert_incomplete(out / "results.csv", message)
+        assert not (out / "figure.png").exists() and not (out / "metrics.json").exists()
+    assert_clean(done)
+
+
+@pytest.mark.parametrize("fault", ["Healthy", "ExitZero"])
+def test_clutch_fmu_run_takes_the_plant_from_its_fmu_folder(tmp_path, plant_folders, fault):
+    done, out = clutch_run(tmp_path, plant_folders, fault)
     if fault == "Healthy":
         assert done.status == 0, done.stderr
         assert_complete(out / "results.csv", 1.25)
