@@ -47,6 +47,19 @@ ENDED = {
     "Abort": r"crashed \(SIGABRT\)",
     "Segfault": r"crashed \(SIGSEGV\)",
 }
+def _sweeps_are_supervised() -> bool:
+    """Whether `clutch-fmu sweep` runs its variants in supervised children (it has --timeout)."""
+    import argparse
+
+    from clutch_fmu.studies.sweep import add_sweep_arguments
+
+    parser = argparse.ArgumentParser()
+    add_sweep_arguments(parser)
+    return "--timeout" in parser._option_string_actions
+
+
+SUPERVISED_SWEEPS = pytest.mark.xfail(not _sweeps_are_supervised(), strict=True,
+                                      reason="sweeps do not supervise their runs yet (issue 17 item 4)")
 HANG_TIMEOUT = 4.0  # s: --timeout for the hangs (the child's start-up and 0.3 s simulated fit well within)
 
 
@@ -75,10 +88,12 @@ class Done:
         return lines[0].removeprefix(f"{prog}: error: ")
 
 
-def tool(tmp_path: Path, argv: list[str], label: str) -> Done:
-    """Run a command line (argv[0]: cosim or clutch-fmu) in a child with a fresh TMPDIR; cwd the project."""
-    tmp = tmp_path / f"tmpdir-{label}"
-    tmp.mkdir()
+def tool(tmp_path: Path, argv: list[str], label: str, tmp: Path | None = None) -> Done:
+    """Run a command line (argv[0]: cosim or clutch-fmu) in a child with a fresh TMPDIR (`tmp`, default
+    a folder in `tmp_path`); cwd the project."""
+    if tmp is None:
+        tmp = tmp_path / f"tmpdir-{label}"
+        tmp.mkdir()
     program = [sys.executable, "-m", "cosim"] if argv[0] == "cosim" else [str(BIN / argv[0])]
     env = {**os.environ, "TMPDIR": str(tmp), "PYTHONDONTWRITEBYTECODE": "1"}
     done = subprocess.run([*program, *argv[1:]], capture_output=True, text=True, env=env, cwd=ROOT,
@@ -362,14 +377,15 @@ values = [0]
 """
 
 
-def sweep(tmp_path: Path, plant_folders, fault: str, *extra: str) -> tuple[Done, list[dict]]:
+def sweep(tmp_path: Path, plant_folders, fault: str, *extra: str, tmp: Path | None = None
+          ) -> tuple[Done, list[dict]]:
     import csv
 
     spec = tmp_path / "faults-sweep.toml"
     spec.write_text(SWEEP, encoding="utf-8")
     out = tmp_path / f"sweep-{fault}"
     done = tool(tmp_path, ["clutch-fmu", "sweep", str(spec), "--fmus", str(plant_folders[fault]),
-                           "--out", str(out), "--no-progress", *extra], fault)
+                           "--out", str(out), "--no-progress", *extra], fault, tmp)
     rows = []
     if (out / "results.csv").exists():
         with open(out / "results.csv", encoding="utf-8", newline="") as handle:
@@ -390,6 +406,7 @@ def test_a_serial_sweep_gives_an_error_row_per_failing_run(tmp_path, plant_folde
     assert_clean(done)
 
 
+@SUPERVISED_SWEEPS
 @pytest.mark.slow
 @pytest.mark.parametrize("fault", sorted(ENDED))
 def test_a_sweep_survives_a_plant_that_ends_its_process(tmp_path, plant_folders, fault):
@@ -474,3 +491,58 @@ def test_ctrl_c_or_sigterm_ends_a_hanging_cosim_run(tmp_path, fault_corpus, cont
     assert re.fullmatch(rf"unit 'Plant': fmi2DoStep at t = 0\.3 s: {reason}", message), message
     assert_incomplete(out, message)
     assert_clean(done)
+
+
+@SUPERVISED_SWEEPS
+@pytest.mark.slow
+def test_a_sweep_gives_error_rows_for_a_plant_that_hangs(tmp_path, plant_folders):
+    done, rows = sweep(tmp_path, plant_folders, "EndlessLoop", "--serial", "--timeout", f"{HANG_TIMEOUT:g}")
+    assert done.status == 0, done.stderr
+    assert [row["controller"] for row in rows] == ["default", "pid"]
+    for row in rows:
+        assert row["status"] == "error", row
+        assert re.search(supervised_line("EndlessLoop", HANG_TIMEOUT), row["error"]), row
+    assert_clean(done)
+
+
+@pytest.fixture
+def short_tmpdir():
+    """A fresh TMPDIR of a short path (/tmp/fc-XXXXXXXX): a Dask worker's folders, and the sockets in
+    them, live under it (AF_UNIX paths are limited to 108 bytes)."""
+    import tempfile
+
+    folder = Path(tempfile.mkdtemp(prefix="fc-", dir="/tmp"))
+    yield folder
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=False, reason="a sweep on Dask prints a traceback at its end (multiprocessing's "
+                   "finalizer: the worker's pymp-* folder is gone), or does not supervise its runs yet")
+@pytest.mark.parametrize("fault", ["Segfault", "NaNOutput"])
+def test_a_dask_sweep_gives_error_rows_for_a_failing_plant(tmp_path, plant_folders, fault, short_tmpdir):
+    done, rows = sweep(tmp_path, plant_folders, fault, "--workers", "1", tmp=short_tmpdir)
+    assert done.status == 0, done.stderr
+    assert "Traceback" not in done.stderr, done.stderr
+    assert [row["controller"] for row in rows] == ["default", "pid"]
+    for row in rows:
+        assert row["status"] == "error" and re.search(expected_line(fault), row["error"]), row
+    # Dask's shared scratch folder (its lock files) may stay; no worker's folder, nothing else
+    left = sorted(str(p.relative_to(short_tmpdir)) for p in short_tmpdir.rglob("*"))
+    assert set(left) <= {"dask-scratch-space", "dask-scratch-space/global.lock",
+                         "dask-scratch-space/purge.lock"}, left
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=False, reason="a worker's supervised children fail to start under a long "
+                   "TMPDIR (OSError: AF_UNIX path too long: the forkserver's socket), or sweeps are not "
+                   "supervised yet")
+def test_a_dask_sweep_under_a_long_tmpdir(tmp_path, plant_folders):
+    """The same under a TMPDIR of 100 characters (a CI workspace's): the supervised children of a worker
+    must still start."""
+    tmp = tmp_path / ("t" * max(1, 100 - len(str(tmp_path)) - 1))
+    tmp.mkdir()
+    done, rows = sweep(tmp_path, plant_folders, "Segfault", "--workers", "1", tmp=tmp)
+    assert done.status == 0, done.stderr
+    for row in rows:
+        assert row["status"] == "error" and re.search(expected_line("Segfault"), row["error"]), row
