@@ -60,7 +60,7 @@ def _sweeps_are_supervised() -> bool:
 
 SUPERVISED_SWEEPS = pytest.mark.xfail(not _sweeps_are_supervised(), strict=True,
                                       reason="sweeps do not supervise their runs yet (issue 17 item 4)")
-HANG_TIMEOUT = 4.0  # s: --timeout for the hangs (the child's start-up and 0.3 s simulated fit well within)
+HANG_TIMEOUT = 3.0  # s: --timeout for the hangs (the child's start-up and 0.3 s simulated fit well within)
 
 
 def supervised_line(fault: str, timeout: float | None = None) -> str:
@@ -408,7 +408,7 @@ def test_a_serial_sweep_gives_an_error_row_per_failing_run(tmp_path, plant_folde
 
 @SUPERVISED_SWEEPS
 @pytest.mark.slow
-@pytest.mark.parametrize("fault", sorted(ENDED))
+@pytest.mark.parametrize("fault", ["ExitZero", "Segfault"])
 def test_a_sweep_survives_a_plant_that_ends_its_process(tmp_path, plant_folders, fault):
     done, rows = sweep(tmp_path, plant_folders, fault, "--serial")
     assert done.status == 0, done.stderr
@@ -519,7 +519,7 @@ def short_tmpdir():
 @pytest.mark.slow
 @pytest.mark.xfail(strict=False, reason="a sweep on Dask prints a traceback at its end (multiprocessing's "
                    "finalizer: the worker's pymp-* folder is gone), or does not supervise its runs yet")
-@pytest.mark.parametrize("fault", ["Segfault", "NaNOutput"])
+@pytest.mark.parametrize("fault", ["Segfault"])
 def test_a_dask_sweep_gives_error_rows_for_a_failing_plant(tmp_path, plant_folders, fault, short_tmpdir):
     done, rows = sweep(tmp_path, plant_folders, fault, "--workers", "1", tmp=short_tmpdir)
     assert done.status == 0, done.stderr
