@@ -156,6 +156,18 @@ def one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
 
 
+def task_failure(exc: BaseException) -> str:
+    """The row's error of a Dask task that did not return: one line; for `KilledWorker` how often the
+    run took its worker process down."""
+    from distributed.scheduler import KilledWorker
+
+    if isinstance(exc, KilledWorker):
+        tries = exc.allowed_failures + 1
+        return (f"KilledWorker: the worker process running this run died {tries} times, on each try "
+                f"(Dask's distributed.scheduler.allowed-failures = {exc.allowed_failures})")
+    return one_line(exc)
+
+
 def run_metrics(run: Run) -> dict[str, Any]:
     """The row's metrics of a run: worst over the step segments, or the sine errors (SI)."""
     if isinstance(run.metrics, SineMetrics):
@@ -204,8 +216,9 @@ def run_serial(jobs: Sequence[SweepJob],
 
 def run_dask(client: Client, jobs: Sequence[SweepJob],
              progress: Callable[[], None] | None = None) -> dict[int, dict[str, Any]]:
-    """Every job on the client's workers; outcomes by run index as the futures complete. A lost task
-    (its worker died) is an error row too."""
+    """Every job on the client's workers; outcomes by run index as the futures complete. A task whose
+    worker died is run again on another (its nanny restarts the dead one); only a task that took its
+    worker down more often than Dask's allowed failures (`KilledWorker`) is an error row."""
     from distributed import as_completed
 
     futures = client.map(execute, list(jobs), pure=False)
@@ -215,41 +228,100 @@ def run_dask(client: Client, jobs: Sequence[SweepJob],
         try:
             outcomes[index_of[future.key]] = future.result()
         except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: the run is a failure, the sweep goes on
-            outcomes[index_of[future.key]] = {"status": "error", "error": one_line(exc)}
+            outcomes[index_of[future.key]] = {"status": "error", "error": task_failure(exc)}
         future.release()
         if progress:
             progress()
     return outcomes
 
 
+class ClusterError(ClutchFmuError, RuntimeError):
+    """The Dask cluster could not start or reach a worker (exit status 1)."""
+
+
+START_ATTEMPTS = 3  # a LocalCluster whose worker died while its nanny started it is started again
+WORKER_WAIT = 60.0  # s: how long the cluster waits for its workers to come up (a nanny restarts a dead one)
+PLUGIN_ATTEMPTS = 3  # registering the plugin fails when a worker dies during the broadcast: retried
+
+
 class Cluster:
     """A Dask client on a fresh LocalCluster of `workers` processes (1 thread each, no dashboard, quiet
-    logs) or on an existing scheduler; `with` closes what it started and frees the workers' systems."""
+    logs) or on an existing scheduler; `with` closes what it started and frees the workers' systems.
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None):
-        from distributed import Client, LocalCluster
+    Start-up survives a worker lost at any moment: a LocalCluster whose worker died while its nanny
+    started it is started again (`START_ATTEMPTS`), a worker that dies later is restarted by its nanny,
+    the worker plugin is registered on the scheduler (a restarted worker gets it too; the broadcast is
+    retried when a worker dies during it), and the cluster waits up to `wait` s for its workers. If
+    none comes up: `ClusterError`, one line. `startup_failures` lists what was retried (one line each)."""
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None, *,
+                 wait: float = WORKER_WAIT):
+        from distributed import Client
 
         self.cluster = None
+        self.startup_failures: list[str] = []
+        wanted = 1 if scheduler else (workers or os.cpu_count() or 1)
         if scheduler:
-            self.client = Client(scheduler, timeout="30s")
             try:
-                self.client.wait_for_workers(1, timeout=60)
-            except BaseException:
-                self.client.close()
-                raise
+                self.client = Client(scheduler, timeout="30s")
+            except OSError as exc:
+                raise ClusterError(f"cannot reach the Dask scheduler {scheduler}: {one_line(exc)}") from None
         else:
-            self.cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                        processes=True, dashboard_address=None, silence_logs=logging.ERROR)
-            self.client = Client(self.cluster)
+            self.cluster = self._local_cluster(wanted)
+            try:
+                self.client = Client(self.cluster)
+            except BaseException:
+                self.cluster.close()
+                raise
         try:
-            self.client.register_plugin(_worker_plugin())
+            self._register_plugin()
+            self._wait_for_workers(wanted, wait, scheduler or "the local cluster")
         except BaseException:
             self.close()
             raise
 
+    def _local_cluster(self, workers: int):
+        from distributed import LocalCluster
+
+        for _ in range(START_ATTEMPTS):
+            try:
+                return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                    dashboard_address=None, silence_logs=logging.CRITICAL)
+            except Exception as exc:  # noqa: BLE001 - e.g. "Nanny failed to start.": a worker died starting
+                self.startup_failures.append(one_line(_root_cause(exc)))
+        raise ClusterError(f"the Dask cluster did not start: no worker came up in {START_ATTEMPTS} attempts "
+                           f"(last: {self.startup_failures[-1]})")
+
+    def _register_plugin(self) -> None:
+        for attempt in range(PLUGIN_ATTEMPTS):
+            try:
+                self.client.register_plugin(_worker_plugin())
+                return
+            except OSError as exc:  # "Stream is closed": a worker died during the broadcast
+                # the scheduler kept the plugin before broadcasting it: a restarted worker gets it anyway
+                self.startup_failures.append(one_line(exc))
+                if attempt == PLUGIN_ATTEMPTS - 1:
+                    raise ClusterError(f"the Dask cluster did not start: registering the worker plugin "
+                                       f"failed {PLUGIN_ATTEMPTS} times (last: {one_line(exc)})") from None
+                time.sleep(0.2)
+
+    def _wait_for_workers(self, workers: int, wait: float, where: str) -> None:
+        try:
+            self.client.wait_for_workers(workers, timeout=wait)
+        except TimeoutError:
+            up = self.workers
+            if up == 0:
+                raise ClusterError(f"the Dask cluster did not start: no worker of {where} came up within "
+                                   f"{wait:g} s") from None
+            self.startup_failures.append(f"{up} of {workers} workers up after {wait:g} s")
+
     @property
     def workers(self) -> int:
         return len(self.client.scheduler_info().get("workers", {}))
+
+    def worker_pids(self) -> dict[str, int]:
+        """The process id of each worker, by address."""
+        return self.client.run(os.getpid)
 
     def close(self) -> None:
         try:
@@ -265,6 +337,13 @@ class Cluster:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _root_cause(exc: BaseException) -> BaseException:
+    """The innermost exception of a chain ("Nanny failed to start." <- "failed to start worker process")."""
+    while exc.__cause__ is not None:
+        exc = exc.__cause__
+    return exc
 
 
 # ------------------------------------------------------------------------------------------------------
