@@ -221,11 +221,10 @@ def run_scenario(
     controller (`load_loop`; kept open, not rebuilt: the same results as a fresh load).
 
     `replace`: {unit: Replacement} swaps the Plant or the Controller for another FMU (as
-    `System.load`). A start value the swapped FMU has no variable for (after its map) is not set and
+    `System.load`; with `system`: the units that system was loaded with in place of ours, as a sweep
+    does). A start value the swapped FMU has no variable for (after its map) is not set and
     described in `notes` (if given, each once); a result column it has no variable for is NaN."""
     check_controller(controller)
-    if system is not None and replace:
-        raise ParameterError("run_scenario: swap units (replace) in a fresh load, not in a loaded system")
     scenario = load_scenario(name)
     mismatch = mismatch or Mismatch()
     nominal = load_actuator()
@@ -244,20 +243,16 @@ def run_scenario(
     if system is None:
         fmu_dir = ensure_built(fmu_dir, loop_fmus(controller, replace))
         with load_loop(controller, fmu_dir, replace=replace) as loop:
-            record = list(RECORDED.values())
-            if replace:
-                start_values = _swapped_start_values(loop, start_values, replace, notes)
-                recordable = set(loop.recordable())
-                record = [name for name in record if name in recordable]
-            result = _run_loop(loop, scenario, start_values, record)
+            result = _run_swapped(loop, scenario, start_values, replace, notes)
     else:
-        expected = {unit: path.name for unit, path in loop_replacements(controller, Path()).items()}
+        expected = {unit: path.name for unit, path in loop_replacements(controller, Path()).items()
+                    if unit not in (replace or {})}
         units = system.plan.units
         loaded = {unit: units[unit].model.path.name for unit in expected if unit in units}
         if loaded != expected:
             raise ParameterError(f"run_scenario: the system given runs {loaded}, controller '{controller}' "
                                  f"needs {expected}")
-        result = _run_loop(system, scenario, start_values, list(RECORDED.values()))
+        result = _run_swapped(system, scenario, start_values, replace, notes)
     raw = result.data
     data = np.full(len(raw), np.nan, dtype=[(c, float) for c in RESULT_COLUMNS])
     data["time"] = raw["time"]
@@ -266,6 +261,17 @@ def run_scenario(
             data[column] = raw[source]
     metrics = scenario_metrics(scenario, data["time"], data["reference"], data["position"], data["u"])
     return Run(scenario, controller, mismatch, data, metrics)
+
+
+def _run_swapped(system: System, scenario: Scenario, start_values: dict[str, dict[str, object]],
+                 replace: Mapping[str, Replacement] | None, notes: list[str] | None) -> Result:
+    """`_run_loop` with the start values and recorded columns of the swapped units (`replace`)."""
+    record = list(RECORDED.values())
+    if replace:
+        start_values = _swapped_start_values(system, start_values, replace, notes)
+        recordable = set(system.recordable())
+        record = [name for name in record if name in recordable]
+    return _run_loop(system, scenario, start_values, record)
 
 
 def _swapped_start_values(system: System, start_values: dict[str, dict[str, object]],

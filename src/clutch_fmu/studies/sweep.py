@@ -26,7 +26,7 @@ import os
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,7 +36,15 @@ import numpy as np
 from ..build import FMUS_HELP
 from ..errors import ClutchFmuError
 from ..plant.parameters import load_actuator
-from .experiment import Mismatch, Run, loop_fmus, loop_replacements, loop_system_path, run_scenario
+from .experiment import (
+    Mismatch,
+    Replacement,
+    Run,
+    loop_fmus,
+    loop_replacements,
+    loop_system_path,
+    run_scenario,
+)
 from .metrics import SineMetrics
 from .requirements import paper_spec
 from .sweep_output import (
@@ -67,6 +75,8 @@ class SweepJob:
     fmu_dir: str
     sensor_noise: bool = False
     noise_seed: int | None = None
+    # units swapped for other FMUs, as `run_scenario(replace=...)` takes them: ((unit, Replacement), ...)
+    replace: tuple[tuple[str, Replacement], ...] = field(default=(), hash=False)
 
 
 def noise_seed(seed: int, index: int) -> int:
@@ -74,8 +84,10 @@ def noise_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence((seed, index)).generate_state(1)[0] & 0x7FFFFFFF)
 
 
-def plan_jobs(spec: SweepSpec, fmu_dir: Path) -> list[SweepJob]:
-    """The sweep's runs in run-index order: plant point, then scenario, then controller."""
+def plan_jobs(spec: SweepSpec, fmu_dir: Path,
+              replace: Mapping[str, Replacement] | None = None) -> list[SweepJob]:
+    """The sweep's runs in run-index order: plant point, then scenario, then controller; `replace`:
+    units of the loop swapped for other FMUs in every run (as `run_scenario`)."""
     nominal = {"mass": 0.0, "friction": 0.0, "battery_voltage": load_actuator().battery_voltage,
                "spring_scale": 1.0, "inductance": 0.0}
     jobs: list[SweepJob] = []
@@ -87,7 +99,8 @@ def plan_jobs(spec: SweepSpec, fmu_dir: Path) -> list[SweepJob]:
                 index = len(jobs)
                 seed = noise_seed(spec.seed, index) if spec.sensor_noise and spec.seed is not None else None
                 jobs.append(SweepJob(index, scenario, controller, mismatch, values,
-                                     str(Path(fmu_dir).resolve()), spec.sensor_noise, seed))
+                                     str(Path(fmu_dir).resolve()), spec.sensor_noise, seed,
+                                     tuple(sorted((replace or {}).items(), key=lambda item: item[0]))))
     return jobs
 
 
@@ -96,19 +109,22 @@ _SYSTEMS: dict[tuple, System] = {}
 _LOCK = threading.Lock()  # one run at a time per process: a System's instances are not thread-safe
 
 
-def cached_loop(controller: str, fmu_dir: Path) -> System:
-    """This process's clutch loop for `controller` with the FMUs of `fmu_dir`, loaded on first use with
-    instance reuse; keyed by the system file and each FMU's path and modification time (a rebuilt FMU
-    is loaded again)."""
+def cached_loop(controller: str, fmu_dir: Path, replace: Mapping[str, Replacement] | None = None) -> System:
+    """This process's clutch loop for `controller` with the FMUs of `fmu_dir` (units in `replace`
+    swapped for other FMUs), loaded on first use with instance reuse; keyed by the system file, each
+    FMU's path and modification time (a rebuilt FMU is loaded again) and the swaps' maps."""
     from cosim.master.system import System
 
-    replacements = loop_replacements(controller, fmu_dir)
-    files = tuple(sorted((unit, str(path.resolve())) for unit, path in replacements.items()))
+    replacements: dict[str, Replacement] = {**loop_replacements(controller, fmu_dir), **(replace or {})}
+    files = tuple(sorted((unit, str(Path(r if isinstance(r, str | Path) else r[0]).resolve()))
+                         for unit, r in replacements.items()))
+    maps = repr([(unit, r[1:]) for unit, r in sorted(replacements.items(), key=lambda item: item[0])
+                 if isinstance(r, tuple)])
     stamps = tuple(Path(path).stat().st_mtime_ns for _, path in files)
-    key = (str(loop_system_path()), files, stamps)
+    key = (str(loop_system_path()), files, maps, stamps)
     system = _SYSTEMS.get(key)
     if system is None:
-        for old in [k for k in _SYSTEMS if k[:2] == key[:2]]:  # an older build of the same files
+        for old in [k for k in _SYSTEMS if k[:3] == key[:3]]:  # an older build of the same files
             _SYSTEMS.pop(old).close()
         system = System.load(loop_system_path(), replace=replacements, reuse_instances=True)
         _SYSTEMS[key] = system
@@ -142,9 +158,10 @@ def execute(job: SweepJob) -> dict[str, Any]:
     """Run one job in this process on its cached system: {"status", "error", metrics...} (SI)."""
     with _LOCK:
         try:
-            system = cached_loop(job.controller, Path(job.fmu_dir))
+            replace = dict(job.replace) or None
+            system = cached_loop(job.controller, Path(job.fmu_dir), replace)
             run = run_scenario(job.scenario, job.controller, job.mismatch, sensor_noise=job.sensor_noise,
-                               system=system, noise_seed=job.noise_seed)
+                               system=system, noise_seed=job.noise_seed, replace=replace)
             metrics = run_metrics(run)
         except Exception as exc:  # noqa: BLE001 - a failed variant is a row, never the end of the sweep
             return {"status": "error", "error": one_line(exc)}
@@ -385,11 +402,13 @@ class SweepResult:
 
 
 def sweep(spec: SweepSpec, fmu_dir: Path, *, serial: bool = False, workers: int | None = None,
-          scheduler: str | None = None, progress: bool = True, cluster: Cluster | None = None) -> SweepResult:
-    """Run every job of `spec` (serially, on `cluster`, or on a cluster started for it and closed)."""
+          scheduler: str | None = None, progress: bool = True, cluster: Cluster | None = None,
+          replace: Mapping[str, Replacement] | None = None) -> SweepResult:
+    """Run every job of `spec` (serially, on `cluster`, or on a cluster started for it and closed);
+    `replace`: units of the loop swapped for other FMUs (as `run_scenario`; the Python API only)."""
     from tqdm import tqdm
 
-    jobs = plan_jobs(spec, fmu_dir)
+    jobs = plan_jobs(spec, fmu_dir, replace)
     bar = tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="run", file=sys.stderr, disable=not progress,
                dynamic_ncols=True)
     startup = 0.0
