@@ -1,10 +1,13 @@
 """Sweeps that survive (issue 17 item 4): a Dask worker lost at any moment, start-up included, is
 replaced and its tasks run again; the table is the serial table; a cluster whose workers never come up
-is one line, exit status 1."""
+is one line, exit status 1. Every run in a supervised child: a variant whose FMU crashes, exits or
+hangs is an error row with the supervisor's one line, every other row is what a sweep without it
+gives, bit for bit (serially and on 2 workers); in-process on Dask it is a KilledWorker row."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import signal
 import threading
@@ -14,6 +17,9 @@ from pathlib import Path
 import psutil
 import pytest
 
+from clutch_fmu.c_fmus import c_fmus
+from clutch_fmu.c_fmus.build import CFMU_DIR
+from clutch_fmu.studies.bench import C_PLANT_MAP
 from clutch_fmu.studies.sweep import (
     Cluster,
     add_sweep_arguments,
@@ -149,3 +155,120 @@ def test_no_worker_ever_up_is_one_line_and_status_1(grid, fmu_dir, tmp_path, cap
     assert len(err.splitlines()) == 1 and "did not start" in err and "Traceback" not in err, err
     assert not list(Path(tmp_path / "out").glob("results.*"))
     assert not worker_processes()  # nothing left running
+
+
+# -- variants that take their process down ---------------------------------------------------------------
+FAULTS = {"crash": "raise(SIGSEGV);", "exit": "exit(0);", "hang": "for (;;) { }"}
+FAULTY_MASS = 1.15  # kg: the plant FMU fails in each fmi2DoStep of a run with a heavier mass (nominal 1 kg)
+MASSES = [-10, 20, 0, 30, 10]  # %: runs 1 and 3 fail, one after the other run's in the same child
+GOOD_MASSES = [-10, 0, 10]
+
+
+def faulty_plant(out_dir: Path, fault: str) -> Path:
+    """ClutchActuatorC (the C plant on the cfmu layer) with `FAULTS[fault]` at the start of each step
+    when its mass exceeds FAULTY_MASS."""
+    code = (CFMU_DIR / "ClutchActuatorC" / "actuator_c.c").read_text(encoding="utf-8")
+    head = "int cfmu_model_step(CfmuInstance *c, double t, double h)\n{\n"
+    assert code.count(head) == 1 and code.count("#include <math.h>\n") == 1
+    code = code.replace("#include <math.h>\n", "#include <math.h>\n#include <signal.h>\n"
+                                                "#include <stdlib.h>\n")
+    code = code.replace(head, f"{head}    if (c->v[VR_mass] > {FAULTY_MASS!r}) {{ {FAULTS[fault]} }}\n")
+    source = out_dir / f"{fault}-src"
+    source.mkdir(parents=True)
+    (source / "actuator_c.c").write_text(code, encoding="utf-8")
+    return dataclasses.replace(c_fmus()["ClutchActuatorC"], source_dir=source).build(out_dir / fault)
+
+
+def mass_grid(tmp: Path, masses: list[int]) -> Path:
+    path = tmp / f"mass{len(masses)}.toml"
+    path.write_text(GRID.replace("[-10, 0, 10, 20]", repr(masses)))
+    return path
+
+
+def without_run(rows: list[dict]) -> dict[float, dict]:
+    return {row["mass"]: {k: v for k, v in row.items() if k != "run"} for row in rows}
+
+
+@pytest.fixture(scope="module")
+def crashing(tmp_path_factory):
+    """A folder and the plant that crashes for the heavy variants."""
+    tmp = tmp_path_factory.mktemp("faulty")
+    plant = faulty_plant(tmp, "crash")
+    return tmp, plant
+
+
+def _good_rows(tmp: Path, plant: Path, fmu_dir: Path) -> dict[float, dict]:
+    spec = load_spec(mass_grid(tmp, GOOD_MASSES))
+    result = sweep(spec, fmu_dir, serial=True, progress=False, replace={"Plant": (plant, C_PLANT_MAP)})
+    assert all(r["status"] == "ok" for r in result.rows)
+    return without_run(result.rows)
+
+
+def assert_survived(rows: list[dict], good: dict[float, dict], line: str) -> None:
+    """Runs 1 and 3 are error rows with the supervisor's line, the others the good sweep's rows."""
+    assert [r["run"] for r in rows] == list(range(len(MASSES)))
+    failed = [r for r in rows if r["status"] == "error"]
+    assert [r["run"] for r in failed] == [1, 3], [r["error"] for r in rows]
+    for row in failed:
+        assert "\n" not in row["error"], row["error"]
+        assert row["error"].startswith("ChildFailed: unit 'Plant': fmi2DoStep"), row["error"]
+        assert line in row["error"], row["error"]
+        assert row["settling_time"] is None
+    assert without_run([r for r in rows if r["status"] == "ok"]) == good  # bit for bit
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("where", ["serial", "2 workers"])
+def test_a_variant_that_crashes_its_process_is_an_error_row(crashing, fmu_dir, where):
+    tmp, plant = crashing
+    spec = load_spec(mass_grid(tmp, MASSES))
+    result = sweep(spec, fmu_dir, serial=where == "serial", workers=2, progress=False,
+                   replace={"Plant": (plant, C_PLANT_MAP)})
+    assert_survived(result.rows, _good_rows(tmp, plant, fmu_dir),
+                    "at t = 0 s: the process crashed (SIGSEGV)")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault, line", [("exit", "the process exited with status 0 without finishing"),
+                                         ("hang", "no result within the timeout of 2 s (hung)")])
+def test_a_variant_that_exits_or_hangs_is_an_error_row(tmp_path, fmu_dir, fault, line):
+    plant = faulty_plant(tmp_path, fault)
+    spec = load_spec(mass_grid(tmp_path, MASSES))
+    result = sweep(spec, fmu_dir, serial=True, progress=False, timeout=2.0,
+                   replace={"Plant": (plant, C_PLANT_MAP)})
+    assert_survived(result.rows, _good_rows(tmp_path, plant, fmu_dir), line)
+
+
+@pytest.mark.slow
+def test_in_process_on_dask_a_crashing_variant_is_a_killed_worker_row(crashing, fmu_dir):
+    """--in-process: the crash takes the worker down each time; Dask runs the task again on a restarted
+    worker until its allowed failures are spent; only then the row is an error, saying so."""
+    tmp, plant = crashing
+    spec = load_spec(mass_grid(tmp, [-10, 20, 0]))
+    result = sweep(spec, fmu_dir, workers=2, progress=False, supervised=False,
+                   replace={"Plant": (plant, C_PLANT_MAP)})
+    assert [r["status"] for r in result.rows] == ["ok", "error", "ok"]
+    assert result.rows[1]["error"] == ("KilledWorker: the worker process running this run died 4 times, on "
+                                       "each try (Dask's distributed.scheduler.allowed-failures = 3)")
+    good = _good_rows(tmp, plant, fmu_dir)
+    assert without_run([result.rows[0], result.rows[2]]) == {m: good[m] for m in (-0.1, 0.0)}
+
+
+def test_the_supervision_flags(grid, fmu_dir, tmp_path, capsys):
+    """`--in-process` gives the supervised table byte for byte; a bad `--timeout` is one line, status 2."""
+    spec_path = tmp_path / "grid.toml"
+    spec_path.write_text(GRID)
+    parser = argparse.ArgumentParser(exit_on_error=False)
+    add_sweep_arguments(parser)
+
+    def cli(out: str, *extra: str) -> int:
+        return run_sweep(parser.parse_args([str(spec_path), "--fmus", str(fmu_dir), "--out",
+                                            str(tmp_path / out), "--serial", "--no-progress", *extra]))
+
+    assert cli("supervised", "--timeout", "60") == 0
+    assert cli("here", "--in-process") == 0
+    table = (tmp_path / "supervised" / "results.csv").read_bytes()
+    assert table == (tmp_path / "here" / "results.csv").read_bytes()
+    assert table.count(b",true,ok,,") == 4  # every run ok (battery_measured, status, no error)
+    with pytest.raises(argparse.ArgumentError, match="--timeout: '0' "):
+        parser.parse_args([str(spec_path), "--timeout", "0"])

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import multiprocessing
 import os
 import sys
 import threading
@@ -59,6 +60,7 @@ if TYPE_CHECKING:
     from distributed import Client
 
     from cosim.master.system import System
+    from cosim.supervisor import Supervisor
 
 # ------------------------------------------------------------------------------------------------------
 # runs
@@ -140,21 +142,78 @@ def close_cached_systems() -> int:
     return count
 
 
+# -- in each process (worker or --serial): one supervised child that runs the jobs, kept -----------------
+RUN_TIMEOUT = 300.0  # s: the default wall limit of one supervised run (`--timeout`)
+_SUPERVISOR: Supervisor | None = None
+_SUPERVISOR_LOCK = threading.Lock()  # not _LOCK: a child forked while _LOCK is held would inherit it held
+
+
+def _supervisor(timeout: float | None) -> Supervisor:
+    """This process's supervisor (its child starts at the first call), made again for another timeout."""
+    global _SUPERVISOR
+    from cosim.supervisor import Supervisor
+
+    if _SUPERVISOR is not None and _SUPERVISOR.timeout != timeout:
+        close_supervisor()
+    if _SUPERVISOR is None:
+        process = multiprocessing.current_process()
+        if process.daemon:  # a Dask worker of an external cluster: multiprocessing refuses it children
+            process._config["daemon"] = False  # noqa: SLF001 - the child dies with it (PR_SET_PDEATHSIG)
+        # a forkserver (the child of a process with threads) imports the sweep once, not each child
+        multiprocessing.set_forkserver_preload(["clutch_fmu.studies.sweep"])
+        _SUPERVISOR = Supervisor(timeout)
+    return _SUPERVISOR
+
+
+def close_supervisor() -> bool:
+    """End this process's supervised child (its systems freed first) and remove its folder; whether
+    there was one."""
+    global _SUPERVISOR
+    supervisor, _SUPERVISOR = _SUPERVISOR, None
+    if supervisor is None:
+        return False
+    supervisor.close()
+    return True
+
+
+def release() -> None:
+    """Free everything this process keeps for sweeps: the supervised child and the cached systems."""
+    with _SUPERVISOR_LOCK:
+        close_supervisor()
+    close_cached_systems()
+
+
 def _worker_plugin():
     from distributed.diagnostics.plugin import WorkerPlugin
 
     class SystemCache(WorkerPlugin):
-        """Frees a worker's cached systems when the worker closes."""
+        """Frees a worker's supervised child and cached systems when the worker closes."""
 
         name = "clutch-fmu-sweep-systems"
 
         def teardown(self, worker) -> None:  # noqa: ARG002 - the WorkerPlugin interface
-            close_cached_systems()
+            release()
 
     return SystemCache()
 
 
-def execute(job: SweepJob) -> dict[str, Any]:
+def execute(job: SweepJob, *, supervised: bool = True, timeout: float | None = RUN_TIMEOUT) -> dict[str, Any]:
+    """Run one job: {"status", "error", metrics...} (SI). Supervised (default): in this process's
+    supervised child, which keeps the cached systems for the next jobs (`execute_here` there); a
+    child that crashes, exits or hangs past `timeout` [s] makes the row an error with the
+    supervisor's one line (unit, FMI call, time), and the next job gets a fresh child. Else here."""
+    if not supervised:
+        return execute_here(job)
+    from cosim.supervisor import ChildFailed
+
+    with _SUPERVISOR_LOCK:
+        try:
+            return _supervisor(timeout).call(execute_here, job)
+        except ChildFailed as exc:
+            return {"status": "error", "error": one_line(exc)}
+
+
+def execute_here(job: SweepJob) -> dict[str, Any]:
     """Run one job in this process on its cached system: {"status", "error", metrics...} (SI)."""
     with _LOCK:
         try:
@@ -217,28 +276,29 @@ def row_of(job: SweepJob, outcome: dict[str, Any], noise: bool) -> dict[str, Any
 
 
 # -- executing ----------------------------------------------------------------------------------------
-def run_serial(jobs: Sequence[SweepJob],
-               progress: Callable[[], None] | None = None) -> dict[int, dict[str, Any]]:
-    """Every job in this process, in order (no Dask); outcomes by run index. Frees the systems after."""
+def run_serial(jobs: Sequence[SweepJob], progress: Callable[[], None] | None = None, *,
+               supervised: bool = True, timeout: float | None = RUN_TIMEOUT) -> dict[int, dict[str, Any]]:
+    """Every job from this process, in order (no Dask; `execute`); outcomes by run index. Ends the
+    supervised child and frees the systems after."""
     outcomes = {}
     try:
         for job in jobs:
-            outcomes[job.index] = execute(job)
+            outcomes[job.index] = execute(job, supervised=supervised, timeout=timeout)
             if progress:
                 progress()
     finally:
-        close_cached_systems()
+        release()
     return outcomes
 
 
-def run_dask(client: Client, jobs: Sequence[SweepJob],
-             progress: Callable[[], None] | None = None) -> dict[int, dict[str, Any]]:
+def run_dask(client: Client, jobs: Sequence[SweepJob], progress: Callable[[], None] | None = None, *,
+             supervised: bool = True, timeout: float | None = RUN_TIMEOUT) -> dict[int, dict[str, Any]]:
     """Every job on the client's workers; outcomes by run index as the futures complete. A task whose
     worker died is run again on another (its nanny restarts the dead one); only a task that took its
     worker down more often than Dask's allowed failures (`KilledWorker`) is an error row."""
     from distributed import as_completed
 
-    futures = client.map(execute, list(jobs), pure=False)
+    futures = client.map(execute, list(jobs), pure=False, supervised=supervised, timeout=timeout)
     index_of = {future.key: job.index for future, job in zip(futures, jobs, strict=True)}
     outcomes: dict[int, dict[str, Any]] = {}
     for future in as_completed(futures):
@@ -342,7 +402,7 @@ class Cluster:
 
     def close(self) -> None:
         try:
-            self.client.run(close_cached_systems)
+            self.client.run(release)
         except Exception:  # noqa: BLE001, S110 - workers already gone: nothing left to free
             pass
         self.client.close()
@@ -379,12 +439,15 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
                              "folder and this package at the same paths; one thread per worker")
     parser.add_argument("--workers", type=int, metavar="N",
                         help="worker processes of the local cluster (default: the number of CPUs)")
-    parser.add_argument("--serial", action="store_true", help="run in this process, without Dask")
+    parser.add_argument("--serial", action="store_true", help="run from this process, without Dask")
     parser.add_argument("--out", metavar="DIR", help="output folder (default: out/sweep-<name>/)")
     parser.add_argument("--fmus", metavar="DIR", help=FMUS_HELP)
     parser.add_argument("--format", choices=("csv", "parquet"), default="csv",
                         help="table format (default csv; parquet needs pyarrow)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    from cosim.cli import add_supervision_arguments
+
+    add_supervision_arguments(parser, default=RUN_TIMEOUT)
 
 
 @dataclass(frozen=True)
@@ -403,19 +466,23 @@ class SweepResult:
 
 def sweep(spec: SweepSpec, fmu_dir: Path, *, serial: bool = False, workers: int | None = None,
           scheduler: str | None = None, progress: bool = True, cluster: Cluster | None = None,
-          replace: Mapping[str, Replacement] | None = None) -> SweepResult:
-    """Run every job of `spec` (serially, on `cluster`, or on a cluster started for it and closed);
-    `replace`: units of the loop swapped for other FMUs (as `run_scenario`; the Python API only)."""
+          replace: Mapping[str, Replacement] | None = None, supervised: bool = True,
+          timeout: float | None = RUN_TIMEOUT) -> SweepResult:
+    """Run every job of `spec` (serially, on `cluster`, or on a cluster started for it and closed),
+    each in a supervised child of the process that runs it unless not `supervised` (`execute`;
+    `timeout` [s] per run); `replace`: units of the loop swapped for other FMUs (as `run_scenario`;
+    the Python API only)."""
     from tqdm import tqdm
 
     jobs = plan_jobs(spec, fmu_dir, replace)
+    tqdm.monitor_interval = 0  # no monitor thread: a --serial sweep's supervised child is then forked (fast)
     bar = tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="run", file=sys.stderr, disable=not progress,
                dynamic_ncols=True)
     startup = 0.0
     try:
         if serial:
             start = time.perf_counter()
-            outcomes = run_serial(jobs, bar.update)
+            outcomes = run_serial(jobs, bar.update, supervised=supervised, timeout=timeout)
             wall, used = time.perf_counter() - start, 1
         else:
             start = time.perf_counter()
@@ -425,7 +492,7 @@ def sweep(spec: SweepSpec, fmu_dir: Path, *, serial: bool = False, workers: int 
                 used = active.workers
                 startup = time.perf_counter() - start if own else 0.0
                 start = time.perf_counter()
-                outcomes = run_dask(active.client, jobs, bar.update)
+                outcomes = run_dask(active.client, jobs, bar.update, supervised=supervised, timeout=timeout)
                 wall = time.perf_counter() - start
             finally:
                 if own:
@@ -457,7 +524,8 @@ def run_sweep(args: argparse.Namespace) -> int:
         with output_lock(out):
             fmu_dir = ensure_built(args.fmus, sorted({n for c in spec.controllers for n in loop_fmus(c)}))
             result = sweep(spec, fmu_dir, serial=args.serial, workers=args.workers, scheduler=args.scheduler,
-                           progress=not args.no_progress)
+                           progress=not args.no_progress, supervised=not args.in_process,
+                           timeout=args.timeout)
             out.mkdir(parents=True, exist_ok=True)
             table = out / f"results.{args.format}"
             if args.format == "parquet":
