@@ -120,7 +120,7 @@ def test_a_ways_child_answers_each_go_with_one_measurement_and_reports_its_failu
 @pytest.mark.slow
 def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path, capsys):
     """`bench --scaling`: the sweep's runs/s on a LocalCluster of 1 and 2 workers, and the parallel
-    efficiency computed from them (r2 / 2 r1)."""
+    efficiency computed from them (r2 / 2 r1), supervised and in-process."""
     out = tmp_path / "bench.json"
     assert cli.main(["bench", "--fmus", str(fmu_dir), "--repeat", "1", "--ways", "plain", "--scaling",
                      "--json", str(out)]) == 0
@@ -130,6 +130,13 @@ def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path
     assert s["efficiency"] == s["runs_per_second_2"] / (2 * s["runs_per_second_1"])
     assert f"{s['runs_per_second_1']:.2f} runs/s on 1 worker" in printed
     assert f"parallel efficiency {s['efficiency']:.2f}" in printed
+    # the same runs in-process (no supervised child), and the share of that rate supervision keeps
+    here = json.loads(out.read_text())["scaling_in_process"]
+    assert here["runs"] == 16 and here["runs_per_second_1"] > 0 and here["runs_per_second_2"] > 0
+    assert f"(16 runs, supervised): {s['runs_per_second_1']:.2f} runs/s on 1 worker" in printed
+    assert f"(16 runs, in-process): {here['runs_per_second_1']:.2f} runs/s on 1 worker" in printed
+    share = s["runs_per_second_2"] / here["runs_per_second_2"]
+    assert "of the in-process runs/s" in printed and f"{share:.0%} on 2" in printed
 
 
 def test_libcosim_refuses_a_plan_that_needs_unit_conversion(fmu_dir):

@@ -14,8 +14,10 @@ resident memory is its own); the children set up first (and run one warm-up repe
 their `repeat` repetitions in turn, a b c d e a b c d e ..., so a slow spell of this shared machine falls
 on every way alike instead of on one. The table shows the median, min and max, the ratios
 a/b, a/c, a/d, a/e against the aims, the plant's solver work per simulated second and each child's
-peak memory. `--scaling` adds the sweep's runs per second on 1 and 2 Dask workers. Nothing is
-asserted: the numbers are printed, and returned by `run_bench`.
+peak memory. `--scaling` adds the sweep's runs per second on 1 and 2 Dask workers, with each run in
+the worker's supervised child (as `clutch-fmu sweep` runs them) and in-process (`--in-process`), and
+the share of the in-process rate supervision keeps (aim: at least 80 %). Nothing is asserted: the
+numbers are printed, and returned by `run_bench`.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ BENCH_FMUS = ("ClutchActuator", "TripleStepController", "ClutchActuatorC")  # wh
 LETTER = dict(zip(WAYS, "abcde", strict=True))
 C_PLANT_MAP = {"duty_percent": "u", "pos_mm": "position", "current_A": "current"}
 AIMS = {"libcosim": 1.0, "fmpy": 1.1, "plain": 1.5}  # a/x at most
+SUPERVISED_SWEEP_AIM = 0.8  # a sweep's runs/s with each run supervised, over in-process: at least
 REAL_TIME_FACTOR_AIM = 20.0  # the closed loop through the master at least this much faster than real time
 
 
@@ -336,6 +339,20 @@ def bench_table(result: BenchResult) -> str:
     return "\n".join(lines)
 
 
+def scaling_json(scaling) -> dict | None:
+    """A `sweep.Scaling` for the JSON file."""
+    return None if scaling is None else {
+        "runs": scaling.runs, "runs_per_second_1": scaling.runs_per_second_1,
+        "runs_per_second_2": scaling.runs_per_second_2, "efficiency": scaling.efficiency}
+
+
+def scaling_share(supervised, in_process) -> str:
+    """`93 % on 1 worker, 95 % on 2`: supervised runs/s over in-process runs/s."""
+    one = supervised.runs_per_second_1 / in_process.runs_per_second_1
+    two = supervised.runs_per_second_2 / in_process.runs_per_second_2
+    return f"{one:.0%} on 1 worker, {two:.0%} on 2"
+
+
 def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeat", type=int, default=5, help="repetitions per way (default 5)")
     from ..build import FMUS_HELP
@@ -345,7 +362,8 @@ def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, metavar="FILE", help="also write the measurements as JSON")
     parser.add_argument("--scaling", action="store_true",
                         help="also the sweep's runs per second on a Dask LocalCluster of 1 and 2 workers, "
-                             "and the parallel efficiency (about 15 s)")
+                             "and the parallel efficiency, with each run supervised and in-process "
+                             "(about 30 s)")
 
 
 def run_bench_command(args: argparse.Namespace) -> int:
@@ -363,12 +381,16 @@ def run_bench_command(args: argparse.Namespace) -> int:
     except (ClutchFmuError, RuntimeError, OSError) as exc:
         return exits.fail("clutch-fmu", exc)
     print(bench_table(result))
-    scaling = None
+    scaling = in_process = None
     if args.scaling:
         from .sweep import measure_scaling
 
         scaling = measure_scaling(fmu_dir, echo=False)
+        in_process = measure_scaling(fmu_dir, echo=False, supervised=False)
         print(f"  {scaling.line()}")
+        print(f"  {in_process.line()}")
+        print(f"  supervision keeps {scaling_share(scaling, in_process)} of the in-process runs/s "
+              f"(aim: at least {SUPERVISED_SWEEP_AIM:.0%})")
     if args.json:
         args.json.write_text(json.dumps({
             "scenario": result.scenario, "stop_time": result.stop_time, "repeat": result.repeat,
@@ -377,9 +399,7 @@ def run_bench_command(args: argparse.Namespace) -> int:
             "ratios": {f"a/{LETTER[w]}": result.ratio(w) for w in WAYS[1:]},
             "ratios_fastest": {f"a/{LETTER[w]}": result.fastest_ratio(w) for w in WAYS[1:]},
             "real_time_factor": result.real_time_factor,
-            "scaling": None if scaling is None else {
-                "runs": scaling.runs, "runs_per_second_1": scaling.runs_per_second_1,
-                "runs_per_second_2": scaling.runs_per_second_2, "efficiency": scaling.efficiency}},
+            "scaling": scaling_json(scaling), "scaling_in_process": scaling_json(in_process)},
             indent=2) + "\n")
     return 0
 

@@ -550,26 +550,30 @@ def run_sweep(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Scaling:
-    """Runs per second of one small sweep on 1 and on 2 workers; efficiency = r2 / (2 r1)."""
+    """Runs per second of one small sweep on 1 and on 2 workers; efficiency = r2 / (2 r1); each run
+    in the worker's supervised child or (not `supervised`) in the worker itself."""
 
     runs: int
     runs_per_second_1: float
     runs_per_second_2: float
+    supervised: bool = True
 
     @property
     def efficiency(self) -> float:
         return self.runs_per_second_2 / (2.0 * self.runs_per_second_1)
 
     def line(self) -> str:
-        return (f"sweep scaling ({self.runs} runs): {self.runs_per_second_1:.2f} runs/s on 1 worker, "
+        how = "supervised" if self.supervised else "in-process"
+        return (f"sweep scaling ({self.runs} runs, {how}): {self.runs_per_second_1:.2f} runs/s on 1 worker, "
                 f"{self.runs_per_second_2:.2f} on 2, parallel efficiency {self.efficiency:.2f}")
 
 
 def measure_scaling(fmu_dir: Path | None = None, runs: int = 16, scenario: str = "step-11-12",
-                    controller: str = "default", repeats: int = 3, echo: bool = True) -> Scaling:
+                    controller: str = "default", repeats: int = 3, echo: bool = True,
+                    supervised: bool = True) -> Scaling:
     """Runs/s of `runs` runs (mass -20..+20 %) on a LocalCluster of 1, then 2 workers: each worker
-    warmed first (FMUs loaded, one run), then the best of `repeats` batches, so the rate is the
-    sweep's steady throughput."""
+    warmed first (its supervised child started, FMUs loaded, one run), then the best of `repeats`
+    batches, so the rate is the sweep's steady throughput. `supervised`: as `execute`."""
     from ..build import ensure_built
 
     fmu_dir = ensure_built(fmu_dir, loop_fmus(controller))
@@ -580,17 +584,17 @@ def measure_scaling(fmu_dir: Path | None = None, runs: int = 16, scenario: str =
     rates = []
     for workers in (1, 2):
         with Cluster(workers) as cluster:
-            cluster.client.run(execute, jobs[0])  # every worker: load the FMUs, one run
+            cluster.client.run(execute, jobs[0], supervised=supervised)  # every worker: one run
             best = math.inf
             for _ in range(max(repeats, 1)):
                 start = time.perf_counter()
-                outcomes = run_dask(cluster.client, jobs)
+                outcomes = run_dask(cluster.client, jobs, supervised=supervised)
                 best = min(best, time.perf_counter() - start)
                 bad = [o["error"] for o in outcomes.values() if o["status"] != "ok"]
                 if bad:
                     raise ClutchFmuError(f"sweep scaling: a run failed: {bad[0]}")
             rates.append(runs / best)
-    scaling = Scaling(runs, rates[0], rates[1])
+    scaling = Scaling(runs, rates[0], rates[1], supervised)
     if echo:
         print(scaling.line())
     return scaling
