@@ -1,22 +1,36 @@
-"""`clutch-fmu sweep SPEC.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--serial]`.
+"""`clutch-fmu sweep SPEC.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--serial]
+[--timeout SECONDS] [--in-process]`.
 
 A grid or a Monte Carlo over plant parameters, controllers and scenarios (`sweep_spec.py`), each run
 through the FMUs and the cosim master (`experiment.run_scenario`), on Dask: a `LocalCluster` of N
 worker processes (one thread each), an existing scheduler (`--scheduler tcp://host:8786`, workers
 that see the FMU folder and the package at the same paths and run one task at a time), or, with
-`--serial`, in this process without Dask. Every process loads the clutch loop once per controller
-FMU (`System.load(..., reuse_instances=True)`, cached by system file and FMUs) and resets the
-instances between runs (fmi2Reset), which gives the results of fresh instances bit for bit.
+`--serial`, from this process without Dask. Each process that runs jobs (a worker, or this one with
+`--serial`) keeps one supervised child (`cosim.supervisor`) that runs its jobs one after the other;
+the child loads the clutch loop once per controller FMU (`System.load(..., reuse_instances=True)`,
+cached by system file and FMUs) and resets the instances between runs (fmi2Reset), which gives the
+results of fresh instances bit for bit. `--in-process` runs the jobs in the process itself (for a
+debugger; a crashing FMU then takes that process with it).
+
+What survives what:
+- a run that fails (the plant refuses its parameters, an FMU call returns fmi2Error): a row with
+  status "error" and its message; the same child goes on with the next run;
+- a run whose FMU crashes its process (any signal), exits, or hangs past `--timeout` (wall seconds
+  per run, default 300): a row with status "error" and the supervisor's one line ("ChildFailed: unit
+  'Plant': fmi2DoStep at t = 0.512 s: the process crashed (SIGSEGV)"); the next run gets a fresh
+  child; every other row is what the sweep gives without that variant;
+- a Dask worker lost at any moment: during the cluster's start-up the LocalCluster is started again
+  (`START_ATTEMPTS`), later its nanny restarts it and its task runs again on a worker; only a task
+  that took its worker down on every try (`--in-process`: Dask's allowed failures, 3) is an error
+  row ("KilledWorker: ... died 4 times ..."). No worker up within `WORKER_WAIT` s: one line, exit 1.
 
 Written to DIR (default out/sweep-<name>/, by `sweep_output.py`): `results.csv` (one row per run,
 sorted by run index, SI; `results.parquet` with `--format parquet`, which needs pyarrow),
 `results.json` (the columns with units and meaning, the spec, counts) and `summary.png` (worst
 settling time and steady error against each swept parameter per controller, with the spec bounds; mm
-on the axes). A run that fails (the plant refuses its parameters, an FMU call fails) is a row with
-status "error" and its message; the sweep goes on. Same spec, same table, byte for byte: with any
-number of workers, or serially.
+on the axes). Same spec, same table, byte for byte: with any number of workers, or serially,
+supervised or in-process.
 """
-
 from __future__ import annotations
 
 import argparse
@@ -430,9 +444,10 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of `clutch-fmu sweep`."""
     parser.description = (
         "Run a grid or Monte Carlo sweep of plant parameters x controllers x scenarios (a TOML file, see "
-        "models/sweeps/) on Dask and write one table row per run. Exit status 0 when the sweep ran, "
-        "even if some variants failed (their rows say status=error); 2 for a bad sweep file; 1 for "
-        "other errors (FMU build, scheduler).")
+        "models/sweeps/) on Dask and write one table row per run, each run in a supervised child "
+        "process. Exit status 0 when the sweep ran, even if some variants failed or crashed, exited "
+        "or hung (their rows say status=error); 2 for a bad sweep file; 1 for other errors (FMU "
+        "build, scheduler, no Dask worker up).")
     parser.add_argument("spec", help="sweep file (models/sweeps/NAME.toml) or a name in models/sweeps/")
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="an existing Dask scheduler (tcp://host:8786); its workers must see the FMU "
