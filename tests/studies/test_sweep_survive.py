@@ -10,6 +10,7 @@ import argparse
 import dataclasses
 import os
 import signal
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -130,9 +131,13 @@ def test_a_worker_killed_mid_run_has_its_task_run_again(grid, fmu_dir):
                 killed.append(next(iter(pids.values())))
                 os.kill(killed[0], signal.SIGKILL)
 
+        folders = cluster.client.run(lambda dask_worker: dask_worker.local_directory)
+        assert cluster.client.run(tempfile.gettempdir) == folders  # the supervised children's folders
         outcomes = run_dask(cluster.client, jobs, kill_one)
         cluster.client.wait_for_workers(2, timeout=60)  # the nanny restarted it
         assert killed[0] not in cluster.worker_pids().values()
+        gone = next(address for address, pid in pids.items() if pid == killed[0])
+        assert not Path(folders[gone]).exists()  # the killed worker's (its child's FMUs) removed
     assert [row_of(job, outcomes[job.index], False) for job in jobs] == serial_rows
 
 

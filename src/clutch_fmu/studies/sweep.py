@@ -39,6 +39,7 @@ import math
 import multiprocessing
 import os
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -201,9 +202,14 @@ def _worker_plugin():
     from distributed.diagnostics.plugin import WorkerPlugin
 
     class SystemCache(WorkerPlugin):
-        """Frees a worker's supervised child and cached systems when the worker closes."""
+        """Puts a worker's temporary folders (its supervised child's: the extracted FMUs) in the
+        worker's own folder, which Dask removes even after the worker was killed (the next worker
+        purges it); frees the supervised child and cached systems when the worker closes."""
 
         name = "clutch-fmu-sweep-systems"
+
+        def setup(self, worker) -> None:
+            tempfile.tempdir = worker.local_directory
 
         def teardown(self, worker) -> None:  # noqa: ARG002 - the WorkerPlugin interface
             release()
@@ -215,15 +221,18 @@ def execute(job: SweepJob, *, supervised: bool = True, timeout: float | None = R
     """Run one job: {"status", "error", metrics...} (SI). Supervised (default): in this process's
     supervised child, which keeps the cached systems for the next jobs (`execute_here` there); a
     child that crashes, exits or hangs past `timeout` [s] makes the row an error with the
-    supervisor's one line (unit, FMI call, time), and the next job gets a fresh child. Else here."""
+    supervisor's one line (unit, FMI call, time), and the next job gets a fresh child; Ctrl-C or
+    SIGTERM while waiting for it raises its `ChildFailed`. Else here."""
     if not supervised:
         return execute_here(job)
-    from cosim.supervisor import ChildFailed
+    from cosim.supervisor import INTERRUPT, ChildFailed
 
     with _SUPERVISOR_LOCK:
         try:
             return _supervisor(timeout).call(execute_here, job)
         except ChildFailed as exc:
+            if exc.kind == INTERRUPT:  # Ctrl-C or SIGTERM here: the sweep stops (one line, exit 1)
+                raise
             return {"status": "error", "error": one_line(exc)}
 
 
