@@ -135,9 +135,11 @@ def _run(args: argparse.Namespace) -> int:
 
     from .build import ensure_built
     from .studies.experiment import Mismatch, loop_fmus, metrics_table, run_scenario_noted, write_run
+    from .studies.scenarios import load_scenario
 
     mismatch = Mismatch.parse(args.mismatch, battery_measured=args.battery == "measured")
     replace = replacements(args.swaps or [])
+    load_scenario(args.scenario)  # an unknown name refused before anything is built
     out = args.out or Path(f"out/{args.scenario}-{args.controller}")
     fmu_dir = ensure_built(args.fmus, loop_fmus(args.controller, replace))
     supervisor = supervisor_of(args)
@@ -314,6 +316,8 @@ def main(argv: list[str] | None = None) -> int:
             return args.handler(args)
     except (ClutchFmuError, CosimError, RuntimeError, OSError) as exc:
         return exits.fail(PROG, exc)
+    except KeyboardInterrupt:  # outside a supervised run (which names where it was)
+        return exits.error(PROG, "interrupted (Ctrl-C)", exits.FAILED)
 
 
 if __name__ == "__main__":

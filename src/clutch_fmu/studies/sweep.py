@@ -1,4 +1,4 @@
-"""`clutch-fmu sweep SPEC.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--serial]
+"""`clutch-fmu sweep SPEC.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--serial] [--max-runs N]
 [--timeout SECONDS] [--in-process]`.
 
 A grid or a Monte Carlo over plant parameters, controllers and scenarios (`sweep_spec.py`), each run
@@ -29,8 +29,10 @@ sorted by run index, SI; `results.parquet` with `--format parquet`, which needs 
 `results.json` (the columns with units and meaning, the spec, counts) and `summary.png` (worst
 settling time and steady error against each swept parameter per controller, with the spec bounds; mm
 on the axes). Same spec, same table, byte for byte: with any number of workers, or serially,
-supervised or in-process.
+supervised or in-process. A sweep of more than `sweep_spec.MAX_RUNS` runs (100 000) is refused
+before anything is planned, built or allocated; `--max-runs N` raises the limit.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -69,7 +71,7 @@ from .sweep_output import (
     write_csv,
     write_parquet,
 )
-from .sweep_spec import PARAMETERS, SweepSpec, load_spec, mismatch_of
+from .sweep_spec import MAX_RUNS, PARAMETERS, SweepSpec, check_size, load_spec, mismatch_of
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -469,6 +471,8 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--format", choices=("csv", "parquet"), default="csv",
                         help="table format (default csv; parquet needs pyarrow)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.add_argument("--max-runs", type=int, default=MAX_RUNS, metavar="N",
+                        help=f"refuse a sweep of more than N runs before planning it (default {MAX_RUNS})")
     from cosim.cli import add_supervision_arguments
 
     add_supervision_arguments(parser, default=RUN_TIMEOUT)
@@ -491,13 +495,15 @@ class SweepResult:
 def sweep(spec: SweepSpec, fmu_dir: Path, *, serial: bool = False, workers: int | None = None,
           scheduler: str | None = None, progress: bool = True, cluster: Cluster | None = None,
           replace: Mapping[str, Replacement] | None = None, supervised: bool = True,
-          timeout: float | None = RUN_TIMEOUT) -> SweepResult:
+          timeout: float | None = RUN_TIMEOUT, max_runs: int = MAX_RUNS) -> SweepResult:
     """Run every job of `spec` (serially, on `cluster`, or on a cluster started for it and closed),
     each in a supervised child of the process that runs it unless not `supervised` (`execute`;
     `timeout` [s] per run); `replace`: units of the loop swapped for other FMUs (as `run_scenario`;
-    the Python API only)."""
+    the Python API only). A ParameterError before planning if it has more than `max_runs` runs
+    (`sweep_spec.check_size`)."""
     from tqdm import tqdm
 
+    check_size(spec, max_runs)
     jobs = plan_jobs(spec, fmu_dir, replace)
     tqdm.monitor_interval = 0  # no monitor thread: a --serial sweep's supervised child is then forked (fast)
     bar = tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="run", file=sys.stderr, disable=not progress,
@@ -537,6 +543,8 @@ def run_sweep(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         return exits.error("clutch-fmu", f"--workers must be >= 1, got {args.workers}")
+    if args.max_runs < 1:
+        return exits.error("clutch-fmu", f"--max-runs must be >= 1, got {args.max_runs}")
     if args.format == "parquet":
         try:
             import pyarrow  # noqa: F401
@@ -544,12 +552,13 @@ def run_sweep(args: argparse.Namespace) -> int:
             return exits.error("clutch-fmu", "--format parquet needs pyarrow (pip install pyarrow)")
     try:
         spec = load_spec(args.spec)
+        check_size(spec, args.max_runs)  # before the lock, the build and the planning
         out = Path(args.out or f"out/sweep-{spec.name}")
         with output_lock(out):
             fmu_dir = ensure_built(args.fmus, sorted({n for c in spec.controllers for n in loop_fmus(c)}))
             result = sweep(spec, fmu_dir, serial=args.serial, workers=args.workers, scheduler=args.scheduler,
                            progress=not args.no_progress, supervised=not args.in_process,
-                           timeout=args.timeout)
+                           timeout=args.timeout, max_runs=args.max_runs)
             out.mkdir(parents=True, exist_ok=True)
             table = out / f"results.{args.format}"
             if args.format == "parquet":
