@@ -513,10 +513,9 @@ def run_bench_command(args: argparse.Namespace) -> int:
     print(bench_table(result))
     scaling = in_process = None
     if args.scaling:
-        from .sweep import measure_scaling
+        from .sweep import measure_supervised_scaling
 
-        scaling = measure_scaling(fmu_dir, echo=False)
-        in_process = measure_scaling(fmu_dir, echo=False, supervised=False)
+        scaling, in_process = measure_supervised_scaling(fmu_dir)
         print(f"  {scaling.line()}")
         print(f"  {in_process.line()}")
         print(f"  supervision keeps {scaling_share(scaling, in_process)} of the in-process runs/s "

@@ -607,6 +607,22 @@ def measure_scaling(fmu_dir: Path | None = None, runs: int = 16, scenario: str =
     """Runs/s of `runs` runs (mass -20..+20 %) on a LocalCluster of 1, then 2 workers: each worker
     warmed first (its supervised child started, FMUs loaded, one run), then the best of `repeats`
     batches, so the rate is the sweep's steady throughput. `supervised`: as `execute`."""
+    scaling = _measure(fmu_dir, runs, scenario, controller, repeats, (supervised,))[supervised]
+    if echo:
+        print(scaling.line())
+    return scaling
+
+
+def measure_supervised_scaling(fmu_dir: Path | None = None, runs: int = 16, scenario: str = "step-11-12",
+                               controller: str = "default", repeats: int = 3) -> tuple[Scaling, Scaling]:
+    """`measure_scaling` supervised and in-process on the same clusters, their batches taking turns
+    (a slow spell of a shared machine falls on both alike): (supervised, in-process)."""
+    both = _measure(fmu_dir, runs, scenario, controller, repeats, (True, False))
+    return both[True], both[False]
+
+
+def _measure(fmu_dir: Path | None, runs: int, scenario: str, controller: str, repeats: int,
+             modes: tuple[bool, ...]) -> dict[bool, Scaling]:
     from ..build import ensure_built
 
     fmu_dir = ensure_built(fmu_dir, loop_fmus(controller))
@@ -614,20 +630,20 @@ def measure_scaling(fmu_dir: Path | None = None, runs: int = 16, scenario: str =
               "spring_scale": 1.0, "inductance": 0.0}
     jobs = [SweepJob(i, scenario, controller, Mismatch(mass=float(m)), {**values, "mass": float(m)},
                 str(Path(fmu_dir).resolve())) for i, m in enumerate(np.linspace(-0.2, 0.2, runs))]
-    rates = []
+    rates: dict[bool, list[float]] = {mode: [] for mode in modes}
     for workers in (1, 2):
         with Cluster(workers) as cluster:
-            cluster.client.run(execute, jobs[0], supervised=supervised)  # every worker: one run
-            best = math.inf
+            best = dict.fromkeys(modes, math.inf)
+            for supervised in modes:  # every worker: its child started, the FMUs loaded, one run
+                cluster.client.run(execute, jobs[0], supervised=supervised)
             for _ in range(max(repeats, 1)):
-                start = time.perf_counter()
-                outcomes = run_dask(cluster.client, jobs, supervised=supervised)
-                best = min(best, time.perf_counter() - start)
-                bad = [o["error"] for o in outcomes.values() if o["status"] != "ok"]
-                if bad:
-                    raise ClutchFmuError(f"sweep scaling: a run failed: {bad[0]}")
-            rates.append(runs / best)
-    scaling = Scaling(runs, rates[0], rates[1], supervised)
-    if echo:
-        print(scaling.line())
-    return scaling
+                for supervised in modes:
+                    start = time.perf_counter()
+                    outcomes = run_dask(cluster.client, jobs, supervised=supervised)
+                    best[supervised] = min(best[supervised], time.perf_counter() - start)
+                    bad = [o["error"] for o in outcomes.values() if o["status"] != "ok"]
+                    if bad:
+                        raise ClutchFmuError(f"sweep scaling: a run failed: {bad[0]}")
+            for supervised in modes:
+                rates[supervised].append(runs / best[supervised])
+    return {mode: Scaling(runs, rates[mode][0], rates[mode][1], mode) for mode in modes}
