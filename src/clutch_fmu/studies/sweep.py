@@ -174,7 +174,7 @@ def _supervisor(timeout: float | None) -> Supervisor:
         close_supervisor()
     if _SUPERVISOR is None:
         process = multiprocessing.current_process()
-        if process.daemon:  # a Dask worker of an external cluster: multiprocessing refuses it children
+        if process.daemon:  # a Dask worker (daemonic by default): multiprocessing refuses it children
             process._config["daemon"] = False  # noqa: SLF001 - the child dies with it (PR_SET_PDEATHSIG)
         # a forkserver (the child of a process with threads) imports the sweep once, not each child
         multiprocessing.set_forkserver_preload(["clutch_fmu.studies.sweep"])
@@ -183,8 +183,8 @@ def _supervisor(timeout: float | None) -> Supervisor:
 
 
 def close_supervisor() -> bool:
-    """End this process's supervised child (its systems freed first) and remove its folder; whether
-    there was one."""
+    """End this process's supervised child (its cached systems end with it) and remove its folder;
+    whether there was one."""
     global _SUPERVISOR
     supervisor, _SUPERVISOR = _SUPERVISOR, None
     if supervisor is None:
