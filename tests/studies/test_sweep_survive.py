@@ -277,3 +277,19 @@ def test_the_supervision_flags(grid, fmu_dir, tmp_path, capsys):
     assert table.count(b",true,ok,,") == 4  # every run ok (battery_measured, status, no error)
     with pytest.raises(argparse.ArgumentError, match="--timeout: '0' "):
         parser.parse_args([str(spec_path), "--timeout", "0"])
+
+
+@pytest.mark.slow
+def test_a_dask_sweep_prints_no_traceback(grid, fmu_dir, tmp_path, capfd):
+    """The workers' supervised children and their folders end with the workers, quietly (what the
+    worker processes write reaches this process's stderr: captured by file descriptor)."""
+    _, _, serial_rows = grid
+    spec_path = tmp_path / "grid.toml"
+    spec_path.write_text(GRID)
+    parser = argparse.ArgumentParser()
+    add_sweep_arguments(parser)
+    assert run_sweep(parser.parse_args([str(spec_path), "--fmus", str(fmu_dir), "--out",
+                                        str(tmp_path / "out"), "--workers", "2", "--no-progress"])) == 0
+    captured = capfd.readouterr()
+    assert "Traceback" not in captured.err and "Error" not in captured.err, captured.err
+    assert "4 runs, 0 failed" in captured.out

@@ -211,7 +211,10 @@ def _worker_plugin():
         name = "clutch-fmu-sweep-systems"
 
         def setup(self, worker) -> None:
-            tempfile.tempdir = worker.local_directory
+            import multiprocessing.util
+
+            multiprocessing.util.get_temp_dir()  # multiprocessing's own (the forkserver's socket) stays
+            tempfile.tempdir = worker.local_directory  # out: it is removed at exit, after Dask's folder
 
         def teardown(self, worker) -> None:  # noqa: ARG002 - the WorkerPlugin interface
             release()
