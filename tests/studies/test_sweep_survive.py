@@ -138,6 +138,9 @@ def test_a_worker_killed_mid_run_has_its_task_run_again(grid, fmu_dir):
         assert killed[0] not in cluster.worker_pids().values()
         gone = next(address for address, pid in pids.items() if pid == killed[0])
         assert not Path(folders[gone]).exists()  # the killed worker's (its child's FMUs) removed
+        # the restarted worker has the plugin (set up: its temporary folder inside its own)
+        folders = cluster.client.run(lambda dask_worker: dask_worker.local_directory)
+        assert cluster.client.run(tempfile.gettempdir) == folders
     assert [row_of(job, outcomes[job.index], False) for job in jobs] == serial_rows
 
 
