@@ -227,11 +227,14 @@ def assert_survived(rows: list[dict], good: dict[float, dict], line: str) -> Non
 
 @pytest.mark.slow
 @pytest.mark.parametrize("where", ["serial", "2 workers"])
-def test_a_variant_that_crashes_its_process_is_an_error_row(crashing, fmu_dir, where):
+def test_a_variant_that_crashes_its_process_is_an_error_row(crashing, fmu_dir, where, tmp_path, monkeypatch):
     tmp, plant = crashing
     spec = load_spec(mass_grid(tmp, MASSES))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where the children keep their FMUs
     result = sweep(spec, fmu_dir, serial=where == "serial", workers=2, progress=False,
                    replace={"Plant": (plant, C_PLANT_MAP)})
+    left = list(tmp_path.glob("**/cosim-run-*")) + list(tmp_path.glob("**/*.so"))
+    assert not left  # each child's folder (its extracted FMUs) removed, the crashed ones' too
     assert_survived(result.rows, _good_rows(tmp, plant, fmu_dir),
                     "at t = 0 s: the process crashed (SIGSEGV)")
 
@@ -239,11 +242,15 @@ def test_a_variant_that_crashes_its_process_is_an_error_row(crashing, fmu_dir, w
 @pytest.mark.slow
 @pytest.mark.parametrize("fault, line", [("exit", "the process exited with status 0 without finishing"),
                                          ("hang", "no result within the timeout of 2 s (hung)")])
-def test_a_variant_that_exits_or_hangs_is_an_error_row(tmp_path, fmu_dir, fault, line):
+def test_a_variant_that_exits_or_hangs_is_an_error_row(tmp_path, fmu_dir, fault, line, monkeypatch):
     plant = faulty_plant(tmp_path, fault)
     spec = load_spec(mass_grid(tmp_path, MASSES))
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
     result = sweep(spec, fmu_dir, serial=True, progress=False, timeout=2.0,
                    replace={"Plant": (plant, C_PLANT_MAP)})
+    left = list((tmp_path / "tmp").glob("**/cosim-run-*")) + list((tmp_path / "tmp").glob("**/*.so"))
+    assert not left  # each child's folder (its extracted FMUs) removed, the killed ones' too
     assert_survived(result.rows, _good_rows(tmp_path, plant, fmu_dir), line)
 
 
