@@ -38,7 +38,7 @@ from cosim import exits
 from cosim.cli import add_supervision_arguments, add_swap_arguments, replacements, supervisor_of
 from cosim.errors import SimulationError
 
-from ..build import FMUS_HELP, ensure_built
+from ..build import FMUS_HELP
 from ..errors import ClutchFmuError, ParameterError
 from .closed_loop import CONTROLLERS
 from .experiment import loop_fmus
@@ -240,6 +240,8 @@ def run_verify(args: argparse.Namespace) -> int:
         spec = load_requirements(args.requirements)
         controller = args.controller or spec.controller
         replace = replacements(args.swaps or [])
+        from ..build import ensure_built
+
         notes: list[str] = []
         fmu_dir = ensure_built(Path(args.fmus) if args.fmus else None, loop_fmus(controller, replace))
         supervisor = supervisor_of(args)
