@@ -303,3 +303,23 @@ def test_a_dask_sweep_prints_no_traceback(grid, fmu_dir, tmp_path, capfd):
     captured = capfd.readouterr()
     assert "Traceback" not in captured.err and "Error" not in captured.err, captured.err
     assert "4 runs, 0 failed" in captured.out
+
+
+def test_the_command_line_swaps_the_plant_and_keeps_every_other_row(crashing, fmu_dir, tmp_path, capsys):
+    """`clutch-fmu sweep SPEC --replace Plant=F --map ...`: the crashing variants are error rows in the
+    table, the others ok, exit 0."""
+    import csv
+
+    from clutch_fmu import cli
+
+    tmp, plant = crashing
+    maps = [a for inner, outer in C_PLANT_MAP.items() for a in ("--map", f"{inner}={outer}")]
+    out = tmp_path / "out"
+    status = cli.main(["sweep", str(mass_grid(tmp, MASSES)), "--serial", "--no-progress", "--fmus",
+                       str(fmu_dir), "--out", str(out), "--replace", f"Plant={plant}", *maps])
+    assert status == 0, capsys.readouterr().err
+    with open(out / "results.csv", encoding="utf-8", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["status"] for r in rows] == ["ok", "error", "ok", "error", "ok"]
+    assert all("the process crashed (SIGSEGV)" in r["error"] for r in rows if r["status"] == "error")
+    assert "5 runs, 2 failed" in capsys.readouterr().out

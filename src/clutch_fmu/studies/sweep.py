@@ -476,9 +476,11 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--max-runs", type=int, default=MAX_RUNS, metavar="N",
                         help=f"refuse a sweep of more than N runs before planning it (default {MAX_RUNS})")
-    from cosim.cli import add_supervision_arguments
+    from cosim.cli import add_supervision_arguments, add_swap_arguments
 
     add_supervision_arguments(parser, default=RUN_TIMEOUT)
+    add_swap_arguments(parser, "swap a unit of the clutch loop (Plant, Controller) for this FMU in every run "
+                               "(start values it has no variable for are not set)")
 
 
 @dataclass(frozen=True)
@@ -541,6 +543,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     folder, 1 if it could not run otherwise (the statuses of `cosim.exits`)."""
     from cosim import exits
     from cosim.atomic import output_lock
+    from cosim.cli import replacements
 
     from ..build import ensure_built
 
@@ -557,11 +560,13 @@ def run_sweep(args: argparse.Namespace) -> int:
         spec = load_spec(args.spec)
         check_size(spec, args.max_runs)  # before the lock, the build and the planning
         out = Path(args.out or f"out/sweep-{spec.name}")
+        replace = replacements(getattr(args, "swaps", None) or [])
         with output_lock(out):
-            fmu_dir = ensure_built(args.fmus, sorted({n for c in spec.controllers for n in loop_fmus(c)}))
+            ours = sorted({n for c in spec.controllers for n in loop_fmus(c, replace)})
+            fmu_dir = ensure_built(args.fmus, ours)
             result = sweep(spec, fmu_dir, serial=args.serial, workers=args.workers, scheduler=args.scheduler,
                            progress=not args.no_progress, supervised=not args.in_process,
-                           timeout=args.timeout, max_runs=args.max_runs)
+                           timeout=args.timeout, max_runs=args.max_runs, replace=replace or None)
             out.mkdir(parents=True, exist_ok=True)
             table = out / f"results.{args.format}"
             if args.format == "parquet":
