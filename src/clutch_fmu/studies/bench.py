@@ -14,7 +14,9 @@ resident memory is its own); the children set up first (and run one warm-up repe
 their `repeat` repetitions in turn, a b c d e a b c d e ..., so a slow spell of this shared machine falls
 on every way alike instead of on one. The table shows the median, min and max, the ratios
 a/b, a/c, a/d, a/e against the aims, the plant's solver work per simulated second and each child's
-peak memory. `--scaling` adds the sweep's runs per second on 1 and 2 Dask workers. `--recording [S]`
+peak memory. `--scaling` adds the sweep's runs per second on 1 and 2 Dask workers, with each run in
+the worker's supervised child (as `clutch-fmu sweep` runs them) and in-process (`--in-process`), and
+the share of the in-process rate supervision keeps (aim: at least 80 %). `--recording [S]`
 adds the peak memory of one long recorded run (S simulated seconds, default 500, of the clutch loop with
 the C plant and the C PID at 1 ms, six values a row streamed to CSV), each in its own child: with
 `keep_data=False`, kept in memory (8 bytes a value), and with every row a tuple as the recorder held
@@ -43,6 +45,7 @@ BENCH_FMUS = ("ClutchActuator", "TripleStepController", "ClutchActuatorC")  # wh
 LETTER = dict(zip(WAYS, "abcde", strict=True))
 C_PLANT_MAP = {"duty_percent": "u", "pos_mm": "position", "current_A": "current"}
 AIMS = {"libcosim": 1.0, "fmpy": 1.1, "plain": 1.5}  # a/x at most
+SUPERVISED_SWEEP_AIM = 0.8  # a sweep's runs/s with each run supervised, over in-process: at least
 REAL_TIME_FACTOR_AIM = 20.0  # the closed loop through the master at least this much faster than real time
 
 
@@ -458,6 +461,20 @@ def bench_table(result: BenchResult) -> str:
     return "\n".join(lines)
 
 
+def scaling_json(scaling) -> dict | None:
+    """A `sweep.Scaling` for the JSON file."""
+    return None if scaling is None else {
+        "runs": scaling.runs, "runs_per_second_1": scaling.runs_per_second_1,
+        "runs_per_second_2": scaling.runs_per_second_2, "efficiency": scaling.efficiency}
+
+
+def scaling_share(supervised, in_process) -> str:
+    """`93 % on 1 worker, 95 % on 2`: supervised runs/s over in-process runs/s."""
+    one = supervised.runs_per_second_1 / in_process.runs_per_second_1
+    two = supervised.runs_per_second_2 / in_process.runs_per_second_2
+    return f"{one:.0%} on 1 worker, {two:.0%} on 2"
+
+
 def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeat", type=int, default=5, help="repetitions per way (default 5)")
     from ..build import FMUS_HELP
@@ -467,7 +484,8 @@ def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, metavar="FILE", help="also write the measurements as JSON")
     parser.add_argument("--scaling", action="store_true",
                         help="also the sweep's runs per second on a Dask LocalCluster of 1 and 2 workers, "
-                             "and the parallel efficiency (about 15 s)")
+                             "and the parallel efficiency, with each run supervised and in-process "
+                             "(about 30 s)")
     parser.add_argument("--supervision", action="store_true",
                         help="also `clutch-fmu run` end to end supervised and --in-process, the overhead of "
                              "the supervising child (about 2 x (repeat + 1) runs of 2 s)")
@@ -493,12 +511,15 @@ def run_bench_command(args: argparse.Namespace) -> int:
     except (ClutchFmuError, RuntimeError, OSError) as exc:
         return exits.fail("clutch-fmu", exc)
     print(bench_table(result))
-    scaling = None
+    scaling = in_process = None
     if args.scaling:
-        from .sweep import measure_scaling
+        from .sweep import measure_supervised_scaling
 
-        scaling = measure_scaling(fmu_dir, echo=False)
+        scaling, in_process = measure_supervised_scaling(fmu_dir)
         print(f"  {scaling.line()}")
+        print(f"  {in_process.line()}")
+        print(f"  supervision keeps {scaling_share(scaling, in_process)} of the in-process runs/s "
+              f"(aim: at least {SUPERVISED_SWEEP_AIM:.0%})")
     supervision = None
     if args.supervision:
         from ..build import ensure_built
@@ -518,9 +539,7 @@ def run_bench_command(args: argparse.Namespace) -> int:
             "ratios": {f"a/{LETTER[w]}": result.ratio(w) for w in WAYS[1:]},
             "ratios_fastest": {f"a/{LETTER[w]}": result.fastest_ratio(w) for w in WAYS[1:]},
             "real_time_factor": result.real_time_factor,
-            "scaling": None if scaling is None else {
-                "runs": scaling.runs, "runs_per_second_1": scaling.runs_per_second_1,
-                "runs_per_second_2": scaling.runs_per_second_2, "efficiency": scaling.efficiency},
+            "scaling": scaling_json(scaling), "scaling_in_process": scaling_json(in_process),
             "supervision": None if supervision is None else {
                 "supervised": supervision.supervised, "in_process": supervision.in_process,
                 "overhead": supervision.overhead},

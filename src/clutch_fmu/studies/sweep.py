@@ -1,20 +1,35 @@
-"""`clutch-fmu sweep SPEC.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--serial] [--max-runs N]`.
+"""`clutch-fmu sweep SPEC.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--serial] [--max-runs N]
+[--timeout SECONDS] [--in-process]`.
 
 A grid or a Monte Carlo over plant parameters, controllers and scenarios (`sweep_spec.py`), each run
 through the FMUs and the cosim master (`experiment.run_scenario`), on Dask: a `LocalCluster` of N
 worker processes (one thread each), an existing scheduler (`--scheduler tcp://host:8786`, workers
 that see the FMU folder and the package at the same paths and run one task at a time), or, with
-`--serial`, in this process without Dask. Every process loads the clutch loop once per controller
-FMU (`System.load(..., reuse_instances=True)`, cached by system file and FMUs) and resets the
-instances between runs (fmi2Reset), which gives the results of fresh instances bit for bit.
+`--serial`, from this process without Dask. Each process that runs jobs (a worker, or this one with
+`--serial`) keeps one supervised child (`cosim.supervisor`) that runs its jobs one after the other;
+the child loads the clutch loop once per controller FMU (`System.load(..., reuse_instances=True)`,
+cached by system file and FMUs) and resets the instances between runs (fmi2Reset), which gives the
+results of fresh instances bit for bit. `--in-process` runs the jobs in the process itself (for a
+debugger; a crashing FMU then takes that process with it).
+
+What survives what:
+- a run that fails (the plant refuses its parameters, an FMU call returns fmi2Error): a row with
+  status "error" and its message; the same child goes on with the next run;
+- a run whose FMU crashes its process (any signal), exits, or hangs past `--timeout` (wall seconds
+  per run, default 300): a row with status "error" and the supervisor's one line ("ChildFailed: unit
+  'Plant': fmi2DoStep at t = 0.512 s: the process crashed (SIGSEGV)"); the next run gets a fresh
+  child; every other row is what the sweep gives without that variant;
+- a Dask worker lost at any moment: during the cluster's start-up the LocalCluster is started again
+  (`START_ATTEMPTS`), later its nanny restarts it and its task runs again on a worker; only a task
+  that took its worker down on every try (`--in-process`: Dask's allowed failures, 3) is an error
+  row ("KilledWorker: ... died 4 times ..."). No worker up within `WORKER_WAIT` s: one line, exit 1.
 
 Written to DIR (default out/sweep-<name>/, by `sweep_output.py`): `results.csv` (one row per run,
 sorted by run index, SI; `results.parquet` with `--format parquet`, which needs pyarrow),
 `results.json` (the columns with units and meaning, the spec, counts) and `summary.png` (worst
 settling time and steady error against each swept parameter per controller, with the spec bounds; mm
-on the axes). A run that fails (the plant refuses its parameters, an FMU call fails) is a row with
-status "error" and its message; the sweep goes on. Same spec, same table, byte for byte: with any
-number of workers, or serially. A sweep of more than `sweep_spec.MAX_RUNS` runs (100 000) is refused
+on the axes). Same spec, same table, byte for byte: with any number of workers, or serially,
+supervised or in-process. A sweep of more than `sweep_spec.MAX_RUNS` runs (100 000) is refused
 before anything is planned, built or allocated; `--max-runs N` raises the limit.
 """
 
@@ -23,11 +38,13 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import multiprocessing
 import os
 import sys
+import tempfile
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,7 +54,15 @@ import numpy as np
 from ..build import FMUS_HELP
 from ..errors import ClutchFmuError
 from ..plant.parameters import load_actuator
-from .experiment import Mismatch, Run, loop_fmus, loop_replacements, loop_system_path, run_scenario
+from .experiment import (
+    Mismatch,
+    Replacement,
+    Run,
+    loop_fmus,
+    loop_replacements,
+    loop_system_path,
+    run_scenario,
+)
 from .metrics import SineMetrics
 from .requirements import paper_spec
 from .sweep_output import (
@@ -52,6 +77,7 @@ if TYPE_CHECKING:
     from distributed import Client
 
     from cosim.master.system import System
+    from cosim.supervisor import Supervisor
 
 # ------------------------------------------------------------------------------------------------------
 # runs
@@ -68,6 +94,8 @@ class SweepJob:
     fmu_dir: str
     sensor_noise: bool = False
     noise_seed: int | None = None
+    # units swapped for other FMUs, as `run_scenario(replace=...)` takes them: ((unit, Replacement), ...)
+    replace: tuple[tuple[str, Replacement], ...] = field(default=(), hash=False)
 
 
 def noise_seed(seed: int, index: int) -> int:
@@ -75,8 +103,10 @@ def noise_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence((seed, index)).generate_state(1)[0] & 0x7FFFFFFF)
 
 
-def plan_jobs(spec: SweepSpec, fmu_dir: Path) -> list[SweepJob]:
-    """The sweep's runs in run-index order: plant point, then scenario, then controller."""
+def plan_jobs(spec: SweepSpec, fmu_dir: Path,
+              replace: Mapping[str, Replacement] | None = None) -> list[SweepJob]:
+    """The sweep's runs in run-index order: plant point, then scenario, then controller; `replace`:
+    units of the loop swapped for other FMUs in every run (as `run_scenario`)."""
     nominal = {"mass": 0.0, "friction": 0.0, "battery_voltage": load_actuator().battery_voltage,
                "spring_scale": 1.0, "inductance": 0.0}
     jobs: list[SweepJob] = []
@@ -88,7 +118,8 @@ def plan_jobs(spec: SweepSpec, fmu_dir: Path) -> list[SweepJob]:
                 index = len(jobs)
                 seed = noise_seed(spec.seed, index) if spec.sensor_noise and spec.seed is not None else None
                 jobs.append(SweepJob(index, scenario, controller, mismatch, values,
-                                     str(Path(fmu_dir).resolve()), spec.sensor_noise, seed))
+                                     str(Path(fmu_dir).resolve()), spec.sensor_noise, seed,
+                                     tuple(sorted((replace or {}).items(), key=lambda item: item[0]))))
     return jobs
 
 
@@ -97,19 +128,22 @@ _SYSTEMS: dict[tuple, System] = {}
 _LOCK = threading.Lock()  # one run at a time per process: a System's instances are not thread-safe
 
 
-def cached_loop(controller: str, fmu_dir: Path) -> System:
-    """This process's clutch loop for `controller` with the FMUs of `fmu_dir`, loaded on first use with
-    instance reuse; keyed by the system file and each FMU's path and modification time (a rebuilt FMU
-    is loaded again)."""
+def cached_loop(controller: str, fmu_dir: Path, replace: Mapping[str, Replacement] | None = None) -> System:
+    """This process's clutch loop for `controller` with the FMUs of `fmu_dir` (units in `replace`
+    swapped for other FMUs), loaded on first use with instance reuse; keyed by the system file, each
+    FMU's path and modification time (a rebuilt FMU is loaded again) and the swaps' maps."""
     from cosim.master.system import System
 
-    replacements = loop_replacements(controller, fmu_dir)
-    files = tuple(sorted((unit, str(path.resolve())) for unit, path in replacements.items()))
+    replacements: dict[str, Replacement] = {**loop_replacements(controller, fmu_dir), **(replace or {})}
+    files = tuple(sorted((unit, str(Path(r if isinstance(r, str | Path) else r[0]).resolve()))
+                         for unit, r in replacements.items()))
+    maps = repr([(unit, r[1:]) for unit, r in sorted(replacements.items(), key=lambda item: item[0])
+                 if isinstance(r, tuple)])
     stamps = tuple(Path(path).stat().st_mtime_ns for _, path in files)
-    key = (str(loop_system_path()), files, stamps)
+    key = (str(loop_system_path()), files, maps, stamps)
     system = _SYSTEMS.get(key)
     if system is None:
-        for old in [k for k in _SYSTEMS if k[:2] == key[:2]]:  # an older build of the same files
+        for old in [k for k in _SYSTEMS if k[:3] == key[:3]]:  # an older build of the same files
             _SYSTEMS.pop(old).close()
         system = System.load(loop_system_path(), replace=replacements, reuse_instances=True)
         _SYSTEMS[key] = system
@@ -125,27 +159,96 @@ def close_cached_systems() -> int:
     return count
 
 
+# -- in each process (worker or --serial): one supervised child that runs the jobs, kept -----------------
+RUN_TIMEOUT = 300.0  # s: the default wall limit of one supervised run (`--timeout`)
+_SUPERVISOR: Supervisor | None = None
+_SUPERVISOR_LOCK = threading.Lock()  # not _LOCK: a child forked while _LOCK is held would inherit it held
+
+
+def _supervisor(timeout: float | None) -> Supervisor:
+    """This process's supervisor (its child starts at the first call), made again for another timeout."""
+    global _SUPERVISOR
+    from cosim.supervisor import Supervisor
+
+    if _SUPERVISOR is not None and _SUPERVISOR.timeout != timeout:
+        close_supervisor()
+    if _SUPERVISOR is None:
+        process = multiprocessing.current_process()
+        if process.daemon:  # a Dask worker (daemonic by default): multiprocessing refuses it children
+            process._config["daemon"] = False  # noqa: SLF001 - the child dies with it (PR_SET_PDEATHSIG)
+        # a forkserver (the child of a process with threads) imports the sweep once, not each child
+        multiprocessing.set_forkserver_preload(["clutch_fmu.studies.sweep"])
+        _SUPERVISOR = Supervisor(timeout)
+    return _SUPERVISOR
+
+
+def close_supervisor() -> bool:
+    """End this process's supervised child (its cached systems end with it) and remove its folder;
+    whether there was one."""
+    global _SUPERVISOR
+    supervisor, _SUPERVISOR = _SUPERVISOR, None
+    if supervisor is None:
+        return False
+    supervisor.close()
+    return True
+
+
+def release() -> None:
+    """Free everything this process keeps for sweeps: the supervised child and the cached systems."""
+    with _SUPERVISOR_LOCK:
+        close_supervisor()
+    close_cached_systems()
+
+
 def _worker_plugin():
     from distributed.diagnostics.plugin import WorkerPlugin
 
     class SystemCache(WorkerPlugin):
-        """Frees a worker's cached systems when the worker closes."""
+        """Puts a worker's temporary folders (its supervised child's: the extracted FMUs) in the
+        worker's own folder, which Dask removes even after the worker was killed (the next worker
+        purges it); frees the supervised child and cached systems when the worker closes."""
 
         name = "clutch-fmu-sweep-systems"
 
+        def setup(self, worker) -> None:
+            import multiprocessing.util
+
+            multiprocessing.util.get_temp_dir()  # multiprocessing's own (the forkserver's socket) stays
+            tempfile.tempdir = worker.local_directory  # out: it is removed at exit, after Dask's folder
+
         def teardown(self, worker) -> None:  # noqa: ARG002 - the WorkerPlugin interface
-            close_cached_systems()
+            release()
 
     return SystemCache()
 
 
-def execute(job: SweepJob) -> dict[str, Any]:
+def execute(job: SweepJob, *, supervised: bool = True, timeout: float | None = RUN_TIMEOUT) -> dict[str, Any]:
+    """Run one job: {"status", "error", metrics...} (SI). Supervised (default): in this process's
+    supervised child, which keeps the cached systems for the next jobs (`execute_here` there); a
+    child that crashes, exits or hangs past `timeout` [s] makes the row an error with the
+    supervisor's one line (unit, FMI call, time), and the next job gets a fresh child; Ctrl-C or
+    SIGTERM while waiting for it raises its `ChildFailed`. Else here."""
+    if not supervised:
+        return execute_here(job)
+    from cosim.supervisor import INTERRUPT, ChildFailed
+
+    with _SUPERVISOR_LOCK:
+        try:
+            return _supervisor(timeout).call(execute_here, job)
+        except ChildFailed as exc:
+            if exc.kind == INTERRUPT:  # Ctrl-C or SIGTERM here: the sweep stops (one line, exit 1)
+                raise
+            return {"status": "error", "error": one_line(exc)}
+
+
+def execute_here(job: SweepJob) -> dict[str, Any]:
     """Run one job in this process on its cached system: {"status", "error", metrics...} (SI)."""
     with _LOCK:
         try:
-            system = cached_loop(job.controller, Path(job.fmu_dir))
+            replace = dict(job.replace) or None
+            system = cached_loop(job.controller, Path(job.fmu_dir), replace)
             run = run_scenario(job.scenario, job.controller, job.mismatch, sensor_noise=job.sensor_noise,
-                               system=system, noise_seed=job.noise_seed)
+                               system=system, noise_seed=job.noise_seed, replace=replace)
             metrics = run_metrics(run)
         except Exception as exc:  # noqa: BLE001 - a failed variant is a row, never the end of the sweep
             return {"status": "error", "error": one_line(exc)}
@@ -155,6 +258,18 @@ def execute(job: SweepJob) -> dict[str, Any]:
 def one_line(exc: BaseException) -> str:
     """`Type: message` on one line."""
     return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+
+
+def task_failure(exc: BaseException) -> str:
+    """The row's error of a Dask task that did not return: one line; for `KilledWorker` how often the
+    run took its worker process down."""
+    from distributed.scheduler import KilledWorker
+
+    if isinstance(exc, KilledWorker):
+        tries = exc.allowed_failures + 1
+        return (f"KilledWorker: the worker process running this run died {tries} times, on each try "
+                f"(Dask's distributed.scheduler.allowed-failures = {exc.allowed_failures})")
+    return one_line(exc)
 
 
 def run_metrics(run: Run) -> dict[str, Any]:
@@ -189,72 +304,133 @@ def row_of(job: SweepJob, outcome: dict[str, Any], noise: bool) -> dict[str, Any
 
 
 # -- executing ----------------------------------------------------------------------------------------
-def run_serial(jobs: Sequence[SweepJob],
-               progress: Callable[[], None] | None = None) -> dict[int, dict[str, Any]]:
-    """Every job in this process, in order (no Dask); outcomes by run index. Frees the systems after."""
+def run_serial(jobs: Sequence[SweepJob], progress: Callable[[], None] | None = None, *,
+               supervised: bool = True, timeout: float | None = RUN_TIMEOUT) -> dict[int, dict[str, Any]]:
+    """Every job from this process, in order (no Dask; `execute`); outcomes by run index. Ends the
+    supervised child and frees the systems after."""
     outcomes = {}
     try:
         for job in jobs:
-            outcomes[job.index] = execute(job)
+            outcomes[job.index] = execute(job, supervised=supervised, timeout=timeout)
             if progress:
                 progress()
     finally:
-        close_cached_systems()
+        release()
     return outcomes
 
 
-def run_dask(client: Client, jobs: Sequence[SweepJob],
-             progress: Callable[[], None] | None = None) -> dict[int, dict[str, Any]]:
-    """Every job on the client's workers; outcomes by run index as the futures complete. A lost task
-    (its worker died) is an error row too."""
+def run_dask(client: Client, jobs: Sequence[SweepJob], progress: Callable[[], None] | None = None, *,
+             supervised: bool = True, timeout: float | None = RUN_TIMEOUT) -> dict[int, dict[str, Any]]:
+    """Every job on the client's workers; outcomes by run index as the futures complete. A task whose
+    worker died is run again on another (its nanny restarts the dead one); only a task that took its
+    worker down more often than Dask's allowed failures (`KilledWorker`) is an error row."""
     from distributed import as_completed
 
-    futures = client.map(execute, list(jobs), pure=False)
+    futures = client.map(execute, list(jobs), pure=False, supervised=supervised, timeout=timeout)
     index_of = {future.key: job.index for future, job in zip(futures, jobs, strict=True)}
     outcomes: dict[int, dict[str, Any]] = {}
     for future in as_completed(futures):
         try:
             outcomes[index_of[future.key]] = future.result()
         except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: the run is a failure, the sweep goes on
-            outcomes[index_of[future.key]] = {"status": "error", "error": one_line(exc)}
+            outcomes[index_of[future.key]] = {"status": "error", "error": task_failure(exc)}
         future.release()
         if progress:
             progress()
     return outcomes
 
 
+class ClusterError(ClutchFmuError, RuntimeError):
+    """The Dask cluster could not start or reach a worker (exit status 1)."""
+
+
+START_ATTEMPTS = 3  # a LocalCluster whose worker died while its nanny started it is started again
+WORKER_WAIT = 60.0  # s: how long the cluster waits for its workers to come up (a nanny restarts a dead one)
+PLUGIN_ATTEMPTS = 3  # registering the plugin fails when a worker dies during the broadcast: retried
+
+
 class Cluster:
     """A Dask client on a fresh LocalCluster of `workers` processes (1 thread each, no dashboard, quiet
-    logs) or on an existing scheduler; `with` closes what it started and frees the workers' systems."""
+    logs) or on an existing scheduler; `with` closes what it started and frees the workers' systems.
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None):
-        from distributed import Client, LocalCluster
+    Start-up survives a worker lost at any moment: a LocalCluster whose worker died while its nanny
+    started it is started again (`START_ATTEMPTS`), a worker that dies later is restarted by its nanny,
+    the worker plugin is registered on the scheduler (a restarted worker gets it too; the broadcast is
+    retried when a worker dies during it), and the cluster waits up to `wait` s for its workers. If
+    none comes up: `ClusterError`, one line. `startup_failures` lists what was retried (one line each)."""
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None, *,
+                 wait: float = WORKER_WAIT):
+        from distributed import Client
 
         self.cluster = None
+        self.startup_failures: list[str] = []
+        wanted = 1 if scheduler else (workers or os.cpu_count() or 1)
         if scheduler:
-            self.client = Client(scheduler, timeout="30s")
             try:
-                self.client.wait_for_workers(1, timeout=60)
-            except BaseException:
-                self.client.close()
-                raise
+                self.client = Client(scheduler, timeout="30s")
+            except OSError as exc:
+                raise ClusterError(f"cannot reach the Dask scheduler {scheduler}: {one_line(exc)}") from None
         else:
-            self.cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                        processes=True, dashboard_address=None, silence_logs=logging.ERROR)
-            self.client = Client(self.cluster)
+            self.cluster = self._local_cluster(wanted)
+            try:
+                self.client = Client(self.cluster)
+            except BaseException:
+                self.cluster.close()
+                raise
         try:
-            self.client.register_plugin(_worker_plugin())
+            self._register_plugin()
+            self._wait_for_workers(wanted, wait, scheduler or "the local cluster")
         except BaseException:
             self.close()
             raise
+
+    def _local_cluster(self, workers: int):
+        from distributed import LocalCluster
+
+        for _ in range(START_ATTEMPTS):
+            try:
+                return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                    dashboard_address=None, silence_logs=logging.CRITICAL)
+            except Exception as exc:  # noqa: BLE001 - e.g. "Nanny failed to start.": a worker died starting
+                self.startup_failures.append(one_line(_root_cause(exc)))
+        raise ClusterError(f"the Dask cluster did not start: no worker came up in {START_ATTEMPTS} attempts "
+                           f"(last: {self.startup_failures[-1]})")
+
+    def _register_plugin(self) -> None:
+        for attempt in range(PLUGIN_ATTEMPTS):
+            try:
+                self.client.register_plugin(_worker_plugin())
+                return
+            except OSError as exc:  # "Stream is closed": a worker died during the broadcast
+                # the scheduler kept the plugin before broadcasting it: a restarted worker gets it anyway
+                self.startup_failures.append(one_line(exc))
+                if attempt == PLUGIN_ATTEMPTS - 1:
+                    raise ClusterError(f"the Dask cluster did not start: registering the worker plugin "
+                                       f"failed {PLUGIN_ATTEMPTS} times (last: {one_line(exc)})") from None
+                time.sleep(0.2)
+
+    def _wait_for_workers(self, workers: int, wait: float, where: str) -> None:
+        try:
+            self.client.wait_for_workers(workers, timeout=wait)
+        except TimeoutError:
+            up = self.workers
+            if up == 0:
+                raise ClusterError(f"the Dask cluster did not start: no worker of {where} came up within "
+                                   f"{wait:g} s") from None
+            self.startup_failures.append(f"{up} of {workers} workers up after {wait:g} s")
 
     @property
     def workers(self) -> int:
         return len(self.client.scheduler_info().get("workers", {}))
 
+    def worker_pids(self) -> dict[str, int]:
+        """The process id of each worker, by address."""
+        return self.client.run(os.getpid)
+
     def close(self) -> None:
         try:
-            self.client.run(close_cached_systems)
+            self.client.run(release)
         except Exception:  # noqa: BLE001, S110 - workers already gone: nothing left to free
             pass
         self.client.close()
@@ -268,6 +444,13 @@ class Cluster:
         self.close()
 
 
+def _root_cause(exc: BaseException) -> BaseException:
+    """The innermost exception of a chain ("Nanny failed to start." <- "failed to start worker process")."""
+    while exc.__cause__ is not None:
+        exc = exc.__cause__
+    return exc
+
+
 # ------------------------------------------------------------------------------------------------------
 # the command
 # ------------------------------------------------------------------------------------------------------
@@ -275,16 +458,17 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of `clutch-fmu sweep`."""
     parser.description = (
         "Run a grid or Monte Carlo sweep of plant parameters x controllers x scenarios (a TOML file, see "
-        "models/sweeps/) on Dask and write one table row per run. Exit status 0 when the sweep ran, "
-        "even if some variants failed (their rows say status=error); 2 for a bad sweep file; 1 for "
-        "other errors (FMU build, scheduler).")
+        "models/sweeps/) on Dask and write one table row per run, each run in a supervised child "
+        "process. Exit status 0 when the sweep ran, even if some variants failed or crashed, exited "
+        "or hung (their rows say status=error); 2 for a bad sweep file; 1 for other errors (FMU "
+        "build, scheduler, no Dask worker up).")
     parser.add_argument("spec", help="sweep file (models/sweeps/NAME.toml) or a name in models/sweeps/")
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="an existing Dask scheduler (tcp://host:8786); its workers must see the FMU "
                              "folder and this package at the same paths; one thread per worker")
     parser.add_argument("--workers", type=int, metavar="N",
                         help="worker processes of the local cluster (default: the number of CPUs)")
-    parser.add_argument("--serial", action="store_true", help="run in this process, without Dask")
+    parser.add_argument("--serial", action="store_true", help="run from this process, without Dask")
     parser.add_argument("--out", metavar="DIR", help="output folder (default: out/sweep-<name>/)")
     parser.add_argument("--fmus", metavar="DIR", help=FMUS_HELP)
     parser.add_argument("--format", choices=("csv", "parquet"), default="csv",
@@ -292,6 +476,11 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--max-runs", type=int, default=MAX_RUNS, metavar="N",
                         help=f"refuse a sweep of more than N runs before planning it (default {MAX_RUNS})")
+    from cosim.cli import add_supervision_arguments, add_swap_arguments
+
+    add_supervision_arguments(parser, default=RUN_TIMEOUT)
+    add_swap_arguments(parser, "swap a unit of the clutch loop (Plant, Controller) for this FMU in every run "
+                               "(start values it has no variable for are not set)")
 
 
 @dataclass(frozen=True)
@@ -310,20 +499,25 @@ class SweepResult:
 
 def sweep(spec: SweepSpec, fmu_dir: Path, *, serial: bool = False, workers: int | None = None,
           scheduler: str | None = None, progress: bool = True, cluster: Cluster | None = None,
-          max_runs: int = MAX_RUNS) -> SweepResult:
-    """Run every job of `spec` (serially, on `cluster`, or on a cluster started for it and closed); a
-    ParameterError before planning if it has more than `max_runs` runs (`sweep_spec.check_size`)."""
+          replace: Mapping[str, Replacement] | None = None, supervised: bool = True,
+          timeout: float | None = RUN_TIMEOUT, max_runs: int = MAX_RUNS) -> SweepResult:
+    """Run every job of `spec` (serially, on `cluster`, or on a cluster started for it and closed),
+    each in a supervised child of the process that runs it unless not `supervised` (`execute`;
+    `timeout` [s] per run); `replace`: units of the loop swapped for other FMUs (as `run_scenario`;
+    the Python API only). A ParameterError before planning if it has more than `max_runs` runs
+    (`sweep_spec.check_size`)."""
     from tqdm import tqdm
 
     check_size(spec, max_runs)
-    jobs = plan_jobs(spec, fmu_dir)
+    jobs = plan_jobs(spec, fmu_dir, replace)
+    tqdm.monitor_interval = 0  # no monitor thread: a --serial sweep's supervised child is then forked (fast)
     bar = tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="run", file=sys.stderr, disable=not progress,
                dynamic_ncols=True)
     startup = 0.0
     try:
         if serial:
             start = time.perf_counter()
-            outcomes = run_serial(jobs, bar.update)
+            outcomes = run_serial(jobs, bar.update, supervised=supervised, timeout=timeout)
             wall, used = time.perf_counter() - start, 1
         else:
             start = time.perf_counter()
@@ -333,7 +527,7 @@ def sweep(spec: SweepSpec, fmu_dir: Path, *, serial: bool = False, workers: int 
                 used = active.workers
                 startup = time.perf_counter() - start if own else 0.0
                 start = time.perf_counter()
-                outcomes = run_dask(active.client, jobs, bar.update)
+                outcomes = run_dask(active.client, jobs, bar.update, supervised=supervised, timeout=timeout)
                 wall = time.perf_counter() - start
             finally:
                 if own:
@@ -349,6 +543,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     folder, 1 if it could not run otherwise (the statuses of `cosim.exits`)."""
     from cosim import exits
     from cosim.atomic import output_lock
+    from cosim.cli import replacements
 
     from ..build import ensure_built
 
@@ -365,10 +560,13 @@ def run_sweep(args: argparse.Namespace) -> int:
         spec = load_spec(args.spec)
         check_size(spec, args.max_runs)  # before the lock, the build and the planning
         out = Path(args.out or f"out/sweep-{spec.name}")
+        replace = replacements(getattr(args, "swaps", None) or [])
         with output_lock(out):
-            fmu_dir = ensure_built(args.fmus, sorted({n for c in spec.controllers for n in loop_fmus(c)}))
+            ours = sorted({n for c in spec.controllers for n in loop_fmus(c, replace)})
+            fmu_dir = ensure_built(args.fmus, ours)
             result = sweep(spec, fmu_dir, serial=args.serial, workers=args.workers, scheduler=args.scheduler,
-                           progress=not args.no_progress, max_runs=args.max_runs)
+                           progress=not args.no_progress, supervised=not args.in_process,
+                           timeout=args.timeout, max_runs=args.max_runs, replace=replace or None)
             out.mkdir(parents=True, exist_ok=True)
             table = out / f"results.{args.format}"
             if args.format == "parquet":
@@ -393,26 +591,46 @@ def run_sweep(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Scaling:
-    """Runs per second of one small sweep on 1 and on 2 workers; efficiency = r2 / (2 r1)."""
+    """Runs per second of one small sweep on 1 and on 2 workers; efficiency = r2 / (2 r1); each run
+    in the worker's supervised child or (not `supervised`) in the worker itself."""
 
     runs: int
     runs_per_second_1: float
     runs_per_second_2: float
+    supervised: bool = True
 
     @property
     def efficiency(self) -> float:
         return self.runs_per_second_2 / (2.0 * self.runs_per_second_1)
 
     def line(self) -> str:
-        return (f"sweep scaling ({self.runs} runs): {self.runs_per_second_1:.2f} runs/s on 1 worker, "
+        how = "supervised" if self.supervised else "in-process"
+        return (f"sweep scaling ({self.runs} runs, {how}): {self.runs_per_second_1:.2f} runs/s on 1 worker, "
                 f"{self.runs_per_second_2:.2f} on 2, parallel efficiency {self.efficiency:.2f}")
 
 
 def measure_scaling(fmu_dir: Path | None = None, runs: int = 16, scenario: str = "step-11-12",
-                    controller: str = "default", repeats: int = 3, echo: bool = True) -> Scaling:
+                    controller: str = "default", repeats: int = 3, echo: bool = True,
+                    supervised: bool = True) -> Scaling:
     """Runs/s of `runs` runs (mass -20..+20 %) on a LocalCluster of 1, then 2 workers: each worker
-    warmed first (FMUs loaded, one run), then the best of `repeats` batches, so the rate is the
-    sweep's steady throughput."""
+    warmed first (its supervised child started, FMUs loaded, one run), then the best of `repeats`
+    batches, so the rate is the sweep's steady throughput. `supervised`: as `execute`."""
+    scaling = _measure(fmu_dir, runs, scenario, controller, repeats, (supervised,))[supervised]
+    if echo:
+        print(scaling.line())
+    return scaling
+
+
+def measure_supervised_scaling(fmu_dir: Path | None = None, runs: int = 16, scenario: str = "step-11-12",
+                               controller: str = "default", repeats: int = 3) -> tuple[Scaling, Scaling]:
+    """`measure_scaling` supervised and in-process on the same clusters, their batches taking turns
+    (a slow spell of a shared machine falls on both alike): (supervised, in-process)."""
+    both = _measure(fmu_dir, runs, scenario, controller, repeats, (True, False))
+    return both[True], both[False]
+
+
+def _measure(fmu_dir: Path | None, runs: int, scenario: str, controller: str, repeats: int,
+             modes: tuple[bool, ...]) -> dict[bool, Scaling]:
     from ..build import ensure_built
 
     fmu_dir = ensure_built(fmu_dir, loop_fmus(controller))
@@ -420,20 +638,20 @@ def measure_scaling(fmu_dir: Path | None = None, runs: int = 16, scenario: str =
               "spring_scale": 1.0, "inductance": 0.0}
     jobs = [SweepJob(i, scenario, controller, Mismatch(mass=float(m)), {**values, "mass": float(m)},
                 str(Path(fmu_dir).resolve())) for i, m in enumerate(np.linspace(-0.2, 0.2, runs))]
-    rates = []
+    rates: dict[bool, list[float]] = {mode: [] for mode in modes}
     for workers in (1, 2):
         with Cluster(workers) as cluster:
-            cluster.client.run(execute, jobs[0])  # every worker: load the FMUs, one run
-            best = math.inf
+            best = dict.fromkeys(modes, math.inf)
+            for supervised in modes:  # every worker: its child started, the FMUs loaded, one run
+                cluster.client.run(execute, jobs[0], supervised=supervised)
             for _ in range(max(repeats, 1)):
-                start = time.perf_counter()
-                outcomes = run_dask(cluster.client, jobs)
-                best = min(best, time.perf_counter() - start)
-                bad = [o["error"] for o in outcomes.values() if o["status"] != "ok"]
-                if bad:
-                    raise ClutchFmuError(f"sweep scaling: a run failed: {bad[0]}")
-            rates.append(runs / best)
-    scaling = Scaling(runs, rates[0], rates[1])
-    if echo:
-        print(scaling.line())
-    return scaling
+                for supervised in modes:
+                    start = time.perf_counter()
+                    outcomes = run_dask(cluster.client, jobs, supervised=supervised)
+                    best[supervised] = min(best[supervised], time.perf_counter() - start)
+                    bad = [o["error"] for o in outcomes.values() if o["status"] != "ok"]
+                    if bad:
+                        raise ClutchFmuError(f"sweep scaling: a run failed: {bad[0]}")
+            for supervised in modes:
+                rates[supervised].append(runs / best[supervised])
+    return {mode: Scaling(runs, rates[mode][0], rates[mode][1], mode) for mode in modes}
