@@ -47,19 +47,6 @@ ENDED = {
     "Abort": r"crashed \(SIGABRT\)",
     "Segfault": r"crashed \(SIGSEGV\)",
 }
-def _sweeps_are_supervised() -> bool:
-    """Whether `clutch-fmu sweep` runs its variants in supervised children (it has --timeout)."""
-    import argparse
-
-    from clutch_fmu.studies.sweep import add_sweep_arguments
-
-    parser = argparse.ArgumentParser()
-    add_sweep_arguments(parser)
-    return "--timeout" in parser._option_string_actions
-
-
-SUPERVISED_SWEEPS = pytest.mark.xfail(not _sweeps_are_supervised(), strict=True,
-                                      reason="sweeps do not supervise their runs yet (issue 17 item 4)")
 HANG_TIMEOUT = 3.0  # s: --timeout for the hangs (the child's start-up and 0.3 s simulated fit well within)
 
 
@@ -377,14 +364,18 @@ values = [0]
 """
 
 
-def sweep(tmp_path: Path, plant_folders, fault: str, *extra: str, tmp: Path | None = None
-          ) -> tuple[Done, list[dict]]:
+def sweep(tmp_path: Path, plant_folders, fault: str, *extra: str, tmp: Path | None = None,
+          replace: Path | None = None) -> tuple[Done, list[dict]]:
+    """The sweep's exit and rows: the fault's FMU taken from the --fmus folder as ClutchActuator.fmu, or
+    (`replace`: that FMU) swapped in with --replace Plant= over the healthy folder."""
     import csv
 
     spec = tmp_path / "faults-sweep.toml"
     spec.write_text(SWEEP, encoding="utf-8")
     out = tmp_path / f"sweep-{fault}"
-    done = tool(tmp_path, ["clutch-fmu", "sweep", str(spec), "--fmus", str(plant_folders[fault]),
+    folder = plant_folders[fault] if replace is None else plant_folders["Healthy"]
+    swap = [] if replace is None else ["--replace", f"Plant={replace}"]
+    done = tool(tmp_path, ["clutch-fmu", "sweep", str(spec), "--fmus", str(folder), *swap,
                            "--out", str(out), "--no-progress", *extra], fault, tmp)
     rows = []
     if (out / "results.csv").exists():
@@ -406,11 +397,10 @@ def test_a_serial_sweep_gives_an_error_row_per_failing_run(tmp_path, plant_folde
     assert_clean(done)
 
 
-@SUPERVISED_SWEEPS
 @pytest.mark.slow
 @pytest.mark.parametrize("fault", ["ExitZero", "Segfault"])
-def test_a_sweep_survives_a_plant_that_ends_its_process(tmp_path, plant_folders, fault):
-    done, rows = sweep(tmp_path, plant_folders, fault, "--serial")
+def test_a_sweep_survives_a_plant_that_ends_its_process(tmp_path, plant_folders, fault_corpus, fault):
+    done, rows = sweep(tmp_path, plant_folders, fault, "--serial", replace=fault_corpus[fault])
     assert done.status == 0, done.stderr
     assert [row["controller"] for row in rows] == ["default", "pid"]
     for row in rows:
@@ -493,7 +483,6 @@ def test_ctrl_c_or_sigterm_ends_a_hanging_cosim_run(tmp_path, fault_corpus, cont
     assert_clean(done)
 
 
-@SUPERVISED_SWEEPS
 @pytest.mark.slow
 def test_a_sweep_gives_error_rows_for_a_plant_that_hangs(tmp_path, plant_folders):
     done, rows = sweep(tmp_path, plant_folders, "EndlessLoop", "--serial", "--timeout", f"{HANG_TIMEOUT:g}")
@@ -517,8 +506,6 @@ def short_tmpdir():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="a sweep on Dask prints a traceback at its end (multiprocessing's "
-                   "finalizer: the worker's pymp-* folder is gone), or does not supervise its runs yet")
 @pytest.mark.parametrize("fault", ["Segfault"])
 def test_a_dask_sweep_gives_error_rows_for_a_failing_plant(tmp_path, plant_folders, fault, short_tmpdir):
     done, rows = sweep(tmp_path, plant_folders, fault, "--workers", "1", tmp=short_tmpdir)
@@ -534,9 +521,9 @@ def test_a_dask_sweep_gives_error_rows_for_a_failing_plant(tmp_path, plant_folde
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="a worker's supervised children fail to start under a long "
-                   "TMPDIR (OSError: AF_UNIX path too long: the forkserver's socket), or sweeps are not "
-                   "supervised yet")
+@pytest.mark.xfail(strict=False, reason="a worker's supervised children do not start under a TMPDIR of "
+                   "more than about 75 characters: OSError: AF_UNIX path too long (multiprocessing's "
+                   "forkserver socket TMPDIR/pymp-*/listener-*, at most 107 bytes)")
 def test_a_dask_sweep_under_a_long_tmpdir(tmp_path, plant_folders):
     """The same under a TMPDIR of 100 characters (a CI workspace's): the supervised children of a worker
     must still start."""
