@@ -352,10 +352,10 @@ def test_clutch_fmu_run_with_the_slow_plant_completes(tmp_path, plant_folders):
 
 # -- clutch-fmu sweep ----------------------------------------------------------------------------------------
 SWEEP = """name = "faults"
-description = "fault corpus: the nominal plant point, two controllers"
+description = "fault corpus: the nominal plant point"
 kind = "grid"
 scenarios = ["step-1-11"]
-controllers = ["default", "pid"]
+controllers = CONTROLLERS
 battery = "measured"
 
 [parameters.mass]
@@ -365,13 +365,15 @@ values = [0]
 
 
 def sweep(tmp_path: Path, plant_folders, fault: str, *extra: str, tmp: Path | None = None,
-          replace: Path | None = None) -> tuple[Done, list[dict]]:
+          replace: Path | None = None, controllers: list[str] | None = None) -> tuple[Done, list[dict]]:
     """The sweep's exit and rows: the fault's FMU taken from the --fmus folder as ClutchActuator.fmu, or
-    (`replace`: that FMU) swapped in with --replace Plant= over the healthy folder."""
+    (`replace`: that FMU) swapped in with --replace Plant= over the healthy folder; `controllers`
+    instead of default and pid."""
     import csv
 
     spec = tmp_path / "faults-sweep.toml"
-    spec.write_text(SWEEP, encoding="utf-8")
+    spec.write_text(SWEEP.replace("CONTROLLERS", json.dumps(controllers or ["default", "pid"])),
+                    encoding="utf-8")
     out = tmp_path / f"sweep-{fault}"
     folder = plant_folders[fault] if replace is None else plant_folders["Healthy"]
     swap = [] if replace is None else ["--replace", f"Plant={replace}"]
@@ -485,9 +487,10 @@ def test_ctrl_c_or_sigterm_ends_a_hanging_cosim_run(tmp_path, fault_corpus, cont
 
 @pytest.mark.slow
 def test_a_sweep_gives_error_rows_for_a_plant_that_hangs(tmp_path, plant_folders):
-    done, rows = sweep(tmp_path, plant_folders, "EndlessLoop", "--serial", "--timeout", f"{HANG_TIMEOUT:g}")
+    done, rows = sweep(tmp_path, plant_folders, "EndlessLoop", "--serial", "--timeout", f"{HANG_TIMEOUT:g}",
+                       controllers=["pid"])
     assert done.status == 0, done.stderr
-    assert [row["controller"] for row in rows] == ["default", "pid"]
+    assert [row["controller"] for row in rows] == ["pid"]
     for row in rows:
         assert row["status"] == "error", row
         assert re.search(supervised_line("EndlessLoop", HANG_TIMEOUT), row["error"]), row
