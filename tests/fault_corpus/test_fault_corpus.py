@@ -42,10 +42,10 @@ IN_PROCESS = {
 }
 # what the supervisor says of a process that ended inside fmi2DoStep at the fault, by FMU
 ENDED = {
-    "ExitZero": r"exited with status 0",
-    "ExitThree": r"exited with status 3",
-    "Abort": r"crashed \(SIGABRT\)",
-    "Segfault": r"crashed \(SIGSEGV\)",
+    "ExitZero": r"the process exited with status 0 without finishing the run",
+    "ExitThree": r"the process exited with status 3 without finishing the run",
+    "Abort": r"the process crashed \(SIGABRT\)",
+    "Segfault": r"the process crashed \(SIGSEGV\)",
 }
 HANG_TIMEOUT = 3.0  # s: --timeout for the hangs (the child's start-up and 0.3 s simulated fit well within)
 
@@ -53,7 +53,7 @@ HANG_TIMEOUT = 3.0  # s: --timeout for the hangs (the child's start-up and 0.3 s
 def supervised_line(fault: str, timeout: float | None = None) -> str:
     """The expected message (a regex) of a supervised failure of `fault` at the fault time."""
     reason = ENDED.get(fault) or rf"no result within the timeout of {timeout:g} s \(hung\)"
-    return rf"unit 'Plant': fmi2DoStep at t = 0\.3 s: .*{reason}.*"
+    return rf"unit 'Plant': fmi2DoStep at t = 0\.3 s: {reason}"
 
 
 def expected_line(fault: str, timeout: float | None = None) -> str:
@@ -71,7 +71,7 @@ class Done:
     def error(self, prog: str) -> str:
         """The one error line's message (after `PROG: error: `); fails unless there is exactly one."""
         lines = [line for line in self.stderr.splitlines() if line.startswith(f"{prog}: error: ")]
-        assert len(lines) == 1, self.stderr
+        assert len(lines) == 1 and "Traceback" not in self.stderr, self.stderr
         return lines[0].removeprefix(f"{prog}: error: ")
 
 
