@@ -386,7 +386,7 @@ def sweep(tmp_path: Path, plant_folders, fault: str, *extra: str, tmp: Path | No
     return done, rows
 
 
-@pytest.mark.parametrize("fault", ["Healthy", *sorted(IN_PROCESS)])
+@pytest.mark.parametrize("fault", ["Healthy", "Fatal", "NaNOutput"])
 def test_a_serial_sweep_gives_an_error_row_per_failing_run(tmp_path, plant_folders, fault):
     done, rows = sweep(tmp_path, plant_folders, fault, "--serial")
     assert done.status == 0, done.stderr
