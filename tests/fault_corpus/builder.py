@@ -5,8 +5,8 @@ position_start, current_start) plus `fault_time` [s] (default `FAULT_TIME`): it 
 loop's Plant without a map, and as ClutchActuator.fmu in a --fmus folder. Each is the same C file
 with its own `FAULT_KIND` defined first, compiled by the project's own helper
 (`clutch_fmu.c_fmus.build.build_c_fmu`: its gcc flags, modelDescription.xml from the `Variable` list)
-against a copy of cfmu.c patched once, so that a model step may also end in fmi2Discard or fmi2Fatal
-(cfmu.c itself knows only fmi2Error for a failed step).
+against a copy of cfmu.c patched so that a model step may also end in fmi2Discard or fmi2Fatal (cfmu.c
+itself knows only fmi2Error for a failed step), and that any call after fmi2Fatal aborts the process.
 """
 
 from __future__ import annotations
@@ -24,16 +24,27 @@ FAULT_TIME = 0.3  # s: the default trigger; the rows before it exist
 SLOW_SECONDS = 0.2  # s slept by each slow step
 SLOW_STEPS = 3  # slow steps from the trigger on, then it behaves
 
-# the step of cfmu.c that becomes: model step 2 -> fmi2Discard, 3 -> fmi2Fatal (exactly once in cfmu.c)
-CFMU_STEP = "    if (cfmu_model_step(c, t, h) != 0) {\n"
-CFMU_STEP_PATCHED = (
-    "    const int model_status = cfmu_model_step(c, t, h);\n"
-    "    if (model_status == 2) return fmi2Discard; /* fault corpus: the model discards the step */\n"
-    "    if (model_status == 3) { /* fault corpus: the model is broken for good */\n"
-    "        c->phase = CFMU_ERROR;\n"
-    "        return fmi2Fatal;\n"
-    "    }\n"
-    "    if (model_status != 0) {\n"
+# cfmu.c's text -> the corpus' (each exactly once in cfmu.c): a model step that returns 2 makes fmi2DoStep
+# return fmi2Discard, 3 fmi2Fatal; after fmi2Fatal any further call (one that checks its phase, or
+# fmi2FreeInstance) aborts the process, so a master that calls the FMU again (FMI 2.0 section 2.1.3: after
+# fmi2Fatal "it is not possible to call any other function for any of the FMU instances") crashes
+CFMU_PATCHES = (
+    ("    if (cfmu_model_step(c, t, h) != 0) {\n",
+     "    const int model_status = cfmu_model_step(c, t, h);\n"
+     "    if (model_status == 2) return fmi2Discard; /* fault corpus: the model discards the step */\n"
+     "    if (model_status == 3) { /* fault corpus: the model is broken for good */\n"
+     "        c->phase = CFMU_ERROR;\n"
+     "        fault_fatal = 1;\n"
+     "        return fmi2Fatal;\n"
+     "    }\n"
+     "    if (model_status != 0) {\n"),
+    ("static int allowed(CfmuInstance *c, const char *function, unsigned phases)\n{\n",
+     "static int fault_fatal = 0; /* fault corpus: fmi2DoStep returned fmi2Fatal */\n\n"
+     "static int allowed(CfmuInstance *c, const char *function, unsigned phases)\n{\n"
+     "    if (fault_fatal) abort(); /* fault corpus: a call after fmi2Fatal */\n"),
+    ("void fmi2FreeInstance(fmi2Component component)\n{\n",
+     "void fmi2FreeInstance(fmi2Component component)\n{\n"
+     "    if (fault_fatal) abort(); /* fault corpus: a call after fmi2Fatal */\n"),
 )
 
 
@@ -96,15 +107,17 @@ class FaultSpec(CFmuSpec):
 
 
 def patched_common(folder: Path) -> Path:
-    """cfmu.h and cfmu.c (its step patched: `CFMU_STEP_PATCHED`) in `folder`/common."""
+    """cfmu.h and cfmu.c (patched: `CFMU_PATCHES`) in `folder`/common."""
     common = folder / "common"
     common.mkdir(parents=True, exist_ok=True)
     shutil.copy(CFMU_DIR / "common" / "cfmu.h", common / "cfmu.h")
-    code = (CFMU_DIR / "common" / "cfmu.c").read_text(encoding="utf-8")
-    if code.count(CFMU_STEP) != 1:
-        raise RuntimeError(f"{CFMU_DIR / 'common' / 'cfmu.c'}: the step call {CFMU_STEP.strip()!r} occurs "
-                           f"{code.count(CFMU_STEP)} times, not once")
-    (common / "cfmu.c").write_text(code.replace(CFMU_STEP, CFMU_STEP_PATCHED), encoding="utf-8")
+    source = CFMU_DIR / "common" / "cfmu.c"
+    code = source.read_text(encoding="utf-8")
+    for old, new in CFMU_PATCHES:
+        if code.count(old) != 1:
+            raise RuntimeError(f"{source}: {old.strip()!r} occurs {code.count(old)} times, not once")
+        code = code.replace(old, new)
+    (common / "cfmu.c").write_text(code, encoding="utf-8")
     return common
 
 

@@ -173,6 +173,42 @@ def test_every_fault_fmu_has_the_plant_interface_and_a_fault_time(fault_corpus):
     assert float(slow["slow_seconds"]) == SLOW_SECONDS and int(slow["slow_steps"]) == SLOW_STEPS
 
 
+FATAL_THEN_TERMINATE = """
+import sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+fmu = sys.argv[1]
+description = read_model_description(fmu)
+slave = FMU2Slave(guid=description.guid, unzipDirectory=extract(fmu),
+                  modelIdentifier=description.coSimulation.modelIdentifier, instanceName="Plant")
+slave.instantiate()
+slave.setupExperiment(startTime=0.0)
+slave.enterInitializationMode()
+slave.exitInitializationMode()
+t = 0.0
+while True:
+    status = slave.dll.fmi2DoStep(slave.component, t, 0.001, 1)  # no argtypes check: the status as it is
+    if status != 0:
+        print("status", status, "at", t, flush=True)
+        break
+    t = round(t + 0.001, 9)
+slave.dll.fmi2Terminate(slave.component)  # not allowed after fmi2Fatal: the corpus FMU aborts
+print("not reached", flush=True)
+"""
+
+
+def test_the_fatal_fmu_aborts_on_any_call_after_fmi2fatal(fault_corpus, tmp_path):
+    """So a master that calls it again after fmi2Fatal crashes instead of passing (the tools' tests)."""
+    import signal
+
+    done = subprocess.run([sys.executable, "-c", FATAL_THEN_TERMINATE, str(fault_corpus["Fatal"])],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path, check=False)
+    assert done.returncode == -signal.SIGABRT, done.stderr
+    assert "status 4 at 0.3" in done.stdout.splitlines()  # fmi2Fatal = 4 at the fault time
+    assert "not reached" not in done.stdout
+
+
 # -- python -m cosim run -------------------------------------------------------------------------------------
 def test_the_healthy_plant_runs_the_loop_to_the_end(tmp_path, fault_corpus, controller):
     done, out = cosim_run(tmp_path, fault_corpus, controller, "Healthy")
