@@ -11,7 +11,8 @@
  *     FAULT_ABORT    abort() (SIGABRT)
  *     FAULT_SEGV     a write through a null pointer the compiler cannot see (SIGSEGV)
  *     FAULT_HANG     an endless loop (sleeping in 10 ms slices: it hangs without taking a core)
- *     FAULT_NAN      the step succeeds but the output `current` is NaN from then on
+ *     FAULT_NAN      the step succeeds but the output `current` is NaN from then on (with fault_time <= 0
+ *                    already in initialization mode)
  *     FAULT_DISCARD  fmi2DoStep returns fmi2Discard (cfmu.c patched: a model step returning 2)
  *     FAULT_FATAL    fmi2DoStep returns fmi2Fatal (cfmu.c patched: a model step returning 3)
  *     FAULT_SLOW     the first slow_steps steps from fault_time on sleep slow_seconds each, then it
@@ -84,6 +85,9 @@ int cfmu_model_setup(CfmuInstance *c)
     c->m->s[2] = c->v[VR_current_start];
     c->m->slow_done = 0;
     outputs(c);
+#if FAULT_KIND == FAULT_NAN
+    if (c->v[VR_fault_time] <= 0.0) c->v[VR_current] = NAN; /* faulty from the start: NaN at initialization */
+#endif
     return 0;
 }
 

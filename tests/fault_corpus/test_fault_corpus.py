@@ -463,6 +463,22 @@ def test_a_nan_output_stops_the_run_naming_the_plant(tmp_path, fault_corpus, con
     assert_incomplete(out, str(exc), last=FAULT_TIME)
 
 
+def test_a_nan_output_in_initialization_mode_stops_the_run_before_the_first_row(tmp_path, fault_corpus,
+                                                                               controller):
+    from cosim.errors import NonFiniteOutput
+    from cosim.master.system import System
+
+    out = tmp_path / "nan0.csv"
+    with System.load(LOOP, replace={"Controller": controller, "Plant": fault_corpus["NaNOutput"]}) as system:
+        with pytest.raises(NonFiniteOutput) as info:
+            system.run(1.25, inputs={"position_ref": 0.005}, out=out,
+                       start_values={"Plant": {"fault_time": 0.0}})
+    assert (info.value.unit, info.value.variable, info.value.time) == ("Plant", "current", 0.0)
+    assert out.read_text(encoding="utf-8").splitlines() == ["time,position,u"]
+    side = json.loads(sidecar_path(out).read_text(encoding="utf-8"))
+    assert side["status"] == "incomplete" and side["error"] == str(info.value)
+
+
 def test_the_finiteness_check_looks_at_each_value_only_when_the_sum_is_not_finite():
     from ctypes import c_double
     from types import SimpleNamespace
