@@ -27,7 +27,8 @@ FMU status fmi2Error: `SimulationError`) leaves the child alive for the next cal
 
 The child is forked when this process has one thread (fast: it inherits the imported modules),
 else started by multiprocessing's forkserver (a worker of a Dask cluster has threads), or spawned
-where there is no fork (Windows); each call takes this process's working folder, environment and
+where there is no fork (Windows) or the forkserver cannot start (its AF_UNIX socket under a TMPDIR
+longer than about 75 characters); each call takes this process's working folder, environment and
 import path with it. On Linux the child dies with its parent (PR_SET_PDEATHSIG).
 """
 
@@ -196,14 +197,33 @@ def _pickles(value: object) -> bool:
     return True
 
 
+_FORKSERVER_FAILED: list[bool] = []  # the forkserver could not start in this process: spawn instead
+
+
 def _context():
-    """fork when this process has one thread, else forkserver, else spawn (module docstring)."""
+    """fork when this process has one thread, else forkserver (unless it failed here), else spawn
+    (module docstring)."""
     methods = multiprocessing.get_all_start_methods()
     if "fork" in methods and threading.active_count() == 1:
         return multiprocessing.get_context("fork")
-    if "forkserver" in methods:
+    if "forkserver" in methods and not _FORKSERVER_FAILED:
         return multiprocessing.get_context("forkserver")
     return multiprocessing.get_context("spawn")
+
+
+def _launch(context, workdir: Path, progress_path: Path):
+    """A started child of `context` and the parent's end of its pipe."""
+    parent_end, child_end = context.Pipe()
+    process = context.Process(target=_child, args=(child_end, str(workdir), str(progress_path)),
+                              name="cosim-supervised", daemon=True)
+    try:
+        process.start()
+    except BaseException:
+        parent_end.close()
+        raise
+    finally:
+        child_end.close()
+    return process, parent_end
 
 
 # -- the parent -----------------------------------------------------------------------------------------
@@ -226,12 +246,14 @@ class Supervisor:
         progress_path = self._workdir / "progress"
         progress.Progress(progress_path).close()  # the file exists before the child writes it
         context = _context()
-        parent_end, child_end = context.Pipe()
-        process = context.Process(target=_child, args=(child_end, str(self._workdir), str(progress_path)),
-                                  name="cosim-supervised", daemon=True)
-        process.start()
-        child_end.close()
-        self._process, self._conn = process, parent_end
+        try:
+            self._process, self._conn = _launch(context, self._workdir, progress_path)
+        except OSError:  # a forkserver that cannot start (AF_UNIX path too long under a long TMPDIR)
+            if context.get_start_method() != "forkserver":
+                raise
+            _FORKSERVER_FAILED.append(True)
+            self._process, self._conn = _launch(multiprocessing.get_context("spawn"), self._workdir,
+                                                progress_path)
         self.started += 1
 
     def _stop(self, kill: bool) -> None:

@@ -157,13 +157,21 @@ THREADED = textwrap.dedent("""
 """)
 
 
-def test_a_process_with_threads_gets_a_forkserver_child_with_its_folder_and_environment(tmp_path):
+@pytest.mark.parametrize("tmpdir_length", [0, 100])
+def test_a_process_with_threads_gets_a_forkserver_child_with_its_folder_and_environment(tmp_path,
+                                                                                        tmpdir_length):
     """A Dask worker has threads, so its child is not forked: each call still runs in the caller's
-    working folder and environment, and a crash is the same one line."""
+    working folder and environment, and a crash is the same one line. Under a TMPDIR of 100
+    characters the forkserver cannot bind its socket (AF_UNIX paths: 108 bytes): the child is spawned."""
     script = tmp_path / "threaded.py"
     script.write_text(THREADED.format(tests=str(Path(__file__).resolve().parents[1]), cwd=str(tmp_path)))
+    env = dict(os.environ)
+    if tmpdir_length:
+        long = tmp_path / ("t" * max(1, tmpdir_length - len(str(tmp_path)) - 1))
+        long.mkdir()
+        env["TMPDIR"] = str(long)
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
-                          check=False)
+                          check=False, env=env)
     assert done.returncode == 0, done.stderr
     crash = "unit 'Plant': fmi2DoStep at t = 0.25 s: the process crashed (SIGABRT)"
     assert done.stdout.splitlines() == [f"{tmp_path} here", crash, "5 2"]

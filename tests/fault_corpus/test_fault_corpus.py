@@ -576,12 +576,9 @@ def test_a_dask_sweep_gives_error_rows_for_a_failing_plant(tmp_path, plant_folde
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="a worker's supervised children do not start under a TMPDIR of "
-                   "more than about 75 characters: OSError: AF_UNIX path too long (multiprocessing's "
-                   "forkserver socket TMPDIR/pymp-*/listener-*, at most 107 bytes)")
 def test_a_dask_sweep_under_a_long_tmpdir(tmp_path, plant_folders):
     """The same under a TMPDIR of 100 characters (a CI workspace's): the supervised children of a worker
-    must still start."""
+    still start (spawned: the forkserver's AF_UNIX socket path would be too long)."""
     tmp = tmp_path / ("t" * max(1, 100 - len(str(tmp_path)) - 1))
     tmp.mkdir()
     done, rows = sweep(tmp_path, plant_folders, "Segfault", "--workers", "1", tmp=tmp)
