@@ -42,3 +42,594 @@
  * (needs cfmu to tell which parameters were set), and the seeded sensor noise (numpy's PCG64 and its
  * ziggurat standard_normal, to be reproduced bit for bit).
  */
+#include <math.h>
+#include <string.h>
+
+#include "cfmu.h"
+
+#define N_KNOTS VA_CURRENT_N
+enum { DEFAULT = 0, PAPER = 1, FULL = 2, FILTERED = 3, N_VARIANTS = 4 };
+enum { K0, K1, K2, K3, OMEGA_N, XI, TRACKING, N_GAINS }; /* GAIN_UNITS' order, as VARIANT_GAINS */
+
+typedef struct { /* the controller's plant model (model.py), from the model_* parameters */
+    double mass;              /* m_bar [kg] (6a) */
+    double thrust;            /* (2 pi/h) Kt [N/A] */
+    double emf;               /* (2 pi/h) Kv [V s/m] */
+    double inductance;        /* La [H] */
+    double c0, c1, c2, c3, x0; /* spring polynomial (Fig. 4), SI, contact point [m] */
+    double coulomb;           /* Fc at zero load [N] (36), (6b) */
+    double load_slope;        /* [N/m] (37) */
+    double viscous;           /* [N s/m] (38) */
+} Model;
+
+typedef struct { double a00, a01, a10, a11, y, v; } Shaping; /* (34): transition, state (y [m], y' [m/s]) */
+
+typedef struct {
+    double ad[16];                  /* p^4/(s+p)^4 transition, row major */
+    double threshold;               /* jump threshold [m per sample] */
+    double r, w[4], s1, s2;         /* r_(k-1) [m], deviation w = z - J, S', S'' */
+} Setpoint;
+
+typedef struct { /* the measurement chain (adc.py) */
+    double low[2], lsb[2], top[2]; /* position [m], current [A] */
+    int enabled;
+} Adc;
+
+typedef struct { /* everything that determines the next samples, plus setup's derived data */
+    Model model;
+    Adc adc;
+    int variant, full, substeps;
+    double gains[N_GAINS];
+    double ts;                /* sample time [s] */
+    double k[4][2];           /* observer gain */
+    double x[4];              /* observer state x1 [m], x2 [m/s], x3 [A], d [N] */
+    Setpoint setpoint;
+    Shaping reference_filter, position_filter;
+    double integral;          /* chi [m s] */
+    double unsaturated;       /* u before saturation [1] */
+    double speed;             /* x2 the law used at the last sample [m/s] */
+    double duty;              /* the duty held since the last sample [1] */
+} Controller;
+
+struct CfmuModel {
+    Controller ctl;
+    double start_time; /* t0 of the sample grid [s] */
+    int sample_due;    /* the current time is a sample instant whose sample is not committed yet */
+};
+CFMU_MODEL_SIZE
+
+/* -- the measurement chain (adc.py) ------------------------------------------------------------ */
+static double adc_quantize(const Adc *a, int channel, double x)
+{
+    double count;
+    if (!a->enabled) return x;
+    count = nearbyint((x - a->low[channel]) / a->lsb[channel]); /* half to even, as Python's round */
+    return a->low[channel] + a->lsb[channel] * (count < 0.0 ? 0.0 : count > a->top[channel] ? a->top[channel] : count);
+}
+
+/* -- the controller's plant model (model.py, eq. 7-10) ---------------------------------------- */
+/* va(i) [V] and dva/di [V/A]: cubic Hermite between the knots, linear outside (voltage_map.py) */
+static double va(double i, double *dva)
+{
+    const double *x = VA_CURRENT, *v = VA_VOLTAGE, *s = VA_SLOPE;
+    int lo = 0, hi = N_KNOTS, k;
+    double h, t, m0, m1, c2, c3;
+    while (lo < hi) { /* k = bisect_right(x, i) - 1 */
+        int mid = (lo + hi) / 2;
+        if (i < x[mid]) hi = mid; else lo = mid + 1;
+    }
+    k = lo - 1;
+    if (k < 0) { *dva = s[0]; return v[0] + s[0] * (i - x[0]); }
+    if (k >= N_KNOTS - 1) { *dva = s[N_KNOTS - 1]; return v[N_KNOTS - 1] + s[N_KNOTS - 1] * (i - x[N_KNOTS - 1]); }
+    h = x[k + 1] - x[k];
+    m0 = s[k] * h;
+    m1 = s[k + 1] * h;
+    c2 = 3.0 * (v[k + 1] - v[k]) - 2.0 * m0 - m1;
+    c3 = 2.0 * (v[k] - v[k + 1]) + m0 + m1;
+    t = (i - x[k]) / h;
+    *dva = (m0 + t * (2.0 * c2 + t * (3.0 * c3))) / h;
+    return v[k] + t * (m0 + t * (c2 + t * c3));
+}
+
+static double spring_force(const Model *m, double x) /* Fs(x1) [N] (Fig. 4) */
+{
+    return x < m->x0 ? 0.0 : ((m->c3 * x + m->c2) * x + m->c1) * x + m->c0;
+}
+
+static double spring_stiffness(const Model *m, double x) /* dFs/dx1 [N/m] (35) */
+{
+    return x < m->x0 ? 0.0 : (3.0 * m->c3 * x + 2.0 * m->c2) * x + m->c1;
+}
+
+static double friction_level(const Model *m, double x1) /* Fc(x1) [N] (36)-(37) */
+{
+    return x1 > m->x0 ? m->coulomb + m->load_slope * (x1 - m->x0) : m->coulomb;
+}
+
+static double model_gain(const Model *m, double vbat) /* B = b2 b3 [m/s^3] (8) */
+{
+    return m->thrust / m->mass * vbat / m->inductance;
+}
+
+static double model_a1(const Model *m, double x1, double x2) /* A1 = da2/dx1 [1/s^2] (35), (37) */
+{
+    const double dff = x1 > m->x0 ? m->load_slope * (x2 >= 0.0 ? 1.0 : -1.0) : 0.0;
+    return -(spring_stiffness(m, x1) + dff) / m->mass;
+}
+
+static double model_a2(const Model *m) { return -m->viscous / m->mass; } /* A2 = da2/dx2 [1/s] (38) */
+
+static double model_steady(const Model *m, double x2, double x3, double vbat) /* fs [1] (10) */
+{
+    double dva;
+    const double a3 = -m->emf / m->inductance;
+    return (-a3 * x2 * m->inductance + va(x3, &dva)) / vbat;
+}
+
+static double model_acceleration(const Model *m, double x1, double x2, double x3, double d) /* x2' (5b) */
+{
+    const double ff = x2 > 0.0 ? friction_level(m, x1) + m->viscous * x2
+                    : x2 < 0.0 ? -friction_level(m, x1) + m->viscous * x2 : 0.0;
+    return (m->thrust * x3 - spring_force(m, x1) - ff - d) / m->mass;
+}
+
+/* -- the law (law.py, eq. 31-33, 39-40) ------------------------------------------------------- */
+/* u [1] before saturation from the state x (x1, x2, x3), reference (y*, y*', y*'', y*'''), errors
+ * (e1, e1', e1''), chi [m s] and vbat [V]: fs + ff + fP e1 + fI chi + fD e1' + fDD e1'' (31)-(32) */
+static double law_terms(const Controller *c, const double x[3], const double ref[4], const double e[3],
+                        double chi, double vbat)
+{
+    const Model *m = &c->model;
+    const double *g = c->gains;
+    const double a1 = model_a1(m, x[0], x[1]), a2 = model_a2(m), b = model_gain(m, vbat);
+    const double fp = -(g[K0] + g[K1] * g[K3]) / b, fi = -g[K0] * g[K3] / b;          /* (33) */
+    const double fd = -(g[K1] - a1 + g[K2] * g[K3]) / b, fdd = -(g[K2] - a2 - g[K3]) / b;
+    double ff = (-a1 * ref[1] - a2 * ref[2]) / b;                                     /* (39) */
+    if (c->full) ff += ref[3] / b;                                                    /* (14) */
+    return model_steady(m, x[1], x[2], vbat) + ff + fp * e[0] + fi * chi + fd * e[1]
+           + (c->full ? fdd * e[2] : 0.0);
+}
+
+/* anti-windup: chi' = e1 + (sat(u) - u) / (fI Tt), forward Euler */
+static double back_calculation(const Controller *c, double error, double u, double applied, double vbat)
+{
+    const double fi = -c->gains[K0] * c->gains[K3] / model_gain(&c->model, vbat);
+    return c->integral + c->ts * (error + (applied - u) / (fi * c->gains[TRACKING]));
+}
+
+/* -- the filters (shaping.py (34), setpoint.py) ---------------------------------------------- */
+static void shaping_update(Shaping *f, double wn, double xi, double r, double out[4])
+{
+    const double w2 = wn * wn, c1 = 2.0 * xi * wn, y = f->y, v = f->v, e = y - r;
+    const double acc = -w2 * e - c1 * v, jerk = -w2 * v - c1 * acc;   /* (34), r_k applied and held */
+    double e_next = f->a00 * e + f->a01 * v, v_next = f->a10 * e + f->a11 * v;
+    if (-TINY < e_next && e_next < TINY && -TINY < v_next && v_next < TINY) e_next = v_next = 0.0;
+    f->y = r + e_next;
+    f->v = v_next;
+    out[0] = y; out[1] = v; out[2] = acc; out[3] = jerk;
+}
+
+static void setpoint_update(Setpoint *s, double ts, double r, double out[4])
+{
+    const double d = r - s->r;
+    double w0 = s->w[0], w1 = s->w[1], w2 = s->w[2], w3 = s->w[3], s1, s2, s3;
+    s->r = r;
+    if (d > s->threshold || d < -s->threshold) {
+        w0 -= d; /* jump: J += d */
+        s1 = 0.0;
+    } else {
+        s1 = d / ts; /* smooth: S += d, backward difference */
+    }
+    s2 = (s1 - s->s1) / ts;
+    s3 = (s2 - s->s2) / ts;
+    s->s1 = s1;
+    s->s2 = s2;
+    if (w0 != 0.0 || w1 != 0.0 || w2 != 0.0 || w3 != 0.0) {
+        const double *a = s->ad;
+        double n[4];
+        for (int i = 0; i < 4; i++) n[i] = a[4 * i] * w0 + a[4 * i + 1] * w1 + a[4 * i + 2] * w2 + a[4 * i + 3] * w3;
+        if (-TINY < n[0] && n[0] < TINY && -TINY < n[3] && n[3] < TINY && -TINY < n[1] && n[1] < TINY
+            && -TINY < n[2] && n[2] < TINY)
+            n[0] = n[1] = n[2] = n[3] = 0.0;
+        memcpy(s->w, n, sizeof n);
+    }
+    out[0] = r + w0; out[1] = w1 + s1; out[2] = w2 + s2; out[3] = w3 + s3;
+}
+
+/* -- the observer (observer.py) -------------------------------------------------------------- */
+static void observer_correct(Controller *c, double position, double current)
+{
+    const double ip = position - c->x[0], ic = current - c->x[2];
+    for (int i = 0; i < 4; i++) c->x[i] = c->x[i] + c->k[i][0] * ip + c->k[i][1] * ic;
+}
+
+static void observer_predict(Controller *c, double duty, double vbat)
+{
+    const Model *m = &c->model;
+    double x1 = c->x[0], x2 = c->x[1], x3 = c->x[2];
+    const double d = c->x[3], dt = c->ts / c->substeps, drive = vbat * duty;
+    for (int s = 0; s < c->substeps; s++) {
+        double dv, v = va(x3, &dv), x2_next;
+        const double x3_next = x3 + dt * (drive - m->emf * x2 - v) / (m->inductance + dt * dv); /* (5c) */
+        const double fs = x1 < m->x0 ? 0.0 : ((m->c3 * x1 + m->c2) * x1 + m->c1) * x1 + m->c0;
+        const double force = m->thrust * x3 - fs - d;                    /* (5b) without friction */
+        const double level = friction_level(m, x1);                      /* (36)-(37) */
+        if (x2 == 0.0) {
+            x2_next = fabs(force) <= level ? 0.0 : dt * (force - copysign(level, force)) / m->mass;
+        } else {
+            const double direction = x2 > 0.0 ? 1.0 : -1.0;
+            x2_next = x2 + dt * (force - direction * level - m->viscous * x2) / m->mass;
+            if (x2_next * direction < 0.0) x2_next = 0.0;                /* stops at zero speed */
+        }
+        x1 += 0.5 * dt * (x2 + x2_next);
+        x2 = x2_next;
+        x3 = x3_next;
+    }
+    c->x[0] = x1; c->x[1] = x2; c->x[2] = x3;
+}
+
+/* -- small dense linear algebra for setup ---------------------------------------------------- */
+static void matmul(int n, const double *a, const double *b, double *out) /* out = a b, n x n */
+{
+    double t[16];
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            double s = 0.0;
+            for (int k = 0; k < n; k++) s += a[i * n + k] * b[k * n + j];
+            t[i * n + j] = s;
+        }
+    memcpy(out, t, sizeof(double) * n * n);
+}
+
+/* exp(a) (n <= 4): scaling to a 1-norm <= 1/2, Taylor series to convergence, squaring */
+static void expm(int n, const double *a, double *out)
+{
+    double norm = 0.0, scaled[16], term[16];
+    int squarings = 0;
+    for (int j = 0; j < n; j++) {
+        double col = 0.0;
+        for (int i = 0; i < n; i++) col += fabs(a[i * n + j]);
+        if (col > norm) norm = col;
+    }
+    while (norm > 0.5) { norm *= 0.5; squarings++; }
+    for (int i = 0; i < n * n; i++) scaled[i] = ldexp(a[i], -squarings);
+    for (int i = 0; i < n * n; i++) out[i] = term[i] = (i % (n + 1) == 0) ? 1.0 : 0.0;
+    for (int k = 1; k <= 30; k++) {
+        matmul(n, term, scaled, term);
+        for (int i = 0; i < n * n; i++) { term[i] /= k; out[i] += term[i]; }
+    }
+    for (int s = 0; s < squarings; s++) matmul(n, out, out, out);
+}
+
+/* zoh.companion_zoh: Ad of the chain with characteristic polynomial rate^n q(s/rate), q monic with
+ * coefficients c_0..c_(n-1), computed in the scaled state and unscaled: Ad_ij = Ad_scaled_ij rate^(i-j) */
+static void companion_zoh(int n, const double *coefficients, double rate, double ts, double *ad)
+{
+    double a[16] = {0.0};
+    for (int i = 0; i + 1 < n; i++) a[i * n + i + 1] = rate * ts;
+    for (int j = 0; j < n; j++) a[(n - 1) * n + j] = rate * ts * -coefficients[j];
+    expm(n, a, ad);
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) ad[i * n + j] *= pow(rate, i - j);
+}
+
+/* observer.observer_gain: K (4x2) of the linear model at linearization_position, from the discrete
+ * Riccati equation of the prior covariance, P = Ad P Ad' - Ad P C' (C P C' + R)^-1 C P Ad' + Q,
+ * iterated to its fixed point (C picks x1 and x3). Returns 0, or 1 after cfmu_error. */
+static int observer_gain(CfmuInstance *inst, Controller *c, const double r_diag[2])
+{
+    const Model *m = &c->model;
+    const double *v = inst->v, ts = c->ts;
+    const double x_lin = v[VR_observer_linearization_position];
+    const double current = spring_force(m, x_lin) / m->thrust;
+    double dva, a[16] = {0.0}, ad[16], q[16], p[16], force[4], volt[4];
+    va(current, &dva);
+    a[1] = 1.0;
+    a[4] = -spring_stiffness(m, x_lin) / m->mass; a[5] = -m->viscous / m->mass;
+    a[6] = m->thrust / m->mass; a[7] = -1.0 / m->mass;
+    a[9] = -m->emf / m->inductance; a[10] = -dva / m->inductance;
+    for (int i = 0; i < 16; i++) a[i] *= ts;
+    expm(4, a, ad);
+    force[0] = ts * ts / (2.0 * m->mass) * v[VR_observer_force_noise];
+    force[1] = ts / m->mass * v[VR_observer_force_noise];
+    force[2] = force[3] = 0.0;
+    volt[0] = volt[1] = volt[3] = 0.0;
+    volt[2] = ts / m->inductance * v[VR_observer_voltage_noise];
+    for (int i = 0; i < 4; i++)
+        for (int j = 0; j < 4; j++) q[i * 4 + j] = force[i] * force[j] + volt[i] * volt[j];
+    q[15] += v[VR_observer_disturbance_noise] * v[VR_observer_disturbance_noise];
+    if (!(r_diag[0] > 0.0 && r_diag[1] > 0.0)) {
+        cfmu_error(inst, "observer: measurement noise must be > 0 (sensor noise or ADC quantization)");
+        return 1;
+    }
+    memcpy(p, q, sizeof p);
+    for (int it = 0; it < 1000000; it++) {
+        /* S = C P C' + R (2x2), G = Ad P C' (4x2), P_next = Ad P Ad' - G S^-1 G' + Q */
+        double s00 = p[0] + r_diag[0], s01 = p[2], s10 = p[8], s11 = p[10] + r_diag[1], det, g[4][2], apa[16];
+        double next[16], change = 0.0, size = 0.0, pt[16];
+        for (int i = 0; i < 4; i++) {
+            g[i][0] = g[i][1] = 0.0;
+            for (int k = 0; k < 4; k++) { g[i][0] += ad[i * 4 + k] * p[k * 4 + 0]; g[i][1] += ad[i * 4 + k] * p[k * 4 + 2]; }
+        }
+        det = s00 * s11 - s01 * s10;
+        matmul(4, ad, p, apa);
+        for (int i = 0; i < 4; i++)
+            for (int j = 0; j < 4; j++) pt[i * 4 + j] = ad[j * 4 + i];
+        matmul(4, apa, pt, apa);
+        for (int i = 0; i < 4; i++)
+            for (int j = 0; j < 4; j++) {
+                const double h0 = (s11 * g[j][0] - s01 * g[j][1]) / det, h1 = (-s10 * g[j][0] + s00 * g[j][1]) / det;
+                next[i * 4 + j] = apa[i * 4 + j] - (g[i][0] * h0 + g[i][1] * h1) + q[i * 4 + j];
+            }
+        for (int i = 0; i < 4; i++)
+            for (int j = i + 1; j < 4; j++) /* keep it symmetric */
+                next[i * 4 + j] = next[j * 4 + i] = 0.5 * (next[i * 4 + j] + next[j * 4 + i]);
+        for (int i = 0; i < 16; i++) {
+            if (fabs(next[i] - p[i]) > change) change = fabs(next[i] - p[i]);
+            if (fabs(next[i]) > size) size = fabs(next[i]);
+        }
+        memcpy(p, next, sizeof p);
+        if (!isfinite(change)) break;
+        if (change <= 1e-15 * size) {
+            /* K = P C' (C P C' + R)^-1 */
+            const double t00 = p[0] + r_diag[0], t01 = p[2], t10 = p[8], t11 = p[10] + r_diag[1];
+            const double dt = t00 * t11 - t01 * t10;
+            double mcl[16], norm = 0.0;
+            for (int i = 0; i < 4; i++) {
+                c->k[i][0] = (p[i * 4 + 0] * t11 - p[i * 4 + 2] * t10) / dt;
+                c->k[i][1] = (-p[i * 4 + 0] * t01 + p[i * 4 + 2] * t00) / dt;
+            }
+            /* the estimation error map Ad (I - K C) must be stable: its 2^40-th power vanishes */
+            for (int i = 0; i < 4; i++)
+                for (int j = 0; j < 4; j++) {
+                    double ikc = (i == j ? 1.0 : 0.0) - (j == 0 ? c->k[i][0] : j == 2 ? c->k[i][1] : 0.0);
+                    pt[i * 4 + j] = ikc;
+                }
+            matmul(4, ad, pt, mcl);
+            for (int s = 0; s < 40; s++) matmul(4, mcl, mcl, mcl);
+            for (int i = 0; i < 16; i++) norm += fabs(mcl[i]);
+            if (!(norm < 1e-3)) {
+                cfmu_error(inst, "observer: gain does not stabilize the estimation error");
+                return 1;
+            }
+            return 0;
+        }
+    }
+    cfmu_error(inst, "observer: no Kalman gain (Riccati iteration did not converge)");
+    return 1;
+}
+
+/* -- setup: parameters -> the controller at rest ---------------------------------------------- */
+static double poly(const Model *m, double x) { return ((m->c3 * x + m->c2) * x + m->c1) * x + m->c0; }
+
+/* The spring contact point (spring.SpringLoad.from_coefficients): the smallest root in
+ * [0, SPRING_X0_MAX] where the polynomial rises through zero; the shipped coefficients' x0 is the
+ * constant SPRING_X0 (numpy's), others are solved by bisection between the turning points (as
+ * ClutchActuatorC). */
+static int contact_point(CfmuInstance *inst, Model *m)
+{
+    double cuts[4] = {0.0, SPRING_X0_MAX, SPRING_X0_MAX, SPRING_X0_MAX};
+    int n = 1;
+    if (m->c0 == CFMU_VARIABLES[VR_model_spring_c0].start && m->c1 == CFMU_VARIABLES[VR_model_spring_c1].start &&
+        m->c2 == CFMU_VARIABLES[VR_model_spring_c2].start && m->c3 == CFMU_VARIABLES[VR_model_spring_c3].start) {
+        m->x0 = SPRING_X0;
+        return 0;
+    }
+    {
+        double a = 3.0 * m->c3, b = 2.0 * m->c2, cc = m->c1, r[2];
+        int nr = 0;
+        if (a != 0.0) {
+            double disc = b * b - 4.0 * a * cc;
+            if (disc > 0.0) {
+                double q = -0.5 * (b + (b >= 0.0 ? sqrt(disc) : -sqrt(disc)));
+                r[0] = q / a;
+                r[1] = q != 0.0 ? cc / q : r[0];
+                nr = 2;
+                if (r[0] > r[1]) { double s = r[0]; r[0] = r[1]; r[1] = s; }
+            }
+        } else if (b != 0.0) {
+            r[0] = -cc / b;
+            nr = 1;
+        }
+        for (int k = 0; k < nr; k++)
+            if (r[k] > cuts[n - 1] && r[k] < SPRING_X0_MAX) cuts[n++] = r[k];
+        cuts[n++] = SPRING_X0_MAX;
+    }
+    for (int k = 0; k + 1 < n; k++) {
+        double lo = cuts[k], hi = cuts[k + 1];
+        if (!(poly(m, lo) <= 0.0 && poly(m, hi) > 0.0)) continue;
+        for (;;) {
+            double mid = 0.5 * (lo + hi);
+            if (mid <= lo || mid >= hi) break;
+            if (poly(m, mid) <= 0.0) lo = mid; else hi = mid;
+        }
+        m->x0 = poly(m, lo) == 0.0 ? lo : hi;
+        return 0;
+    }
+    cfmu_error(inst, "%s: spring polynomial has no contact point (rising root) within 0..20 mm", inst->name);
+    return 1;
+}
+
+static int positive(CfmuInstance *inst, int vr, const char *unit)
+{
+    if (inst->v[vr] > 0.0) return 1;
+    cfmu_error(inst, "%s must be > 0 %s, got %g", CFMU_VARIABLES[vr].name, unit, inst->v[vr]);
+    return 0;
+}
+
+/* The law's gains: a gain at the default variant's value (its start) takes the selected variant's
+ * value from controller.toml (VARIANT_GAINS); the Python FMU follows the variant for the gains the
+ * host did not set, so the two differ only for a gain set explicitly to the default's value.
+ * Then the Routh conditions (21) and k3 > 1/2 (settings.check_law_gains). */
+static int law_gains(CfmuInstance *inst, Controller *c)
+{
+    static const char *const names[N_VARIANTS] = {"default", "paper", "full", "filtered"};
+    const double *v = inst->v;
+    const double *g = c->gains;
+    for (int i = 0; i < N_GAINS; i++) {
+        const int vr = VR_k0 + i;
+        c->gains[i] = v[vr] == CFMU_VARIABLES[vr].start ? VARIANT_GAINS[c->variant * N_GAINS + i] : v[vr];
+    }
+    if (!(g[K0] < 0.0)) { cfmu_error(inst, "variant '%s': k0 must be < 0 (Routh, eq. 21), got %g", names[c->variant], g[K0]); return 1; }
+    if (!(g[K2] < 0.0)) { cfmu_error(inst, "variant '%s': k2 must be < 0 (Routh, eq. 21), got %g", names[c->variant], g[K2]); return 1; }
+    if (!(g[K0] + g[K1] * g[K2] > 0.0)) {
+        cfmu_error(inst, "variant '%s': k0 + k1*k2 must be > 0 (Routh, eq. 21), got %g", names[c->variant], g[K0] + g[K1] * g[K2]);
+        return 1;
+    }
+    if (!(g[K3] > 0.5)) {
+        cfmu_error(inst, "variant '%s': k3 must be > 0.5 (robustness, k3 > gamma + 1/2), got %g", names[c->variant], g[K3]);
+        return 1;
+    }
+    for (int i = OMEGA_N; i <= TRACKING; i++)
+        if (!(g[i] > 0.0)) { cfmu_error(inst, "variant '%s': %s must be > 0, got %g", names[c->variant], CFMU_VARIABLES[VR_k0 + i].name, g[i]); return 1; }
+    return 0;
+}
+
+static int setup_controller(CfmuInstance *inst, Controller *c)
+{
+    const double *v = inst->v;
+    Model *m = &c->model;
+    const double lead = 2.0 * M_PI / v[VR_model_screw_lead];
+    double r_diag[2];
+    memset(c, 0, sizeof *c);
+    for (int i = 0; i < (int)POSITIVE_VR_N; i++)
+        if (!positive(inst, (int)POSITIVE_VR[i], "(model parameter)")) return 1;
+    if (!positive(inst, VR_sample_time, "s")) return 1;
+    c->ts = v[VR_sample_time];
+    c->variant = (int)v[VR_variant];
+    c->full = c->variant == DEFAULT || c->variant == FULL;
+    c->substeps = (int)v[VR_observer_substeps];
+    m->thrust = lead * v[VR_model_torque_constant];
+    m->emf = lead * v[VR_model_back_emf_constant];
+    m->mass = v[VR_model_mass] + lead * lead * v[VR_model_rotor_inertia];
+    m->inductance = v[VR_model_inductance];
+    m->c0 = v[VR_model_spring_c0]; m->c1 = v[VR_model_spring_c1];
+    m->c2 = v[VR_model_spring_c2]; m->c3 = v[VR_model_spring_c3];
+    if (contact_point(inst, m)) return 1;
+    m->coulomb = v[VR_model_coulomb_friction] + lead * v[VR_model_motor_friction_torque];
+    m->load_slope = v[VR_model_load_friction_slope];
+    m->viscous = v[VR_model_viscous_friction];
+    if (!(v[VR_adc_position_max] > v[VR_adc_position_min] && v[VR_adc_current_max] > v[VR_adc_current_min])) {
+        cfmu_error(inst, "ADC ranges must have max > min");
+        return 1;
+    }
+    c->adc.enabled = v[VR_adc_enabled] != 0.0;
+    c->adc.low[0] = v[VR_adc_position_min];
+    c->adc.lsb[0] = ldexp(v[VR_adc_position_max] - v[VR_adc_position_min], -(int)v[VR_adc_position_bits]);
+    c->adc.top[0] = ldexp(1.0, (int)v[VR_adc_position_bits]) - 1.0;
+    c->adc.low[1] = v[VR_adc_current_min];
+    c->adc.lsb[1] = ldexp(v[VR_adc_current_max] - v[VR_adc_current_min], -(int)v[VR_adc_current_bits]);
+    c->adc.top[1] = ldexp(1.0, (int)v[VR_adc_current_bits]) - 1.0;
+    if (v[VR_sensor_noise] != 0.0 && (v[VR_sensor_position_noise] > 0.0 || v[VR_sensor_current_noise] > 0.0)) {
+        cfmu_error(inst, "sensor_noise is not implemented in TripleStepControllerC yet");
+        return 1;
+    }
+    if (law_gains(inst, c)) return 1;
+    if (c->variant == DEFAULT) {
+        static const double fourfold[4] = {1.0, 4.0, 6.0, 4.0}; /* (sigma + 1)^4 */
+        for (int i = 0; i < 2; i++) { /* measurement noise: the sensor's plus the ADC's lsb^2/12 */
+            const double sensor = i == 0 ? v[VR_sensor_position_noise] : v[VR_sensor_current_noise];
+            r_diag[i] = sensor * sensor + (c->adc.enabled ? c->adc.lsb[i] * c->adc.lsb[i] / 12.0 : 0.0);
+        }
+        if (observer_gain(inst, c, r_diag)) return 1;
+        if (!positive(inst, VR_setpoint_pole, "rad/s")) return 1;
+        if (!(v[VR_jump_threshold] >= 0.0)) { cfmu_error(inst, "jump_threshold must be >= 0 m"); return 1; }
+        companion_zoh(4, fourfold, v[VR_setpoint_pole], c->ts, c->setpoint.ad);
+        c->setpoint.threshold = v[VR_jump_threshold];
+    } else {
+        const double quadratic[2] = {1.0, 2.0 * c->gains[XI]}; /* sigma^2 + 2 xi sigma + 1 */
+        double ad[4];
+        companion_zoh(2, quadratic, c->gains[OMEGA_N], c->ts, ad);
+        c->reference_filter.a00 = c->position_filter.a00 = ad[0];
+        c->reference_filter.a01 = c->position_filter.a01 = ad[1];
+        c->reference_filter.a10 = c->position_filter.a10 = ad[2];
+        c->reference_filter.a11 = c->position_filter.a11 = ad[3];
+    }
+    { /* at rest on the measured position and current (triple_step.reset) */
+        const double z_pos = adc_quantize(&c->adc, 0, v[VR_position]), z_cur = adc_quantize(&c->adc, 1, v[VR_current]);
+        if (c->variant == DEFAULT) {
+            c->x[0] = z_pos; c->x[1] = 0.0; c->x[2] = z_cur; c->x[3] = 0.0;
+            c->setpoint.r = v[VR_position_ref];
+        } else {
+            c->reference_filter.y = v[VR_position_ref];
+            c->position_filter.y = z_pos;
+        }
+    }
+    return 0;
+}
+
+/* One sample (triple_step.sample) with the inputs now: returns the applied duty [1]. */
+static double sample(const CfmuInstance *inst, Controller *c)
+{
+    const double *v = inst->v, vbat = v[VR_battery_voltage];
+    const double z_pos = adc_quantize(&c->adc, 0, v[VR_position]), z_cur = adc_quantize(&c->adc, 1, v[VR_current]);
+    double ref[4], x[3], e[3], u, applied;
+    if (c->variant == DEFAULT) {
+        observer_correct(c, z_pos, z_cur);
+        setpoint_update(&c->setpoint, c->ts, v[VR_position_ref], ref);
+        e[0] = ref[0] - c->x[0];
+        e[1] = ref[1] - c->x[1];
+        e[2] = ref[2] - model_acceleration(&c->model, c->x[0], c->x[1], c->x[2], c->x[3]);
+        x[0] = c->x[0]; x[1] = c->x[1]; x[2] = c->x[2];
+    } else {
+        double y[4];
+        shaping_update(&c->reference_filter, c->gains[OMEGA_N], c->gains[XI], v[VR_position_ref], ref);
+        shaping_update(&c->position_filter, c->gains[OMEGA_N], c->gains[XI], z_pos, y);
+        e[0] = ref[0] - y[0]; e[1] = ref[1] - y[1]; e[2] = ref[2] - y[2];
+        x[0] = y[0]; x[1] = y[1]; x[2] = z_cur;
+    }
+    u = law_terms(c, x, ref, e, c->integral, vbat);
+    applied = u < -1.0 ? -1.0 : u > 1.0 ? 1.0 : u;
+    c->integral = back_calculation(c, e[0], u, applied, vbat);
+    if (c->variant == DEFAULT) observer_predict(c, applied, vbat);
+    c->unsaturated = u;
+    c->speed = x[1];
+    c->duty = applied;
+    return applied;
+}
+
+static void set_outputs(CfmuInstance *inst, const Controller *c)
+{
+    inst->v[VR_u] = c->duty;
+    inst->v[VR_velocity_estimate] = c->variant == DEFAULT ? c->x[1] : c->speed;
+    inst->v[VR_force_estimate] = c->variant == DEFAULT ? c->x[3] : 0.0;
+}
+
+int cfmu_model_outputs(CfmuInstance *inst)
+{
+    if (inst->m->sample_due) { /* the pending sample, on a copy: outputs never change the state */
+        Controller pending = inst->m->ctl;
+        sample(inst, &pending);
+        set_outputs(inst, &pending);
+    } else {
+        set_outputs(inst, &inst->m->ctl);
+    }
+    return 0;
+}
+
+int cfmu_model_setup(CfmuInstance *inst)
+{
+    if (setup_controller(inst, &inst->m->ctl)) return 1;
+    inst->m->start_time = inst->time;
+    inst->m->sample_due = 1; /* the start time is a sample instant */
+    return cfmu_model_outputs(inst);
+}
+
+int cfmu_model_step(CfmuInstance *inst, double t, double h)
+{
+    CfmuModel *m = inst->m;
+    const double ts = m->ctl.ts;
+    const double start = (t - m->start_time) / ts, end = (t + h - m->start_time) / ts;
+    const double inner = floor(start + GRID_TOLERANCE) + 1.0; /* the first sample instant after t */
+    if (inner < end - GRID_TOLERANCE) {
+        cfmu_error(inst,
+                   "doStep from t = %.9g s over %.9g s spans the sample instant t = %.9g s: communication "
+                   "points must include every sample instant (sample_time = %g s); use a step of sample_time "
+                   "or a divisor of it",
+                   t, h, m->start_time + inner * ts, ts);
+        return 1;
+    }
+    if (m->sample_due) sample(inst, &m->ctl); /* commit this instant's sample with the inputs now */
+    m->sample_due = fabs(end - nearbyint(end)) <= GRID_TOLERANCE;
+    return cfmu_model_outputs(inst);
+}

@@ -1,0 +1,54 @@
+"""TripleStepControllerC: the interface of the C triple-step controller, the Python FMU's own.
+
+The variables (names, SI units, causalities, start values) are `triple_step_variables` of the Python
+TripleStepController FMU (`python_fmus/controller_slave.py`); the constants give the C code the data
+that are not parameters: the controller's va(x3) table with its PCHIP slopes, the spring contact point
+of the shipped coefficients, each variant's gains (controller.toml), the sampling tolerance and the
+filters' flush level. Not yet in `c_fmus()` (the registry `clutch-fmu build` and `check` iterate
+over): built by the tests through `TRIPLE_STEP_C` until it passes `clutch-fmu check --profile project`.
+"""
+
+from __future__ import annotations
+
+from ..control.settings import GAIN_UNITS, VARIANTS, load_controller
+from ..control.shaping import TINY
+from ..fmi_export.variables import Variable
+from ..plant.parameters import PLANT_SCHEMA
+from ..plant.spring import MAX_CONTACT_POSITION, SpringLoad
+from ..python_fmus.controller_slave import GRID_TOLERANCE, MODEL_PREFIX, triple_step_variables
+
+
+def triple_step_c_variables() -> list[Variable]:
+    return triple_step_variables(load_controller())
+
+
+def triple_step_c_constants() -> dict[str, float | list[float]]:
+    settings = load_controller()
+    va = settings.plant.voltage_map
+    names = [v.name for v in triple_step_c_variables()]
+    gains = list(GAIN_UNITS)
+    if names[names.index("k0"):names.index("k0") + len(gains)] != gains:
+        raise AssertionError("the gain parameters must follow each other in GAIN_UNITS' order")
+    return {
+        "VA_CURRENT": list(va.current),
+        "VA_VOLTAGE": list(va.voltage),
+        "VA_SLOPE": list(va.slope),
+        "SPRING_X0": SpringLoad.from_parameters(settings.plant).x0,
+        "SPRING_X0_MAX": MAX_CONTACT_POSITION,
+        "GRID_TOLERANCE": GRID_TOLERANCE,
+        "TINY": TINY,
+        "VARIANT_GAINS": [float(getattr(settings.variants[v], g)) for v in VARIANTS for g in gains],
+        "POSITIVE_VR": [float(names.index(MODEL_PREFIX + s.key)) for s in PLANT_SCHEMA if s.rule == "positive"],
+    }
+
+
+def triple_step_c_spec():
+    """The CFmuSpec of TripleStepControllerC (test-only for now, see the module doc)."""
+    from .build import CFmuSpec
+
+    return CFmuSpec(
+        "TripleStepControllerC",
+        "Triple-step nonlinear position controller (Gao et al. 2014), sampled, with state observer; "
+        "hand-written C twin of the Python TripleStepController",
+        ("triple_step_c.c",), triple_step_c_variables, triple_step_c_constants,
+        ("controller.toml", "actuator.toml", "va_map.csv"))

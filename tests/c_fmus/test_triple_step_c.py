@@ -1,0 +1,78 @@
+"""TripleStepControllerC (hand-written C, SI, the Python FMU's interface) against the Python
+TripleStepController: the u sequence on step-0-10-11-0, driven open loop with the plant outputs that
+the Python closed loop recorded (ideal sensors, ADC on), sample by sample, for each variant.
+
+The C FMU is not in the registry of `clutch-fmu build` yet (`c_fmus.triple_step_c`): built here."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+
+from clutch_fmu.c_fmus.triple_step_c import triple_step_c_spec
+from clutch_fmu.control.settings import VARIANTS, load_controller
+from clutch_fmu.python_fmus.controller_slave import triple_step_variables
+from clutch_fmu.studies.closed_loop import run_closed_loop
+from clutch_fmu.studies.scenarios import load_scenario
+
+from fmi_host import Host
+
+TS = load_controller().sample_time
+
+
+@pytest.fixture(scope="module")
+def fmu(tmp_path_factory):
+    return triple_step_c_spec().build(tmp_path_factory.mktemp("triple_step_c"))
+
+
+def test_interface_is_the_python_fmus(fmu):
+    """Same names, causalities, units and start values as the Python TripleStepController FMU."""
+    md = read_model_description(str(fmu))
+    got = [(v.name, v.causality, v.unit, None if v.start is None else str(v.start)) for v in md.modelVariables]
+    want = [(v.name, v.causality, v.unit, None if v.start is None else str(v.start))
+            for v in triple_step_variables(load_controller())]
+    assert len(got) == len(want)
+    for g, w in zip(got, want, strict=True):
+        assert g[:3] == w[:3]
+        if w[3] is not None:
+            assert float(g[3]) == float(w[3]) if w[3] not in ("True", "False") else g[3].lower() == w[3].lower()
+
+
+def run_c(fmu, variant: int, rec: np.ndarray) -> np.ndarray:
+    host = Host(fmu, "tsc")
+    try:
+        host.slave.setupExperiment(startTime=0.0)
+        host.set(variant=variant, position_ref=rec["reference"][0], position=rec["position"][0],
+                 current=rec["current"][0])
+        host.slave.enterInitializationMode()
+        host.slave.exitInitializationMode()
+        out = np.empty(len(rec))
+        for k in range(len(rec)):
+            host.set(position_ref=rec["reference"][k], position=rec["position"][k], current=rec["current"][k])
+            out[k] = host.get("u")[0]
+            host.slave.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
+        return out
+    finally:
+        host.close()
+
+
+# measured |u_C - u_Python| per sample [1] (u in [-1, 1]): default 9e-14 (the observer gain: scipy's
+# solve_discrete_are is 3e-11 off the Riccati fixed point, see the report), the shaping variants 4e-15
+TOLERANCE = {"default": 2e-13, "paper": 1e-13, "full": 1e-13, "filtered": 1e-13}
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_u_equals_the_python_controllers(fmu, variant):
+    rec = run_closed_loop(load_scenario("step-0-10-11-0"), variant)
+    got = run_c(fmu, VARIANTS.index(variant), rec)
+    want = rec["u"]
+    assert np.max(np.abs(got - want)) <= TOLERANCE[variant]
+    assert np.sum(np.abs(want) == 1.0) > 5 and np.sum(np.abs(want) < 0.5) > 100  # saturated and linear
+    assert np.ptp(rec["position"]) > 0.005  # the step was made
+
+
+def test_variants_differ(fmu):
+    """The variant parameter changes the law (an unconnected parameter would pass the test above)."""
+    rec = run_closed_loop(load_scenario("step-0-10-11-0"), "default")
+    assert np.max(np.abs(run_c(fmu, 0, rec) - run_c(fmu, 1, rec))) > 1e-3
