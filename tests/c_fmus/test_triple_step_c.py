@@ -29,14 +29,13 @@ def fmu(tmp_path_factory):
 def test_interface_is_the_python_fmus(fmu):
     """Same names, causalities, units and start values as the Python TripleStepController FMU."""
     md = read_model_description(str(fmu))
-    got = [(v.name, v.causality, v.unit, None if v.start is None else str(v.start)) for v in md.modelVariables]
-    want = [(v.name, v.causality, v.unit, None if v.start is None else str(v.start))
-            for v in triple_step_variables(load_controller())]
-    assert len(got) == len(want)
-    for g, w in zip(got, want, strict=True):
-        assert g[:3] == w[:3]
-        if w[3] is not None:
-            assert float(g[3]) == float(w[3]) if w[3] not in ("True", "False") else g[3].lower() == w[3].lower()
+    want = triple_step_variables(load_controller())
+    assert len(md.modelVariables) == len(want)
+    for g, w in zip(md.modelVariables, want, strict=True):
+        assert (g.name, g.causality, g.unit, g.type) == (w.name, w.causality, w.unit, w.type)
+        if w.start is not None:
+            start = g.start.lower() == "true" if w.type == "Boolean" else float(g.start)
+            assert start == w.start
 
 
 def run_c(fmu, variant: int, rec: np.ndarray) -> np.ndarray:

@@ -38,7 +38,8 @@ def triple_step_c_constants() -> dict[str, float | list[float]]:
         "GRID_TOLERANCE": GRID_TOLERANCE,
         "TINY": TINY,
         "VARIANT_GAINS": [float(getattr(settings.variants[v], g)) for v in VARIANTS for g in gains],
-        "POSITIVE_VR": [float(names.index(MODEL_PREFIX + s.key)) for s in PLANT_SCHEMA if s.rule == "positive"],
+        "POSITIVE_VR": [float(names.index(MODEL_PREFIX + spec.key)) for spec in PLANT_SCHEMA
+                        if spec.rule == "positive"],
     }
 
 
