@@ -56,9 +56,10 @@ def run_c(fmu, variant: int, rec: np.ndarray) -> np.ndarray:
         host.close()
 
 
-# measured |u_C - u_Python| per sample [1] (u in [-1, 1]): default 9e-14 (the observer gain: scipy's
-# solve_discrete_are is 3e-11 off the Riccati fixed point, see the report), the shaping variants 4e-15
-TOLERANCE = {"default": 2e-13, "paper": 1e-13, "full": 1e-13, "filtered": 1e-13}
+# measured max |u_C - u_Python| per sample [1] (u in [-1, 1], so relative to full scale): 5e-15 for
+# default (with scipy's raw solve_discrete_are gain, 3e-11 off the Riccati fixed point: 9e-14), 4e-15
+# for the shaping variants
+TOLERANCE = 1e-13
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
@@ -66,7 +67,7 @@ def test_u_equals_the_python_controllers(fmu, variant):
     rec = run_closed_loop(load_scenario("step-0-10-11-0"), variant)
     got = run_c(fmu, VARIANTS.index(variant), rec)
     want = rec["u"]
-    assert np.max(np.abs(got - want)) <= TOLERANCE[variant]
+    assert np.max(np.abs(got - want)) <= TOLERANCE
     assert np.sum(np.abs(want) == 1.0) > 5 and np.sum(np.abs(want) < 0.5) > 100  # saturated and linear
     assert np.ptp(rec["position"]) > 0.005  # the step was made
 
@@ -75,3 +76,53 @@ def test_variants_differ(fmu):
     """The variant parameter changes the law (an unconnected parameter would pass the test above)."""
     rec = run_closed_loop(load_scenario("step-0-10-11-0"), "default")
     assert np.max(np.abs(run_c(fmu, 0, rec) - run_c(fmu, 1, rec))) > 1e-3
+
+
+# -- the observer gain alone: C (its own expm and Riccati iteration) against observer.observer_gain --------
+MODEL_CHANGES = ({}, {"model_mass": 1.6, "model_inductance": 3e-4}, {"model_spring_c1": -30000.0},
+                 {"observer_linearization_position": 0.012, "observer_force_noise": 50.0},
+                 {"adc_enabled": 0.0, "sensor_current_noise": 0.2})
+
+
+def python_gain(changes: dict) -> np.ndarray:
+    import dataclasses
+
+    from clutch_fmu.control.model import ControllerModel
+    from clutch_fmu.control.observer import observer_gain
+    from clutch_fmu.control.sensors import Sensors
+    from clutch_fmu.plant.parameters import from_values
+
+    settings = load_controller()
+    plant = {k: v for k, v in settings.plant.values().items()}
+    plant.update({k[len("model_"):]: v for k, v in changes.items() if k.startswith("model_")})
+    params = from_values(plant, settings.plant.voltage_map, "test")
+    observer = dataclasses.replace(settings.observer, **{k[len("observer_"):]: v for k, v in changes.items()
+                                                         if k.startswith("observer_")})
+    if "sensor_current_noise" in changes:
+        observer = dataclasses.replace(observer, current_noise=changes["sensor_current_noise"])
+    adc = dataclasses.replace(settings.adc, enabled=bool(changes.get("adc_enabled", settings.adc.enabled)))
+    sensors = Sensors(adc)
+    k, _ = observer_gain(ControllerModel(params), observer, settings.sample_time,
+                         (sensors.position_adc.noise_variance, sensors.current_adc.noise_variance))
+    return k
+
+
+@pytest.mark.parametrize("changes", MODEL_CHANGES, ids=lambda c: ",".join(c) or "nominal")
+def test_observer_gain_equals_the_python_one(fmu, tmp_path, changes):
+    import ctypes
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as z:
+        z.extract("binaries/linux64/TripleStepControllerC.so", tmp_path)
+    lib = ctypes.CDLL(str(tmp_path / "binaries/linux64/TripleStepControllerC.so"))
+    names = [v.name for v in triple_step_variables(load_controller())]
+    n = len(changes)
+    vrs = (ctypes.c_int * max(n, 1))(*[names.index(k) for k in changes])
+    values = (ctypes.c_double * max(n, 1))(*changes.values())
+    out = (ctypes.c_double * 8)()
+    assert lib.triple_step_c_observer_gain(vrs, values, n, out) == 0
+    got = np.array(out[:]).reshape(4, 2)
+    want = python_gain(changes)
+    assert np.max(np.abs(got - want) / np.abs(want)) <= 1e-12
+    if changes:
+        assert np.max(np.abs(want - python_gain({})) / np.abs(want)) > 1e-4  # the change matters

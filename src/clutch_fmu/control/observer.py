@@ -11,7 +11,8 @@ for the current (linearly implicit Euler: the winding's time constant is ~0.15 m
 current), and a velocity that stops at zero and sticks while the driving force stays within the
 Coulomb level. d is a random walk and pushes like the spring (towards smaller positions).
 
-K comes once from the discrete algebraic Riccati equation (scipy.linalg.solve_discrete_are) of the
+K comes once from the discrete algebraic Riccati equation (scipy.linalg.solve_discrete_are, then
+iterated to the recursion's fixed point: `riccati_fixed_point`) of the
 model linearized at `linearization_position` (at rest, holding current), discretized exactly;
 process noise: a force (x1 and x2), a winding voltage (x3) and d's random walk, each rms per
 sample; measurement noise: the sensors' plus the ADC's quantization (lsb^2/12).
@@ -57,12 +58,34 @@ def observer_gain(model: ControllerModel, settings: ObserverSettings, sample_tim
         prior = solve_discrete_are(ad.T, c.T, q, r)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ParameterError(f"observer: no Kalman gain (Riccati equation failed: {exc})") from None
+    prior = riccati_fixed_point(ad, c, q, r, prior)
     k = prior @ c.T @ np.linalg.inv(c @ prior @ c.T + r)
     radius = max(abs(np.linalg.eigvals(ad @ (np.eye(4) - k @ c))))
     if not radius < 1.0:
         raise ParameterError(f"observer: gain does not stabilize the estimation error "
                              f"(spectral radius {radius:.4f} >= 1)")
     return k, ad
+
+
+RICCATI_ITERATIONS = 10000  # at most, polishing scipy's solution (a few dozen are needed)
+
+
+def riccati_fixed_point(ad: np.ndarray, c: np.ndarray, q: np.ndarray, r: np.ndarray,
+                        prior: np.ndarray) -> np.ndarray:
+    """The prior covariance iterated from `prior` to the fixed point of the Riccati recursion
+    P = Ad P Ad' - Ad P C' (C P C' + R)^-1 C P Ad' + Q (change <= 1e-15 of its largest entry).
+
+    scipy's solve_discrete_are is accurate only to ~3e-11 relative in the gain here (the entries of P
+    span 20 decades); the fixed point is what the C controller (TripleStepControllerC) computes too."""
+    for _ in range(RICCATI_ITERATIONS):
+        g = ad @ prior @ c.T
+        nxt = ad @ prior @ ad.T - g @ np.linalg.solve(c @ prior @ c.T + r, g.T) + q
+        nxt = 0.5 * (nxt + nxt.T)
+        change = float(np.max(np.abs(nxt - prior)))
+        prior = nxt
+        if not math.isfinite(change) or change <= 1e-15 * float(np.max(np.abs(prior))):
+            break
+    return prior
 
 
 class StateObserver:

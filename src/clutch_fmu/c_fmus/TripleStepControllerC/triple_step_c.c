@@ -633,3 +633,30 @@ int cfmu_model_step(CfmuInstance *inst, double t, double h)
     m->sample_due = fabs(end - nearbyint(end)) <= GRID_TOLERANCE;
     return cfmu_model_outputs(inst);
 }
+
+/* The observer gain K (row major, 4x2, into k_out) of this binary for the start values with n
+ * parameters changed (value references vrs, values): exported for the tests (they compare it with
+ * observer.observer_gain through ctypes); no FMI function uses it. Returns 0, or 1 if the
+ * parameters are refused (the reason is not delivered: no logger). */
+#define triple_step_c_observer_gain CFMU_NAME(triple_step_c_observer_gain)
+int triple_step_c_observer_gain(const int *vrs, const double *values, int n, double *k_out);
+int triple_step_c_observer_gain(const int *vrs, const double *values, int n, double *k_out)
+{
+    static CfmuInstance inst; /* large: not on the stack; the tests call it from one thread */
+    static CfmuModel model;
+    memset(&inst, 0, sizeof inst);
+    inst.name = (char *)"observer_gain";
+    inst.m = &model;
+    for (int i = 0; i < CFMU_N_VARIABLES; i++) inst.v[i] = CFMU_VARIABLES[i].start;
+    for (int i = 0; i < n; i++) {
+        if (vrs[i] < 0 || vrs[i] >= CFMU_N_VARIABLES) return 1;
+        inst.v[vrs[i]] = values[i];
+    }
+    inst.v[VR_variant] = DEFAULT;
+    if (setup_controller(&inst, &model.ctl)) return 1;
+    for (int i = 0; i < 4; i++) {
+        k_out[2 * i] = model.ctl.k[i][0];
+        k_out[2 * i + 1] = model.ctl.k[i][1];
+    }
+    return 0;
+}
