@@ -126,3 +126,35 @@ def test_observer_gain_equals_the_python_one(fmu, tmp_path, changes):
     assert np.max(np.abs(got - want) / np.abs(want)) <= 1e-12
     if changes:
         assert np.max(np.abs(want - python_gain({})) / np.abs(want)) > 1e-4  # the change matters
+
+
+ESTIMATES = ("Controller.velocity_estimate", "Controller.force_estimate")
+
+
+# -- closed loop through the master, in place of the Python TripleStepController FMU ---------------------
+def test_closed_loop_equals_the_python_fmu(fmu_dir, fmu, tmp_path):
+    from lxml import etree
+
+    from clutch_fmu.datafile import models_dir
+    from cosim.master.system import System
+
+    ssd = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+    root = etree.fromstring((models_dir() / "systems" / "clutch_loop.ssd").read_bytes())
+    for comp in root.iterfind(".//ssd:Component", {"ssd": ssd}):
+        comp.set("source", str(fmu_dir / comp.get("source").rsplit("/", 1)[-1]))
+    path = tmp_path / "clutch_loop.ssd"
+    path.write_bytes(etree.tostring(root, xml_declaration=True, encoding="UTF-8"))
+    sc = load_scenario("step-0-10-11-0")
+    runs = {}
+    for name, replacement in (("python", fmu_dir / "TripleStepController.fmu"), ("c", fmu)):
+        starts = {"Plant": {"position_start": sc.initial_position}, "Controller": {"sensor_noise": False}}
+        with System.load(path, replace={"Controller": replacement}) as s:
+            runs[name] = s.run(sc.stop_time, inputs={"position_ref": sc.reference},
+                               record=["position", "u", *ESTIMATES], start_values=starts).data
+    python, c = runs["python"], runs["c"]
+    assert len(c) == len(python) == round(sc.stop_time / TS) + 1
+    assert np.max(np.abs(c["u"] - python["u"])) <= TOLERANCE
+    assert np.max(np.abs(c["position"] - python["position"])) <= 1e-12
+    for name, scale in zip(ESTIMATES, (0.1, 100.0), strict=True):  # m/s, N
+        assert np.max(np.abs(c[name] - python[name])) <= 1e-12 * scale
+    assert np.ptp(python["position"]) > 0.005 and np.any(np.abs(python["u"]) == 1.0)
