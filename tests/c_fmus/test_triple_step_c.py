@@ -158,3 +158,34 @@ def test_closed_loop_equals_the_python_fmu(fmu_dir, fmu, tmp_path):
     for name, scale in zip(ESTIMATES, (0.1, 100.0), strict=True):  # m/s, N
         assert np.max(np.abs(c[name] - python[name])) <= 1e-12 * scale
     assert np.ptp(python["position"]) > 0.005 and np.any(np.abs(python["u"]) == 1.0)
+
+
+# -- the sampling rule ---------------------------------------------------------------------------------
+def test_half_sample_steps_hold_u_and_a_spanning_step_is_refused(fmu):
+    """Steps of sample_time / 2: u changes only at the sample instants and equals the 1 ms run's; a
+    step over two sample times is refused (fmi2Error)."""
+    from fmpy.fmi1 import FMICallException
+
+    rec = run_closed_loop(load_scenario("step-0-10-11-0"), "default", stop_time=0.3)
+    want = run_c(fmu, 0, rec)
+    host = Host(fmu, "half")
+    try:
+        host.slave.setupExperiment(startTime=0.0)
+        host.set(position_ref=rec["reference"][0], position=rec["position"][0], current=rec["current"][0])
+        host.slave.enterInitializationMode()
+        host.slave.exitInitializationMode()
+        got, between = np.empty(len(rec)), np.empty(len(rec) - 1)
+        for k in range(len(rec)):
+            host.set(position_ref=rec["reference"][k], position=rec["position"][k], current=rec["current"][k])
+            got[k] = host.get("u")[0]
+            host.slave.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS / 2)
+            if k + 1 < len(rec):
+                host.set(position_ref=0.02, position=0.0)  # inputs between samples do not count
+                between[k] = host.get("u")[0]
+                host.slave.doStep(currentCommunicationPoint=(k + 0.5) * TS, communicationStepSize=TS / 2)
+        assert np.array_equal(got, want)
+        assert np.array_equal(between, want[:-1])
+        with pytest.raises(FMICallException):
+            host.slave.doStep(currentCommunicationPoint=len(rec) * TS, communicationStepSize=2 * TS)
+    finally:
+        host.close()

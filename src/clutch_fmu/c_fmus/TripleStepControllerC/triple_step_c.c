@@ -20,8 +20,11 @@
  *                       linearly implicit, stick/slip at zero speed, d a random walk
  *   observer_gain()     observer.py: K of the linear model at linearization_position, discretized by
  *                       expm (scaling and squaring, Taylor), from the discrete Riccati equation solved
- *                       by the Riccati recursion iterated to its fixed point (quadratic convergence is
- *                       not needed: 4x4, once at setup); checked against scipy's solve_discrete_are.
+ *                       by the Riccati recursion iterated to its fixed point (change <= 1e-15 of the
+ *                       largest entry; 4x4, once at setup). The Python gain is scipy's
+ *                       solve_discrete_are polished to the same fixed point (observer.riccati_fixed_point):
+ *                       the two agree to ~1e-13 (tests/c_fmus/test_triple_step_c.py, through the
+ *                       exported triple_step_c_observer_gain).
  *
  * State (struct CfmuModel, plain data so FMU state get/set is a byte copy): chi, the last unsaturated
  * u and speed, the observer state (x1, x2, x3, d) and the set-point generator (r_(k-1), w0..w3, S', S'')
@@ -38,9 +41,11 @@
  * Variants (`variant`): 0 default = full law on the observer's estimates with the set-point generator;
  * 1 paper = (39)-(40) on the shaping filter's outputs of reference and measured position, fs, A1, A2 at
  * (y, y', measured current); 2 full = (31)-(32) with the same filters; 3 filtered = paper with its own
- * gains (omega_n 900). TODO (next session): the variants' gain presets for the gains a host did not set
- * (needs cfmu to tell which parameters were set), and the seeded sensor noise (numpy's PCG64 and its
- * ziggurat standard_normal, to be reproduced bit for bit).
+ * gains (omega_n 900). A gain parameter at its start value (the default variant's) takes the selected
+ * variant's value (VARIANT_GAINS, from controller.toml): the Python FMU does so for the gains a host
+ * did not set, so the two differ only for a gain set explicitly to the default variant's value.
+ * Not yet: the seeded sensor noise (numpy's PCG64 and its ziggurat standard_normal, to be reproduced
+ * bit for bit): sensor_noise = true is refused at setup with an error.
  */
 #include <math.h>
 #include <string.h>
