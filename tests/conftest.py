@@ -7,6 +7,8 @@ carries ``@pytest.mark.hosts("libcosim", "ecos")``. When a host's native library
 system library is missing, the test is skipped with the reason and the install command (pytest's
 ``-ra`` summary lists it); with ``CLUTCH_FMU_REQUIRE_HOSTS=1`` (set by .ci/run) it fails instead. A host
 that loads and then fails, crashes or disagrees is never skipped: the test runs and fails.
+The same rule holds for the tools of the win64 tests, ``@pytest.mark.hosts("mingw", "wine")``: the
+mingw-w64 cross compiler, and wine able to start (tests/win64_tools.py).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import pytest
 from conformance_corpus.fixtures import conformance_corpus  # noqa: F401  (the conformance corpus' fixture)
 from fault_corpus.fixtures import fault_corpus  # noqa: F401  (the fault corpus' fixture)
 from ssp_corpus.fixtures import blocks, corpus  # noqa: F401  (the SSP corpus' fixtures)
+from win64_tools import mingw_problem, wine_problem
 
 from clutch_fmu.plant.parameters import load_actuator
 
@@ -32,6 +35,8 @@ REQUIRE_HOSTS = "CLUTCH_FMU_REQUIRE_HOSTS"
 HOST_MODULES = {"libcosim": ("libcosimpy", "libcosimpy.CosimExecution"), "ecos": ("ecospy", "ecospy")}
 # a shared library the hosts' native libraries link -> its Debian/Ubuntu package
 SYSTEM_PACKAGES = {"libtbb.so.12": "libtbb12", "libatomic.so.1": "libatomic1", "libstdc++.so.6": "libstdc++6"}
+# tool "hosts" of the win64 tests -> why they cannot run here (None: they can)
+TOOL_HOSTS = {"mingw": mingw_problem, "wine": wine_problem}
 MISSING_LIBRARY = re.compile(r"([\w.+-]+\.so[\w.]*): cannot open shared object file")
 
 
@@ -53,7 +58,9 @@ def host_load_problem(host: str) -> str | None:
 
     Imported in a child Python (the hosts' libraries start threads; the test process stays clean). Any
     other import failure (the package not installed, a crash) is not a reason to skip: None, and the
-    test that needs the host fails on it."""
+    test that needs the host fails on it. For a tool of TOOL_HOSTS: its own check."""
+    if host in TOOL_HOSTS:
+        return TOOL_HOSTS[host]()
     package, module = HOST_MODULES[host]
     done = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True,
                           timeout=300, check=False)
@@ -62,10 +69,10 @@ def host_load_problem(host: str) -> str | None:
 
 def _host_problems(item: pytest.Item) -> list[str]:
     names = [name for mark in item.iter_markers("hosts") for name in mark.args]
-    unknown = [n for n in names if n not in HOST_MODULES]
+    unknown = [n for n in names if n not in HOST_MODULES and n not in TOOL_HOSTS]
     if unknown:
         raise pytest.UsageError(f"{item.nodeid}: unknown host(s) {unknown} in @pytest.mark.hosts; known: "
-                                f"{', '.join(HOST_MODULES)}")
+                                f"{', '.join([*HOST_MODULES, *TOOL_HOSTS])}")
     return [p for p in dict.fromkeys(host_load_problem(n) for n in names) if p]
 
 

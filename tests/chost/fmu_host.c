@@ -1,6 +1,7 @@
 /*
- * fmu_host.c - a minimal FMI 2.0 co-simulation host in plain C99 (libc and libdl only), a worked
- * example of running the project's FMUs outside Python (README: "Using the FMUs in another host").
+ * fmu_host.c - a minimal FMI 2.0 co-simulation host in plain C99 (libc and libdl only; on Windows
+ * kernel32), a worked example of running the project's FMUs outside Python (README: "Using the FMUs in
+ * another host").
  *
  * Usage:
  *     fmu_host UNZIPPED_FMU_DIR MODEL_IDENTIFIER GUID STEP N [VR=VALUE ...] --out VR[,VR...] [--log]
@@ -29,15 +30,58 @@
  * Build (fmpy ships the FMI 2.0 headers):
  *     FMPY=$(python -c 'import fmpy, os; print(os.path.dirname(fmpy.__file__))')
  *     gcc -std=c99 -pedantic -Wall -Wextra -Werror -I"$FMPY/c-code" -o fmu_host fmu_host.c -ldl
+ *
+ * Windows (where _WIN32 is defined): the same host loads UNZIPPED_FMU_DIR\binaries\win64\
+ * MODEL_IDENTIFIER.dll with LoadLibraryA/GetProcAddress (UNZIPPED_FMU_DIR a Windows path, such as
+ * Z:\tmp\fmu under wine); resources at file:///<absolute dir with '/'>/resources. Cross-built with
+ *     x86_64-w64-mingw32-gcc -std=c99 -pedantic -Wall -Wextra -Werror -I"$FMPY/c-code" \
+ *         -o fmu_host.exe fmu_host.c
+ * (-std=c99 makes mingw-w64 use its own C99 printf and strtod: %.17g round-trips as on Linux).
  */
+#ifndef _WIN32
 #define _XOPEN_SOURCE 700 /* realpath */
-#include <dlfcn.h>
+#endif
 #include <errno.h>
 #include <limits.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+#ifdef _WIN32
+#include <windows.h>
+#define PATH_SEPARATOR "\\"
+#define PLATFORM "win64"
+#define LIBRARY_SUFFIX ".dll"
+typedef HMODULE Library;
+static Library open_library(const char *path) { return LoadLibraryA(path); }
+static void *library_symbol(Library library, const char *name)
+{
+    FARPROC f = GetProcAddress(library, name);
+    void *p;
+    memcpy(&p, &f, sizeof p); /* a function pointer's bits; ISO C has no conversion to void * */
+    return p;
+}
+static int close_library(Library library) { return FreeLibrary(library) ? 0 : -1; }
+static const char *library_error(void)
+{
+    static char text[64];
+    snprintf(text, sizeof text, "Windows error %lu", (unsigned long)GetLastError());
+    return text;
+}
+static char *absolute_path(const char *path, char *out) { return _fullpath(out, path, PATH_MAX); }
+#else
+#include <dlfcn.h>
+#define PATH_SEPARATOR "/"
+#define PLATFORM "linux64"
+#define LIBRARY_SUFFIX ".so"
+typedef void *Library;
+static Library open_library(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *library_symbol(Library library, const char *name) { return dlsym(library, name); }
+static int close_library(Library library) { return dlclose(library); }
+static const char *library_error(void) { return dlerror(); }
+static char *absolute_path(const char *path, char *out) { return realpath(path, out); }
+#endif
 
 #include "fmi2Functions.h"
 
@@ -66,7 +110,7 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
 }
 
 static struct {
-    void *handle;
+    Library handle;
     fmi2InstantiateTYPE *Instantiate;
     fmi2FreeInstanceTYPE *FreeInstance;
     fmi2SetupExperimentTYPE *SetupExperiment;
@@ -93,7 +137,7 @@ static void fail(const char *call, fmi2Status status)
     fprintf(stderr, "fmu_host: %s returned %s\n", call, status_name(status));
     fflush(stdout);
     if (instance && status == fmi2Error) fmu.FreeInstance(instance);
-    dlclose(fmu.handle);
+    close_library(fmu.handle);
     exit(1);
 }
 
@@ -104,7 +148,7 @@ static void check(const char *call, fmi2Status status)
 
 static void *symbol(const char *name)
 {
-    void *f = dlsym(fmu.handle, name);
+    void *f = library_symbol(fmu.handle, name);
     if (!f) {
         fprintf(stderr, "fmu_host: the FMU binary lacks %s\n", name);
         exit(2);
@@ -163,26 +207,29 @@ int main(int argc, char **argv)
     if (n_out == 0) usage();
 
     char root[PATH_MAX], library[PATH_MAX + 256], resources[3 * PATH_MAX + 32];
-    if (!realpath(dir, root)) {
+    if (!absolute_path(dir, root)) {
         fprintf(stderr, "fmu_host: %s: %s\n", dir, strerror(errno));
         return 2;
     }
-    snprintf(library, sizeof library, "%s/binaries/linux64/%s.so", root, identifier);
+    snprintf(library, sizeof library, "%s" PATH_SEPARATOR "binaries" PATH_SEPARATOR PLATFORM PATH_SEPARATOR
+             "%s" LIBRARY_SUFFIX, root, identifier);
     /* pythonfmu 0.7.0 strips "file://" and decodes only %20: encode spaces, nothing else. */
-    size_t j = (size_t)snprintf(resources, sizeof resources, "file://");
+    size_t j = (size_t)snprintf(resources, sizeof resources, root[0] == '/' ? "file://" : "file:///");
     for (const char *p = root; *p && j + 4 < sizeof resources; p++) {
         if (*p == ' ') {
             memcpy(resources + j, "%20", 3);
             j += 3;
+        } else if (*p == '\\') {
+            resources[j++] = '/';
         } else {
             resources[j++] = *p;
         }
     }
     snprintf(resources + j, sizeof resources - j, "/resources");
 
-    fmu.handle = dlopen(library, RTLD_NOW | RTLD_LOCAL);
+    fmu.handle = open_library(library);
     if (!fmu.handle) {
-        fprintf(stderr, "fmu_host: cannot load %s: %s\n", library, dlerror());
+        fprintf(stderr, "fmu_host: cannot load %s: %s\n", library, library_error());
         return 2;
     }
     /* POSIX guarantees a dlsym result converts to a function pointer; copying the bits keeps ISO C quiet. */
@@ -202,7 +249,7 @@ int main(int argc, char **argv)
     instance = fmu.Instantiate("instance", fmi2CoSimulation, guid, resources, &callbacks, fmi2False, logging);
     if (!instance) {
         fprintf(stderr, "fmu_host: fmi2Instantiate returned NULL\n");
-        dlclose(fmu.handle);
+        close_library(fmu.handle);
         return 1;
     }
     if (n_start) check("fmi2SetReal (start values)", fmu.SetReal(instance, start_vr, n_start, start_value));
@@ -225,8 +272,8 @@ int main(int argc, char **argv)
     check("fmi2Terminate", fmu.Terminate(instance));
     fmu.FreeInstance(instance);
     instance = NULL;
-    if (!keep_loaded && dlclose(fmu.handle) != 0) {
-        fprintf(stderr, "fmu_host: dlclose: %s\n", dlerror());
+    if (!keep_loaded && close_library(fmu.handle) != 0) {
+        fprintf(stderr, "fmu_host: unloading the FMU: %s\n", library_error());
         return 1;
     }
     return 0;

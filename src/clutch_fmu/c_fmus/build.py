@@ -1,5 +1,9 @@
 """Build the C FMUs: source FMUs (sources/ + buildDescription.xml) compiled with gcc, no Python inside.
 
+Each gets binaries/linux64/<id>.so (gcc) and, when the mingw-w64 cross compiler is on PATH,
+binaries/win64/<id>.dll (x86_64-w64-mingw32-gcc; without it one line on stderr says so). FMI 2.0's
+modelDescription names no platform: the same one serves both binaries.
+
 Each C FMU is its model's C file in `c_fmus/<Name>/` plus the shared FMI layer `c_fmus/common/cfmu.c`.
 The interface stays declarative, as for the Python FMUs: a `Variable` list (with start values read
 from `models/`) gives modelDescription.xml and the generated `model_variables.h` (value references,
@@ -19,7 +23,7 @@ from .. import __version__
 from ..errors import BuildError
 from ..fmi_export.archive import content_digest, write_archive
 from ..fmi_export.model_description import ModelInfo, model_description_xml
-from ..fmi_export.toolchain import FMI2_HEADERS, c_compiler
+from ..fmi_export.toolchain import FMI2_HEADERS, c_compiler, win64_compiler
 from ..fmi_export.variables import Variable
 
 CFMU_DIR = Path(__file__).resolve().parent  # the C FMUs: common/ and a folder per model
@@ -28,6 +32,14 @@ CAUSALITY = {"parameter": "CFMU_PARAMETER", "input": "CFMU_INPUT", "output": "CF
              "local": "CFMU_LOCAL", "calculatedParameter": "CFMU_CALCULATED"}
 TYPES = {"Real": "CFMU_REAL", "Integer": "CFMU_INTEGER", "Boolean": "CFMU_BOOLEAN"}
 CFLAGS = ("-std=gnu11", "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror")
+# win64 (a PE32+ DLL): the same warnings and optimisation; no -fPIC (PE code is relocated, not PIC);
+# mingw-w64's own C99 printf family (msvcrt's knows no %zu: cfmu's messages are checked as gnu_printf);
+# libgcc linked in (the DLL needs only KERNEL32.dll and msvcrt.dll); no link time stamp, so that two
+# builds of the same sources give the same bytes, and a fixed image base (ld derives one from the
+# output path otherwise; Windows relocates a DLL anyway).
+WIN64_CFLAGS = ("-std=gnu11", "-shared", "-O2", "-Wall", "-Wextra", "-Werror", "-D__USE_MINGW_ANSI_STDIO=1",
+                "-static-libgcc", "-Wl,--no-insert-timestamp", "-Wl,--disable-auto-image-base")
+SUFFIX = {"linux64": ".so", "win64": ".dll"}
 
 Constants = dict[str, "float | list[float]"]
 
@@ -124,18 +136,28 @@ def build_description(spec: CFmuSpec) -> str:
     )
 
 
-def compile_c_fmu(spec: CFmuSpec, sources: Path, dest: Path) -> None:
-    """gcc the FMU's sources (folder `sources`, with model_variables.h) into the shared library `dest`."""
+def compile_c_fmu(spec: CFmuSpec, sources: Path, dest: Path, platform: str = "linux64",
+                  compiler: str | None = None) -> None:
+    """Compile the FMU's sources (folder `sources`, with model_variables.h) into the shared library
+    `dest` for `platform`: linux64 with the system's gcc, win64 with `compiler` (the mingw-w64 gcc)."""
     c_files = [str(sources / name) for name in (*COMMON[1:], *spec.sources) if name.endswith(".c")]
-    cmd = [c_compiler(f"the C FMU {spec.name}"), *CFLAGS, f"-I{sources}", f"-I{FMI2_HEADERS}",
-           "-o", str(dest), *c_files, *(f"-l{lib}" for lib in spec.libraries)]
+    if platform == "linux64":
+        head = [compiler or c_compiler(f"the C FMU {spec.name}"), *CFLAGS]
+    elif platform == "win64" and compiler is not None:
+        head = [compiler, *WIN64_CFLAGS]
+    else:
+        raise BuildError(f"{spec.name}: no compiler for the platform {platform!r}")
+    cmd = [*head, f"-I{sources}", f"-I{FMI2_HEADERS}", "-o", str(dest), *c_files,
+           *(f"-l{lib}" for lib in spec.libraries)]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
-        raise BuildError(f"{spec.folder}: compiling {spec.name} failed:\n{result.stderr.strip()}")
+        raise BuildError(f"{spec.folder}: compiling {spec.name} for {platform} failed:\n"
+                         f"{result.stderr.strip()}")
 
 
 def build_c_fmu(spec: CFmuSpec, out_dir: Path) -> Path:
-    """Build one C FMU into out_dir (sources/, binaries/linux64/, modelDescription.xml); its path."""
+    """Build one C FMU into out_dir (sources/, binaries/linux64/, binaries/win64/ when the mingw-w64
+    compiler is on PATH, modelDescription.xml); its path."""
     out_dir.mkdir(parents=True, exist_ok=True)
     missing = [p for p in spec.source_paths() if not p.is_file()]
     if missing:
@@ -158,7 +180,12 @@ def build_c_fmu(spec: CFmuSpec, out_dir: Path) -> Path:
         folder.mkdir()
         for name, data in sources.items():
             (folder / name.split("/", 1)[1]).write_bytes(data)
-        binary = Path(tmp) / f"{spec.name}.so"
-        compile_c_fmu(spec, folder, binary)
-        files[f"binaries/linux64/{spec.name}.so"] = binary.read_bytes()
+        platforms = {"linux64": None}
+        mingw = win64_compiler()
+        if mingw is not None:
+            platforms["win64"] = mingw
+        for platform, compiler in platforms.items():
+            name = f"{spec.name}{SUFFIX[platform]}"
+            compile_c_fmu(spec, folder, Path(tmp) / name, platform, compiler)
+            files[f"binaries/{platform}/{name}"] = (Path(tmp) / name).read_bytes()
     return write_archive(out_dir / f"{spec.name}.fmu", files)

@@ -59,7 +59,7 @@ void cfmu_info(CfmuInstance *c, const char *fmt, ...)
 }
 
 static fmi2Status fail(CfmuInstance *c, const char *function, const char *fmt, ...)
-    __attribute__((format(printf, 3, 4)));
+    __attribute__((format(gnu_printf, 3, 4)));
 
 /* Log "function: reason" and return fmi2Error; the phase does not change (`fail_model` is what puts
  * the instance into the error phase, when its state is no longer meaningful). */

@@ -95,8 +95,8 @@ size_t cfmu_model_size(void); /* defined by CFMU_MODEL_SIZE below, in the model'
     size_t cfmu_model_size(void) { return sizeof(struct CfmuModel); }
 
 /* Log an error (category logStatusError) in the instance's name; always delivered. */
-void cfmu_error(CfmuInstance *c, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+void cfmu_error(CfmuInstance *c, const char *fmt, ...) __attribute__((format(gnu_printf, 2, 3)));
 /* Log a message of category logAll, delivered only when logging is on. */
-void cfmu_info(CfmuInstance *c, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+void cfmu_info(CfmuInstance *c, const char *fmt, ...) __attribute__((format(gnu_printf, 2, 3)));
 
 #endif
