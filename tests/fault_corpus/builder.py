@@ -99,7 +99,8 @@ class FaultSpec(CFmuSpec):
 
     def __init__(self, fault: Fault, source_dir: Path, common: Path):
         super().__init__(fault.name, f"fault corpus: the clutch plant that, from fault_time on, {fault.what}",
-                         ("fault_plant.c",), lambda: fault_variables(fault), source_dir=source_dir)
+                         ("fault_plant.c",), lambda: fault_variables(fault), source_dir=source_dir,
+                         platforms=("linux64",))  # POSIX faults (nanosleep, signals): no win64 build
         object.__setattr__(self, "common", common)
 
     def source_paths(self) -> list[Path]:

@@ -58,6 +58,7 @@ class CFmuSpec:
     default_step: float = 1e-3
     libraries: tuple[str, ...] = field(default=("m",))
     source_dir: Path | None = None  # default c_fmus/<name>/
+    platforms: tuple[str, ...] = ("linux64", "win64")  # win64 when the mingw-w64 compiler is on PATH
 
     @property
     def folder(self) -> Path:
@@ -180,10 +181,11 @@ def build_c_fmu(spec: CFmuSpec, out_dir: Path) -> Path:
         folder.mkdir()
         for name, data in sources.items():
             (folder / name.split("/", 1)[1]).write_bytes(data)
-        platforms = {"linux64": None}
-        mingw = win64_compiler()
-        if mingw is not None:
-            platforms["win64"] = mingw
+        platforms: dict[str, str | None] = {"linux64": None}
+        if "win64" in spec.platforms:
+            mingw = win64_compiler()
+            if mingw is not None:
+                platforms["win64"] = mingw
         for platform, compiler in platforms.items():
             name = f"{spec.name}{SUFFIX[platform]}"
             compile_c_fmu(spec, folder, Path(tmp) / name, platform, compiler)
