@@ -35,7 +35,8 @@ def c_fmus() -> dict:
             "Electric clutch actuator plant in C: the equations of the Python ClutchActuator, "
             "other names and units (mm, percent duty); hand-written C",
             ("actuator_c.c",), _lazy("actuator_c", "actuator_c_variables"),
-            _lazy("actuator_c", "actuator_c_constants"), ("actuator.toml", "va_map.csv")),
+            _lazy("actuator_c", "actuator_c_constants"), ("actuator.toml", "va_map.csv"),
+            shared=("spring_root.h",)),
         "PIDControllerC": CFmuSpec(
             "PIDControllerC",
             "PID position controller of the clutch actuator in C (the paper's baseline, sampled, "

@@ -59,6 +59,7 @@ class CFmuSpec:
     libraries: tuple[str, ...] = field(default=("m",))
     source_dir: Path | None = None  # default c_fmus/<name>/
     platforms: tuple[str, ...] = ("linux64", "win64")  # win64 when the mingw-w64 compiler is on PATH
+    shared: tuple[str, ...] = ()  # headers from c_fmus/common/ the model includes (shipped in sources/)
 
     @property
     def folder(self) -> Path:
@@ -69,7 +70,8 @@ class CFmuSpec:
         return build_c_fmu(self, out_dir)
 
     def source_paths(self) -> list[Path]:
-        return [CFMU_DIR / "common" / name for name in COMMON] + [self.folder / n for n in self.sources]
+        return ([CFMU_DIR / "common" / name for name in (*COMMON, *self.shared)]
+                + [self.folder / n for n in self.sources])
 
 
 def c_number(value: float) -> str:

@@ -29,6 +29,7 @@
 #include <stddef.h>
 
 #include "cfmu.h"
+#include "spring_root.h"
 
 _Static_assert(VA_CURRENT_N == VA_VOLTAGE_N, "the va table needs as many voltages as currents");
 _Static_assert(VA_CURRENT_N >= 2, "the va table needs at least two points");
@@ -345,60 +346,18 @@ static void set_outputs(CfmuInstance *c)
 }
 
 /* -- setup --------------------------------------------------------------------------------------- */
-static double poly(const struct CfmuModel *m, double x) { return ((m->c3 * x + m->c2) * x + m->c1) * x + m->c0; }
-
-/* The spring contact point as spring.SpringLoad.from_coefficients defines it: the smallest root in
- * [0, SPRING_X0_MAX] where the polynomial rises through zero. The shipped coefficients' x0 is the
- * constant SPRING_X0 (numpy's, as the Python plant has it); other coefficients (a host changed them)
- * are solved here: bisection on the rising pieces between the polynomial's turning points. */
+/* The spring contact point as spring.SpringLoad.from_coefficients defines it (spring_root.h). The
+ * shipped coefficients' x0 is the constant SPRING_X0 (numpy's, as the Python plant has it); other
+ * coefficients (a host changed them) are solved by spring_rising_root. */
 static int contact_point(CfmuInstance *c, double *x0)
 {
     struct CfmuModel *m = c->m;
-    double cuts[4] = {0.0, SPRING_X0_MAX, SPRING_X0_MAX, SPRING_X0_MAX};
-    int n = 1;
     if (m->c0 == CFMU_VARIABLES[VR_spring_c0].start && m->c1 == CFMU_VARIABLES[VR_spring_c1].start &&
         m->c2 == CFMU_VARIABLES[VR_spring_c2].start && m->c3 == CFMU_VARIABLES[VR_spring_c3].start) {
         *x0 = SPRING_X0;
         return 0;
     }
-    { /* turning points: roots of 3 c3 x^2 + 2 c2 x + c1 inside the range, ascending */
-        double a = 3.0 * m->c3, b = 2.0 * m->c2, cc = m->c1, r[2];
-        int nr = 0;
-        if (a != 0.0) {
-            double disc = b * b - 4.0 * a * cc;
-            if (disc > 0.0) {
-                double q = -0.5 * (b + (b >= 0.0 ? sqrt(disc) : -sqrt(disc)));
-                r[0] = q / a;
-                r[1] = q != 0.0 ? cc / q : r[0];
-                nr = 2;
-                if (r[0] > r[1]) {
-                    double s = r[0];
-                    r[0] = r[1];
-                    r[1] = s;
-                }
-            }
-        } else if (b != 0.0) {
-            r[0] = -cc / b;
-            nr = 1;
-        }
-        for (int k = 0; k < nr; k++)
-            if (r[k] > cuts[n - 1] && r[k] < SPRING_X0_MAX) cuts[n++] = r[k];
-        cuts[n++] = SPRING_X0_MAX;
-    }
-    for (int k = 0; k + 1 < n; k++) {
-        double lo = cuts[k], hi = cuts[k + 1];
-        if (!(poly(m, lo) <= 0.0 && poly(m, hi) > 0.0)) continue; /* not rising through zero here */
-        for (;;) {
-            double mid = 0.5 * (lo + hi);
-            if (mid <= lo || mid >= hi) break;
-            if (poly(m, mid) <= 0.0)
-                lo = mid;
-            else
-                hi = mid;
-        }
-        *x0 = poly(m, lo) == 0.0 ? lo : hi;
-        return 0;
-    }
+    if (spring_rising_root(m->c0, m->c1, m->c2, m->c3, SPRING_X0_MAX, x0) == 0) return 0;
     cfmu_error(c, "[spring_c0..spring_c3] spring polynomial has no contact point (rising root) within 0..%g mm",
                SPRING_X0_MAX * 1000.0);
     return 1;

@@ -51,6 +51,7 @@
 #include <string.h>
 
 #include "cfmu.h"
+#include "spring_root.h"
 
 #define N_KNOTS VA_CURRENT_N
 enum { DEFAULT = 0, PAPER = 1, FULL = 2, FILTERED = 3, N_VARIANTS = 4 };
@@ -405,52 +406,17 @@ static int observer_gain(CfmuInstance *inst, Controller *c, const double r_diag[
 }
 
 /* -- setup: parameters -> the controller at rest ---------------------------------------------- */
-static double poly(const Model *m, double x) { return ((m->c3 * x + m->c2) * x + m->c1) * x + m->c0; }
-
-/* The spring contact point (spring.SpringLoad.from_coefficients): the smallest root in
- * [0, SPRING_X0_MAX] where the polynomial rises through zero; the shipped coefficients' x0 is the
- * constant SPRING_X0 (numpy's), others are solved by bisection between the turning points (as
+/* The spring contact point (spring.SpringLoad.from_coefficients, spring_root.h): the shipped
+ * coefficients' x0 is the constant SPRING_X0 (numpy's), others are solved by spring_rising_root (as
  * ClutchActuatorC). */
 static int contact_point(CfmuInstance *inst, Model *m)
 {
-    double cuts[4] = {0.0, SPRING_X0_MAX, SPRING_X0_MAX, SPRING_X0_MAX};
-    int n = 1;
     if (m->c0 == CFMU_VARIABLES[VR_model_spring_c0].start && m->c1 == CFMU_VARIABLES[VR_model_spring_c1].start &&
         m->c2 == CFMU_VARIABLES[VR_model_spring_c2].start && m->c3 == CFMU_VARIABLES[VR_model_spring_c3].start) {
         m->x0 = SPRING_X0;
         return 0;
     }
-    {
-        double a = 3.0 * m->c3, b = 2.0 * m->c2, cc = m->c1, r[2];
-        int nr = 0;
-        if (a != 0.0) {
-            double disc = b * b - 4.0 * a * cc;
-            if (disc > 0.0) {
-                double q = -0.5 * (b + (b >= 0.0 ? sqrt(disc) : -sqrt(disc)));
-                r[0] = q / a;
-                r[1] = q != 0.0 ? cc / q : r[0];
-                nr = 2;
-                if (r[0] > r[1]) { double s = r[0]; r[0] = r[1]; r[1] = s; }
-            }
-        } else if (b != 0.0) {
-            r[0] = -cc / b;
-            nr = 1;
-        }
-        for (int k = 0; k < nr; k++)
-            if (r[k] > cuts[n - 1] && r[k] < SPRING_X0_MAX) cuts[n++] = r[k];
-        cuts[n++] = SPRING_X0_MAX;
-    }
-    for (int k = 0; k + 1 < n; k++) {
-        double lo = cuts[k], hi = cuts[k + 1];
-        if (!(poly(m, lo) <= 0.0 && poly(m, hi) > 0.0)) continue;
-        for (;;) {
-            double mid = 0.5 * (lo + hi);
-            if (mid <= lo || mid >= hi) break;
-            if (poly(m, mid) <= 0.0) lo = mid; else hi = mid;
-        }
-        m->x0 = poly(m, lo) == 0.0 ? lo : hi;
-        return 0;
-    }
+    if (spring_rising_root(m->c0, m->c1, m->c2, m->c3, SPRING_X0_MAX, &m->x0) == 0) return 0;
     cfmu_error(inst, "%s: spring polynomial has no contact point (rising root) within 0..20 mm", inst->name);
     return 1;
 }
