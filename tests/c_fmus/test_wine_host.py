@@ -20,7 +20,9 @@ STEP, STEPS = 1e-3, 1000
 # inputs (Real) that make each FMU move: PID error off saturation, plant half duty, driveline slipping
 INPUTS = {"PIDControllerC": {"ref_mm": 10.0, "pos_mm": 9.7},
           "ClutchActuatorC": {"duty_percent": 20.0, "load_force_N": 0.0},
-          "VehicleDriveline": {"clutch_position_mm": 6.0, "throttle": 0.3}}
+          "VehicleDriveline": {"clutch_position_mm": 6.0, "throttle": 0.3},
+          "TripleStepControllerC": {"position_ref": 8e-3, "position": 7.6e-3, "current": 3.0,
+                                    "battery_voltage": 12.0}}
 RELATIVE = 1e-12
 C99 = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", f"-I{FMI2_HEADERS}"]
 

@@ -350,7 +350,7 @@ def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys, monkeyp
     from clutch_fmu.build import all_specs
 
     names = sorted(all_specs())
-    assert len(names) == 6 and set(OUR_FMUS) < set(names)
+    assert len(names) == 7 and set(OUR_FMUS) < set(names)
     # `clutch-fmu check` without FMUs checks the project's FMUs in its build folder ($CLUTCH_FMU_FMUS)
     monkeypatch.setenv("CLUTCH_FMU_FMUS", str(tmp_path / "fmus"))
     (tmp_path / "fmus").mkdir()
@@ -362,7 +362,7 @@ def test_clutch_fmu_check_command_on_our_fmus(fmu_dir, tmp_path, capsys, monkeyp
     assert status == 0 and ": ERROR" not in out and ": WARNING" not in out
     infos = [line for line in out.splitlines() if ": INFO:" in line]
     assert {line.split(".fmu:")[0].split("/")[-1] for line in infos} == {
-        "TripleStepController", "PIDController", "PIDControllerC"}
+        "TripleStepController", "PIDController", "PIDControllerC", "TripleStepControllerC"}
     assert all(": step-sizes: INFO:" in line and "spans the sample instant" in line for line in infos)
     table = out.split("\n\n")[-1]
     assert all(re.search(rf"fmus/{name}\.fmu\s+{len(RULES)}\s+", table) for name in names), table

@@ -37,6 +37,7 @@ OUTPUTS = {
                          "resistance_work", "kinetic_energy", "clutch_locked", "engine_stalled"],
     "ClutchActuatorC": ["pos_mm", "speed_mm_s", "current_A", "spring_force_N", "friction_force_N"],
     "PIDControllerC": ["duty_percent"],
+    "TripleStepControllerC": ["u", "velocity_estimate", "force_estimate"],
 }
 INPUTS = {
     "ClutchActuator": ["u", "load_force"],
@@ -45,6 +46,7 @@ INPUTS = {
     "VehicleDriveline": ["clutch_position_mm", "throttle", "gear"],
     "ClutchActuatorC": ["duty_percent", "load_force_N"],
     "PIDControllerC": ["ref_mm", "pos_mm"],
+    "TripleStepControllerC": ["position_ref", "position", "current", "battery_voltage"],
 }
 
 
@@ -90,8 +92,8 @@ def test_artefacts_have_the_cross_check_names_and_headers(reference_dir, model):
     assert reference["time"][-1] == pytest.approx(experiment.stop_time)
     for name in OUTPUTS[model]:  # the inputs move every output (a launch that does not stall)
         assert np.ptp(reference[name]) > 0 or name == "engine_stalled", name
-    duty = {"TripleStepController": ("u", 1.0), "PIDController": ("u", 1.0),
-            "PIDControllerC": ("duty_percent", 100.0)}
+    duty = {"TripleStepController": ("u", 1.0), "TripleStepControllerC": ("u", 1.0),
+            "PIDController": ("u", 1.0), "PIDControllerC": ("duty_percent", 100.0)}
     if model in duty:
         name, full = duty[model]
         assert {round(v, 6) for v in reference[name]} >= {full}  # saturated, and more than that

@@ -1,4 +1,5 @@
-"""The C FMUs that stand in for models from other tools (no pythonfmu, no Python at run time).
+"""The C FMUs: stand-ins for models from other tools, and the C twin of the triple-step controller
+(no pythonfmu, no Python at run time).
 
 Each has its C model in `c_fmus/<Name>/`, the shared FMI layer in `c_fmus/common/`, and its interface
 (a `Variable` list with start values from `models/`, and constants such as tables) in a module here;
@@ -43,4 +44,5 @@ def c_fmus() -> dict:
             "mm and percent duty); hand-written C",
             ("pid_c.c",), _lazy("pid_c", "pid_c_variables"), _lazy("pid_c", "pid_c_constants"),
             ("controller.toml", "actuator.toml", "va_map.csv")),
+        "TripleStepControllerC": _lazy("triple_step_c", "triple_step_c_spec")(),
     }

@@ -4,8 +4,7 @@ The variables (names, SI units, causalities, start values) are `triple_step_vari
 TripleStepController FMU (`python_fmus/controller_slave.py`); the constants give the C code the data
 that are not parameters: the controller's va(x3) table with its PCHIP slopes, the spring contact point
 of the shipped coefficients, each variant's gains (controller.toml), the sampling tolerance and the
-filters' flush level. Not yet in `c_fmus()` (the registry `clutch-fmu build` and `check` iterate
-over): built by the tests through `TRIPLE_STEP_C` until it passes `clutch-fmu check --profile project`.
+filters' flush level. Registered in `c_fmus()`, so `clutch-fmu build` builds it with the other C FMUs.
 """
 
 from __future__ import annotations
@@ -44,7 +43,7 @@ def triple_step_c_constants() -> dict[str, float | list[float]]:
 
 
 def triple_step_c_spec():
-    """The CFmuSpec of TripleStepControllerC (test-only for now, see the module doc)."""
+    """The CFmuSpec of TripleStepControllerC."""
     from .build import CFmuSpec
 
     return CFmuSpec(

@@ -8,9 +8,9 @@ where a repeated time row switches the value for the step that starts there.
 
 ClutchActuator        u steps 0 -> 0.3 at 20 ms -> -0.2 at 300 ms, no load, 0.6 s: the actuator
                       releases about 9 mm and travels back past 0, so every output moves.
-TripleStepController  position_ref steps 0 -> 8 mm at 10 ms while the measured position ramps to 4 mm
-PIDController         at 110 ms and 8 mm at 210 ms and the current ramps to 10 A, then back to 2 A;
-                      12 V battery, 0.3 s: u saturates, then falls as the error closes (both
+TripleStepController, position_ref steps 0 -> 8 mm at 10 ms while the measured position ramps to 4 mm
+TripleStepControllerC at 110 ms and 8 mm at 210 ms and the current ramps to 10 A, then back to 2 A;
+PIDController         12 V battery, 0.3 s: u saturates, then falls as the error closes (both
                       controllers), the observer's velocity and force estimates move (triple-step).
 ClutchActuatorC,      the signals of their Python peers in their own names and units (percent duty,
 PIDControllerC        mm).
@@ -90,6 +90,7 @@ CASES: dict[str, CrossCheckCase] = {
     "PIDController": CONTROLLER,
     "ClutchActuatorC": PLANT_C,
     "PIDControllerC": PID_C,
+    "TripleStepControllerC": CONTROLLER,
     "VehicleDriveline": DRIVELINE,
 }
 
