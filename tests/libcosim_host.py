@@ -327,5 +327,17 @@ def run_fmpy_jacobi(fmus: Mapping[str, Path], connections: Sequence[Connection],
     return result
 
 
+def run_c_loop_libcosim(fmu_dir: Path) -> Result:
+    """`clutch-fmu bench`'s way g (the all-C clutch loop in libcosim, every base step recorded:
+    `clutch_fmu.studies.bench_c.libcosim_trajectory`) in a child Python."""
+    return _isolated("_c_loop_here", Path(fmu_dir))
+
+
+def _c_loop_here(fmu_dir: Path) -> Result:
+    from clutch_fmu.studies.bench_c import libcosim_trajectory
+
+    return libcosim_trajectory(fmu_dir)
+
+
 if __name__ == "__main__":  # the child of `_isolated`
     serve_child(globals())

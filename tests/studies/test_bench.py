@@ -13,7 +13,7 @@ import sys
 import pytest
 
 from clutch_fmu import cli
-from clutch_fmu.studies.bench import LETTER, WAYS, bench_table, run_bench
+from clutch_fmu.studies.bench import C_WAYS, LETTER, PYTHON_WAYS, WAYS, bench_table, run_bench
 
 
 @pytest.fixture(scope="module")
@@ -30,20 +30,25 @@ def test_every_way_is_measured_and_printed(bench):
         assert w.error is None, (way, w.error)
         assert len(w.walls) == 2 and all(x > 0 for x in w.walls) and w.peak_mib > 10
         assert f"{LETTER[way]} {way}" in table and f"{w.median:8.4f}" in table
-    for way in WAYS[1:]:
+    for way in (*PYTHON_WAYS[1:], "c-master"):
         assert f"a/{LETTER[way]} {way}" in table
+    for way in C_WAYS[1:]:
+        assert f"f/{LETTER[way]} {way}" in table
     assert "faster than real time" in table and "Rodas3 steps" in table
+    assert bench.split.error is None and "where f's" in table
 
 
 @pytest.mark.slow
 @pytest.mark.hosts("libcosim")
 def test_the_ways_compute_the_same_closed_loop(bench):
-    """The master, the hand-written fmpy loop, the C plant and the plain loop end on one position
-    (the FMU loop is the plain loop bit for bit; the C plant agrees to rounding)."""
+    """The master, the hand-written fmpy loop, the C plant, the all-C loop through the master and in the
+    C host, and the plain loop end on one position (the FMU loop is the plain loop bit for bit; the C
+    units agree to rounding; g, Jacobi, is another loop: tests/studies/test_bench_c.py)."""
     plain = bench.ways["plain"].extra["final_position"]
     assert abs(plain) < 0.1e-3  # back at 0 mm at the end of step-0-10-11-0
-    for way in ("master", "fmpy", "c-plant"):
+    for way in ("master", "fmpy", "c-plant", "c-master", "c-host"):
         assert abs(bench.ways[way].extra["final_position"] - plain) < 1e-9, way
+    assert bench.ways["c-host"].extra["final_position"] == bench.ways["c-master"].extra["final_position"]
     work = bench.ways["plain"].extra
     assert work["solver_steps_per_s"] > 1000
     assert work["rhs_evaluations_per_s"] > 3 * work["solver_steps_per_s"]
@@ -93,6 +98,8 @@ def test_the_command_prints_the_ratios_of_the_times_it_writes_and_reports_a_fail
     assert record["ratios"]["a/e"] is None and printed_row(printed, "a/e c-plant") == ["-"]
     assert record["ratios"]["a/b"] is None and ways["libcosim"]["error"] == "not asked for (--ways)"
     assert "b libcosim   not measured: not asked for (--ways)" in printed
+    assert record["ratios"]["f/h"] is None and printed_row(printed, "f/h c-host") == ["-"]
+    assert record["split"] is None and "where f's" not in printed  # f not asked for
     assert cli.main(["bench", "--repeat", "0"]) == 2
     assert "--repeat must be >= 1" in capsys.readouterr().err
 
@@ -137,6 +144,13 @@ def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path
     assert f"(16 runs, in-process): {here['runs_per_second_1']:.2f} runs/s on 1 worker" in printed
     share = s["runs_per_second_2"] / here["runs_per_second_2"]
     assert "of the in-process runs/s" in printed and f"{share:.0%} on 2" in printed
+    # the same supervised sweep with the C controller and plant swapped in (`sweep --replace`)
+    c = json.loads(out.read_text())["scaling_c"]
+    assert c["runs"] == 16 and c["runs_per_second_1"] > 0 and c["runs_per_second_2"] > 0
+    assert (f"(16 runs, supervised, C units): {c['runs_per_second_1']:.2f} runs/s on 1 worker, "
+            f"{c['runs_per_second_2']:.2f} on 2") in printed
+    assert (f"the C units run the sweep {c['runs_per_second_1'] / s['runs_per_second_1']:.2f}x as fast on 1 "
+            f"worker, {c['runs_per_second_2'] / s['runs_per_second_2']:.2f}x on 2") in printed
 
 
 @pytest.mark.slow
@@ -153,21 +167,6 @@ def test_supervision_prints_both_end_to_end_times_and_the_overhead(fmu_dir, tmp_
     assert s["overhead"] == pytest.approx(s["supervised"][0] / s["in_process"][0] - 1, rel=1e-12)
     assert (f"{s['supervised'][0]:.3f} s supervised, {s['in_process'][0]:.3f} s in-process (median of 1): "
             f"overhead {s['overhead']:+.1%}") in printed
-
-
-def test_libcosim_refuses_a_plan_that_needs_unit_conversion(fmu_dir):
-    """libcosim converts no units: a link with a scale (the C plant's mm and percent) is refused with
-    the link named, before anything runs."""
-    from clutch_fmu.datafile import models_dir
-    from clutch_fmu.studies.bench import C_PLANT_MAP
-    from cosim.libcosim_timing import time_plan
-    from cosim.master.system import System
-
-    replace = {"Controller": fmu_dir / "TripleStepController.fmu",
-               "Plant": (fmu_dir / "ClutchActuatorC.fmu", C_PLANT_MAP)}
-    with System.load(models_dir() / "systems" / "clutch_loop.ssd", replace=replace) as system:
-        with pytest.raises(ValueError, match="libcosim converts no units: .* has scale"):
-            time_plan(system.plan, {"position_ref": [(0.0, 0.0)]}, 0.01)
 
 
 @pytest.mark.slow

@@ -1,4 +1,4 @@
-"""`clutch-fmu bench`: wall seconds per simulated second of the step-0-10-11-0 clutch loop, five ways,
+"""`clutch-fmu bench`: wall seconds per simulated second of the step-0-10-11-0 clutch loop, eight ways,
 in one run on one machine.
 
     a  master     our cosim master, the Python plant and triple-step controller FMUs (models/systems/
@@ -8,15 +8,21 @@ in one run on one machine.
     c  fmpy       a hand-written loop of fmpy FMU2Slave getReal/setReal/doStep on the same FMUs
     d  plain      the monolithic plain-Python closed loop of the same model code, no FMI
     e  c-plant    the master with the C plant ClutchActuatorC swapped in (--replace/--map)
+    f  c-master   the all-C loop (TripleStepControllerC + ClutchActuatorC) through our master
+    g  c-libcosim the same two C FMUs in libcosimpy, the unit factors as libcosim linear transformations
+    h  c-host     the same two C FMUs in the plain C host tests/chost/fmu_host.c (no Python), gcc-built
+                  into a temporary folder, timing its own stepping (f, g, h: `clutch_fmu.studies.bench_c`)
 
 Each way runs in its own child process (a crash or a leak cannot touch the others, and its peak
 resident memory is its own); the children set up first (and run one warm-up repetition), then take
 their `repeat` repetitions in turn, a b c d e a b c d e ..., so a slow spell of this shared machine falls
 on every way alike instead of on one. The table shows the median, min and max, the ratios
 a/b, a/c, a/d, a/e against the aims, the plant's solver work per simulated second and each child's
-peak memory. `--scaling` adds the sweep's runs per second on 1 and 2 Dask workers, with each run in
-the worker's supervised child (as `clutch-fmu sweep` runs them) and in-process (`--in-process`), and
-the share of the in-process rate supervision keeps (aim: at least 80 %). `--recording [S]`
+peak memory; then f/g and f/h, and where f's time per step goes (`bench_c.measure_split`: the FMUs'
+calls and the master's own work, in µs). `--scaling` adds the sweep's runs per second on 1 and 2 Dask
+workers, with each run in the worker's supervised child (as `clutch-fmu sweep` runs them) and
+in-process (`--in-process`), the share of the in-process rate supervision keeps (aim: at least 80 %),
+and the same supervised sweep with the C units swapped in (as `clutch-fmu sweep --replace`). `--recording [S]`
 adds the peak memory of one long recorded run (S simulated seconds, default 500, of the clutch loop with
 the C plant and the C PID at 1 ms, six values a row streamed to CSV), each in its own child: with
 `keep_data=False`, kept in memory (8 bytes a value), and with every row a tuple as the recorder held
@@ -26,6 +32,7 @@ them before issue 17. Nothing is asserted: the numbers are printed, and returned
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import json
 import os
@@ -39,10 +46,14 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from . import bench_c
+
 SCENARIO = "step-0-10-11-0"
-WAYS = ("master", "libcosim", "fmpy", "plain", "c-plant")
-BENCH_FMUS = ("ClutchActuator", "TripleStepController", "ClutchActuatorC")  # what the ways run
-LETTER = dict(zip(WAYS, "abcde", strict=True))
+PYTHON_WAYS = ("master", "libcosim", "fmpy", "plain", "c-plant")  # a..e: a/x against the aims
+C_WAYS = ("c-master", "c-libcosim", "c-host")  # f..h: the all-C loop, f/x
+WAYS = PYTHON_WAYS + C_WAYS
+BENCH_FMUS = ("ClutchActuator", "TripleStepController", "ClutchActuatorC", "TripleStepControllerC")
+LETTER = dict(zip(WAYS, "abcdefgh", strict=True))
 C_PLANT_MAP = {"duty_percent": "u", "pos_mm": "position", "current_A": "current"}
 AIMS = {"libcosim": 1.0, "fmpy": 1.1, "plain": 1.5}  # a/x at most
 SUPERVISED_SWEEP_AIM = 0.8  # a sweep's runs/s with each run supervised, over in-process: at least
@@ -70,16 +81,21 @@ class BenchResult:
     stop_time: float
     repeat: int
     ways: dict[str, Way]
+    split: object = None  # bench_c.Split: where f's time goes (None: f not asked for)
 
-    def ratio(self, way: str) -> float | None:
-        """a/x: the master's median over way x's median."""
-        a, x = self.ways["master"].median, self.ways[way].median
+    def ratio(self, way: str, over: str = "master") -> float | None:
+        """a/x (or `over`/x): the master's median over way x's median."""
+        a, x = self.ways[over].median, self.ways[way].median
         return a / x if a is not None and x else None
+
+    def real_time(self, way: str = "master") -> float | None:
+        """How many times faster than real time way `way` runs (median)."""
+        a = self.ways[way].median
+        return 1.0 / a if a else None
 
     @property
     def real_time_factor(self) -> float | None:
-        a = self.ways["master"].median
-        return 1.0 / a if a else None
+        return self.real_time("master")
 
     def fastest_ratio(self, way: str) -> float | None:
         """a/x of the fastest repetitions (timeit's estimate: noise only ever adds time)."""
@@ -318,7 +334,8 @@ def recording_lines(recordings: dict[str, Recording], stop_time: float) -> list[
 
 
 RUNNERS = {"master": way_master, "libcosim": way_libcosim, "fmpy": way_fmpy, "plain": way_plain,
-           "c-plant": lambda d: way_master(d, plant="c")}
+           "c-plant": lambda d: way_master(d, plant="c"), "c-master": bench_c.way_c_master,
+           "c-libcosim": bench_c.way_c_libcosim, "c-host": bench_c.way_c_host}
 
 
 def _child(way: str, fmu_dir: str) -> None:
@@ -421,7 +438,10 @@ def run_bench(fmu_dir: Path | None = None, repeat: int = 5, ways: tuple[str, ...
     results = measure_ways(tuple(w for w in WAYS if w in ways), fmu_dir, repeat)
     for way in WAYS:
         results.setdefault(way, Way(way, error="not asked for (--ways)"))
-    return BenchResult(SCENARIO, load_scenario(SCENARIO).stop_time, repeat, results)
+    split = None
+    if "c-master" in ways:
+        split = bench_c.measure_split(fmu_dir, max(repeat, 10), results["c-host"].median)
+    return BenchResult(SCENARIO, load_scenario(SCENARIO).stop_time, repeat, results, split)
 
 
 def bench_table(result: BenchResult) -> str:
@@ -437,12 +457,12 @@ def bench_table(result: BenchResult) -> str:
         peak = f"{w.peak_mib:9.0f}" if w.peak_mib is not None else " " * 9
         lines.append(f"  {label:12} {w.median:8.4f} {min(w.walls):8.4f} {max(w.walls):8.4f} {peak}")
     lines.append("  ratios (a/x: below 1 the master is faster)")
-    for way in WAYS[1:]:
+    for way in PYTHON_WAYS[1:] + ("c-master",):
         r = result.ratio(way)
         aim = AIMS.get(way)
         verdict = "" if r is None or aim is None else f"  aim <= {aim:g}: {'met' if r <= aim else 'MISSED'}"
         lines.append(f"    a/{LETTER[way]} {way:9} " + ("-" if r is None else f"{r:.3f}") + verdict)
-    fastest = [(way, result.fastest_ratio(way)) for way in WAYS[1:]]
+    fastest = [(way, result.fastest_ratio(way)) for way in PYTHON_WAYS[1:]]
     if any(r is not None for _, r in fastest):
         walls = result.ways["master"].walls
         lines.append("  of the fastest repetitions: " + ", ".join(
@@ -452,6 +472,7 @@ def bench_table(result: BenchResult) -> str:
     if rtf is not None:
         lines.append(f"  the master's closed loop runs {rtf:.1f}x faster than real time (aim >= "
                      f"{REAL_TIME_FACTOR_AIM:g}: {'met' if rtf >= REAL_TIME_FACTOR_AIM else 'MISSED'})")
+    lines += c_lines(result)
     work = result.ways["plain"].extra
     if "solver_steps_per_s" in work:
         lines.append(f"  plant solver per simulated second: {work['solver_steps_per_s']:.0f} accepted and "
@@ -459,6 +480,23 @@ def bench_table(result: BenchResult) -> str:
                      f"{work['rhs_evaluations_per_s']:.0f} RHS and "
                      f"{work['jacobian_evaluations_per_s']:.0f} Jacobian evaluations")
     return "\n".join(lines)
+
+
+def c_lines(result: BenchResult) -> list[str]:
+    """The all-C loop's lines: f/g and f/h, how much faster than real time f, g and h run, and where f's
+    time goes."""
+    lines = ["  the all-C loop (f/x: above 1 way x is faster than our master)"]
+    for way in C_WAYS[1:]:
+        r = result.ratio(way, over="c-master")
+        lines.append(f"    f/{LETTER[way]} {way:10} " + ("-" if r is None else f"{r:.3f}"))
+    for way in C_WAYS:
+        w, rtf = result.ways[way], result.real_time(way)
+        if rtf is not None:
+            lines.append(f"  {LETTER[way]}: {rtf:.0f}x faster than real time, {w.median * 1e3:.2f} us per "
+                         f"1 ms step ({way})")
+    if result.split is not None:
+        lines += ["  " + line for line in result.split.lines()]
+    return lines
 
 
 def scaling_json(scaling) -> dict | None:
@@ -511,7 +549,7 @@ def run_bench_command(args: argparse.Namespace) -> int:
     except (ClutchFmuError, RuntimeError, OSError) as exc:
         return exits.fail("clutch-fmu", exc)
     print(bench_table(result))
-    scaling = in_process = None
+    scaling = in_process = scaling_c = None
     if args.scaling:
         from .sweep import measure_supervised_scaling
 
@@ -520,6 +558,15 @@ def run_bench_command(args: argparse.Namespace) -> int:
         print(f"  {in_process.line()}")
         print(f"  supervision keeps {scaling_share(scaling, in_process)} of the in-process runs/s "
               f"(aim: at least {SUPERVISED_SWEEP_AIM:.0%})")
+        from ..build import ensure_built
+        from .sweep import measure_scaling
+
+        c_dir = ensure_built(fmu_dir, bench_c.C_LOOP_FMUS)
+        scaling_c = measure_scaling(c_dir, replace=bench_c.c_loop_replace(c_dir.resolve()), units="C units",
+                                    echo=False)
+        print(f"  {scaling_c.line()}")
+        print(f"  the C units run the sweep {scaling_c.runs_per_second_1 / scaling.runs_per_second_1:.2f}x "
+              f"as fast on 1 worker, {scaling_c.runs_per_second_2 / scaling.runs_per_second_2:.2f}x on 2")
     supervision = None
     if args.supervision:
         from ..build import ensure_built
@@ -536,10 +583,14 @@ def run_bench_command(args: argparse.Namespace) -> int:
             "scenario": result.scenario, "stop_time": result.stop_time, "repeat": result.repeat,
             "ways": {w.name: {"walls": w.walls, "median": w.median, "peak_mib": w.peak_mib, "error": w.error,
                               **w.extra} for w in result.ways.values()},
-            "ratios": {f"a/{LETTER[w]}": result.ratio(w) for w in WAYS[1:]},
-            "ratios_fastest": {f"a/{LETTER[w]}": result.fastest_ratio(w) for w in WAYS[1:]},
+            "ratios": {**{f"a/{LETTER[w]}": result.ratio(w) for w in WAYS[1:]},
+                       **{f"f/{LETTER[w]}": result.ratio(w, over="c-master") for w in C_WAYS[1:]}},
+            "ratios_fastest": {f"a/{LETTER[w]}": result.fastest_ratio(w) for w in PYTHON_WAYS[1:]},
             "real_time_factor": result.real_time_factor,
+            "real_time": {w: result.real_time(w) for w in WAYS},
+            "split": None if result.split is None else dataclasses.asdict(result.split),
             "scaling": scaling_json(scaling), "scaling_in_process": scaling_json(in_process),
+            "scaling_c": scaling_json(scaling_c),
             "supervision": None if supervision is None else {
                 "supervised": supervision.supervised, "in_process": supervision.in_process,
                 "overhead": supervision.overhead},
