@@ -137,6 +137,12 @@ def test_the_bench_prints_f_g_h_their_ratios_and_fs_split(fmu_dir, tmp_path, cap
         ratio = medians["c-master"] / medians[way]
         assert record["ratios"][f"f/{letter}"] == pytest.approx(ratio, rel=1e-12)
         assert printed_row(printed, f"f/{letter} {way}") == [f"{ratio:.3f}"]
+    fastest = {way: min(ways[way]["walls"]) for way in medians}
+    g, h = (fastest["c-master"] / fastest[way] for way in ("c-libcosim", "c-host"))
+    assert record["ratios_fastest"]["f/g"] == pytest.approx(g, rel=1e-12)
+    assert record["ratios_fastest"]["f/h"] == pytest.approx(h, rel=1e-12)
+    assert (f"  of the fastest repetitions: f/g {g:.3f}, f/h {h:.3f}; f {1 / fastest['c-master']:.0f}x real "
+            "time\n") in printed
     assert printed_row(printed, "a/f c-master") == ["-"]  # a not asked for
     split = record["split"]
     assert split["error"] is None and split["host_us"] == pytest.approx(medians["c-host"] * 1e3, rel=1e-12)

@@ -97,9 +97,9 @@ class BenchResult:
     def real_time_factor(self) -> float | None:
         return self.real_time("master")
 
-    def fastest_ratio(self, way: str) -> float | None:
-        """a/x of the fastest repetitions (timeit's estimate: noise only ever adds time)."""
-        a, x = self.ways["master"].walls, self.ways[way].walls
+    def fastest_ratio(self, way: str, over: str = "master") -> float | None:
+        """a/x (or `over`/x) of the fastest repetitions (timeit's estimate: noise only ever adds time)."""
+        a, x = self.ways[over].walls, self.ways[way].walls
         return min(a) / min(x) if a and x else None
 
 
@@ -489,6 +489,11 @@ def c_lines(result: BenchResult) -> list[str]:
     for way in C_WAYS[1:]:
         r = result.ratio(way, over="c-master")
         lines.append(f"    f/{LETTER[way]} {way:10} " + ("-" if r is None else f"{r:.3f}"))
+    fastest = [(way, result.fastest_ratio(way, over="c-master")) for way in C_WAYS[1:]]
+    if any(r is not None for _, r in fastest):
+        lines.append("  of the fastest repetitions: " + ", ".join(
+            f"f/{LETTER[way]} {r:.3f}" for way, r in fastest if r is not None)
+            + f"; f {1.0 / min(result.ways['c-master'].walls):.0f}x real time")
     for way in C_WAYS:
         w, rtf = result.ways[way], result.real_time(way)
         if rtf is not None:
@@ -585,7 +590,9 @@ def run_bench_command(args: argparse.Namespace) -> int:
                               **w.extra} for w in result.ways.values()},
             "ratios": {**{f"a/{LETTER[w]}": result.ratio(w) for w in WAYS[1:]},
                        **{f"f/{LETTER[w]}": result.ratio(w, over="c-master") for w in C_WAYS[1:]}},
-            "ratios_fastest": {f"a/{LETTER[w]}": result.fastest_ratio(w) for w in PYTHON_WAYS[1:]},
+            "ratios_fastest": {**{f"a/{LETTER[w]}": result.fastest_ratio(w) for w in PYTHON_WAYS[1:]},
+                               **{f"f/{LETTER[w]}": result.fastest_ratio(w, over="c-master")
+                                  for w in C_WAYS[1:]}},
             "real_time_factor": result.real_time_factor,
             "real_time": {w: result.real_time(w) for w in WAYS},
             "split": None if result.split is None else dataclasses.asdict(result.split),
