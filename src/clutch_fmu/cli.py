@@ -283,7 +283,8 @@ COMMANDS = (
     Command("check", "FMI 2.0 conformance of FMUs (default: the project's FMUs), static and dynamic",
             _check_arguments, _check),
     Command("bench", "wall time per simulated second of the clutch loop: our master, libcosimpy, a plain "
-            "fmpy loop, plain Python, the C plant; ratios and peak memory", _bench_arguments, _bench),
+            "fmpy loop, plain Python, the C plant; the all-C loop in our master, libcosimpy and a C host; "
+            "ratios, peak memory and where the master's time goes", _bench_arguments, _bench),
     Command("sweep", "a grid or Monte Carlo of plant mismatches, controllers and scenarios on Dask: one "
             "results table and a summary figure (exit 0 even when variants fail)", _sweep_arguments, _sweep),
     Command("verify", "check a requirements file (default paper-spec) through the FMUs and the master",
