@@ -60,6 +60,7 @@ class CFmuSpec:
     source_dir: Path | None = None  # default c_fmus/<name>/
     platforms: tuple[str, ...] = ("linux64", "win64")  # win64 when the mingw-w64 compiler is on PATH
     shared: tuple[str, ...] = ()  # headers from c_fmus/common/ the model includes (shipped in sources/)
+    positive: Callable[[], tuple[str, ...]] = tuple  # variables whose value must be > min (not >=)
 
     @property
     def folder(self) -> Path:
@@ -99,13 +100,17 @@ def variables_header(spec: CFmuSpec, variables: list[Variable], guid: str) -> st
         kind = v.unit if v.type == "Real" else v.type
         lines.append(f"#define VR_{v.name} {index}  /* {v.causality} [{kind}] */")
     lines += ["", "static const CfmuVariable CFMU_VARIABLES[CFMU_N_VARIABLES] = {"]
+    positive = set(spec.positive())
+    unknown = positive - {v.name for v in variables}
+    if unknown:
+        raise BuildError(f"{spec.name}: positive variables {sorted(unknown)} are not variables")
     for v in variables:
         start = 0.0 if v.start is None else float(v.start)
         low = -math.inf if v.min is None else float(v.min)
         high = math.inf if v.max is None else float(v.max)
         tunable = int(v.resolved_variability == "tunable")
         lines.append(f'    {{"{v.name}", {TYPES[v.type]}, {CAUSALITY[v.causality]}, {tunable}, '
-                     f"{c_number(start)}, {c_number(low)}, {c_number(high)}}},")
+                     f"{c_number(start)}, {c_number(low)}, {c_number(high)}, {int(v.name in positive)}}},")
     lines += ["};", ""]
     for name, value in spec.constants().items():
         if not name.isidentifier() or name.upper() != name:

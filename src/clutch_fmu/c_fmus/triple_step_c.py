@@ -37,9 +37,13 @@ def triple_step_c_constants() -> dict[str, float | list[float]]:
         "GRID_TOLERANCE": GRID_TOLERANCE,
         "TINY": TINY,
         "VARIANT_GAINS": [float(getattr(settings.variants[v], g)) for v in VARIANTS for g in gains],
-        "POSITIVE_VR": [float(names.index(MODEL_PREFIX + spec.key)) for spec in PLANT_SCHEMA
-                        if spec.rule == "positive"],
     }
+
+
+def triple_step_c_positive() -> tuple[str, ...]:
+    """The parameters the Python FMU refuses at fmi2Set unless > 0 (their min is 0): sample_time and
+    the model parameters of rule "positive" (check_parameter, plant.parameters.check_value)."""
+    return ("sample_time", *(MODEL_PREFIX + spec.key for spec in PLANT_SCHEMA if spec.rule == "positive"))
 
 
 def triple_step_c_spec():
@@ -51,4 +55,5 @@ def triple_step_c_spec():
         "Triple-step nonlinear position controller (Gao et al. 2014), sampled, with state observer; "
         "hand-written C twin of the Python TripleStepController",
         ("triple_step_c.c",), triple_step_c_variables, triple_step_c_constants,
-        ("controller.toml", "actuator.toml", "va_map.csv"), shared=("spring_root.h",))
+        ("controller.toml", "actuator.toml", "va_map.csv"), shared=("spring_root.h",),
+        positive=triple_step_c_positive)

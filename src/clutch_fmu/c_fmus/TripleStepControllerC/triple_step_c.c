@@ -33,10 +33,12 @@
  * transition matrices, the model constants, the spring contact point).
  *
  * Sampling (controller_slave.py): samples at t0 + k sample_time, u held in between (1 ms ZOH). A
- * communication step may not span a sample instant (fmi2Error, the Python message). The pending sample
- * is computed by cfmu_model_outputs from the state and the inputs as they are, and committed by the
- * next fmi2DoStep (as PIDControllerC; the Python slave latches it at the first fmi2GetReal in step mode
- * instead: both give the same u when a master sets the inputs, then reads or steps).
+ * communication step may not span a sample instant (fmi2Error, the Python message). A sample instant's
+ * sample is taken, with the inputs as they are then, at the first fmi2GetReal in step mode or at the
+ * next fmi2DoStep, whichever comes first, and inputs set after it at that instant do not count: the u
+ * a master read is the u the controller applies (its observer predicts with it), in any calling
+ * order (Jacobi reads before it sets). During initialization the outputs preview the first sample
+ * on a copy of the state.
  *
  * Variants (`variant`): 0 default = full law on the observer's estimates with the set-point generator;
  * 1 paper = (39)-(40) on the shaping filter's outputs of reference and measured position, fs, A1, A2 at
@@ -421,10 +423,10 @@ static int contact_point(CfmuInstance *inst, Model *m)
     return 1;
 }
 
-static int positive(CfmuInstance *inst, int vr, const char *unit)
+static int positive(CfmuInstance *inst, int vr, const char *unit) /* unit: "" where the name says it */
 {
     if (inst->v[vr] > 0.0) return 1;
-    cfmu_error(inst, "%s must be > 0 %s, got %g", CFMU_VARIABLES[vr].name, unit, inst->v[vr]);
+    cfmu_error(inst, "%s must be > 0%s%s, got %g", CFMU_VARIABLES[vr].name, *unit ? " " : "", unit, inst->v[vr]);
     return 0;
 }
 
@@ -463,9 +465,8 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
     const double lead = 2.0 * M_PI / v[VR_model_screw_lead];
     double r_diag[2];
     memset(c, 0, sizeof *c);
-    for (int i = 0; i < (int)POSITIVE_VR_N; i++)
-        if (!positive(inst, (int)POSITIVE_VR[i], "(model parameter)")) return 1;
-    if (!positive(inst, VR_sample_time, "s")) return 1;
+    for (int vr = 0; vr < CFMU_N_VARIABLES; vr++) /* fmi2Set refuses them; start values are not set */
+        if (CFMU_VARIABLES[vr].above_min && !positive(inst, vr, "")) return 1;
     c->ts = v[VR_sample_time];
     c->variant = (int)v[VR_variant];
     c->full = c->variant == DEFAULT || c->variant == FULL;
@@ -568,13 +569,17 @@ static void set_outputs(CfmuInstance *inst, const Controller *c)
 
 int cfmu_model_outputs(CfmuInstance *inst)
 {
-    if (inst->m->sample_due) { /* the pending sample, on a copy: outputs never change the state */
-        Controller pending = inst->m->ctl;
+    CfmuModel *m = inst->m;
+    if (m->sample_due && inst->phase == CFMU_STEP_MODE) { /* the first get at a sample instant takes it */
+        sample(inst, &m->ctl);
+        m->sample_due = 0;
+    } else if (m->sample_due) { /* initialization: the first sample previewed on a copy */
+        Controller pending = m->ctl;
         sample(inst, &pending);
         set_outputs(inst, &pending);
-    } else {
-        set_outputs(inst, &inst->m->ctl);
+        return 0;
     }
+    set_outputs(inst, &m->ctl);
     return 0;
 }
 
@@ -600,9 +605,11 @@ int cfmu_model_step(CfmuInstance *inst, double t, double h)
                    t, h, m->start_time + inner * ts, ts);
         return 1;
     }
-    if (m->sample_due) sample(inst, &m->ctl); /* commit this instant's sample with the inputs now */
+    if (m->sample_due) sample(inst, &m->ctl); /* not read at this instant: taken with the inputs now */
     m->sample_due = fabs(end - nearbyint(end)) <= GRID_TOLERANCE;
-    return cfmu_model_outputs(inst);
+    set_outputs(inst, &m->ctl);
+    inst->dirty = m->sample_due; /* the next sample waits for the first get or the next step */
+    return 0;
 }
 
 /* The observer gain K (row major, 4x2, into k_out) of this binary for the start values with n

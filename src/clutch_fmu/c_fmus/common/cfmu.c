@@ -280,6 +280,8 @@ static fmi2Status set(CfmuInstance *c, const char *function, const fmi2ValueRefe
         if (!isfinite(in[k])) return fail(c, function, "%s = %g is not finite", var->name, in[k]);
         if (in[k] < var->min || in[k] > var->max)
             return fail(c, function, "%s = %.17g is outside [%.17g, %.17g]", var->name, in[k], var->min, var->max);
+        if (var->above_min && !(in[k] > var->min))
+            return fail(c, function, "%s must be > %.17g, got %.17g", var->name, var->min, in[k]);
     }
     for (size_t k = 0; k < nvr; k++) c->v[vr[k]] = in[k];
     if (nvr > 0) c->dirty = 1;
@@ -380,12 +382,12 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boole
     if (!(h > 0.0) || !isfinite(h)) return fail(c, "fmi2DoStep", "communication step size must be > 0 s, got %g", h);
     if (!isfinite(t) || fabs(t - c->time) > 1e-9 * fmax(1.0, fabs(t)))
         return fail(c, "fmi2DoStep", "the step starts at t = %.17g s but the FMU is at t = %.17g s", t, c->time);
+    c->dirty = 0; /* before the step: a model may set it to have its outputs computed at the next get */
     if (cfmu_model_step(c, t, h) != 0) {
         cfmu_error(c, "fmi2DoStep: the step from t = %.17g s over %g s failed (see the message before)", t, h);
         return fail_model(c);
     }
     c->time = t + h;
-    c->dirty = 0;
     return fmi2OK;
 }
 
