@@ -94,8 +94,9 @@ def test_libcosim_gets_the_unit_factors_as_linear_transformations(fmu_dir):
 @pytest.mark.hosts("libcosim")
 def test_libcosim_runs_the_same_loop_in_jacobi_order(fmu_dir, f_run):
     """g equals our master's jacobi order on the same FMUs: position to 1e-12 mm (measured: 2e-14 mm,
-    rounding in libcosim's time step arithmetic; not bit for bit), u to 1e-12 from the first step on
-    (at t = 0 libcosim's observer holds u before the first exchange); and differs visibly from f's
+    not bit for bit), u to 1e-12 from the first step on (at t = 0 libcosim's last-value observer reports
+    u = 0, our master the u of its exchange at t = 0, -3.0e-4; from t = 1 ms on they agree, so the loop
+    does); and differs visibly from f's
     Gauss-Seidel run (the plant gets u one step later), so the agreement is about the ordering."""
     from libcosim_host import run_c_loop_libcosim
 
