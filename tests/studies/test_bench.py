@@ -127,7 +127,8 @@ def test_a_ways_child_answers_each_go_with_one_measurement_and_reports_its_failu
 @pytest.mark.slow
 def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path, capsys):
     """`bench --scaling`: the sweep's runs/s on a LocalCluster of 1 and 2 workers, and the parallel
-    efficiency computed from them (r2 / 2 r1), supervised and in-process."""
+    efficiency computed from them (r2 / 2 r1), supervised and in-process; and the robustness sweep's
+    default-controller runs with the Python FMUs and with the C units."""
     out = tmp_path / "bench.json"
     assert cli.main(["bench", "--fmus", str(fmu_dir), "--repeat", "1", "--ways", "plain", "--scaling",
                      "--json", str(out)]) == 0
@@ -144,13 +145,17 @@ def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path
     assert f"(16 runs, in-process): {here['runs_per_second_1']:.2f} runs/s on 1 worker" in printed
     share = s["runs_per_second_2"] / here["runs_per_second_2"]
     assert "of the in-process runs/s" in printed and f"{share:.0%} on 2" in printed
-    # the same supervised sweep with the C controller and plant swapped in (`sweep --replace`)
-    c = json.loads(out.read_text())["scaling_c"]
-    assert c["runs"] == 16 and c["runs_per_second_1"] > 0 and c["runs_per_second_2"] > 0
-    assert (f"(16 runs, supervised, C units): {c['runs_per_second_1']:.2f} runs/s on 1 worker, "
-            f"{c['runs_per_second_2']:.2f} on 2") in printed
-    assert (f"the C units run the sweep {c['runs_per_second_1'] / s['runs_per_second_1']:.2f}x as fast on 1 "
-            f"worker, {c['runs_per_second_2'] / s['runs_per_second_2']:.2f}x on 2") in printed
+    # the robustness sweep's 27 runs of the default controller, Python FMUs and C units (`sweep --replace`)
+    record = json.loads(out.read_text())
+    py, c = record["robustness"], record["robustness_c"]
+    for r in (py, c):
+        assert r["runs"] == 27 and r["runs_per_second_1"] > 0 and r["runs_per_second_2"] > 0
+    assert (f"robustness sweep scaling (27 runs, supervised): {py['runs_per_second_1']:.2f} runs/s on 1 "
+            f"worker, {py['runs_per_second_2']:.2f} on 2") in printed
+    assert (f"robustness sweep scaling (27 runs, supervised, C units): {c['runs_per_second_1']:.2f} "
+            f"runs/s on 1 worker, {c['runs_per_second_2']:.2f} on 2") in printed
+    assert (f"the C units run it {c['runs_per_second_1'] / py['runs_per_second_1']:.2f}x as fast on 1 "
+            f"worker, {c['runs_per_second_2'] / py['runs_per_second_2']:.2f}x on 2") in printed
 
 
 @pytest.mark.slow

@@ -504,6 +504,23 @@ def c_lines(result: BenchResult) -> list[str]:
     return lines
 
 
+ROBUSTNESS_SPEC = "models/sweeps/robustness.toml"
+
+
+def measure_robustness(fmu_dir: Path | None = None):
+    """The robustness sweep's runs of the default controller (27: mass x friction x battery) on 1 and 2
+    workers, supervised: (with the Python FMUs, with the C units swapped in as `sweep --replace` does)."""
+    from ..build import ensure_built
+    from ..datafile import models_dir
+    from .sweep import measure_spec_scaling
+
+    spec = models_dir() / "sweeps" / "robustness.toml"
+    folder = ensure_built(fmu_dir, BENCH_FMUS).resolve()
+    python = measure_spec_scaling(spec, folder, ["default"])
+    c_units = measure_spec_scaling(spec, folder, ["default"], bench_c.c_loop_replace(folder), "C units")
+    return python, c_units
+
+
 def scaling_json(scaling) -> dict | None:
     """A `sweep.Scaling` for the JSON file."""
     return None if scaling is None else {
@@ -554,7 +571,7 @@ def run_bench_command(args: argparse.Namespace) -> int:
     except (ClutchFmuError, RuntimeError, OSError) as exc:
         return exits.fail("clutch-fmu", exc)
     print(bench_table(result))
-    scaling = in_process = scaling_c = None
+    scaling = in_process = robustness = robustness_c = None
     if args.scaling:
         from .sweep import measure_supervised_scaling
 
@@ -563,15 +580,14 @@ def run_bench_command(args: argparse.Namespace) -> int:
         print(f"  {in_process.line()}")
         print(f"  supervision keeps {scaling_share(scaling, in_process)} of the in-process runs/s "
               f"(aim: at least {SUPERVISED_SWEEP_AIM:.0%})")
-        from ..build import ensure_built
-        from .sweep import measure_scaling
-
-        c_dir = ensure_built(fmu_dir, bench_c.C_LOOP_FMUS)
-        scaling_c = measure_scaling(c_dir, replace=bench_c.c_loop_replace(c_dir.resolve()), units="C units",
-                                    echo=False)
-        print(f"  {scaling_c.line()}")
-        print(f"  the C units run the sweep {scaling_c.runs_per_second_1 / scaling.runs_per_second_1:.2f}x "
-              f"as fast on 1 worker, {scaling_c.runs_per_second_2 / scaling.runs_per_second_2:.2f}x on 2")
+        robustness, robustness_c = measure_robustness(fmu_dir)
+        print(f"  {ROBUSTNESS_SPEC}, the default controller's runs, with the Python FMUs and with the C "
+              "units (as `sweep --replace Controller=TripleStepControllerC.fmu --replace "
+              "Plant=ClutchActuatorC.fmu --map ...`):")
+        print(f"  {robustness.line()}")
+        print(f"  {robustness_c.line()}")
+        print(f"  the C units run it {robustness_c.runs_per_second_1 / robustness.runs_per_second_1:.2f}x as "
+              f"fast on 1 worker, {robustness_c.runs_per_second_2 / robustness.runs_per_second_2:.2f}x on 2")
     supervision = None
     if args.supervision:
         from ..build import ensure_built
@@ -597,7 +613,7 @@ def run_bench_command(args: argparse.Namespace) -> int:
             "real_time": {w: result.real_time(w) for w in WAYS},
             "split": None if result.split is None else dataclasses.asdict(result.split),
             "scaling": scaling_json(scaling), "scaling_in_process": scaling_json(in_process),
-            "scaling_c": scaling_json(scaling_c),
+            "robustness": scaling_json(robustness), "robustness_c": scaling_json(robustness_c),
             "supervision": None if supervision is None else {
                 "supervised": supervision.supervised, "in_process": supervision.in_process,
                 "overhead": supervision.overhead},

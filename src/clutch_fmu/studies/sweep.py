@@ -599,6 +599,7 @@ class Scaling:
     runs_per_second_2: float
     supervised: bool = True
     units: str = ""  # what ran when not the Python FMUs, e.g. "C units"
+    name: str = "sweep"  # what was swept, e.g. "robustness sweep"
 
     @property
     def efficiency(self) -> float:
@@ -606,20 +607,17 @@ class Scaling:
 
     def line(self) -> str:
         how = ("supervised" if self.supervised else "in-process") + (f", {self.units}" if self.units else "")
-        return (f"sweep scaling ({self.runs} runs, {how}): {self.runs_per_second_1:.2f} runs/s on 1 worker, "
-                f"{self.runs_per_second_2:.2f} on 2, parallel efficiency {self.efficiency:.2f}")
+        return (f"{self.name} scaling ({self.runs} runs, {how}): {self.runs_per_second_1:.2f} runs/s on 1 "
+                f"worker, {self.runs_per_second_2:.2f} on 2, parallel efficiency {self.efficiency:.2f}")
 
 
 def measure_scaling(fmu_dir: Path | None = None, runs: int = 16, scenario: str = "step-11-12",
                     controller: str = "default", repeats: int = 3, echo: bool = True,
-                    supervised: bool = True, replace: Mapping[str, Replacement] | None = None,
-                    units: str = "") -> Scaling:
+                    supervised: bool = True) -> Scaling:
     """Runs/s of `runs` runs (mass -20..+20 %) on a LocalCluster of 1, then 2 workers: each worker
     warmed first (its supervised child started, FMUs loaded, one run), then the best of `repeats`
-    batches, so the rate is the sweep's steady throughput. `supervised`: as `execute`; `replace`: units
-    swapped for other FMUs in every run (as `clutch-fmu sweep --replace`), named `units` in the line."""
-    scaling = _measure(fmu_dir, runs, scenario, controller, repeats, (supervised,), replace,
-                       units)[supervised]
+    batches, so the rate is the sweep's steady throughput. `supervised`: as `execute`."""
+    scaling = _measure(fmu_dir, runs, scenario, controller, repeats, (supervised,))[supervised]
     if echo:
         print(scaling.line())
     return scaling
@@ -633,20 +631,41 @@ def measure_supervised_scaling(fmu_dir: Path | None = None, runs: int = 16, scen
     return both[True], both[False]
 
 
-def _measure(fmu_dir: Path | None, runs: int, scenario: str, controller: str, repeats: int,
-             modes: tuple[bool, ...], replace: Mapping[str, Replacement] | None = None,
-             units: str = "") -> dict[bool, Scaling]:
+def measure_spec_scaling(spec: str | Path, fmu_dir: Path | None = None,
+                         controllers: Sequence[str] | None = None,
+                         replace: Mapping[str, Replacement] | None = None, units: str = "",
+                         repeats: int = 3) -> Scaling:
+    """Runs/s of a sweep file's runs (those of `controllers`, default all) on 1, then 2 workers,
+    supervised, as `measure_scaling` measures them; `replace`: units swapped for other FMUs in every
+    run (as `clutch-fmu sweep --replace`), named `units` in the line."""
     from ..build import ensure_built
 
-    swapped = sorted((replace or {}).items(), key=lambda item: item[0])
-    ours = loop_fmus(controller, replace) + [Path(r[0] if isinstance(r, tuple) else r).stem
-                                             for _, r in swapped]
+    loaded = load_spec(spec)
+    chosen = list(controllers or loaded.controllers)
+    swapped = [Path(r[0] if isinstance(r, tuple) else r).stem for r in (replace or {}).values()]
+    ours = sorted({n for c in chosen for n in loop_fmus(c, replace)} | set(swapped))
     fmu_dir = ensure_built(fmu_dir, ours)
+    jobs = [job for job in plan_jobs(loaded, fmu_dir, replace) if job.controller in chosen]
+    rates = _rates(jobs, (True,), repeats)[True]
+    return Scaling(len(jobs), rates[0], rates[1], True, units, f"{loaded.name} sweep")
+
+
+def _measure(fmu_dir: Path | None, runs: int, scenario: str, controller: str, repeats: int,
+             modes: tuple[bool, ...]) -> dict[bool, Scaling]:
+    from ..build import ensure_built
+
+    fmu_dir = ensure_built(fmu_dir, loop_fmus(controller))
     values = {"mass": 0.0, "friction": 0.0, "battery_voltage": load_actuator().battery_voltage,
               "spring_scale": 1.0, "inductance": 0.0}
     jobs = [SweepJob(i, scenario, controller, Mismatch(mass=float(m)), {**values, "mass": float(m)},
-                     str(Path(fmu_dir).resolve()), replace=tuple(swapped))
-            for i, m in enumerate(np.linspace(-0.2, 0.2, runs))]
+                str(Path(fmu_dir).resolve())) for i, m in enumerate(np.linspace(-0.2, 0.2, runs))]
+    rates = _rates(jobs, modes, repeats)
+    return {mode: Scaling(runs, rates[mode][0], rates[mode][1], mode) for mode in modes}
+
+
+def _rates(jobs: list[SweepJob], modes: tuple[bool, ...], repeats: int) -> dict[bool, list[float]]:
+    """{supervised: [runs/s on 1 worker, on 2]}: each worker warmed, then the best of `repeats` batches
+    of `jobs`, the modes' batches taking turns."""
     rates: dict[bool, list[float]] = {mode: [] for mode in modes}
     for workers in (1, 2):
         with Cluster(workers) as cluster:
@@ -662,5 +681,5 @@ def _measure(fmu_dir: Path | None, runs: int, scenario: str, controller: str, re
                     if bad:
                         raise ClutchFmuError(f"sweep scaling: a run failed: {bad[0]}")
             for supervised in modes:
-                rates[supervised].append(runs / best[supervised])
-    return {mode: Scaling(runs, rates[mode][0], rates[mode][1], mode, units) for mode in modes}
+                rates[supervised].append(len(jobs) / best[supervised])
+    return rates
