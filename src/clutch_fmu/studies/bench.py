@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import bench_c
+from .bench_c import C_PLANT_MAP
 
 SCENARIO = "step-0-10-11-0"
 PYTHON_WAYS = ("master", "libcosim", "fmpy", "plain", "c-plant")  # a..e: a/x against the aims
@@ -54,7 +55,6 @@ C_WAYS = ("c-master", "c-libcosim", "c-host")  # f..h: the all-C loop, f/x
 WAYS = PYTHON_WAYS + C_WAYS
 BENCH_FMUS = ("ClutchActuator", "TripleStepController", "ClutchActuatorC", "TripleStepControllerC")
 LETTER = dict(zip(WAYS, "abcdefgh", strict=True))
-C_PLANT_MAP = {"duty_percent": "u", "pos_mm": "position", "current_A": "current"}
 AIMS = {"libcosim": 1.0, "fmpy": 1.1, "plain": 1.5}  # a/x at most
 SUPERVISED_SWEEP_AIM = 0.8  # a sweep's runs/s with each run supervised, over in-process: at least
 REAL_TIME_FACTOR_AIM = 20.0  # the closed loop through the master at least this much faster than real time

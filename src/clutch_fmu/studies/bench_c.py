@@ -39,16 +39,16 @@ from pathlib import Path
 
 import numpy as np
 
+SCENARIO = "step-0-10-11-0"
 C_LOOP_FMUS = ("TripleStepControllerC", "ClutchActuatorC")
 HOST_SOURCE = Path(__file__).resolve().parents[3] / "tests" / "chost" / "fmu_host.c"
 HOST_RUNS = 50  # runs of the C host per repetition (the median is the repetition's time)
 RECORD = [("Plant", "pos_mm"), ("Controller", "u")]  # what the trajectory tests compare
+C_PLANT_MAP = {"duty_percent": "u", "pos_mm": "position", "current_A": "current"}  # ClutchActuatorC's names
 
 
 def c_loop_replace(fmu_dir: Path) -> dict[str, tuple]:
     """The clutch loop's units swapped for the C FMUs in `fmu_dir` (the plant's names and units mapped)."""
-    from .bench import C_PLANT_MAP
-
     fmu_dir = Path(fmu_dir)
     return {"Controller": (fmu_dir / "TripleStepControllerC.fmu", {}),
             "Plant": (fmu_dir / "ClutchActuatorC.fmu", C_PLANT_MAP)}
@@ -62,9 +62,6 @@ def load_c_loop(fmu_dir: Path):
 
     # TODO(allc): load models/systems/clutch_loop_c.ssd once it is on main
     return System.load(loop_system_path(), replace=c_loop_replace(fmu_dir))
-
-
-SCENARIO = "step-0-10-11-0"
 
 
 def run_master(system, record: Sequence[tuple[str, str]] = RECORD, algorithm: str = "gauss-seidel"):
