@@ -52,6 +52,25 @@ def test_the_c_host_runs_the_masters_loop_bit_for_bit(fmu_dir, host, f_run):
         np.testing.assert_array_equal(h[name], f[name], err_msg=name)
 
 
+def test_the_c_host_runs_another_loop_as_the_master_does(fmu_dir, host):
+    """Not only the bench's loop: the C PID (its current input dropped, mm references) with the C plant,
+    through the same arguments, equals the master's run bit for bit, and reaches 11 mm."""
+    from cosim.master.system import System
+
+    from clutch_fmu.studies.bench import C_PID_MAP
+    from clutch_fmu.studies.experiment import loop_system_path
+
+    replace = {"Plant": (fmu_dir / "ClutchActuatorC.fmu", bench_c.C_PLANT_MAP),
+               "Controller": (fmu_dir / "PIDControllerC.fmu", C_PID_MAP, ["current"])}
+    record = [("Plant", "pos_mm"), ("Controller", "duty_percent")]
+    with System.load(loop_system_path(), replace=replace) as system:
+        _, h = bench_c.run_host(host, system.plan, load_scenario(bench_c.SCENARIO), record)
+        _, f = bench_c.run_master(system, record)
+    for name in ("time", "Plant.pos_mm", "Controller.duty_percent"):
+        np.testing.assert_array_equal(h[name], f[name], err_msg=name)
+    assert abs(f["Plant.pos_mm"][840] - 11.0) < 0.2
+
+
 def test_the_c_host_is_given_the_masters_order_factors_and_reference(fmu_dir):
     """The command line the bench builds: the plant first (the controller's u feeds through from its
     inputs), the links' scales, and position_ref as the scenario's four steps."""
