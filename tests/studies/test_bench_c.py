@@ -55,10 +55,9 @@ def test_the_c_host_runs_the_masters_loop_bit_for_bit(fmu_dir, host, f_run):
 def test_the_c_host_runs_another_loop_as_the_master_does(fmu_dir, host):
     """Not only the bench's loop: the C PID (its current input dropped, mm references) with the C plant,
     through the same arguments, equals the master's run bit for bit, and reaches 11 mm."""
-    from cosim.master.system import System
-
     from clutch_fmu.studies.bench import C_PID_MAP
     from clutch_fmu.studies.experiment import loop_system_path
+    from cosim.master.system import System
 
     replace = {"Plant": (fmu_dir / "ClutchActuatorC.fmu", bench_c.C_PLANT_MAP),
                "Controller": (fmu_dir / "PIDControllerC.fmu", C_PID_MAP, ["current"])}
