@@ -172,3 +172,6 @@ def test_the_bench_prints_f_g_h_their_ratios_and_fs_split(fmu_dir, tmp_path, cap
     assert f"where f's {split['total_us']:.2f} us per 1 ms step go" in printed
     assert f"FMI calls  {calls:6.2f} us" in printed
     assert f"master     {split['total_us'] - calls:6.2f} us" in printed
+    assert split["fastest_us"] <= split["total_us"]
+    assert (f"of the fastest run, {split['fastest_us']:.2f} us: the master "
+            f"{split['fastest_us'] - calls:.2f} us") in printed

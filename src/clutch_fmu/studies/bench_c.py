@@ -210,6 +210,7 @@ class Split:
     steps: int = 0
     total_us: float = 0.0
     inside_us: dict | None = None  # {"Plant.fmi2DoStep": us per step, ...}
+    fastest_us: float | None = None  # the fastest uninstrumented run (noise only ever adds time)
     host_us: float | None = None
     error: str | None = None
 
@@ -236,6 +237,10 @@ class Split:
                         f"and the ctypes crossing {self.calls_us - self.host_us:.2f} us"))
         lines.append(f"  master     {self.master_us:6.2f} us ({self.master_us / self.total_us:.0%}): its "
                      "Python exchange, recording, inputs and loop")
+        if self.fastest_us is not None:
+            rest = self.fastest_us - self.calls_us
+            lines.append(f"  of the fastest run, {self.fastest_us:.2f} us: the master {rest:.2f} us "
+                         f"({rest / self.fastest_us:.0%})")
         return lines
 
 
@@ -299,7 +304,7 @@ def _split_child(fmu_dir: str, repeat: int) -> None:
                 runs.append({k: (ns - cost * counts[k]) / 1e3 / steps for k, ns in inside.items()})
         per_step = {k: statistics.median(run[k] for run in runs) for k in runs[0]}
         record = {"steps": steps, "total_us": statistics.median(totals) / steps * 1e6, "inside_us": per_step,
-                  "timer_cost_ns": cost}
+                  "fastest_us": min(totals) / steps * 1e6, "timer_cost_ns": cost}
     except Exception as exc:  # noqa: BLE001 - reported by the parent
         record = {"error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
     sys.stdout.write(json.dumps(record) + "\n")
@@ -324,7 +329,7 @@ def measure_split(fmu_dir: Path, repeat: int = 10, host_seconds_per_second: floa
     if "error" in record:
         return Split(error=record["error"])
     host = None if host_seconds_per_second is None else host_seconds_per_second * 1e-3 * 1e6
-    return Split(record["steps"], record["total_us"], record["inside_us"], host)
+    return Split(record["steps"], record["total_us"], record["inside_us"], record["fastest_us"], host)
 
 
 if __name__ == "__main__":
