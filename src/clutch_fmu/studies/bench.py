@@ -15,14 +15,16 @@ in one run on one machine.
 
 Each way runs in its own child process (a crash or a leak cannot touch the others, and its peak
 resident memory is its own); the children set up first (and run one warm-up repetition), then take
-their `repeat` repetitions in turn, a b c d e a b c d e ..., so a slow spell of this shared machine falls
+their `repeat` repetitions in turn, a b c ... h a b c ..., so a slow spell of this shared machine falls
 on every way alike instead of on one. The table shows the median, min and max, the ratios
-a/b, a/c, a/d, a/e against the aims, the plant's solver work per simulated second and each child's
-peak memory; then f/g and f/h, and where f's time per step goes (`bench_c.measure_split`: the FMUs'
-calls and the master's own work, in µs). `--scaling` adds the sweep's runs per second on 1 and 2 Dask
-workers, with each run in the worker's supervised child (as `clutch-fmu sweep` runs them) and
-in-process (`--in-process`), the share of the in-process rate supervision keeps (aim: at least 80 %),
-and the same supervised sweep with the C units swapped in (as `clutch-fmu sweep --replace`). `--recording [S]`
+a/b, a/c, a/d, a/e against the aims and a/f, the plant's solver work per simulated second and each
+child's peak memory; then f/g and f/h, and where f's time per step goes (`bench_c.measure_split`: the
+FMUs' calls and the master's own work, in us, in a child of its own after the ways). `--scaling` adds
+the sweep's runs per second on 1 and 2 Dask workers, with each run in the worker's supervised child (as
+`clutch-fmu sweep` runs them) and in-process (`--in-process`), the share of the in-process rate
+supervision keeps (aim: at least 80 %), and the runs/s of models/sweeps/robustness.toml's 27 runs of
+the default controller, supervised, with the Python FMUs and with the C units swapped in (as
+`clutch-fmu sweep --replace`; its pid half would need PIDControllerC). `--recording [S]`
 adds the peak memory of one long recorded run (S simulated seconds, default 500, of the clutch loop with
 the C plant and the C PID at 1 ms, six values a row streamed to CSV), each in its own child: with
 `keep_data=False`, kept in memory (8 bytes a value), and with every row a tuple as the recorder held
