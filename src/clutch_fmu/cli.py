@@ -121,6 +121,10 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--wait", action="store_true",
                    help="if another run writes into the output folder, wait for it (default: fail at once)")
     p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
+    p.add_argument("--all-c", action="store_true",
+                   help="the system of C FMUs only, no Python: models/systems/clutch_loop_c.ssd "
+                        "(TripleStepControllerC, ClutchActuatorC; a triple-step variant), launch_c.ssd for a "
+                        "launch; default output folder out/SCENARIO-CONTROLLER-c (out/LAUNCH-c)")
     add_swap_arguments(p, "swap a unit of the clutch loop (Plant, Controller) for this FMU")
     add_supervision_arguments(p)
 
@@ -140,13 +144,14 @@ def _run(args: argparse.Namespace) -> int:
     mismatch = Mismatch.parse(args.mismatch, battery_measured=args.battery == "measured")
     replace = replacements(args.swaps or [])
     load_scenario(args.scenario)  # an unknown name refused before anything is built
-    out = args.out or Path(f"out/{args.scenario}-{args.controller}")
-    fmu_dir = ensure_built(args.fmus, loop_fmus(args.controller, replace))
+    suffix = "-c" if args.all_c else ""
+    out = args.out or Path(f"out/{args.scenario}-{args.controller}{suffix}")
+    fmu_dir = ensure_built(args.fmus, loop_fmus(args.controller, replace, args.all_c))
     supervisor = supervisor_of(args)
     with output_lock(out, wait=args.wait), supervisor or contextlib.nullcontext():
         result, notes = call_in(supervisor, run_scenario_noted, args.scenario, args.controller, mismatch,
                                 fmu_dir, args.sensor_noise, replace=replace or None,
-                                out=out / "results.csv", outputs=[out / "results.csv"])
+                                out=out / "results.csv", all_c=args.all_c, outputs=[out / "results.csv"])
         for note in notes:
             print(f"note: {note}", file=sys.stderr)
         write_run(result, out)
@@ -168,11 +173,11 @@ def _run_launch(args: argparse.Namespace) -> int:
     if args.swaps:
         return exits.error(PROG, "run: --replace is for the clutch-loop scenarios (a launch runs "
                                  "models/systems/launch.ssd with our FMUs)")
-    out = args.out or Path(f"out/{args.scenario}")
+    out = args.out or Path(f"out/{args.scenario}{'-c' if args.all_c else ''}")
     supervisor = supervisor_of(args)
     with output_lock(out, wait=args.wait), supervisor or contextlib.nullcontext():
         result = call_in(supervisor, run_launch, args.scenario, args.fmus, out=out / "results.csv",
-                         outputs=[out / "results.csv"])
+                         all_c=args.all_c, outputs=[out / "results.csv"])
         write_launch(result, out)
     print(launch_table(result))
     print(_wrote(out, "results.csv", "results.json", "metrics.json", "figure.png"))

@@ -57,7 +57,10 @@ class CPlant:
 
     def set(self, **values: float) -> None:
         for name, value in values.items():
-            self.slave.setReal([self.vr[name]], [float(value)])
+            if isinstance(value, bool):
+                self.slave.setBoolean([self.vr[name]], [value])
+            else:
+                self.slave.setReal([self.vr[name]], [float(value)])
 
     def get(self, *names: str) -> list[float]:
         return self.slave.getReal([self.vr[n] for n in names])
@@ -184,6 +187,26 @@ def test_matches_with_other_parameters_tolerances_and_start(c_plant):
     assert c_plant.counters()["solver_steps"] > 2 * default_steps.stats.steps  # the tolerances arrived
 
 
+def test_external_spring_and_start_current_match_the_python_plant(c_plant):
+    """The launch's plant (launch_c.ssd): the spring's force left out (it arrives as load_force_N,
+    here a driveline-like release force), at rest on 9 mm with a start current; the Python plant with
+    external_spring and the same start state gives the same run."""
+    params = load_actuator()
+    release = lambda t: 300.0 + 4e4 * max(0.0, 0.2 - t) * 0.01  # N: pushes back like the spring  # noqa: E731
+    drive = lambda t: 0.12 if t < 0.1 else 0.05  # noqa: E731
+    plant = ActuatorPlant(params, tolerances=DEFAULT_TOLERANCES, external_spring=True)
+    plant.reset(9e-3, 0.0, 6.5)
+    ref = run_open_loop(plant, drive, 0.3, STEP, release)
+    c_plant.initialize(pos_start_mm=9.0, current_start_A=6.5, external_spring=True)
+    assert c_plant.get("current_A", "spring_force_N") == [6.5, 0.0]
+    c = run_c(c_plant, 0.3, drive, release)
+    diff = compare(c, ref)
+    assert np.all(c[:, 3] == 0.0)  # no spring force of its own
+    assert np.ptp(ref["position"]) > 1e-3  # it moved: the release force and the drive both act
+    assert diff["position"] <= POSITION_BOUND
+    assert diff["current"] <= CURRENT_BOUND * np.ptp(ref["current"])
+
+
 def test_initial_outputs_follow_the_start_position(c_plant):
     c_plant.slave.enterInitializationMode()
     c_plant.set(pos_start_mm=12.5)
@@ -304,7 +327,9 @@ def test_interface_names_units_and_start_values_from_the_data(fmu):
     initial = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.initialUnknowns}
     assert initial["pos_mm"] == ["pos_start_mm"]
     assert initial["spring_force_N"] == sorted(["pos_start_mm", "spring_c0", "spring_c1", "spring_c2",
-                                                "spring_c3"])
+                                                "spring_c3", "external_spring"])
+    assert initial["current_A"] == ["current_start_A"]
+    assert (by_name["external_spring"].type, by_name["external_spring"].start) == ("Boolean", "false")
     header = actuator_c_constants()
     assert header["VA_CURRENT"] == list(params.voltage_map.current)
     assert header["SPRING_X0"] == python_plant().model.spring.x0
@@ -372,14 +397,15 @@ def test_a_runaway_fails_like_the_python_plant(c_plant):
 
 def test_the_c_and_the_python_plant_describe_each_quantity_alike():
     """One source of the descriptions (fmi_export/descriptions.py): the same quantity under the C FMU's
-    name says what the Python FMU's says (the spring force adds external_spring's case there)."""
+    name says what the Python FMU's says (external_spring names each one's load input)."""
     from clutch_fmu.c_fmus.actuator_c import actuator_c_variables
     from clutch_fmu.python_fmus.actuator_slave import actuator_variables
 
     python = {v.name: v.description for v in actuator_variables(load_actuator())}
     c = {v.name: v.description for v in actuator_c_variables()}
     pairs = {"load_force": "load_force_N", "position": "pos_mm", "velocity": "speed_mm_s",
-             "current": "current_A", **{key: key for key in PLANT_KEYS}}
+             "current": "current_A", "spring_force": "spring_force_N", "current_start": "current_start_A",
+             **{key: key for key in PLANT_KEYS}}
     for ours, theirs in pairs.items():
         assert c[theirs] == python[ours], ours
-    assert python["spring_force"] == c["spring_force_N"] + " (0 with external_spring)"
+    assert python["external_spring"] == c["external_spring"].replace("load_force_N", "load_force")

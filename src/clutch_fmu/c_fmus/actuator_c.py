@@ -3,7 +3,8 @@
 Inputs duty_percent [%] (the duty ratio x 100, clipped to +-100 % like the Python plant's u) and
 load_force_N [N]; outputs pos_mm [mm], speed_mm_s [mm/s], current_A [A], spring_force_N [N],
 friction_force_N [N]. Parameters: every plant parameter of models/actuator.toml under the Python
-FMU's keys (SI; start values from the file), pos_start_mm [mm], and the solver tolerances (start
+FMU's keys (SI; start values from the file), pos_start_mm [mm], current_start_A [A], external_spring
+(Boolean: the spring force left out, as the Python plant's), and the solver tolerances (start
 values from `clutch_fmu.plant.actuator.DEFAULT_TOLERANCES`). The va(x3) table and the spring contact point
 x0 of the shipped parameters go into the generated header as constants (`actuator_c_constants`).
 """
@@ -31,9 +32,9 @@ def actuator_c_variables() -> list[Variable]:
         Variable("load_force_N", "input", text.LOAD_FORCE, "N", start=0.0),
         Variable("pos_mm", "output", text.POSITION, "mm", depends=(), initial_depends=("pos_start_mm",)),
         Variable("speed_mm_s", "output", text.SPEED, "mm/s", depends=(), initial_depends=()),
-        Variable("current_A", "output", text.CURRENT, "A", depends=(), initial_depends=()),
-        Variable("spring_force_N", "output", text.SPRING_FORCE, "N", depends=(),
-                 initial_depends=("pos_start_mm", *SPRING_KEYS)),
+        Variable("current_A", "output", text.CURRENT, "A", depends=(), initial_depends=("current_start_A",)),
+        Variable("spring_force_N", "output", text.SPRING_FORCE + " (0 with external_spring)", "N", depends=(),
+                 initial_depends=("pos_start_mm", *SPRING_KEYS, "external_spring")),
         # regularized friction only: a function of the state, not of the load (no direct feedthrough);
         # at initialization the speed is 0, so Ff = 0 whatever the parameters
         Variable("friction_force_N", "output", "regularized friction force Ff, positive opposing "
@@ -41,9 +42,14 @@ def actuator_c_variables() -> list[Variable]:
     ]
     out += plant_parameter_variables(values)
     out += [
-        Variable("pos_start_mm", "parameter", "initial position x1(0); the speed and current start at 0",
+        Variable("pos_start_mm", "parameter", "initial position x1(0); the speed starts at 0",
                  "mm", start=0.0),
         *solver_variables(tol, rejected=True),
+        # last, so the value references above stay those of the hosts written before them
+        Variable("current_start_A", "parameter", "initial current x3(0)", "A", start=0.0),
+        Variable("external_spring", "parameter", "true: the diaphragm spring load Fs(x1) is left out of "
+                 "the plant and arrives through load_force_N (a clutch or driveline model's release force)",
+                 None, type="Boolean", start=False),
     ]
     return out
 

@@ -9,6 +9,10 @@ starts at rest on the scenario's first reference with the current whose thrust b
 there. A mismatch perturbs only the plant's parameters (the controller keeps its nominal model); the
 battery voltage reaches the controller's `battery_voltage` input when it is measured, else the
 controller assumes the nominal 12 V.
+
+`all_c=True` runs the all-C loop `models/systems/clutch_loop_c.ssd` instead (TripleStepControllerC,
+SI, and ClutchActuatorC, mm and percent duty; no Python in either): the same scenario, start state,
+mismatch and result columns (SI), the C plant's start values under its own names (`LoopFiles`).
 """
 
 from __future__ import annotations
@@ -50,7 +54,6 @@ RESULT_COLUMNS = tuple(c.name for c in RESULT_TABLE)
 # the loop's variable behind each result column but time (a swapped unit may lack one: NaN)
 RECORDED = {"reference": "Controller.position_ref", "position": "Plant.position",
             "velocity": "Plant.velocity", "current": "Plant.current", "u": "Controller.u"}
-PLANT_FMU = "ClutchActuator.fmu"
 VARIANT_CODES = {name: code for code, name in enumerate(VARIANTS)}  # the FMU's `variant` parameter
 FRICTION_KEYS = ("coulomb_friction", "motor_friction_torque", "viscous_friction", "load_friction_slope")
 SPRING_KEYS = ("spring_c0", "spring_c1", "spring_c2", "spring_c3")
@@ -152,9 +155,44 @@ class Run:
         }
 
 
-def loop_system_path() -> Path:
-    """The clutch loop's system file, `models/systems/clutch_loop.ssd`."""
-    return models_dir() / "systems" / "clutch_loop.ssd"
+@dataclass(frozen=True)
+class LoopFiles:
+    """A clutch-loop system file of `models/systems/` and the FMUs its units run: the plant, the
+    triple-step controller and the PID (None: not offered), the variable behind each result column,
+    and the plant's start-value names for its initial position [m] and current [A] (with the factor
+    from SI to the FMU's unit)."""
+
+    system: str
+    plant: str
+    triple_step: str
+    pid: str | None
+    recorded: Mapping[str, str]
+    position_start: tuple[str, float]
+    current_start: str
+
+    def plant_start(self, position: float, current: float) -> dict[str, float]:
+        """The plant's start values for an initial position [m] and current [A]."""
+        name, factor = self.position_start
+        return {name: position * factor, self.current_start: current}
+
+
+PYTHON_LOOP = LoopFiles("clutch_loop.ssd", "ClutchActuator", "TripleStepController", "PIDController",
+                        RECORDED, ("position_start", 1.0), "current_start")
+# the all-C loop: the same system connectors (SI), the C plant recorded through them
+C_LOOP = LoopFiles("clutch_loop_c.ssd", "ClutchActuatorC", "TripleStepControllerC", None,
+                   {"reference": "Controller.position_ref", "position": "position", "velocity": "velocity",
+                    "current": "current", "u": "Controller.u"},
+                   ("pos_start_mm", 1e3), "current_start_A")
+
+
+def loop_files(all_c: bool = False) -> LoopFiles:
+    """The all-C loop (`all_c`) or the shipped one with our Python FMUs."""
+    return C_LOOP if all_c else PYTHON_LOOP
+
+
+def loop_system_path(all_c: bool = False) -> Path:
+    """The clutch loop's system file, `models/systems/clutch_loop.ssd` (`all_c`: `clutch_loop_c.ssd`)."""
+    return models_dir() / "systems" / loop_files(all_c).system
 
 
 def check_controller(controller: str) -> None:
@@ -163,11 +201,19 @@ def check_controller(controller: str) -> None:
         raise ParameterError(f"unknown controller '{controller}': choose one of {', '.join(CONTROLLERS)}")
 
 
-def controller_fmu(controller: str) -> str:
+def controller_fmu(controller: str, all_c: bool = False) -> str:
     """The FMU file that runs `controller`: PIDController.fmu for pid, else TripleStepController.fmu
-    (which variant: a start value, `controller_start_values`)."""
+    (which variant: a start value, `controller_start_values`); `all_c`: TripleStepControllerC.fmu (pid
+    refused: the all-C loop runs the triple-step law; the C PID is swapped in with `replace`)."""
     check_controller(controller)
-    return "PIDController.fmu" if controller == "pid" else "TripleStepController.fmu"
+    files = loop_files(all_c)
+    if controller != "pid":
+        return f"{files.triple_step}.fmu"
+    if files.pid is None:
+        raise ParameterError(f"controller 'pid': {files.system} runs the triple-step controller; swap the C "
+                             "PID in with --replace Controller=PIDControllerC.fmu and its --map/--drop "
+                             "(README, The C FMUs)")
+    return f"{files.pid}.fmu"
 
 
 def controller_start_values(controller: str) -> dict[str, object]:
@@ -177,15 +223,17 @@ def controller_start_values(controller: str) -> dict[str, object]:
     return {} if controller == "pid" else {"variant": VARIANT_CODES[controller]}
 
 
-def loop_replacements(controller: str, fmu_dir: Path) -> dict[str, Path]:
-    """The loop's units pointed at the FMUs in `fmu_dir` for `controller` (pid: the PIDController)."""
+def loop_replacements(controller: str, fmu_dir: Path, all_c: bool = False) -> dict[str, Path]:
+    """The loop's units pointed at the FMUs in `fmu_dir` for `controller` (pid: the PIDController;
+    `all_c`: the C FMUs of clutch_loop_c.ssd)."""
     fmu_dir = Path(fmu_dir)
-    return {"Plant": fmu_dir / PLANT_FMU, "Controller": fmu_dir / controller_fmu(controller)}
+    return {"Plant": fmu_dir / f"{loop_files(all_c).plant}.fmu",
+            "Controller": fmu_dir / controller_fmu(controller, all_c)}
 
 
-def loop_fmus(controller: str, replace: Mapping[str, object] | None = None) -> list[str]:
+def loop_fmus(controller: str, replace: Mapping[str, object] | None = None, all_c: bool = False) -> list[str]:
     """The names of our FMUs the clutch loop runs for `controller`, but for the units in `replace`."""
-    return [path.stem for unit, path in loop_replacements(controller, Path()).items()
+    return [path.stem for unit, path in loop_replacements(controller, Path(), all_c).items()
             if unit not in (replace or {})]
 
 
@@ -195,13 +243,13 @@ Replacement = str | Path | tuple
 
 
 def load_loop(controller: str, fmu_dir: Path, reuse_instances: bool = False,
-              replace: Mapping[str, Replacement] | None = None) -> System:
-    """The clutch loop loaded with the FMUs for `controller` (no build), units in `replace` swapped for
-    other FMUs; close it after use."""
+              replace: Mapping[str, Replacement] | None = None, all_c: bool = False) -> System:
+    """The clutch loop (`all_c`: the all-C one) loaded with the FMUs for `controller` (no build), units
+    in `replace` swapped for other FMUs; close it after use."""
     from cosim.master.system import System
 
-    units: dict[str, Replacement] = {**loop_replacements(controller, fmu_dir), **(replace or {})}
-    return System.load(loop_system_path(), replace=units, reuse_instances=reuse_instances)
+    units: dict[str, Replacement] = {**loop_replacements(controller, fmu_dir, all_c), **(replace or {})}
+    return System.load(loop_system_path(all_c), replace=units, reuse_instances=reuse_instances)
 
 
 def run_scenario(
@@ -215,6 +263,7 @@ def run_scenario(
     replace: Mapping[str, Replacement] | None = None,
     notes: list[str] | None = None,
     out: Path | None = None,
+    all_c: bool = False,
 ) -> Run:
     """Simulate a scenario with a controller through the FMUs and the master at 1 ms; with
     `sensor_noise` the controller's sensors add seeded noise (2 um, 50 mA rms) before its ADC
@@ -227,14 +276,19 @@ def run_scenario(
     described in `notes` (if given, each once); a result column it has no variable for is NaN.
 
     `out`: a CSV the master streams the result columns into while it runs (the rows computed so far
-    kept if the run fails, its JSON then "incomplete"; `write_run` writes the whole table after)."""
+    kept if the run fails, its JSON then "incomplete"; `write_run` writes the whole table after).
+
+    `all_c`: the all-C loop, clutch_loop_c.ssd (a triple-step variant only; `system`, if given, must be
+    that loop)."""
     check_controller(controller)
+    files = loop_files(all_c)
+    controller_fmu(controller, all_c)  # pid refused for the all-C loop before anything is built
     scenario = load_scenario(name)
     mismatch = mismatch or Mismatch()
     nominal = load_actuator()
     plant = mismatch.apply(nominal, f"plant mismatch {mismatch.label()}")
     x0 = scenario.initial_position
-    plant_start = {"position_start": x0, "current_start": holding_current(ActuatorDynamics(plant), x0)}
+    plant_start: dict[str, object] = files.plant_start(x0, holding_current(ActuatorDynamics(plant), x0))
     plant_start.update({k: v for k, v in plant.values().items() if v != nominal.values()[k]})
     controller_start = controller_start_values(controller)
     if sensor_noise:
@@ -245,22 +299,22 @@ def run_scenario(
         controller_start["battery_voltage"] = plant.battery_voltage
     start_values = {"Plant": plant_start, "Controller": controller_start}
     if system is None:
-        fmu_dir = ensure_built(fmu_dir, loop_fmus(controller, replace))
-        with load_loop(controller, fmu_dir, replace=replace) as loop:
-            result = _run_swapped(loop, scenario, start_values, replace, notes, out)
+        fmu_dir = ensure_built(fmu_dir, loop_fmus(controller, replace, all_c))
+        with load_loop(controller, fmu_dir, replace=replace, all_c=all_c) as loop:
+            result = _run_swapped(loop, scenario, start_values, files.recorded, replace, notes, out)
     else:
-        expected = {unit: path.name for unit, path in loop_replacements(controller, Path()).items()
+        expected = {unit: path.name for unit, path in loop_replacements(controller, Path(), all_c).items()
                     if unit not in (replace or {})}
         units = system.plan.units
         loaded = {unit: units[unit].model.path.name for unit in expected if unit in units}
         if loaded != expected:
             raise ParameterError(f"run_scenario: the system given runs {loaded}, controller '{controller}' "
                                  f"needs {expected}")
-        result = _run_swapped(system, scenario, start_values, replace, notes, out)
+        result = _run_swapped(system, scenario, start_values, files.recorded, replace, notes, out)
     raw = result.data
     data = np.full(len(raw), np.nan, dtype=[(c, float) for c in RESULT_COLUMNS])
     data["time"] = raw["time"]
-    for column in RECORDED:
+    for column in files.recorded:
         if column in raw.dtype.names:
             data[column] = raw[column]
     metrics = scenario_metrics(scenario, data["time"], data["reference"], data["position"], data["u"])
@@ -268,10 +322,11 @@ def run_scenario(
 
 
 def _run_swapped(system: System, scenario: Scenario, start_values: dict[str, dict[str, object]],
-                 replace: Mapping[str, Replacement] | None, notes: list[str] | None,
-                 out: Path | None) -> Result:
-    """`_run_loop` with the start values and recorded columns of the swapped units (`replace`)."""
-    record = dict(RECORDED)
+                 recorded: Mapping[str, str], replace: Mapping[str, Replacement] | None,
+                 notes: list[str] | None, out: Path | None) -> Result:
+    """`_run_loop` with the start values and recorded columns (`recorded`: column -> variable) of the
+    swapped units (`replace`)."""
+    record = dict(recorded)
     if replace:
         start_values = _swapped_start_values(system, start_values, replace, notes)
         recordable = set(system.recordable())

@@ -9,7 +9,8 @@ reference, the engine at idle, the vehicle at standstill.
 Metrics (SI; the table shows rpm, km/h, mm): lock-up time (the clutch slips no more from then on),
 slip energy dissipated in the clutch (the driveline's clutch_heat, checked against the recorded
 torque times slip), vehicle speed at 3 s, and whether and when the engine stalled (its speed fell
-below the driveline's stall speed).
+below the driveline's stall speed). `models/systems/launch_c.ssd` is the same launch of C FMUs only
+(`run_launch(all_c=True)`, `clutch-fmu run launch --all-c`).
 """
 
 from __future__ import annotations
@@ -170,31 +171,44 @@ def _profile(path: Path, data: dict[str, Any], key: str, unit: str, scale: float
 # the launch system's units and the FMUs they run
 LAUNCH_UNITS = (("Controller", "TripleStepController"), ("Plant", "ClutchActuator"),
                 ("Driveline", "VehicleDriveline"))
+# the all-C launch, launch_c.ssd: the C twins (the driveline is C in both)
+LAUNCH_C_UNITS = (("Controller", "TripleStepControllerC"), ("Plant", "ClutchActuatorC"),
+                  ("Driveline", "VehicleDriveline"))
+RECORD_C = {**RECORD, "position": "position", "current": "Plant.current_A"}  # the position: SI connector
+
+
+def launch_system(all_c: bool = False) -> tuple[Path, tuple[tuple[str, str], ...], dict[str, str]]:
+    """(system file, its units and their FMUs, result column -> recorded variable) of the launch
+    (`all_c`: the all-C one, models/systems/launch_c.ssd)."""
+    systems = models_dir() / "systems"
+    if all_c:
+        return systems / "launch_c.ssd", LAUNCH_C_UNITS, RECORD_C
+    return systems / "launch.ssd", LAUNCH_UNITS, RECORD
 
 
 def run_launch(name: str, fmu_dir: Path | None = None, controller_start: dict | None = None,
-               out: Path | None = None) -> LaunchRun:
+               out: Path | None = None, all_c: bool = False) -> LaunchRun:
     """Simulate a launch through the FMUs and the master at 1 ms (the FMUs built first if stale);
-    `out`: a CSV the master streams the result columns into while it runs (kept if the run fails)."""
+    `out`: a CSV the master streams the result columns into while it runs (kept if the run fails);
+    `all_c`: through launch_c.ssd, the C FMUs only."""
     from cosim.master.system import System
 
     from ..c_fmus.driveline import driveline_variables
+    from .experiment import loop_files
 
     launch = load_launch(name)
-    fmu_dir = ensure_built(fmu_dir, [fmu for _, fmu in LAUNCH_UNITS])
+    path, units, record = launch_system(all_c)
+    fmu_dir = ensure_built(fmu_dir, [fmu for _, fmu in units])
     plant = load_actuator()
     x0 = launch.initial_position
     # at rest on the first reference: the thrust balances the driveline's spring force there
-    plant_start = {"position_start": x0, "current_start": holding_current(ActuatorDynamics(plant), x0)}
+    plant_start = loop_files(all_c).plant_start(x0, holding_current(ActuatorDynamics(plant), x0))
     stall_speed = next(v.start for v in driveline_variables() if v.name == "stall_speed")
-    with System.load(
-        models_dir() / "systems" / "launch.ssd",
-        replace={name: fmu_dir / f"{fmu}.fmu" for name, fmu in LAUNCH_UNITS},
-    ) as system:
+    with System.load(path, replace={name: fmu_dir / f"{fmu}.fmu" for name, fmu in units}) as system:
         result = system.run(
             launch.stop_time,
             inputs={"clutch_ref": launch.clutch_reference, "throttle": launch.throttle},
-            record=RECORD,
+            record=record,
             start_values={"Plant": plant_start, "Controller": dict(controller_start or {}),
                           "Driveline": {"gear": launch.gear}},
             out=out,

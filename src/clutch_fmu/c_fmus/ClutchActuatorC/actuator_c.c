@@ -62,6 +62,7 @@ struct CfmuModel {
     double inductance;        /* H */
     double c0, c1, c2, c3;    /* spring polynomial, SI (Fig. 4) */
     double x0;                /* m, spring contact point */
+    int external_spring;      /* 1: Fs(x1) left out of (5b), the spring's load arrives as F_load */
     double coulomb;           /* N, Coulomb level at zero spring load (6b) */
     double load_slope;        /* N/m (37) */
     double viscous;           /* N.s/m (38) */
@@ -174,15 +175,16 @@ double clutch_actuator_c_va(double i, double *dva)
 }
 
 /* -- forces ------------------------------------------------------------------------------------ */
-static double spring_force(const struct CfmuModel *m, double x) /* Fs(x1) [N] (Fig. 4) */
+/* Fs(x1) [N] (Fig. 4); with external_spring 0, as the Python plant's zero polynomial (dynamics.py) */
+static double spring_force(const struct CfmuModel *m, double x)
 {
-    if (x < m->x0) return 0.0;
+    if (m->external_spring || x < m->x0) return 0.0;
     return ((m->c3 * x + m->c2) * x + m->c1) * x + m->c0;
 }
 
 static double spring_stiffness(const struct CfmuModel *m, double x) /* dFs/dx1 [N/m] (35) */
 {
-    if (x < m->x0) return 0.0;
+    if (m->external_spring || x < m->x0) return 0.0;
     return (3.0 * m->c3 * x + 2.0 * m->c2) * x + m->c1;
 }
 
@@ -384,7 +386,8 @@ int cfmu_model_setup(CfmuInstance *c)
     m->c1 = v[VR_spring_c1];
     m->c2 = v[VR_spring_c2];
     m->c3 = v[VR_spring_c3];
-    if (contact_point(c, &m->x0) != 0) return 1;
+    if (contact_point(c, &m->x0) != 0) return 1; /* kept with external_spring: friction (37) uses it */
+    m->external_spring = v[VR_external_spring] != 0.0;
     m->coulomb = v[VR_coulomb_friction] + lead_ratio * v[VR_motor_friction_torque]; /* (6b) */
     m->load_slope = v[VR_load_friction_slope];
     m->viscous = v[VR_viscous_friction];
@@ -396,7 +399,7 @@ int cfmu_model_setup(CfmuInstance *c)
     m->atol[2] = v[VR_atol_current];
     m->y[0] = v[VR_pos_start_mm] / 1000.0;
     m->y[1] = 0.0;
-    m->y[2] = 0.0;
+    m->y[2] = v[VR_current_start_A];
     m->next_step = 0.0;
     m->steps = m->rejected = m->rhs_evaluations = m->jacobian_evaluations = 0.0;
     set_outputs(c);
