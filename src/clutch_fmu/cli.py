@@ -39,6 +39,10 @@ def _build_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("names", nargs="*", help="FMUs to build (default: all)")
     p.add_argument("--out", type=folder_flag, metavar="DIR",
                    help="output folder (default: the project's build folder, where the other commands look)")
+    p.add_argument("--no-python", action="store_true",
+                   help="a folder that needs no Python (requires --out DIR): the C FMUs only (linux64 and "
+                        "win64 binaries), the all-C systems clutch_loop_c.ssd and launch_c.ssd with their "
+                        "FMUs beside them (and as .ssp archives), clutch_reference.csv")
     p.add_argument("--cross-check", metavar="DIR", type=folder_flag,
                    help="also write the FMI cross-check files DIR/<Model>/<Model>_in.csv, _ref.csv, _ref.opt "
                         "from a reference run of each built FMU")
@@ -48,11 +52,24 @@ def _build(args: argparse.Namespace) -> int:
     from .build import build_all, default_fmu_dir, known_names
 
     names = known_names(args.names or None)
-    out = args.out or default_fmu_dir()
-    print(f"building {', '.join(names)} into {out}/", file=sys.stderr, flush=True)
-    paths = build_all(out, names)
-    for path in paths:
-        print(f"built {path}")
+    if args.no_python:
+        from .no_python import c_fmu_names, write_no_python
+
+        if args.out is None:
+            return exits.error(PROG, "build: --no-python writes a folder of its own: name it with --out DIR")
+        names = c_fmu_names(args.names or None)
+        print(f"building {', '.join(names)} and the all-C systems into {args.out}/", file=sys.stderr,
+              flush=True)
+        written = write_no_python(args.out, names)
+        paths = [p for p in written if p.suffix == ".fmu"]
+        for path in written:
+            print(f"{'built' if path.suffix == '.fmu' else 'wrote'} {path}")
+    else:
+        out = args.out or default_fmu_dir()
+        print(f"building {', '.join(names)} into {out}/", file=sys.stderr, flush=True)
+        paths = build_all(out, names)
+        for path in paths:
+            print(f"built {path}")
     if args.cross_check:
         from .studies.crosscheck_inputs import write_cross_check
 

@@ -1,7 +1,8 @@
 """Closed-loop metrics (docs/specification.md#metrics) on sampled signals, all SI (metres, seconds).
 
-Per step segment: settling time, overshoot, steady-state error and control dither; for a sine: the
-peak and RMS tracking error. Arrays are 1-D and sampled at the same times t [s].
+Per step segment: settling time, overshoot, steady-state error and control dither (and, apart, the
+10-90 % rise time); for a sine: the peak and RMS tracking error. Arrays are 1-D and sampled at the
+same times t [s].
 """
 
 from __future__ import annotations
@@ -73,6 +74,25 @@ def settling_time(t: np.ndarray, e: np.ndarray, start: float,
     if last == len(t) - 1:
         return None
     return float(t[last + 1] - start)
+
+
+def rise_time(t: np.ndarray, y: np.ndarray, segment: Segment, low: float = 0.1,
+              high: float = 0.9) -> float | None:
+    """Time [s] the position y [m] takes from `low` to `high` of a step segment's jump (previous ->
+    target; either direction): between the first samples at or past each level after the segment's
+    start (whole samples, no interpolation). None if it does not get past both within the segment or
+    the segment has no jump."""
+    t, y = _arrays(t, y)
+    jump = segment.target - segment.previous
+    if jump == 0.0:
+        return None
+    inside = (t >= segment.start - TIME_TOLERANCE) & (t <= segment.end + TIME_TOLERANCE)
+    progress = (y[inside] - segment.previous) / jump  # 0 at the previous target, 1 at the new one
+    times = t[inside]
+    past_low, past_high = np.flatnonzero(progress >= low), np.flatnonzero(progress >= high)
+    if past_low.size == 0 or past_high.size == 0:
+        return None
+    return float(times[past_high[0]] - times[past_low[0]])
 
 
 def segment_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, segments: Sequence[Segment],
