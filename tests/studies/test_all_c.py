@@ -44,6 +44,23 @@ def test_the_all_c_loop_is_the_python_loop(fmu_dir, variant):
         assert ours.steady_state_error == pytest.approx(theirs.steady_state_error, abs=POSITION_BOUND)
 
 
+def test_the_all_c_loop_is_the_python_loop_under_jacobi_too(fmu_dir):
+    """libcosim's ordering (each FMU steps, then values cross): the C controller samples at the same
+    call as the Python one, so the loops agree as under Gauss-Seidel (measured 7.7e-17 m, 4.2e-15)."""
+    from clutch_fmu.studies.experiment import load_loop
+    from clutch_fmu.studies.scenarios import load_scenario
+
+    scenario = load_scenario(SCENARIO)
+    runs = []
+    for all_c in (False, True):
+        with load_loop("default", fmu_dir, all_c=all_c) as system:
+            runs.append(system.run(scenario.stop_time, inputs={"position_ref": scenario.reference},
+                                   record=["position", "u"], algorithm="jacobi").data)
+    python, c = runs
+    assert np.max(np.abs(c["position"] - python["position"])) <= POSITION_BOUND
+    assert np.max(np.abs(c["u"] - python["u"])) <= U_BOUND
+
+
 def test_a_plant_mismatch_reaches_the_c_plant_under_its_own_names(fmu_dir):
     """The mismatch's parameters (mass, friction: the C plant's names are the Python plant's), and
     step-11-12's start at 11 mm, held by the current whose thrust balances the spring there

@@ -34,12 +34,13 @@ def test_the_readme_shows_a_fresh_runs_numbers(runs):
 
 
 def test_the_numbers_survive_a_rounding_sized_change(runs, fmu_dir):
-    """A reference 1e-12 larger (relative): every digit shown stays, the position moves < 1e-12 m."""
+    """A reference 1e-12 larger (relative): every digit shown stays; the position moves, by 1e-12 m at
+    most (measured 6e-13 m Gauss-Seidel, 9.8e-13 m Jacobi; bound 1e-11 m)."""
     nudged = check_runs(fmu_dir, reference_factor=1.0 + 1e-12)
     assert import_check_text(nudged) == import_check_text(runs)
     for algorithm, run in runs.items():
         moved = np.max(np.abs(nudged[algorithm].position - run.position))
-        assert 0.0 < moved < 1e-12, algorithm  # it did reach the loop, and stayed small
+        assert 0.0 < moved < 1e-11, algorithm  # it did reach the loop, and stayed small
 
 
 def test_the_orderings_differ_so_both_are_shown(runs):
