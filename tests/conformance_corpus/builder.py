@@ -126,7 +126,7 @@ def variables_header(xml: bytes, origin: str) -> str:
             f'    {{"{owner_sv.get("name")}", {CFMU_TYPE[owner.tag]}, '
             f'{CAUSALITY.get(causality, "CFMU_LOCAL")}, {int(owner_sv.get("variability") == "tunable")}, '
             f"{c_number(start)}, {c_number(-math.inf if low is None else low)}, "
-            f"{c_number(math.inf if high is None else high)}}},"
+            f"{c_number(math.inf if high is None else high)}, 0}},"  # above_min: min itself allowed
         )
     lines = [
         f"/* model_variables.h, generated from {origin} (tests/conformance_corpus/builder.py) */",

@@ -33,9 +33,9 @@ def test_aliases_share_one_entry_and_an_enumeration_is_an_integer():
     header = variables_header(XML.encode(), "M.xml")
     assert "#define CFMU_N_VARIABLES 3" in header and '#define CFMU_GUID "{g}"' in header
     assert "#define VR_k 0" in header and "#define VR_gain_k 0" in header
-    assert '{"k", CFMU_REAL, CFMU_PARAMETER, 1, 2.0, 0.0, 9.0},' in header  # the settable one owns it
-    assert '{"mode", CFMU_INTEGER, CFMU_INPUT, 0, 5.0, 3.0, 5.0},' in header  # min/max from the items
-    assert '{"on", CFMU_BOOLEAN, CFMU_INPUT, 0, 1.0, -HUGE_VAL, HUGE_VAL},' in header
+    assert '{"k", CFMU_REAL, CFMU_PARAMETER, 1, 2.0, 0.0, 9.0, 0},' in header  # the settable one owns it
+    assert '{"mode", CFMU_INTEGER, CFMU_INPUT, 0, 5.0, 3.0, 5.0, 0},' in header  # min/max from the items
+    assert '{"on", CFMU_BOOLEAN, CFMU_INPUT, 0, 1.0, -HUGE_VAL, HUGE_VAL, 0},' in header
 
 
 def test_c_names():
