@@ -4,9 +4,11 @@ DIR gets the C FMUs only (`c_fmus()`: each with its sources, a linux64 and a win
 system files with their FMUs beside them (`clutch_loop_c.ssd`, `launch_c.ssd`: the shipped ones with
 each component's `source` rewritten to the FMU's file name in DIR), each packed into a self-contained
 archive as well (`clutch_loop_c.ssp`, `launch_c.ssp`, `cosim pack`: what OMSimulator imports), and the
-loop's reference input `clutch_reference.csv`. The folder can be copied anywhere, a Windows machine
-included: `cosim run DIR/clutch_loop_c.ssd --input DIR/clutch_reference.csv` runs from its own
-location, and no file in it needs a Python interpreter.
+loop's reference input `clutch_reference.csv`, and `README.txt`: what to connect and set, and the
+numbers step-0-10-11-0 gives with these FMUs (`studies.import_check`, run on the folder's own
+clutch_loop_c.ssd as it is written). The folder can be copied anywhere, a Windows machine included:
+`cosim run DIR/clutch_loop_c.ssd --input DIR/clutch_reference.csv` runs from its own location, and no
+file in it needs a Python interpreter.
 """
 
 from __future__ import annotations
@@ -91,4 +93,35 @@ def write_no_python(out: Path, names: list[str] | None = None) -> list[Path]:
         written += [ssd, archive]
     for name in INPUTS:
         written.append(Path(shutil.copyfile(systems / name, out / name)))
+    if (out / SYSTEMS[0]).is_file():
+        written.append(atomic_write_text(out / "README.txt", folder_readme(out / SYSTEMS[0])))
     return written
+
+
+def folder_readme(loop: Path) -> str:
+    """README.txt of the folder: its files, the loop's connections and parameters, and the numbers the
+    loop `loop` (the folder's clutch_loop_c.ssd) gives for step-0-10-11-0 in both orderings."""
+    from .studies.import_check import check_runs, import_check_text
+
+    return "\n".join([
+        "The clutch actuator loop of Gao et al. (2014) as C FMUs, written by clutch-fmu build (no-Python",
+        "folder). No file here needs Python; every FMU has a linux64 and a win64 binary and its C sources.",
+        "",
+        "TripleStepControllerC.fmu  the triple-step controller, SI (position_ref, position [m], current [A]",
+        "                           in; duty u [1] out); parameter variant: 0 default, 1 paper, 2 full,",
+        "                           3 filtered; model_*: its model of the plant (SI), the observer's",
+        "ClutchActuatorC.fmu        the actuator plant: duty_percent [%], load_force_N [N] in; pos_mm [mm],",
+        "                           speed_mm_s [mm/s], current_A [A] out",
+        "VehicleDriveline.fmu       engine, dry clutch, gearbox, vehicle (launch_c.ssd)",
+        "PIDControllerC.fmu         the PID baseline, mm and percent",
+        "clutch_loop_c.ssd/.ssp     controller <-> plant; launch_c.ssd/.ssp with the driveline",
+        "clutch_reference.csv       the reference of step-0-10-11-0 (m, held between the rows)",
+        "",
+        "Connect: Plant.pos_mm -> Controller.position (x 0.001 if your tool does not convert units),",
+        "Plant.current_A -> Controller.current, Controller.u -> Plant.duty_percent (x 100). Communication",
+        "step 1 ms for both. Every parameter at its default gives, for step-0-10-11-0 (Gauss-Seidel: the",
+        "controller reads the plant's outputs of the same instant; Jacobi: of the previous one):",
+        "",
+        import_check_text(check_runs(system_file=loop)),
+        "",
+    ])

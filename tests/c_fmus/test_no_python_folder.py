@@ -23,8 +23,10 @@ from clutch_fmu.no_python import local_sources
 from clutch_fmu.plant.dynamics import ActuatorDynamics
 from clutch_fmu.plant.parameters import load_actuator
 from clutch_fmu.studies.closed_loop import holding_current
-from clutch_fmu.studies.import_check import check_runs, import_check_text
+from clutch_fmu.studies.import_check import check_runs, import_check_text, readme_block
 from clutch_fmu.studies.launch import load_launch, run_launch
+
+from conftest import ROOT
 
 SYSTEMS = ("clutch_loop_c.ssd", "launch_c.ssd")
 # what a C FMU's linux64 library may need: the C library and libm, nothing of Python's
@@ -48,7 +50,7 @@ def test_the_folder_holds_the_c_fmus_the_systems_and_the_input(folder):
     names = {p.name for p in folder.iterdir()}
     fmus = {f"{name}.fmu" for name in c_fmus()}
     archives = {s.replace(".ssd", ".ssp") for s in SYSTEMS}
-    assert names == fmus | set(SYSTEMS) | archives | {"clutch_reference.csv"}
+    assert names == fmus | set(SYSTEMS) | archives | {"clutch_reference.csv", "README.txt"}
     for system in SYSTEMS:
         text = (folder / system).read_text()
         assert 'source="../' not in text and 'source="ClutchActuatorC.fmu"' in text  # beside it
@@ -128,6 +130,13 @@ def test_the_copied_loop_runs_from_its_own_place_as_the_shipped_one(copied, fmu_
 def test_the_copied_folder_gives_the_readme_numbers(copied, fmu_dir):
     assert import_check_text(check_runs(system_file=copied / "clutch_loop_c.ssd")) == \
         import_check_text(check_runs(fmu_dir))
+
+
+def test_the_folders_readme_shows_the_projects_numbers(folder):
+    """README.txt's numbers, run at build time on the folder's own loop, are README.md's."""
+    ours = (folder / "README.txt").read_text(encoding="utf-8")
+    assert readme_block(ours) == readme_block((ROOT / "README.md").read_text(encoding="utf-8"))
+    assert "Plant.pos_mm -> Controller.position (x 0.001" in ours
 
 
 def test_the_copied_launch_runs_as_clutch_fmu_run_launch_all_c(copied, fmu_dir, tmp_path):
