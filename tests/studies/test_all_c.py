@@ -139,3 +139,17 @@ def test_run_all_c_writes_the_runs_files_and_refuses_pid(fmu_dir, tmp_path, caps
     with pytest.raises(ParameterError):
         loop_fmus("pid", all_c=True)
     assert loop_fmus("default", all_c=True) == ["ClutchActuatorC", "TripleStepControllerC"]
+
+
+def test_verify_all_c_gives_the_python_loops_verdicts(fmu_dir, capsys):
+    """`clutch-fmu verify --all-c`: the paper spec through the all-C loop, the Python loop's verdicts
+    and measurements (to the loops' agreement)."""
+    from clutch_fmu.studies.verify import verify
+
+    python, c = verify(None, None, fmu_dir), verify(None, None, fmu_dir, all_c=True)
+    assert [(o.requirement.name, o.scenario, o.step, o.passed) for o in c] == \
+        [(o.requirement.name, o.scenario, o.step, o.passed) for o in python]
+    for ours, theirs in zip(c, python, strict=True):
+        assert ours.measured == pytest.approx(theirs.measured, abs=POSITION_BOUND), ours
+    assert cli.main(["verify", "--all-c", "--fmus", str(fmu_dir), "--in-process"]) == 0
+    assert f"{len(c)} checks: all passed" in capsys.readouterr().out

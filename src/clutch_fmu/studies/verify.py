@@ -107,7 +107,8 @@ class Outcome:
 # -- running and checking --------------------------------------------------------------------------------
 def verify(requirements_path: str | Path | None = None, controller: str | None = None,
            fmu_dir: Path | None = None, replace: Mapping[str, Replacement] | None = None, *,
-           notes: list[str] | None = None, supervisor: Supervisor | None = None) -> list[Outcome]:
+           notes: list[str] | None = None, supervisor: Supervisor | None = None,
+           all_c: bool = False) -> list[Outcome]:
     """Run the file's scenarios with `controller` (default the file's) and check every requirement on
     every step segment: the outcomes in the order requirement, scenario, segment.
 
@@ -116,6 +117,7 @@ def verify(requirements_path: str | Path | None = None, controller: str | None =
     (`experiment.run_scenario`'s `replace`); start values the swapped FMU lacks are skipped and
     described in `notes` (if given). `supervisor`: runs each scenario in its child (else here); a run
     that fails (`SimulationError`, a crash or hang in the child included) fails the scenario's checks.
+    `all_c`: through the all-C loop, models/systems/clutch_loop_c.ssd (a triple-step variant).
     """
     spec = load_requirements(requirements_path)
     controller = spec.controller if controller is None else controller
@@ -127,7 +129,7 @@ def verify(requirements_path: str | Path | None = None, controller: str | None =
     for name in spec.scenarios:
         start = time.perf_counter()
         try:
-            metrics = _run(name, controller, fmu_dir, dict(replace or {}), notes, supervisor)
+            metrics = _run(name, controller, fmu_dir, dict(replace or {}), notes, supervisor, all_c)
         except SimulationError as exc:
             metrics = " ".join(str(exc).split())  # the run failed: its error stands for its metrics
         measured[name] = (metrics, time.perf_counter() - start)
@@ -161,13 +163,14 @@ def _passes(value: float | None, bound: float) -> bool:
 
 
 def _run(name: str, controller: str, fmu_dir: Path | None, replace: dict[str, Replacement],
-         notes: list[str], supervisor: Supervisor | None) -> list[SegmentMetrics] | SineMetrics:
+         notes: list[str], supervisor: Supervisor | None,
+         all_c: bool = False) -> list[SegmentMetrics] | SineMetrics:
     from cosim.supervisor import call_in
 
     from .experiment import run_scenario_noted
 
     run, said = call_in(supervisor, run_scenario_noted, name, controller, fmu_dir=fmu_dir,
-                        replace=replace or None)
+                        replace=replace or None, all_c=all_c)
     notes.extend(note for note in said if note not in notes)
     return run.metrics
 
@@ -225,6 +228,9 @@ def add_verify_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
     parser.add_argument("--controller", default=None,
                         help="default, paper, full, filtered (triple-step variants) or pid "
                              "(default: the file's controller)")
+    parser.add_argument("--all-c", action="store_true",
+                        help="through the loop of C FMUs only, models/systems/clutch_loop_c.ssd "
+                             "(a triple-step variant)")
     add_swap_arguments(parser, "swap a unit of the clutch loop (Plant, Controller) for this FMU")
     add_supervision_arguments(parser, default=DEFAULT_TIMEOUT)
     parser.add_argument("--junit", default=None, metavar="FILE",
@@ -243,10 +249,12 @@ def run_verify(args: argparse.Namespace) -> int:
         from ..build import ensure_built
 
         notes: list[str] = []
-        fmu_dir = ensure_built(Path(args.fmus) if args.fmus else None, loop_fmus(controller, replace))
+        fmu_dir = ensure_built(Path(args.fmus) if args.fmus else None,
+                               loop_fmus(controller, replace, args.all_c))
         supervisor = supervisor_of(args)
         with supervisor or contextlib.nullcontext():
-            outcomes = verify(spec.path, controller, fmu_dir, replace, notes=notes, supervisor=supervisor)
+            outcomes = verify(spec.path, controller, fmu_dir, replace, notes=notes, supervisor=supervisor,
+                              all_c=args.all_c)
         for note in notes:
             print(f"note: {note}", file=sys.stderr)
         for o in {o.scenario: o for o in outcomes if o.error}.values():
