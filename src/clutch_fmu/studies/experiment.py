@@ -204,15 +204,15 @@ def check_controller(controller: str) -> None:
 def controller_fmu(controller: str, all_c: bool = False) -> str:
     """The FMU file that runs `controller`: PIDController.fmu for pid, else TripleStepController.fmu
     (which variant: a start value, `controller_start_values`); `all_c`: TripleStepControllerC.fmu (pid
-    refused: the all-C loop runs the triple-step law; the C PID is swapped in with `replace`)."""
+    refused: the all-C loop runs the triple-step law; `cosim run` swaps the C PID into its file)."""
     check_controller(controller)
     files = loop_files(all_c)
     if controller != "pid":
         return f"{files.triple_step}.fmu"
     if files.pid is None:
-        raise ParameterError(f"controller 'pid': {files.system} runs the triple-step controller; swap the C "
-                             "PID in with --replace Controller=PIDControllerC.fmu and its --map/--drop "
-                             "(README, The C FMUs)")
+        raise ParameterError(f"controller 'pid': {files.system} runs the triple-step controller; for the C "
+                             "PID run the file with cosim run --replace Controller=PIDControllerC.fmu and "
+                             "its --map/--drop (README, The C FMUs)")
     return f"{files.pid}.fmu"
 
 
