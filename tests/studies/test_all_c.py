@@ -153,3 +153,23 @@ def test_verify_all_c_gives_the_python_loops_verdicts(fmu_dir, capsys):
         assert ours.measured == pytest.approx(theirs.measured, abs=POSITION_BOUND), ours
     assert cli.main(["verify", "--all-c", "--fmus", str(fmu_dir), "--in-process"]) == 0
     assert f"{len(c)} checks: all passed" in capsys.readouterr().out
+
+
+def test_the_c_pid_swaps_into_the_all_c_loop_as_into_the_python_plants(fmu_dir):
+    """What the refusal of pid points to: the C PID swapped into clutch_loop_c.ssd (its mm and percent
+    against the C plant's, through the SI system connectors) runs as with the Python plant."""
+    from clutch_fmu.studies.scenarios import load_scenario
+
+    scenario = load_scenario(SCENARIO)
+    pid_map = {"ref_mm": "position_ref", "pos_mm": "position", "duty_percent": "u"}
+    pid = (fmu_dir / "PIDControllerC.fmu", pid_map, ("current",))
+    runs = []
+    for name, plant in (("clutch_loop.ssd", "ClutchActuator"), ("clutch_loop_c.ssd", "ClutchActuatorC")):
+        units = {"Plant": fmu_dir / f"{plant}.fmu", "Controller": pid}
+        with System.load(_shipped(name), replace=units) as loop:
+            runs.append(loop.run(scenario.stop_time, inputs={"position_ref": scenario.reference},
+                                 record=["position", "u"]).data)
+    python, c = runs
+    assert np.max(np.abs(c["position"] - python["position"])) <= POSITION_BOUND  # measured 1.6e-17 m
+    assert np.max(np.abs(c["u"] - python["u"])) <= U_BOUND
+    assert abs(c["position"][int(0.4 / 1e-3)] - 10e-3) < 5e-4  # the PID did take it to 10 mm
