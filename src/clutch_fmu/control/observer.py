@@ -11,8 +11,9 @@ for the current (linearly implicit Euler: the winding's time constant is ~0.15 m
 current), and a velocity that stops at zero and sticks while the driving force stays within the
 Coulomb level. d is a random walk and pushes like the spring (towards smaller positions).
 
-K comes once from the discrete algebraic Riccati equation (scipy.linalg.solve_discrete_are, then
-iterated to the recursion's fixed point: `riccati_fixed_point`) of the
+K comes once from the discrete algebraic Riccati equation (the Riccati recursion iterated from Q to
+its fixed point, `small_matrix.kalman_prior`: the same bits in every process and as the C
+controller's, which scipy's solve_discrete_are on OpenBLAS is not) of the
 model linearized at `linearization_position` (at rest, holding current), discretized exactly;
 process noise: a force (x1 and x2), a winding voltage (x3) and d's random walk, each rms per
 sample; measurement noise: the sensors' plus the ADC's quantization (lsb^2/12).
@@ -24,11 +25,11 @@ import math
 from bisect import bisect_right
 
 import numpy as np
-from scipy.linalg import expm, solve_discrete_are
 
 from ..errors import ParameterError
 from .model import ControllerModel
 from .settings import ObserverSettings
+from .small_matrix import expm, kalman_gain, kalman_prior
 
 
 def observer_gain(model: ControllerModel, settings: ObserverSettings, sample_time: float,
@@ -50,42 +51,19 @@ def observer_gain(model: ControllerModel, settings: ObserverSettings, sample_tim
     drift = np.array([0.0, 0.0, 0.0, 1.0]) * settings.disturbance_noise
     q = np.outer(force, force) + np.outer(voltage, voltage) + np.outer(drift, drift)
     c = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
-    r = np.diag([settings.position_noise**2 + measurement_variances[0],
-                 settings.current_noise**2 + measurement_variances[1]])
-    if not np.all(np.diag(r) > 0.0):
+    r_diag = (settings.position_noise**2 + measurement_variances[0],
+              settings.current_noise**2 + measurement_variances[1])
+    if not (r_diag[0] > 0.0 and r_diag[1] > 0.0):
         raise ParameterError("observer: measurement noise must be > 0 (sensor noise or ADC quantization)")
-    try:
-        prior = solve_discrete_are(ad.T, c.T, q, r)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ParameterError(f"observer: no Kalman gain (Riccati equation failed: {exc})") from None
-    prior = riccati_fixed_point(ad, c, q, r, prior)
-    k = prior @ c.T @ np.linalg.inv(c @ prior @ c.T + r)
-    radius = max(abs(np.linalg.eigvals(ad @ (np.eye(4) - k @ c))))
+    prior = kalman_prior(ad, q, r_diag)
+    if prior is None:
+        raise ParameterError("observer: no Kalman gain (Riccati iteration did not converge)")
+    k = kalman_gain(prior, r_diag)
+    radius = max(abs(np.linalg.eigvals(ad @ (np.eye(4) - k @ c))))  # a check only: its bits do not matter
     if not radius < 1.0:
         raise ParameterError(f"observer: gain does not stabilize the estimation error "
                              f"(spectral radius {radius:.4f} >= 1)")
     return k, ad
-
-
-RICCATI_ITERATIONS = 10000  # at most, polishing scipy's solution (a few dozen are needed)
-
-
-def riccati_fixed_point(ad: np.ndarray, c: np.ndarray, q: np.ndarray, r: np.ndarray,
-                        prior: np.ndarray) -> np.ndarray:
-    """The prior covariance iterated from `prior` to the fixed point of the Riccati recursion
-    P = Ad P Ad' - Ad P C' (C P C' + R)^-1 C P Ad' + Q (change <= 1e-15 of its largest entry).
-
-    scipy's solve_discrete_are is accurate only to ~3e-11 relative in the gain here (the entries of P
-    span 20 decades); the fixed point is what the C controller (TripleStepControllerC) computes too."""
-    for _ in range(RICCATI_ITERATIONS):
-        g = ad @ prior @ c.T
-        nxt = ad @ prior @ ad.T - g @ np.linalg.solve(c @ prior @ c.T + r, g.T) + q
-        nxt = 0.5 * (nxt + nxt.T)
-        change = float(np.max(np.abs(nxt - prior)))
-        prior = nxt
-        if not math.isfinite(change) or change <= 1e-15 * float(np.max(np.abs(prior))):
-            break
-    return prior
 
 
 class StateObserver:

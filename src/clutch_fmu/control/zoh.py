@@ -11,7 +11,9 @@ with u held constant over each sample [t_k, t_k + Ts) (Ts in seconds, the units 
   Ad_ij = Ad_scaled_ij * rate^(i - j). Run in error coordinates (x minus its held input, DC gain 1),
   the filters need only Ad: x_(k+1) - r_k = Ad (x_k - r_k).
 
-Computed once per filter at construction (scipy.linalg.expm); the filters step with plain floats.
+Computed once per filter at construction (`companion_zoh` by `small_matrix.expm`: the same bits in
+every process, as the C controller's; `zoh` by scipy.linalg.expm, for the analysis only); the
+filters step with plain floats.
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ from collections.abc import Sequence
 
 import numpy as np
 from scipy.linalg import expm
+
+from . import small_matrix
 
 
 def zoh(a: np.ndarray, b: np.ndarray, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
@@ -41,5 +45,5 @@ def companion_zoh(coefficients: Sequence[float], rate: float,
     scaled = np.zeros((n, n))
     scaled[np.arange(n - 1), np.arange(1, n)] = 1.0
     scaled[n - 1] = [-float(c) for c in coefficients]
-    ad = expm(rate * sample_time * scaled)
+    ad = small_matrix.expm(rate * sample_time * scaled)
     return tuple(tuple(float(ad[i, j]) * rate ** (i - j) for j in range(n)) for i in range(n))
