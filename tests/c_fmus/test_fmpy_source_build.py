@@ -1,0 +1,72 @@
+"""Each C FMU compiled by a third-party tool: fmpy's source build (`fmpy.build.build_platform_binary`,
+what `fmpy compile` runs) builds binaries/linux64 from the FMU's sources/ alone, and that binary gives
+our binary's outputs bit for bit on the FMU's cross-check inputs (both run in fmpy).
+
+fmpy's build is CMake (the `cmake` pip package, a dependency of fmpy: the venv's bin/) over the FMU's
+sources with fmpy's own FMI headers: for FMI 2.0 it reads the source files from modelDescription.xml's
+<SourceFiles> (not sources/buildDescription.xml, whose FMI 3.0 schema is checked here all the same),
+compiles them with `-O3 -DNDEBUG -fPIC` (ours: -O2) and links no <Library> (so no libm: a host must
+have libm loaded, as Python has; `cmake_options={"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"}` links it).
+Built here with fmpy's all-warnings option and warnings as errors (-Wall -Wextra -Wpedantic -Werror).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.build import build_platform_binary
+from fmpy.model_description import read_build_description
+
+from clutch_fmu.c_fmus import c_fmus
+from clutch_fmu.studies.crosscheck_inputs import CASES
+
+pytestmark = pytest.mark.slow
+
+
+def fmpy_source_build(fmu: Path, folder: Path) -> Path:
+    """`fmu` extracted into `folder` without its binaries, then binaries/linux64 built by fmpy; `folder`."""
+    extract(str(fmu), unzipdir=str(folder))
+    shutil.rmtree(folder / "binaries")
+    build_dir = folder.parent / f"{folder.name}-cmake"
+    build_dir.mkdir()
+    build_platform_binary(folder, build_dir=build_dir, all_warnings=True,
+                          cmake_options={"CMAKE_COMPILE_WARNING_AS_ERROR:BOOL": "ON"})
+    return folder
+
+
+@pytest.mark.parametrize("name", list(c_fmus()))
+def test_fmpy_source_build_gives_our_outputs_bit_for_bit(fmu_dir, name, tmp_path, monkeypatch, capfd):
+    assert name in CASES, f"{name}: no cross-check case in clutch_fmu/studies/crosscheck_inputs.py"
+    venv_bin = str(Path(sys.executable).parent)
+    monkeypatch.setenv("PATH", venv_bin + os.pathsep + os.environ.get("PATH", ""))
+    assert shutil.which("cmake"), "cmake (a dependency of fmpy) not found in the venv or on PATH"
+    fmu = fmu_dir / f"{name}.fmu"
+    assert read_build_description(str(fmu), validate=True)[0].modelIdentifier == name
+    folder = fmpy_source_build(fmu, tmp_path / name)
+    assert (folder / "binaries" / "linux64" / f"{name}.so").is_file(), capfd.readouterr().out[-2000:]
+    assert sorted(p.name for p in (folder / "binaries").iterdir()) == ["linux64"]
+
+    md = read_model_description(str(fmu))
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+    case = CASES[name]
+    run = {"start_time": case.experiment.start_time, "stop_time": case.experiment.stop_time,
+           "output_interval": case.experiment.step_size, "input": case.inputs(), "output": outputs,
+           "fmi_type": "CoSimulation"}
+    ours, theirs = simulate_fmu(str(fmu), **run), simulate_fmu(str(folder), **run)
+    assert len(ours) == len(theirs) > 100
+    moving = [o for o in outputs if len(np.unique(ours[o])) > 1]
+    assert len(moving) >= max(1, len(outputs) // 2), f"{name}: hardly any output moves: a weak comparison"
+    for o in outputs:
+        same = ours[o] == theirs[o]
+        k = int(np.argmin(same)) if not same.all() else -1
+        assert same.all(), (f"{name}.{o} at t = {ours['time'][k]!r} s: our binary {ours[o][k]!r}, "
+                            f"fmpy's source build {theirs[o][k]!r}")
+    with capfd.disabled():
+        print(f"\n{name}: fmpy's source build, {len(outputs)} outputs x {len(ours)} points bit for bit "
+              f"equal to ours")
