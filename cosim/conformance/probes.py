@@ -25,6 +25,7 @@ from fmpy.fmi2 import (
 
 from ..fmi.description import binary_member
 from ..fmi.status import ERROR, WARNING, status_name
+from .exports import FMI2_CS_FUNCTIONS
 from .target import (
     CYCLE,
     ELEMENTS,
@@ -54,47 +55,6 @@ LEAK_LABELS = {  # quantity -> (what it is, its unit as printed)
     "open_file_descriptors": ("open file descriptors", ""),
 }
 
-# Every function an FMI 2.0 co-simulation binary exports (also those it does not support: they return
-# fmi2Error).
-FMI2_CS_FUNCTIONS = tuple(
-    f"fmi2{name}"
-    for name in (
-        "GetTypesPlatform",
-        "GetVersion",
-        "SetDebugLogging",
-        "Instantiate",
-        "FreeInstance",
-        "SetupExperiment",
-        "EnterInitializationMode",
-        "ExitInitializationMode",
-        "Terminate",
-        "Reset",
-        "GetReal",
-        "GetInteger",
-        "GetBoolean",
-        "GetString",
-        "SetReal",
-        "SetInteger",
-        "SetBoolean",
-        "SetString",
-        "GetFMUstate",
-        "SetFMUstate",
-        "FreeFMUstate",
-        "SerializedFMUstateSize",
-        "SerializeFMUstate",
-        "DeSerializeFMUstate",
-        "GetDirectionalDerivative",
-        "SetRealInputDerivatives",
-        "GetRealOutputDerivatives",
-        "DoStep",
-        "CancelStep",
-        "GetStatus",
-        "GetRealStatus",
-        "GetIntegerStatus",
-        "GetBooleanStatus",
-        "GetStringStatus",
-    )
-)
 
 def _same(a: list[float], b: list[float]) -> bool:
     return len(a) == len(b) and all(

@@ -102,6 +102,16 @@ _ALL = (
           "linux64 is one of the standard platform folders, not a required one. The dynamic rules run "
           "the linux64 shared library named after modelIdentifier, the only kind this machine loads.",
           "also build the FMU for linux64", policy=True),
+    _rule("win64-binary", "static", ERROR,
+          "2.3 (binaries/win64/<modelIdentifier>.dll), 2.1.1 (function names)",
+          "binaries/win64/<modelIdentifier>.dll, if present, is a PE32+ x86-64 DLL exporting every CS "
+          "function",
+          "A binary in the platform folder win64 is a 64-bit Windows DLL named after modelIdentifier, and "
+          "an FMU's binary provides every function of its interface (also those it does not support). "
+          "Read from the archive, not loaded (no Windows here): the PE header's machine, optional "
+          "header and DLL flag, and the export table against the FMI 2.0 co-simulation functions.",
+          "build the win64 binary as an x86-64 DLL that exports the fmi2 functions (e.g. mingw-w64 gcc "
+          "-shared, or MSVC with FMI2_Export __declspec(dllexport))"),
     _rule("unique-names", "static", ERROR, "2.2.7 (ScalarVariable name)",
           "no two ScalarVariables have the same name",
           "The name of a variable is its full, unique name: every variable of an FMU is identified by it "

@@ -38,6 +38,7 @@ from ..errors import SystemFileError
 from ..fmi.description import NAME, binary_member, description_bytes, description_root
 from ..ssp.archive import check_members
 from ..ssp.xmlsafe import declared_encoding, document_encoding
+from .exports import FMI2_CS_FUNCTIONS, IMAGE_FILE_MACHINE_AMD64, PE32_PLUS, read_pe
 from .rules import WARNING
 
 FMI2_SCHEMA = (
@@ -292,6 +293,43 @@ def binary_problems(md: Description, path: Path) -> Problems:
         if name not in archive.namelist():
             return [(name, "the archive has no linux64 binary of the modelIdentifier")]
     return []
+
+
+def win64_problems(md: Description, path: Path) -> Problems:
+    """FMI 2.0 2.3 (binaries/win64), 2.1.1: binaries/win64/<modelIdentifier>.dll, if the archive has one,
+    is a PE32+ x86-64 DLL that exports every co-simulation function (read, not loaded: no Windows here)."""
+    cs = md.root.find("CoSimulation")
+    if cs is None or not cs.get("modelIdentifier"):
+        return []  # fmi2-cosimulation says so
+    name = f"binaries/win64/{cs.get('modelIdentifier')}.dll"
+    with zipfile.ZipFile(path) as archive:
+        if name not in archive.namelist():
+            return []  # no win64 binary: nothing to check
+        data = archive.read(name)
+    try:
+        pe = read_pe(data)
+    except ValueError as exc:
+        return [(name, f"not a Windows DLL: {exc}")]
+    problems = []
+    if pe.machine != IMAGE_FILE_MACHINE_AMD64 or pe.magic != PE32_PLUS:
+        problems.append(f"machine {pe.machine:#x}, optional header {pe.magic:#x}: not x86-64 (PE32+)")
+    if not pe.is_dll:
+        problems.append("a PE image without the DLL flag (an executable?)")
+    missing = [f for f in FMI2_CS_FUNCTIONS if f not in pe.exports]
+    if pe.magic == PE32_PLUS and missing:
+        problems.append(f"does not export {', '.join(missing)}")
+    return [(name, "; ".join(problems))] if problems else []
+
+
+def win64_checked(md: Description, path: Path) -> str:
+    """What win64-binary found when it passed."""
+    cs = md.root.find("CoSimulation")
+    name = f"binaries/win64/{cs.get('modelIdentifier') if cs is not None else ''}.dll"
+    with zipfile.ZipFile(path) as archive:
+        if name not in archive.namelist():
+            return "no win64 binary (nothing to check)"
+    return (f"{name}: a PE32+ x86-64 DLL exporting all {len(FMI2_CS_FUNCTIONS)} FMI 2.0 co-simulation "
+            "functions")
 
 
 # -- rules on ModelVariables -------------------------------------------------------------------------
@@ -655,6 +693,7 @@ def capability_problems(md: Description) -> Problems:
 DESCRIPTION_RULES = {
     "fmi2-cosimulation": ("fmiModelDescription", cosimulation_problems),
     "linux64-binary": ("binaries/linux64", binary_problems),
+    "win64-binary": ("binaries/win64", win64_problems),
     "unique-names": ("ModelVariables", lambda md, _: name_problems(md)),
     "independent-variable": ("ModelVariables", lambda md, _: independent_problems(md)),
     "unique-value-references": ("ModelVariables", lambda md, _: value_reference_problems(md)),
@@ -670,6 +709,8 @@ DESCRIPTION_RULES = {
     "dependencies-valid": ("ModelStructure", lambda md, _: dependency_problems(md)),
     "capability-flags": ("CoSimulation", lambda md, _: capability_problems(md)),
 }
+# rule -> what its passed finding says (the others say nothing but ok)
+PASSED_MESSAGES = {"win64-binary": win64_checked}
 STATIC_RULES = (
     "archive-safe", "utf8-encoding", "xml-safe", "xsd-schema", "fmpy-validation", *DESCRIPTION_RULES
 )
@@ -703,5 +744,6 @@ def check_static(path: Path, emit) -> Description | None:
             problems = function(md, path)
         except Exception as exc:  # a malformed description (the schema rule says why): report, go on
             problems = [(element, f"could not be checked: {type(exc).__name__}: {exc}")]
-        run(rule, element, problems)
+        said = PASSED_MESSAGES.get(rule)
+        run(rule, element, problems, said(md, path) if said and not problems else "")
     return md

@@ -8,15 +8,17 @@ import re
 import shutil
 import subprocess
 import zipfile
+from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
-from pe_file import IMAGE_FILE_MACHINE_AMD64, PE32_PLUS, read_pe
 
 from clutch_fmu.build import build_all
 from clutch_fmu.c_fmus import c_fmus
 from clutch_fmu.fmi_export import toolchain
 from clutch_fmu.fmi_export.toolchain import FMI2_HEADERS
+from cosim.conformance.check import check_fmu
+from cosim.conformance.exports import IMAGE_FILE_MACHINE_AMD64, PE32_PLUS, read_pe
 
 C_FMUS = list(c_fmus())
 # the Model Exchange functions (FMI 2.0 section 3.2): a co-simulation FMU need not export them
@@ -84,3 +86,35 @@ def test_without_mingw_linux64_only_said_once(fmu_dir, tmp_path, monkeypatch, ca
             # one modelDescription serves both platforms: the same with and without the win64 binary
             assert archive.read("modelDescription.xml") == full.read("modelDescription.xml")
         read_model_description(str(fmu), validate=True)
+
+
+def with_member_edited(fmu: Path, out: Path, member: str, old: bytes, new: bytes) -> Path:
+    """A copy of `fmu` whose archive member `member` has every `old` (at least one) replaced by `new`."""
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as target:
+        for info in source.infolist():
+            data = source.read(info)
+            if info.filename == member:
+                assert old in data, old
+                data = data.replace(old, new)
+            target.writestr(info, data)
+    return out
+
+
+@pytest.mark.hosts("mingw")
+@pytest.mark.parametrize("name", C_FMUS)
+def test_check_reads_the_win64_dll_and_names_a_missing_export(fmu_dir, name, tmp_path):
+    """The checker's win64-binary rule on the real DLL: passed; the same DLL with one export name
+    edited (fmi2CancelStep -> fmi2CancelStop, in the export and symbol tables): an error naming it."""
+    def win64_finding(fmu: Path):
+        (finding,) = [f for f in check_fmu(fmu, dynamic=False) if f.rule == "win64-binary"]
+        return finding
+
+    dll = f"binaries/win64/{name}.dll"
+    ok = win64_finding(fmu_dir / f"{name}.fmu")
+    assert ok.passed and ok.message == (f"{dll}: a PE32+ x86-64 DLL exporting all 34 FMI 2.0 co-simulation "
+                                        "functions")
+    edited = with_member_edited(fmu_dir / f"{name}.fmu", tmp_path / f"{name}.fmu", dll,
+                                b"fmi2CancelStep\0", b"fmi2CancelStop\0")
+    bad = win64_finding(edited)
+    assert not bad.passed and bad.counts_as() == "error"
+    assert (bad.element, bad.message) == (dll, "does not export fmi2CancelStep")

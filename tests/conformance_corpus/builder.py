@@ -60,6 +60,7 @@ class Case:
     encode: Callable[[bytes], bytes] | None = None  # the final modelDescription.xml bytes -> the packed ones
     extra_members: dict[str, bytes] = field(default_factory=dict)
     binary: bool = True  # False: no binaries/linux64/<id>.so in the archive
+    linux_as_win64: bool = False  # True: the linux64 .so also packed as binaries/win64/<id>.dll
     libraries: tuple[str, ...] = ("m",)
 
 
@@ -178,5 +179,7 @@ def build_case(case: Case, out_dir: Path) -> Path:
             binary = Path(tmp) / f"{identifier}.so"
             compile_c_fmu(spec, sources, binary)
             files[f"binaries/linux64/{identifier}.so"] = binary.read_bytes()
+            if case.linux_as_win64:
+                files[f"binaries/win64/{identifier}.dll"] = binary.read_bytes()
     out_dir.mkdir(parents=True, exist_ok=True)
     return write_archive(out_dir / f"{case.name}.fmu", files)

@@ -206,6 +206,9 @@ DEFECTS = (
            xml("</CoSimulation>", "</ModelExchange>")),
     defect("NoLinuxBinary", "Dahlquist", "no binaries/linux64 (sources only)", {"linux64-binary": INFO},
            binary=False),
+    defect("LinuxBinaryAsWin64", "Dahlquist", "the linux64 .so (an ELF file) packed as "
+           "binaries/win64/Dahlquist.dll too, as a careless packer does", {"win64-binary": ERROR},
+           linux_as_win64=True),
     defect("DuplicateName", "Dahlquist", 'der(x) renamed "x": two variables of one name',
            {"unique-names": ERROR, "fmpy-validation": INFO},
            xml('name="der(x)" valueReference="2"', 'name="x" valueReference="2"')),

@@ -76,18 +76,20 @@ def test_junit_on_stdout_is_a_testcase_per_rule_with_its_severity_and_clause(par
     assert "WARNING" in failed.find("failure").get("message")
 
 
-def test_a_windows_only_fmu_is_partial_not_failed_and_fails_the_project_profile(parser, actuator_mm_fmu,
+@pytest.mark.hosts("mingw")
+def test_a_windows_only_fmu_is_partial_not_failed_and_fails_the_project_profile(parser, pid_c_fmu,
                                                                                 tmp_path, capsys):
-    """Its binary moved to binaries/win64 (valid FMI: no platform is required): the static rules run,
-    the dynamic ones are NOT RUN (counted apart), the result is partial, exit 0; under the project
-    profile the missing linux64 binary is an error."""
+    """A C FMU's win64 build alone (its binaries/linux64 left out: valid FMI, no platform is required):
+    the static rules run (win64-binary passes on the real DLL), the dynamic ones are NOT RUN (counted
+    apart), the result is partial, exit 0; under the project profile the missing linux64 binary is an
+    error."""
     import zipfile
 
     windows = tmp_path / "WindowsOnly.fmu"
-    with zipfile.ZipFile(actuator_mm_fmu) as source, zipfile.ZipFile(windows, "w") as target:
+    with zipfile.ZipFile(pid_c_fmu) as source, zipfile.ZipFile(windows, "w") as target:
         for info in source.infolist():
-            name = info.filename.replace("binaries/linux64/", "binaries/win64/").replace(".so", ".dll")
-            target.writestr(name, source.read(info))
+            if not info.filename.startswith("binaries/linux64/"):
+                target.writestr(info, source.read(info))
     assert run_check(parser.parse_args([str(windows)])) == 0
     out = capsys.readouterr().out
     (line,) = [line for line in out.splitlines() if "NOT RUN" in line]  # the reason once

@@ -1,9 +1,25 @@
-"""Read what a test needs from a PE32+ file (a win64 DLL or EXE): its header facts and export names."""
+"""What an FMI 2.0 co-simulation binary exports (`FMI2_CS_FUNCTIONS`), and the header facts and export
+names of a win64 binary, a PE32+ image (`read_pe`), read without loading it (the win64-binary rule)."""
 
 from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+
+# Every function an FMI 2.0 co-simulation binary exports (also those it does not support: they return
+# fmi2Error).
+FMI2_CS_FUNCTIONS = tuple(
+    f"fmi2{name}"
+    for name in (
+        "GetTypesPlatform", "GetVersion", "SetDebugLogging", "Instantiate", "FreeInstance",
+        "SetupExperiment", "EnterInitializationMode", "ExitInitializationMode", "Terminate", "Reset",
+        "GetReal", "GetInteger", "GetBoolean", "GetString", "SetReal", "SetInteger", "SetBoolean",
+        "SetString", "GetFMUstate", "SetFMUstate", "FreeFMUstate", "SerializedFMUstateSize",
+        "SerializeFMUstate", "DeSerializeFMUstate", "GetDirectionalDerivative",
+        "SetRealInputDerivatives", "GetRealOutputDerivatives", "DoStep", "CancelStep", "GetStatus",
+        "GetRealStatus", "GetIntegerStatus", "GetBooleanStatus", "GetStringStatus",
+    )
+)
 
 IMAGE_FILE_MACHINE_AMD64 = 0x8664
 IMAGE_FILE_DLL = 0x2000
@@ -21,6 +37,13 @@ class PeFile:
 def read_pe(data: bytes) -> PeFile:
     """The machine, DLL flag, optional-header magic and exported names of the PE image `data`;
     ValueError naming what is not PE."""
+    try:
+        return _read_pe(data)
+    except (struct.error, IndexError, UnicodeDecodeError) as exc:  # a header pointing past the end
+        raise ValueError(f"a truncated or corrupt PE image ({exc})") from None
+
+
+def _read_pe(data: bytes) -> PeFile:
     if data[:2] != b"MZ":
         raise ValueError("no MZ header")
     pe = struct.unpack_from("<I", data, 0x3C)[0]
