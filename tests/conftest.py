@@ -8,7 +8,8 @@ system library is missing, the test is skipped with the reason and the install c
 ``-ra`` summary lists it); with ``CLUTCH_FMU_REQUIRE_HOSTS=1`` (set by .ci/run) it fails instead. A host
 that loads and then fails, crashes or disagrees is never skipped: the test runs and fails.
 The same rule holds for the tools of the win64 tests, ``@pytest.mark.hosts("mingw", "wine")``: the
-mingw-w64 cross compiler, and wine able to start (tests/win64_tools.py).
+mingw-w64 cross compiler, and wine able to start (tests/win64_tools.py); and for fmpy's source build,
+``@pytest.mark.hosts("cmake")``: cmake, make and a C++ compiler (tests/fmpy_build.py).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from pathlib import Path
 import pytest
 from conformance_corpus.fixtures import conformance_corpus  # noqa: F401  (the conformance corpus' fixture)
 from fault_corpus.fixtures import fault_corpus  # noqa: F401  (the fault corpus' fixture)
+from fmpy_build import source_build_problem
 from ssp_corpus.fixtures import blocks, corpus  # noqa: F401  (the SSP corpus' fixtures)
 from win64_tools import mingw_problem, wine_problem
 
@@ -35,8 +37,8 @@ REQUIRE_HOSTS = "CLUTCH_FMU_REQUIRE_HOSTS"
 HOST_MODULES = {"libcosim": ("libcosimpy", "libcosimpy.CosimExecution"), "ecos": ("ecospy", "ecospy")}
 # a shared library the hosts' native libraries link -> its Debian/Ubuntu package
 SYSTEM_PACKAGES = {"libtbb.so.12": "libtbb12", "libatomic.so.1": "libatomic1", "libstdc++.so.6": "libstdc++6"}
-# tool "hosts" of the win64 tests -> why they cannot run here (None: they can)
-TOOL_HOSTS = {"mingw": mingw_problem, "wine": wine_problem}
+# tool "hosts" of the win64 tests and of fmpy's source build -> why they cannot run here (None: they can)
+TOOL_HOSTS = {"mingw": mingw_problem, "wine": wine_problem, "cmake": source_build_problem}
 MISSING_LIBRARY = re.compile(r"([\w.+-]+\.so[\w.]*): cannot open shared object file")
 
 

@@ -8,44 +8,27 @@ sources with fmpy's own FMI headers: for FMI 2.0 it reads the source files from 
 compiles them with `-O3 -DNDEBUG -fPIC` (ours: -O2) and links no <Library> (so no libm: a host must
 have libm loaded, as Python has; `cmake_options={"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"}` links it).
 Built here with fmpy's all-warnings option and warnings as errors (-Wall -Wextra -Wpedantic -Werror).
+It needs make and a C++ compiler (tests/fmpy_build.py): skipped with the reason without them, failed
+with CLUTCH_FMU_REQUIRE_HOSTS=1.
 """
 
 from __future__ import annotations
 
-import os
-import shutil
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description, simulate_fmu
-from fmpy.build import build_platform_binary
+from fmpy import read_model_description, simulate_fmu
 from fmpy.model_description import read_build_description
+from fmpy_build import fmpy_source_build
 
 from clutch_fmu.c_fmus import c_fmus
 from clutch_fmu.studies.crosscheck_inputs import CASES
 
-pytestmark = pytest.mark.slow
-
-
-def fmpy_source_build(fmu: Path, folder: Path) -> Path:
-    """`fmu` extracted into `folder` without its binaries, then binaries/linux64 built by fmpy; `folder`."""
-    extract(str(fmu), unzipdir=str(folder))
-    shutil.rmtree(folder / "binaries")
-    build_dir = folder.parent / f"{folder.name}-cmake"
-    build_dir.mkdir()
-    build_platform_binary(folder, build_dir=build_dir, all_warnings=True,
-                          cmake_options={"CMAKE_COMPILE_WARNING_AS_ERROR:BOOL": "ON"})
-    return folder
+pytestmark = [pytest.mark.slow, pytest.mark.hosts("cmake")]
 
 
 @pytest.mark.parametrize("name", list(c_fmus()))
-def test_fmpy_source_build_gives_our_outputs_bit_for_bit(fmu_dir, name, tmp_path, monkeypatch, capfd):
+def test_fmpy_source_build_gives_our_outputs_bit_for_bit(fmu_dir, name, tmp_path, capfd):
     assert name in CASES, f"{name}: no cross-check case in clutch_fmu/studies/crosscheck_inputs.py"
-    venv_bin = str(Path(sys.executable).parent)
-    monkeypatch.setenv("PATH", venv_bin + os.pathsep + os.environ.get("PATH", ""))
-    assert shutil.which("cmake"), "cmake (a dependency of fmpy) not found in the venv or on PATH"
     fmu = fmu_dir / f"{name}.fmu"
     assert read_build_description(str(fmu), validate=True)[0].modelIdentifier == name
     folder = fmpy_source_build(fmu, tmp_path / name)
