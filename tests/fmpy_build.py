@@ -33,9 +33,9 @@ def source_build_problem() -> str | None:
     return f"fmpy's source build needs {', '.join(missing)}, not found on PATH: {hint}"
 
 
-def fmpy_source_build(fmu: Path, folder: Path) -> Path:
+def fmpy_source_build(fmu: Path, folder: Path, cmake_options: dict[str, str] | None = None) -> Path:
     """`fmu` extracted into `folder` without its binaries, then binaries/<platform> built by fmpy from
-    sources/ alone (all warnings, as errors); `folder`."""
+    sources/ alone (all warnings, as errors; `cmake_options` added); `folder`."""
     extract(str(fmu), unzipdir=str(folder))
     shutil.rmtree(folder / "binaries")
     build_dir = folder.parent / f"{folder.name}-cmake"
@@ -44,7 +44,8 @@ def fmpy_source_build(fmu: Path, folder: Path) -> Path:
     os.environ["PATH"] = build_path()
     try:
         build_platform_binary(folder, build_dir=build_dir, all_warnings=True,
-                              cmake_options={"CMAKE_COMPILE_WARNING_AS_ERROR:BOOL": "ON"})
+                              cmake_options={"CMAKE_COMPILE_WARNING_AS_ERROR:BOOL": "ON",
+                                             **(cmake_options or {})})
     finally:
         os.environ["PATH"] = old
     return folder

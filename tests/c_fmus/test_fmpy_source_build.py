@@ -14,14 +14,20 @@ with CLUTCH_FMU_REQUIRE_HOSTS=1.
 
 from __future__ import annotations
 
+import subprocess
+from pathlib import Path
+
 import numpy as np
 import pytest
-from fmpy import read_model_description, simulate_fmu
+from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.model_description import read_build_description
 from fmpy_build import fmpy_source_build
 
 from clutch_fmu.c_fmus import c_fmus
+from clutch_fmu.fmi_export.toolchain import FMI2_HEADERS
 from clutch_fmu.studies.crosscheck_inputs import CASES
+
+HOST_SOURCE = Path(__file__).resolve().parents[1] / "chost" / "fmu_host.c"
 
 pytestmark = [pytest.mark.slow, pytest.mark.hosts("cmake")]
 
@@ -53,3 +59,33 @@ def test_fmpy_source_build_gives_our_outputs_bit_for_bit(fmu_dir, name, tmp_path
     with capfd.disabled():
         print(f"\n{name}: fmpy's source build, {len(outputs)} outputs x {len(ours)} points bit for bit "
               f"equal to ours")
+
+
+def test_fmpy_builds_without_libm_and_the_cmake_option_links_it(fmu_dir, tmp_path):
+    """The plain C host (tests/chost/fmu_host.c, libc and libdl only) cannot load fmpy's default build
+    of VehicleDriveline (sincos, tanh from libm unresolved: fmpy links no <Library>); built with
+    CMAKE_C_STANDARD_LIBRARIES=-lm it loads and prints our binary's rows bit for bit."""
+    name = "VehicleDriveline"
+    fmu = fmu_dir / f"{name}.fmu"
+    host = tmp_path / "fmu_host"
+    done = subprocess.run(["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", f"-I{FMI2_HEADERS}",
+                           "-o", str(host), str(HOST_SOURCE), "-ldl"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    args = [name, md.guid, "0.001", "500", f"{vr['clutch_position_mm']}=6.0", f"{vr['throttle']}=0.3",
+            "--out", ",".join(map(str, outputs))]
+
+    def run(folder: Path) -> subprocess.CompletedProcess:
+        return subprocess.run([str(host), str(folder), *args], capture_output=True, text=True, timeout=120)
+
+    ours = run(Path(extract(str(fmu), unzipdir=str(tmp_path / "ours"))))
+    assert ours.returncode == 0 and len(ours.stdout.splitlines()) == 500, ours.stderr
+    default = fmpy_source_build(fmu, tmp_path / "default")
+    refused = run(default)
+    assert refused.returncode == 2 and "undefined symbol" in refused.stderr, refused.stderr
+    linked = fmpy_source_build(fmu, tmp_path / "linked", {"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"})
+    again = run(linked)
+    assert again.returncode == 0, again.stderr
+    assert again.stdout == ours.stdout
