@@ -137,3 +137,15 @@ def test_names_are_unique_and_the_independent_variable_is_one_real():
     assert [p[0] for p in problems] == ['ScalarVariable "t2"'] * 2
     assert "a second independent variable" in problems[0][1] and "is a Integer, not a Real" in problems[1][1]
     assert independent_problems(read_description(description(OUTPUTS))) == []
+
+
+def test_a_truncated_or_foreign_win64_binary_is_named_not_a_crash():
+    """read_pe (the win64-binary rule's reader) says what is wrong with bytes that are no PE image."""
+    from cosim.conformance.exports import read_pe
+
+    with pytest.raises(ValueError, match="no MZ header"):
+        read_pe(b"\x7fELF\x02\x01\x01" + bytes(64))
+    with pytest.raises(ValueError, match="truncated or corrupt PE image"):
+        read_pe(b"MZ" + bytes(10))
+    with pytest.raises(ValueError, match="no PE signature"):
+        read_pe(b"MZ" + bytes(0x3A) + (0x40).to_bytes(4, "little") + b"XX\0\0" + bytes(64))
