@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.util import read_csv
-from pe_file import IMAGE_FILE_MACHINE_AMD64, read_pe
 
 from clutch_fmu import cli
 from clutch_fmu.c_fmus import c_fmus
@@ -25,6 +24,7 @@ from clutch_fmu.plant.parameters import load_actuator
 from clutch_fmu.studies.closed_loop import holding_current
 from clutch_fmu.studies.import_check import check_runs, import_check_text, readme_block
 from clutch_fmu.studies.launch import load_launch, run_launch
+from cosim.conformance.exports import FMI2_CS_FUNCTIONS, IMAGE_FILE_MACHINE_AMD64, read_pe
 
 from conftest import ROOT
 
@@ -96,7 +96,7 @@ def test_every_fmu_has_a_win64_dll(folder):
         with zipfile.ZipFile(folder / f"{name}.fmu") as archive:
             pe = read_pe(archive.read(f"binaries/win64/{name}.dll"))
         assert pe.machine == IMAGE_FILE_MACHINE_AMD64 and pe.is_dll, name
-        assert {"fmi2Instantiate", "fmi2DoStep", "fmi2GetReal"} <= set(pe.exports), name
+        assert set(FMI2_CS_FUNCTIONS) <= set(pe.exports), name
 
 
 def _cosim(*args: object, cwd: Path) -> None:
