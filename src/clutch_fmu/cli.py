@@ -140,8 +140,9 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
     p.add_argument("--all-c", action="store_true",
                    help="the system of C FMUs only, no Python: models/systems/clutch_loop_c.ssd "
-                        "(TripleStepControllerC, ClutchActuatorC; a triple-step variant), launch_c.ssd for a "
-                        "launch; default output folder out/SCENARIO-CONTROLLER-c (out/LAUNCH-c)")
+                        "(ClutchActuatorC with TripleStepControllerC, or PIDControllerC for pid), "
+                        "launch_c.ssd for a launch; default output folder out/SCENARIO-CONTROLLER-c "
+                        "(out/LAUNCH-c)")
     add_swap_arguments(p, "swap a unit of the clutch loop (Plant, Controller) for this FMU")
     add_supervision_arguments(p)
 

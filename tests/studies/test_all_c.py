@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from clutch_fmu import cli
-from clutch_fmu.errors import ParameterError
 from clutch_fmu.studies.experiment import Mismatch, loop_fmus, run_scenario
 from clutch_fmu.studies.launch import run_launch
 from cosim.master.system import System
@@ -27,8 +26,10 @@ U_BOUND = 1e-12
 CURRENT_BOUND = 1e-10  # A
 
 
-@pytest.mark.parametrize("variant", ["default", "paper", "full", "filtered"])
+@pytest.mark.parametrize("variant", ["default", "paper", "full", "filtered", "pid"])
 def test_the_all_c_loop_is_the_python_loop(fmu_dir, variant):
+    """Every controller: the triple-step variants in TripleStepControllerC, pid in PIDControllerC (mm
+    and percent, through its map; measured 2.2e-16 m, 7.4e-15 in u against our PID FMU's loop)."""
     python = run_scenario(SCENARIO, variant, fmu_dir=fmu_dir)
     c = run_scenario(SCENARIO, variant, fmu_dir=fmu_dir, all_c=True)
     np.testing.assert_array_equal(c.data["time"], python.data["time"])
@@ -126,19 +127,20 @@ def test_cosim_runs_the_all_c_loop_file_converting_mm_and_percent(fmu_dir):
     np.testing.assert_allclose(data["Plant.duty_percent"], 100.0 * data["u"], rtol=1e-15)
 
 
-def test_run_all_c_writes_the_runs_files_and_refuses_pid(fmu_dir, tmp_path, capsys):
-    out = tmp_path / "run"
-    assert cli.main(["run", SCENARIO, "--all-c", "--fmus", str(fmu_dir), "--out", str(out)]) == 0
-    metrics = json.loads((out / "metrics.json").read_text())
-    python = run_scenario(SCENARIO, "default", fmu_dir=fmu_dir)
-    assert [s["settling_time_s"] for s in metrics["segments"]] == [m.settling_time for m in python.metrics]
-    assert {p.name for p in out.iterdir()} >= {"results.csv", "results.json", "metrics.json", "figure.png"}
-    assert cli.main(["run", SCENARIO, "--all-c", "--controller", "pid", "--fmus", str(fmu_dir),
-                     "--out", str(tmp_path / "pid")]) == 2
-    assert "clutch_loop_c.ssd runs the triple-step controller" in capsys.readouterr().err
-    with pytest.raises(ParameterError):
-        loop_fmus("pid", all_c=True)
+def test_run_all_c_writes_the_runs_files(fmu_dir, tmp_path):
+    for controller in ("default", "pid"):
+        out = tmp_path / controller
+        assert cli.main(["run", SCENARIO, "--all-c", "--controller", controller, "--fmus", str(fmu_dir),
+                         "--out", str(out), "--in-process"]) == 0
+        metrics = json.loads((out / "metrics.json").read_text())
+        python = run_scenario(SCENARIO, controller, fmu_dir=fmu_dir)
+        settling = [m.settling_time for m in python.metrics]
+        assert [s["settling_time_s"] for s in metrics["segments"]] == settling
+        written = {p.name for p in out.iterdir()}
+        assert written >= {"results.csv", "results.json", "metrics.json", "figure.png"}
     assert loop_fmus("default", all_c=True) == ["ClutchActuatorC", "TripleStepControllerC"]
+    assert loop_fmus("pid", all_c=True) == ["ClutchActuatorC", "PIDControllerC"]
+    assert loop_fmus("pid", {"Controller": "x.fmu"}, all_c=True) == ["ClutchActuatorC"]
 
 
 def test_verify_all_c_gives_the_python_loops_verdicts(fmu_dir, capsys):

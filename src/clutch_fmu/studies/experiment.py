@@ -158,17 +158,20 @@ class Run:
 @dataclass(frozen=True)
 class LoopFiles:
     """A clutch-loop system file of `models/systems/` and the FMUs its units run: the plant, the
-    triple-step controller and the PID (None: not offered), the variable behind each result column,
-    and the plant's start-value names for its initial position [m] and current [A] (with the factor
-    from SI to the FMU's unit)."""
+    triple-step controller and the PID, the variable behind each result column, and the plant's
+    start-value names for its initial position [m] and current [A] (with the factor from SI to the
+    FMU's unit). `pid_map`: the PID's variables for the Controller's connectors (inner -> outer) when
+    its names differ, with the connectors it does not serve (`pid_drop`)."""
 
     system: str
     plant: str
     triple_step: str
-    pid: str | None
+    pid: str
     recorded: Mapping[str, str]
     position_start: tuple[str, float]
     current_start: str
+    pid_map: Mapping[str, str] | None = None
+    pid_drop: tuple[str, ...] = ()
 
     def plant_start(self, position: float, current: float) -> dict[str, float]:
         """The plant's start values for an initial position [m] and current [A]."""
@@ -178,11 +181,13 @@ class LoopFiles:
 
 PYTHON_LOOP = LoopFiles("clutch_loop.ssd", "ClutchActuator", "TripleStepController", "PIDController",
                         RECORDED, ("position_start", 1.0), "current_start")
-# the all-C loop: the same system connectors (SI), the C plant recorded through them
-C_LOOP = LoopFiles("clutch_loop_c.ssd", "ClutchActuatorC", "TripleStepControllerC", None,
+# the all-C loop: the same system connectors (SI), the C plant recorded through them; the C PID (mm,
+# percent, no current input) in the Controller's place through its map
+C_LOOP = LoopFiles("clutch_loop_c.ssd", "ClutchActuatorC", "TripleStepControllerC", "PIDControllerC",
                    {"reference": "Controller.position_ref", "position": "position", "velocity": "velocity",
                     "current": "current", "u": "Controller.u"},
-                   ("pos_start_mm", 1e3), "current_start_A")
+                   ("pos_start_mm", 1e3), "current_start_A",
+                   {"ref_mm": "position_ref", "pos_mm": "position", "duty_percent": "u"}, ("current",))
 
 
 def loop_files(all_c: bool = False) -> LoopFiles:
@@ -203,17 +208,11 @@ def check_controller(controller: str) -> None:
 
 def controller_fmu(controller: str, all_c: bool = False) -> str:
     """The FMU file that runs `controller`: PIDController.fmu for pid, else TripleStepController.fmu
-    (which variant: a start value, `controller_start_values`); `all_c`: TripleStepControllerC.fmu (pid
-    refused: the all-C loop runs the triple-step law; `cosim run` swaps the C PID into its file)."""
+    (which variant: a start value, `controller_start_values`); `all_c`: TripleStepControllerC.fmu or
+    PIDControllerC.fmu."""
     check_controller(controller)
     files = loop_files(all_c)
-    if controller != "pid":
-        return f"{files.triple_step}.fmu"
-    if files.pid is None:
-        raise ParameterError(f"controller 'pid': {files.system} runs the triple-step controller; for the C "
-                             "PID run the file with cosim run --replace Controller=PIDControllerC.fmu and "
-                             "its --map/--drop (README, The C FMUs)")
-    return f"{files.pid}.fmu"
+    return f"{files.pid if controller == 'pid' else files.triple_step}.fmu"
 
 
 def controller_start_values(controller: str) -> dict[str, object]:
@@ -223,23 +222,32 @@ def controller_start_values(controller: str) -> dict[str, object]:
     return {} if controller == "pid" else {"variant": VARIANT_CODES[controller]}
 
 
-def loop_replacements(controller: str, fmu_dir: Path, all_c: bool = False) -> dict[str, Path]:
+# a unit swapped for another FMU, as `System.load(replace=...)` takes it: the FMU, or (FMU, {inner: outer}
+# [, the input connectors it does not serve])
+Replacement = str | Path | tuple
+
+
+def loop_replacements(controller: str, fmu_dir: Path, all_c: bool = False) -> dict[str, Replacement]:
     """The loop's units pointed at the FMUs in `fmu_dir` for `controller` (pid: the PIDController;
-    `all_c`: the C FMUs of clutch_loop_c.ssd)."""
+    `all_c`: the C FMUs of clutch_loop_c.ssd, the C PID as (FMU, map, dropped connectors))."""
     fmu_dir = Path(fmu_dir)
-    return {"Plant": fmu_dir / f"{loop_files(all_c).plant}.fmu",
-            "Controller": fmu_dir / controller_fmu(controller, all_c)}
+    files = loop_files(all_c)
+    controller_path = fmu_dir / controller_fmu(controller, all_c)
+    if controller == "pid" and files.pid_map is not None:
+        return {"Plant": fmu_dir / f"{files.plant}.fmu",
+                "Controller": (controller_path, dict(files.pid_map), files.pid_drop)}
+    return {"Plant": fmu_dir / f"{files.plant}.fmu", "Controller": controller_path}
+
+
+def _fmu_file(replacement: Replacement) -> Path:
+    """The FMU of a replacement (a path, or a tuple with the path first)."""
+    return Path(replacement[0] if isinstance(replacement, tuple) else replacement)
 
 
 def loop_fmus(controller: str, replace: Mapping[str, object] | None = None, all_c: bool = False) -> list[str]:
     """The names of our FMUs the clutch loop runs for `controller`, but for the units in `replace`."""
-    return [path.stem for unit, path in loop_replacements(controller, Path(), all_c).items()
+    return [_fmu_file(r).stem for unit, r in loop_replacements(controller, Path(), all_c).items()
             if unit not in (replace or {})]
-
-
-# a unit swapped for another FMU, as `System.load(replace=...)` takes it: the FMU, or (FMU, {inner: outer}
-# [, the input connectors it does not serve])
-Replacement = str | Path | tuple
 
 
 def load_loop(controller: str, fmu_dir: Path, reuse_instances: bool = False,
@@ -278,11 +286,10 @@ def run_scenario(
     `out`: a CSV the master streams the result columns into while it runs (the rows computed so far
     kept if the run fails, its JSON then "incomplete"; `write_run` writes the whole table after).
 
-    `all_c`: the all-C loop, clutch_loop_c.ssd (a triple-step variant only; `system`, if given, must be
-    that loop)."""
+    `all_c`: the all-C loop, clutch_loop_c.ssd (pid: the C PID in the Controller's place, through its
+    map; `system`, if given, must be that loop)."""
     check_controller(controller)
     files = loop_files(all_c)
-    controller_fmu(controller, all_c)  # pid refused for the all-C loop before anything is built
     scenario = load_scenario(name)
     mismatch = mismatch or Mismatch()
     nominal = load_actuator()
@@ -295,7 +302,8 @@ def run_scenario(
         controller_start["sensor_noise"] = True
         if noise_seed is not None:
             controller_start["noise_seed"] = int(noise_seed)
-    if mismatch.battery_measured:
+    # the PID law reads no battery voltage (control/pid.py), and the C PID has no such input
+    if mismatch.battery_measured and not (controller == "pid" and files.pid_map is not None):
         controller_start["battery_voltage"] = plant.battery_voltage
     start_values = {"Plant": plant_start, "Controller": controller_start}
     if system is None:
@@ -303,8 +311,8 @@ def run_scenario(
         with load_loop(controller, fmu_dir, replace=replace, all_c=all_c) as loop:
             result = _run_swapped(loop, scenario, start_values, files.recorded, replace, notes, out)
     else:
-        expected = {unit: path.name for unit, path in loop_replacements(controller, Path(), all_c).items()
-                    if unit not in (replace or {})}
+        ours = loop_replacements(controller, Path(), all_c)
+        expected = {unit: _fmu_file(r).name for unit, r in ours.items() if unit not in (replace or {})}
         units = system.plan.units
         loaded = {unit: units[unit].model.path.name for unit in expected if unit in units}
         if loaded != expected:

@@ -117,7 +117,7 @@ def verify(requirements_path: str | Path | None = None, controller: str | None =
     (`experiment.run_scenario`'s `replace`); start values the swapped FMU lacks are skipped and
     described in `notes` (if given). `supervisor`: runs each scenario in its child (else here); a run
     that fails (`SimulationError`, a crash or hang in the child included) fails the scenario's checks.
-    `all_c`: through the all-C loop, models/systems/clutch_loop_c.ssd (a triple-step variant).
+    `all_c`: through the all-C loop, models/systems/clutch_loop_c.ssd.
     """
     spec = load_requirements(requirements_path)
     controller = spec.controller if controller is None else controller
@@ -229,8 +229,7 @@ def add_verify_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
                         help="default, paper, full, filtered (triple-step variants) or pid "
                              "(default: the file's controller)")
     parser.add_argument("--all-c", action="store_true",
-                        help="through the loop of C FMUs only, models/systems/clutch_loop_c.ssd "
-                             "(a triple-step variant)")
+                        help="through the loop of C FMUs only, models/systems/clutch_loop_c.ssd")
     add_swap_arguments(parser, "swap a unit of the clutch loop (Plant, Controller) for this FMU")
     add_supervision_arguments(parser, default=DEFAULT_TIMEOUT)
     parser.add_argument("--junit", default=None, metavar="FILE",
