@@ -175,3 +175,45 @@ def test_the_c_pid_swaps_into_the_all_c_loop_as_into_the_python_plants(fmu_dir):
     assert np.max(np.abs(c["position"] - python["position"])) <= POSITION_BOUND  # measured 1.6e-17 m
     assert np.max(np.abs(c["u"] - python["u"])) <= U_BOUND
     assert abs(c["position"][int(0.4 / 1e-3)] - 10e-3) < 5e-4  # the PID did take it to 10 mm
+
+
+SWEEP = """\
+kind = "grid"
+scenarios = ["step-11-12"]
+controllers = ["default", "pid"]
+
+[parameters.mass]
+unit = "%"
+values = [-150, 20]
+
+[parameters.spring_scale]
+unit = "1"
+values = [1.0, 1.1]
+"""
+
+
+def test_sweep_all_c_gives_the_python_sweeps_table(fmu_dir, tmp_path):
+    """`clutch-fmu sweep --all-c`: the same rows (a failed variant, the negative mass, fails in both)
+    with the same metrics, to the loops' agreement."""
+    import csv
+
+    spec = tmp_path / "grid.toml"
+    spec.write_text(SWEEP)
+    tables = []
+    for extra in ([], ["--all-c"]):
+        out = tmp_path / ("c" if extra else "python")
+        argv = ["sweep", str(spec), "--fmus", str(fmu_dir), "--out", str(out), "--serial", "--no-progress",
+                *extra]
+        assert cli.main(argv) == 0
+        with open(out / "results.csv", encoding="utf-8", newline="") as handle:
+            tables.append(list(csv.DictReader(handle)))
+    python, c = tables
+    assert len(c) == len(python) == 8
+    assert [r["status"] for r in c] == [r["status"] for r in python]
+    assert [r["status"] for r in c].count("ok") == 4
+    for ours, theirs in zip(c, python, strict=True):
+        assert ours.keys() == theirs.keys()
+        for key, value in theirs.items():
+            if key == "error" or ours[key] == value:
+                continue
+            assert float(ours[key]) == pytest.approx(float(value), rel=1e-9, abs=POSITION_BOUND), key

@@ -96,6 +96,7 @@ class SweepJob:
     noise_seed: int | None = None
     # units swapped for other FMUs, as `run_scenario(replace=...)` takes them: ((unit, Replacement), ...)
     replace: tuple[tuple[str, Replacement], ...] = field(default=(), hash=False)
+    all_c: bool = False  # through the all-C loop, clutch_loop_c.ssd (`run_scenario(all_c=...)`)
 
 
 def noise_seed(seed: int, index: int) -> int:
@@ -103,10 +104,10 @@ def noise_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence((seed, index)).generate_state(1)[0] & 0x7FFFFFFF)
 
 
-def plan_jobs(spec: SweepSpec, fmu_dir: Path,
-              replace: Mapping[str, Replacement] | None = None) -> list[SweepJob]:
+def plan_jobs(spec: SweepSpec, fmu_dir: Path, replace: Mapping[str, Replacement] | None = None,
+              all_c: bool = False) -> list[SweepJob]:
     """The sweep's runs in run-index order: plant point, then scenario, then controller; `replace`:
-    units of the loop swapped for other FMUs in every run (as `run_scenario`)."""
+    units of the loop swapped for other FMUs in every run (as `run_scenario`); `all_c`: the all-C loop."""
     nominal = {"mass": 0.0, "friction": 0.0, "battery_voltage": load_actuator().battery_voltage,
                "spring_scale": 1.0, "inductance": 0.0}
     jobs: list[SweepJob] = []
@@ -119,7 +120,8 @@ def plan_jobs(spec: SweepSpec, fmu_dir: Path,
                 seed = noise_seed(spec.seed, index) if spec.sensor_noise and spec.seed is not None else None
                 jobs.append(SweepJob(index, scenario, controller, mismatch, values,
                                      str(Path(fmu_dir).resolve()), spec.sensor_noise, seed,
-                                     tuple(sorted((replace or {}).items(), key=lambda item: item[0]))))
+                                     tuple(sorted((replace or {}).items(), key=lambda item: item[0])),
+                                     all_c))
     return jobs
 
 
@@ -128,24 +130,27 @@ _SYSTEMS: dict[tuple, System] = {}
 _LOCK = threading.Lock()  # one run at a time per process: a System's instances are not thread-safe
 
 
-def cached_loop(controller: str, fmu_dir: Path, replace: Mapping[str, Replacement] | None = None) -> System:
-    """This process's clutch loop for `controller` with the FMUs of `fmu_dir` (units in `replace`
-    swapped for other FMUs), loaded on first use with instance reuse; keyed by the system file, each
-    FMU's path and modification time (a rebuilt FMU is loaded again) and the swaps' maps."""
+def cached_loop(controller: str, fmu_dir: Path, replace: Mapping[str, Replacement] | None = None,
+                all_c: bool = False) -> System:
+    """This process's clutch loop for `controller` (`all_c`: the all-C one) with the FMUs of `fmu_dir`
+    (units in `replace` swapped for other FMUs), loaded on first use with instance reuse; keyed by the
+    system file, each FMU's path and modification time (a rebuilt FMU is loaded again) and the swaps'
+    maps."""
     from cosim.master.system import System
 
-    replacements: dict[str, Replacement] = {**loop_replacements(controller, fmu_dir), **(replace or {})}
+    replacements: dict[str, Replacement] = {**loop_replacements(controller, fmu_dir, all_c),
+                                            **(replace or {})}
     files = tuple(sorted((unit, str(Path(r if isinstance(r, str | Path) else r[0]).resolve()))
                          for unit, r in replacements.items()))
     maps = repr([(unit, r[1:]) for unit, r in sorted(replacements.items(), key=lambda item: item[0])
                  if isinstance(r, tuple)])
     stamps = tuple(Path(path).stat().st_mtime_ns for _, path in files)
-    key = (str(loop_system_path()), files, maps, stamps)
+    key = (str(loop_system_path(all_c)), files, maps, stamps)
     system = _SYSTEMS.get(key)
     if system is None:
         for old in [k for k in _SYSTEMS if k[:3] == key[:3]]:  # an older build of the same files
             _SYSTEMS.pop(old).close()
-        system = System.load(loop_system_path(), replace=replacements, reuse_instances=True)
+        system = System.load(loop_system_path(all_c), replace=replacements, reuse_instances=True)
         _SYSTEMS[key] = system
     return system
 
@@ -246,9 +251,9 @@ def execute_here(job: SweepJob) -> dict[str, Any]:
     with _LOCK:
         try:
             replace = dict(job.replace) or None
-            system = cached_loop(job.controller, Path(job.fmu_dir), replace)
+            system = cached_loop(job.controller, Path(job.fmu_dir), replace, job.all_c)
             run = run_scenario(job.scenario, job.controller, job.mismatch, sensor_noise=job.sensor_noise,
-                               system=system, noise_seed=job.noise_seed, replace=replace)
+                               system=system, noise_seed=job.noise_seed, replace=replace, all_c=job.all_c)
             metrics = run_metrics(run)
         except Exception as exc:  # noqa: BLE001 - a failed variant is a row, never the end of the sweep
             return {"status": "error", "error": one_line(exc)}
@@ -481,6 +486,8 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     add_supervision_arguments(parser, default=RUN_TIMEOUT)
     add_swap_arguments(parser, "swap a unit of the clutch loop (Plant, Controller) for this FMU in every run "
                                "(start values it has no variable for are not set)")
+    parser.add_argument("--all-c", action="store_true",
+                        help="every run through the loop of C FMUs only, models/systems/clutch_loop_c.ssd")
 
 
 @dataclass(frozen=True)
@@ -500,16 +507,16 @@ class SweepResult:
 def sweep(spec: SweepSpec, fmu_dir: Path, *, serial: bool = False, workers: int | None = None,
           scheduler: str | None = None, progress: bool = True, cluster: Cluster | None = None,
           replace: Mapping[str, Replacement] | None = None, supervised: bool = True,
-          timeout: float | None = RUN_TIMEOUT, max_runs: int = MAX_RUNS) -> SweepResult:
+          timeout: float | None = RUN_TIMEOUT, max_runs: int = MAX_RUNS, all_c: bool = False) -> SweepResult:
     """Run every job of `spec` (serially, on `cluster`, or on a cluster started for it and closed),
     each in a supervised child of the process that runs it unless not `supervised` (`execute`;
     `timeout` [s] per run); `replace`: units of the loop swapped for other FMUs (as `run_scenario`;
-    the Python API only). A ParameterError before planning if it has more than `max_runs` runs
-    (`sweep_spec.check_size`)."""
+    the Python API only); `all_c`: every run through the all-C loop. A ParameterError before planning if
+    it has more than `max_runs` runs (`sweep_spec.check_size`)."""
     from tqdm import tqdm
 
     check_size(spec, max_runs)
-    jobs = plan_jobs(spec, fmu_dir, replace)
+    jobs = plan_jobs(spec, fmu_dir, replace, all_c)
     tqdm.monitor_interval = 0  # no monitor thread: a --serial sweep's supervised child is then forked (fast)
     bar = tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="run", file=sys.stderr, disable=not progress,
                dynamic_ncols=True)
@@ -562,11 +569,12 @@ def run_sweep(args: argparse.Namespace) -> int:
         out = Path(args.out or f"out/sweep-{spec.name}")
         replace = replacements(getattr(args, "swaps", None) or [])
         with output_lock(out):
-            ours = sorted({n for c in spec.controllers for n in loop_fmus(c, replace)})
+            ours = sorted({n for c in spec.controllers for n in loop_fmus(c, replace, args.all_c)})
             fmu_dir = ensure_built(args.fmus, ours)
             result = sweep(spec, fmu_dir, serial=args.serial, workers=args.workers, scheduler=args.scheduler,
                            progress=not args.no_progress, supervised=not args.in_process,
-                           timeout=args.timeout, max_runs=args.max_runs, replace=replace or None)
+                           timeout=args.timeout, max_runs=args.max_runs, replace=replace or None,
+                           all_c=args.all_c)
             out.mkdir(parents=True, exist_ok=True)
             table = out / f"results.{args.format}"
             if args.format == "parquet":
