@@ -516,7 +516,7 @@ def sweep(spec: SweepSpec, fmu_dir: Path, *, serial: bool = False, workers: int 
     from tqdm import tqdm
 
     check_size(spec, max_runs)
-    jobs = plan_jobs(spec, fmu_dir, replace, all_c)
+    jobs = plan_jobs(spec, fmu_dir, replace, all_c=all_c)
     tqdm.monitor_interval = 0  # no monitor thread: a --serial sweep's supervised child is then forked (fast)
     bar = tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="run", file=sys.stderr, disable=not progress,
                dynamic_ncols=True)
