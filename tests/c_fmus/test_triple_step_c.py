@@ -1,20 +1,25 @@
 """TripleStepControllerC (hand-written C, SI, the Python FMU's interface) against the Python
 TripleStepController: the u sequence on step-0-10-11-0, driven open loop with the plant outputs that
-the Python closed loop recorded (ideal sensors, ADC on), sample by sample, for each variant.
+the Python closed loop recorded (ideal sensors, ADC on), sample by sample, for each variant; with the
+seeded sensor noise on, on every scenario, each variant and two seeds; through the master in place of
+the Python FMU (ideal and noisy); the FMU state with noise; the observer gain alone.
 
 The C FMU is not in the registry of `clutch-fmu build` yet (`c_fmus.triple_step_c`): built here."""
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 import pytest
 from fmpy import read_model_description
 
 from clutch_fmu.c_fmus.triple_step_c import triple_step_c_spec
+from clutch_fmu.control.sensors import SensorNoise
 from clutch_fmu.control.settings import VARIANTS, load_controller
 from clutch_fmu.python_fmus.controller_slave import triple_step_variables
 from clutch_fmu.studies.closed_loop import run_closed_loop
-from clutch_fmu.studies.scenarios import load_scenario
+from clutch_fmu.studies.scenarios import load_scenario, scenario_names
 
 from fmi_host import Host
 
@@ -38,12 +43,13 @@ def test_interface_is_the_python_fmus(fmu):
             assert start == w.start
 
 
-def run_c(fmu, variant: int, rec: np.ndarray) -> np.ndarray:
+def run_c(fmu, variant: int, rec: np.ndarray, **parameters) -> np.ndarray:
+    """The C FMU's u [1] on the recorded inputs of `rec`, one 1 ms step per row."""
     host = Host(fmu, "tsc")
     try:
         host.slave.setupExperiment(startTime=0.0)
         host.set(variant=variant, position_ref=rec["reference"][0], position=rec["position"][0],
-                 current=rec["current"][0])
+                 current=rec["current"][0], **parameters)
         host.slave.enterInitializationMode()
         host.slave.exitInitializationMode()
         out = np.empty(len(rec))
@@ -78,6 +84,115 @@ def test_variants_differ(fmu):
     assert np.max(np.abs(run_c(fmu, 0, rec) - run_c(fmu, 1, rec))) > 1e-3
 
 
+# -- seeded sensor noise: the C draws (numpy_normal.h) are numpy's, so u follows the Python's -----------
+SCENARIOS = scenario_names()
+SEEDS = (1, 12345)
+NOISE_TOLERANCE = 1e-12  # relative to max |u|; measured: <= 5e-15 (the ideal-sensor figure)
+
+
+def noisy_python(scenario: str, variant: str, seed: int) -> np.ndarray:
+    """The Python controller in closed loop with the sensor noise the FMU's start values give."""
+    observer = load_controller().observer
+    noise = SensorNoise(observer.position_noise, observer.current_noise, seed)
+    return run_closed_loop(load_scenario(scenario), variant, noise=noise)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_u_with_sensor_noise_equals_the_python_controllers(fmu, scenario, variant, seed):
+    rec = noisy_python(scenario, variant, seed)
+    got = run_c(fmu, VARIANTS.index(variant), rec, sensor_noise=True, noise_seed=seed)
+    want = rec["u"]
+    assert np.max(np.abs(got - want)) <= NOISE_TOLERANCE * np.max(np.abs(want))
+    assert np.max(np.abs(want)) > 0.1
+
+
+def test_sensor_noise_changes_u_and_follows_the_seed(fmu):
+    """The noise is applied (an unconnected switch or seed would pass the test above with ideal draws
+    on both sides only if the Python ignored them too): ideal, seed 1 and seed 2 all differ."""
+    rec = noisy_python("step-0-10-11-0", "default", 1)
+    ideal = run_c(fmu, 0, rec)
+    seed1 = run_c(fmu, 0, rec, sensor_noise=True, noise_seed=1)
+    seed2 = run_c(fmu, 0, rec, sensor_noise=True, noise_seed=2)
+    assert np.array_equal(seed1, rec["u"]) or np.max(np.abs(seed1 - rec["u"])) <= NOISE_TOLERANCE
+    assert np.max(np.abs(seed1 - ideal)) > 1e-3 and np.max(np.abs(seed1 - seed2)) > 1e-3
+
+
+def test_fmu_state_with_noise_replays_u_bit_for_bit(fmu):
+    """getFMUstate mid-run, run on, setFMUstate (then a serialized copy): the rest of u again, bit for
+    bit, so the generator's state is part of the FMU state (its draws would run on otherwise)."""
+    rec = noisy_python("step-0-10-11-0", "default", 3)
+    host = Host(fmu, "state")
+
+    def run(first: int, last: int) -> np.ndarray:
+        out = np.empty(last - first)
+        for k in range(first, last):
+            host.set(position_ref=rec["reference"][k], position=rec["position"][k], current=rec["current"][k])
+            out[k - first] = host.get("u")[0]
+            host.slave.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
+        return out
+
+    try:
+        host.slave.setupExperiment(startTime=0.0)
+        host.set(position_ref=rec["reference"][0], position=rec["position"][0], current=rec["current"][0],
+                 sensor_noise=True, noise_seed=3)
+        host.slave.enterInitializationMode()
+        host.slave.exitInitializationMode()
+        mid = len(rec) // 3
+        head = run(0, mid)
+        state = host.slave.getFMUstate()
+        serialized = host.slave.serializeFMUstate(state)
+        first = run(mid, len(rec))
+        host.slave.setFMUstate(state)
+        again = run(mid, len(rec))
+        host.slave.setFMUstate(host.slave.deSerializeFMUstate(serialized))
+        copied = run(mid, len(rec))
+    finally:
+        host.close()
+    assert np.array_equal(again, first) and np.array_equal(copied, first)
+    whole = np.concatenate([head, first])
+    assert np.max(np.abs(whole - rec["u"])) <= NOISE_TOLERANCE  # and it is the noisy run
+
+
+def test_a_negative_noise_seed_is_refused_as_in_the_python_fmu(fmu, fmu_dir):
+    """Both refuse noise_seed = -1 with fmi2Error, naming it and its bound 0: the C FMU at the set (cfmu
+    checks every set against the variable's min), the Python FMU when it builds its noise (exit of
+    initialization), "noise_seed must be >= 0". Setup's own check, behind the set's, through the
+    gain hook (which sets values without cfmu's checks)."""
+    from fmpy import extract
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    from cosim.master import fmilog
+
+    logs = {}
+    for name, path in (("c", fmu), ("python", fmu_dir / "TripleStepController.fmu")):
+        md = read_model_description(str(path))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        log: list[str] = []
+        callbacks, key = fmilog.routed_callbacks(lambda status, category, text, log=log: log.append(text))
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName="seed")
+        slave.instantiate(callbacks=callbacks)
+        try:
+            slave.setupExperiment(startTime=0.0)
+            slave.enterInitializationMode()
+            slave.setBoolean([vr["sensor_noise"]], [True])
+            with pytest.raises(FMICallException) as info:
+                slave.setInteger([vr["noise_seed"]], [-1])
+                slave.exitInitializationMode()
+            assert info.value.status == 3
+        finally:
+            slave.freeInstance()
+            fmilog.release(key)
+        logs[name] = log
+    assert logs["c"] == ["fmi2SetInteger: noise_seed = -1 is outside [0, inf]"]
+    assert len(logs["python"]) == 1 and logs["python"][0].endswith("noise_seed must be >= 0, got -1")
+    assert gain_hook(fmu, {"sensor_noise": 1.0, "noise_seed": 5.0}) is not None
+    assert gain_hook(fmu, {"sensor_noise": 1.0, "noise_seed": -1.0}) is None
+
+
 # -- the observer gain alone: C (its own expm and Riccati iteration) against observer.observer_gain --------
 MODEL_CHANGES = ({}, {"model_mass": 1.6, "model_inductance": 3e-4}, {"model_spring_c1": -30000.0},
                  {"observer_linearization_position": 0.012, "observer_force_noise": 50.0},
@@ -107,21 +222,37 @@ def python_gain(changes: dict) -> np.ndarray:
     return k
 
 
-@pytest.mark.parametrize("changes", MODEL_CHANGES, ids=lambda c: ",".join(c) or "nominal")
-def test_observer_gain_equals_the_python_one(fmu, tmp_path, changes):
+@functools.cache
+def c_library(fmu):
+    """The FMU's linux64 binary, loaded through ctypes (for its exported test hooks)."""
     import ctypes
+    import tempfile
     import zipfile
 
+    folder = tempfile.mkdtemp(prefix="tsc-lib-")
     with zipfile.ZipFile(fmu) as z:
-        z.extract("binaries/linux64/TripleStepControllerC.so", tmp_path)
-    lib = ctypes.CDLL(str(tmp_path / "binaries/linux64/TripleStepControllerC.so"))
+        z.extract("binaries/linux64/TripleStepControllerC.so", folder)
+    return ctypes.CDLL(f"{folder}/binaries/linux64/TripleStepControllerC.so")
+
+
+def gain_hook(fmu, changes: dict) -> np.ndarray | None:
+    """triple_step_c_observer_gain: K (4x2) for the start values with `changes`, None if refused."""
+    import ctypes
+
     names = [v.name for v in triple_step_variables(load_controller())]
     n = len(changes)
     vrs = (ctypes.c_int * max(n, 1))(*[names.index(k) for k in changes])
     values = (ctypes.c_double * max(n, 1))(*changes.values())
     out = (ctypes.c_double * 8)()
-    assert lib.triple_step_c_observer_gain(vrs, values, n, out) == 0
-    got = np.array(out[:]).reshape(4, 2)
+    if c_library(fmu).triple_step_c_observer_gain(vrs, values, n, out) != 0:
+        return None
+    return np.array(out[:]).reshape(4, 2)
+
+
+@pytest.mark.parametrize("changes", MODEL_CHANGES, ids=lambda c: ",".join(c) or "nominal")
+def test_observer_gain_equals_the_python_one(fmu, changes):
+    got = gain_hook(fmu, changes)
+    assert got is not None
     want = python_gain(changes)
     assert np.max(np.abs(got - want) / np.abs(want)) <= 1e-12
     if changes:
@@ -132,7 +263,9 @@ ESTIMATES = ("Controller.velocity_estimate", "Controller.force_estimate")
 
 
 # -- closed loop through the master, in place of the Python TripleStepController FMU ---------------------
-def test_closed_loop_equals_the_python_fmu(fmu_dir, fmu, tmp_path):
+@pytest.mark.parametrize("noise", [{"sensor_noise": False}, {"sensor_noise": True, "noise_seed": 7}],
+                         ids=["ideal", "noisy"])
+def test_closed_loop_equals_the_python_fmu(fmu_dir, fmu, tmp_path, noise):
     from lxml import etree
 
     from clutch_fmu.datafile import models_dir
@@ -146,8 +279,11 @@ def test_closed_loop_equals_the_python_fmu(fmu_dir, fmu, tmp_path):
     path.write_bytes(etree.tostring(root, xml_declaration=True, encoding="UTF-8"))
     sc = load_scenario("step-0-10-11-0")
     runs = {}
-    for name, replacement in (("python", fmu_dir / "TripleStepController.fmu"), ("c", fmu)):
-        starts = {"Plant": {"position_start": sc.initial_position}, "Controller": {"sensor_noise": False}}
+    cases = [("python", fmu_dir / "TripleStepController.fmu", noise), ("c", fmu, noise)]
+    if noise["sensor_noise"]:
+        cases.append(("c_ideal", fmu, {"sensor_noise": False}))
+    for name, replacement, controller in cases:
+        starts = {"Plant": {"position_start": sc.initial_position}, "Controller": controller}
         with System.load(path, replace={"Controller": replacement}) as s:
             runs[name] = s.run(sc.stop_time, inputs={"position_ref": sc.reference},
                                record=["position", "u", *ESTIMATES], start_values=starts).data
@@ -158,6 +294,8 @@ def test_closed_loop_equals_the_python_fmu(fmu_dir, fmu, tmp_path):
     for name, scale in zip(ESTIMATES, (0.1, 100.0), strict=True):  # m/s, N
         assert np.max(np.abs(c[name] - python[name])) <= 1e-12 * scale
     assert np.ptp(python["position"]) > 0.005 and np.any(np.abs(python["u"]) == 1.0)
+    if "c_ideal" in runs:  # the noise was on in both
+        assert np.max(np.abs(c["u"] - runs["c_ideal"]["u"])) > 1e-3
 
 
 # -- the sampling rule ---------------------------------------------------------------------------------

@@ -52,4 +52,5 @@ def triple_step_c_spec():
         "Triple-step nonlinear position controller (Gao et al. 2014), sampled, with state observer; "
         "hand-written C twin of the Python TripleStepController",
         ("triple_step_c.c",), triple_step_c_variables, triple_step_c_constants,
-        ("controller.toml", "actuator.toml", "va_map.csv"), shared=("spring_root.h",))
+        ("controller.toml", "actuator.toml", "va_map.csv"),
+        shared=("spring_root.h", "numpy_normal.h", "numpy_ziggurat.h"))

@@ -44,13 +44,19 @@
  * gains (omega_n 900). A gain parameter at its start value (the default variant's) takes the selected
  * variant's value (VARIANT_GAINS, from controller.toml): the Python FMU does so for the gains a host
  * did not set, so the two differ only for a gain set explicitly to the default variant's value.
- * Not yet: the seeded sensor noise (numpy's PCG64 and its ziggurat standard_normal, to be reproduced
- * bit for bit): sensor_noise = true is refused at setup with an error.
+ *
+ * Sensor noise (sensors.py): with sensor_noise on and an rms above 0, each sample (not a reset at rest)
+ * adds sensor_position_noise n1 [m] and sensor_current_noise n2 [A] to the inputs before the ADC, n1
+ * then n2 the next two draws of np.random.Generator(np.random.PCG64(noise_seed)).standard_normal,
+ * reproduced bit for bit by numpy_normal.h (numpy's SeedSequence, PCG64 and ziggurat); the generator's
+ * state is in the Controller struct, so FMU state get/set keeps it. A pending sample (outputs before
+ * the step) draws on a copy, as the Python FMU's preview restores its snapshot.
  */
 #include <math.h>
 #include <string.h>
 
 #include "cfmu.h"
+#include "numpy_normal.h"
 #include "spring_root.h"
 
 #define N_KNOTS VA_CURRENT_N
@@ -81,9 +87,16 @@ typedef struct { /* the measurement chain (adc.py) */
     int enabled;
 } Adc;
 
+typedef struct { /* the sensors' noise before the ADC (sensors.py) */
+    int enabled;                   /* sensor_noise on and an rms > 0 */
+    double rms[2];                 /* position [m], current [A] */
+    NumpyPcg64 rng;                /* numpy's PCG64(noise_seed), as it stands */
+} Noise;
+
 typedef struct { /* everything that determines the next samples, plus setup's derived data */
     Model model;
     Adc adc;
+    Noise noise;
     int variant, full, substeps;
     double gains[N_GAINS];
     double ts;                /* sample time [s] */
@@ -111,6 +124,17 @@ static double adc_quantize(const Adc *a, int channel, double x)
     if (!a->enabled) return x;
     count = nearbyint((x - a->low[channel]) / a->lsb[channel]); /* half to even, as Python's round */
     return a->low[channel] + a->lsb[channel] * (count < 0.0 ? 0.0 : count > a->top[channel] ? a->top[channel] : count);
+}
+
+/* Sensors.measure: the noise (two draws per sample, position first), then the ADC; z = (z1 [m], z2 [A]) */
+static void measure(Controller *c, double position, double current, double z[2])
+{
+    if (c->noise.enabled) {
+        position += numpy_standard_normal(&c->noise.rng, NULL) * c->noise.rms[0];
+        current += numpy_standard_normal(&c->noise.rng, NULL) * c->noise.rms[1];
+    }
+    z[0] = adc_quantize(&c->adc, 0, position);
+    z[1] = adc_quantize(&c->adc, 1, current);
 }
 
 /* -- the controller's plant model (model.py, eq. 7-10) ---------------------------------------- */
@@ -491,9 +515,12 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
     c->adc.low[1] = v[VR_adc_current_min];
     c->adc.lsb[1] = ldexp(v[VR_adc_current_max] - v[VR_adc_current_min], -(int)v[VR_adc_current_bits]);
     c->adc.top[1] = ldexp(1.0, (int)v[VR_adc_current_bits]) - 1.0;
-    if (v[VR_sensor_noise] != 0.0 && (v[VR_sensor_position_noise] > 0.0 || v[VR_sensor_current_noise] > 0.0)) {
-        cfmu_error(inst, "sensor_noise is not implemented in TripleStepControllerC yet");
-        return 1;
+    c->noise.rms[0] = v[VR_sensor_position_noise];
+    c->noise.rms[1] = v[VR_sensor_current_noise];
+    c->noise.enabled = v[VR_sensor_noise] != 0.0 && (c->noise.rms[0] > 0.0 || c->noise.rms[1] > 0.0);
+    if (v[VR_sensor_noise] != 0.0) { /* cfmu refuses a set below the variable's min 0; a guard */
+        if (!(v[VR_noise_seed] >= 0.0)) { cfmu_error(inst, "noise_seed must be >= 0, got %.0f", v[VR_noise_seed]); return 1; }
+        numpy_pcg64_seed(&c->noise.rng, (uint64_t)v[VR_noise_seed]);
     }
     if (law_gains(inst, c)) return 1;
     if (c->variant == DEFAULT) {
@@ -533,8 +560,10 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
 static double sample(const CfmuInstance *inst, Controller *c)
 {
     const double *v = inst->v, vbat = v[VR_battery_voltage];
-    const double z_pos = adc_quantize(&c->adc, 0, v[VR_position]), z_cur = adc_quantize(&c->adc, 1, v[VR_current]);
-    double ref[4], x[3], e[3], u, applied;
+    double z[2], z_pos, z_cur, ref[4], x[3], e[3], u, applied;
+    measure(c, v[VR_position], v[VR_current], z);
+    z_pos = z[0];
+    z_cur = z[1];
     if (c->variant == DEFAULT) {
         observer_correct(c, z_pos, z_cur);
         setpoint_update(&c->setpoint, c->ts, v[VR_position_ref], ref);
@@ -630,4 +659,22 @@ int triple_step_c_observer_gain(const int *vrs, const double *values, int n, dou
         k_out[2 * i + 1] = model.ctl.k[i][1];
     }
     return 0;
+}
+
+/* n standard normals of np.random.Generator(np.random.PCG64(seed)).standard_normal(n) from this
+ * binary's numpy_normal.h into out, and how they went (rectangle, wedge, wedge rejected, tail) into
+ * paths[4]: exported for the tests (tests/c_fmus/test_numpy_normal_c.py, through ctypes); no FMI
+ * function uses it. */
+#define triple_step_c_standard_normal CFMU_NAME(triple_step_c_standard_normal)
+void triple_step_c_standard_normal(uint64_t seed, int64_t n, double *out, int64_t *paths);
+void triple_step_c_standard_normal(uint64_t seed, int64_t n, double *out, int64_t *paths)
+{
+    NumpyPcg64 rng;
+    NumpyNormalPaths counts = {0, 0, 0, 0};
+    numpy_pcg64_seed(&rng, seed);
+    for (int64_t i = 0; i < n; i++) out[i] = numpy_standard_normal(&rng, &counts);
+    paths[0] = counts.rectangle;
+    paths[1] = counts.wedge;
+    paths[2] = counts.wedge_rejected;
+    paths[3] = counts.tail;
 }
