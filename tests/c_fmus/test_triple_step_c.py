@@ -87,7 +87,7 @@ def test_variants_differ(fmu):
 # -- seeded sensor noise: the C draws (numpy_normal.h) are numpy's, so u follows the Python's -----------
 SCENARIOS = scenario_names()
 SEEDS = (1, 12345)
-NOISE_TOLERANCE = 1e-12  # relative to max |u|; measured: <= 5e-15 (the ideal-sensor figure)
+NOISE_TOLERANCE = 1e-12  # relative to max |u|; measured: max abs 5.3e-15, relative 1.4e-14 (40 runs)
 
 
 def noisy_python(scenario: str, variant: str, seed: int) -> np.ndarray:

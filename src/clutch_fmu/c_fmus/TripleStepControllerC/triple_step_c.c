@@ -639,8 +639,8 @@ int cfmu_model_step(CfmuInstance *inst, double t, double h)
  * observer.observer_gain through ctypes); no FMI function uses it. Returns 0, or 1 if the
  * parameters are refused (the reason is not delivered: no logger). */
 #define triple_step_c_observer_gain CFMU_NAME(triple_step_c_observer_gain)
-int triple_step_c_observer_gain(const int *vrs, const double *values, int n, double *k_out);
-int triple_step_c_observer_gain(const int *vrs, const double *values, int n, double *k_out)
+FMI2_Export int triple_step_c_observer_gain(const int *vrs, const double *values, int n, double *k_out);
+FMI2_Export int triple_step_c_observer_gain(const int *vrs, const double *values, int n, double *k_out)
 {
     static CfmuInstance inst; /* large: not on the stack; the tests call it from one thread */
     static CfmuModel model;
@@ -663,11 +663,11 @@ int triple_step_c_observer_gain(const int *vrs, const double *values, int n, dou
 
 /* n standard normals of np.random.Generator(np.random.PCG64(seed)).standard_normal(n) from this
  * binary's numpy_normal.h into out, and how they went (rectangle, wedge, wedge rejected, tail) into
- * paths[4]: exported for the tests (tests/c_fmus/test_numpy_normal_c.py, through ctypes); no FMI
- * function uses it. */
+ * paths[4]: exported (FMI2_Export: also from the win64 DLL) for the tests (tests/c_fmus/
+ * test_numpy_normal_c.py, through ctypes and under wine); no FMI function uses it. */
 #define triple_step_c_standard_normal CFMU_NAME(triple_step_c_standard_normal)
-void triple_step_c_standard_normal(uint64_t seed, int64_t n, double *out, int64_t *paths);
-void triple_step_c_standard_normal(uint64_t seed, int64_t n, double *out, int64_t *paths)
+FMI2_Export void triple_step_c_standard_normal(uint64_t seed, int64_t n, double *out, int64_t *paths);
+FMI2_Export void triple_step_c_standard_normal(uint64_t seed, int64_t n, double *out, int64_t *paths)
 {
     NumpyPcg64 rng;
     NumpyNormalPaths counts = {0, 0, 0, 0};

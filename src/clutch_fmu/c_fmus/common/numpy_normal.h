@@ -26,7 +26,7 @@
 
 #include "numpy_ziggurat.h"
 
-typedef unsigned __int128 numpy_u128;
+__extension__ typedef unsigned __int128 numpy_u128; /* __extension__: also under -pedantic */
 
 /* -- SeedSequence (bit_generator.pyx) ---------------------------------------------------------- */
 #define NUMPY_POOL_SIZE 4
