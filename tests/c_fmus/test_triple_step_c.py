@@ -4,7 +4,7 @@ the Python closed loop recorded (ideal sensors, ADC on), sample by sample, for e
 seeded sensor noise on, on every scenario, each variant and two seeds; through the master in place of
 the Python FMU (ideal and noisy); the FMU state with noise; the observer gain alone.
 
-The C FMU is not in the registry of `clutch-fmu build` yet (`c_fmus.triple_step_c`): built here."""
+The C FMU is built here from its CFmuSpec (`c_fmus.triple_step_c`; also in the `c_fmus()` registry)."""
 
 from __future__ import annotations
 
