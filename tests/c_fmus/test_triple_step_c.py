@@ -109,13 +109,13 @@ def test_u_with_sensor_noise_equals_the_python_controllers(fmu, scenario, varian
 
 
 def test_sensor_noise_changes_u_and_follows_the_seed(fmu):
-    """The noise is applied (an unconnected switch or seed would pass the test above with ideal draws
-    on both sides only if the Python ignored them too): ideal, seed 1 and seed 2 all differ."""
+    """The switch and the seed act (the test above would also pass if both sides ignored them): the
+    ideal run, seed 1 and seed 2 all differ, and seed 1 is the Python's."""
     rec = noisy_python("step-0-10-11-0", "default", 1)
     ideal = run_c(fmu, 0, rec)
     seed1 = run_c(fmu, 0, rec, sensor_noise=True, noise_seed=1)
     seed2 = run_c(fmu, 0, rec, sensor_noise=True, noise_seed=2)
-    assert np.array_equal(seed1, rec["u"]) or np.max(np.abs(seed1 - rec["u"])) <= NOISE_TOLERANCE
+    assert np.max(np.abs(seed1 - rec["u"])) <= NOISE_TOLERANCE
     assert np.max(np.abs(seed1 - ideal)) > 1e-3 and np.max(np.abs(seed1 - seed2)) > 1e-3
 
 
