@@ -45,6 +45,18 @@ def test_the_all_c_loop_is_the_python_loop(fmu_dir, variant):
         assert ours.steady_state_error == pytest.approx(theirs.steady_state_error, abs=POSITION_BOUND)
 
 
+@pytest.mark.parametrize("seed", [None, 7])
+def test_the_all_c_loop_is_the_python_loop_with_noisy_sensors(fmu_dir, seed):
+    """`run --sensor-noise --all-c`: the C controller's seeded draws are numpy's (measured: 1e-17 m,
+    u identical), the FMU's default seed and another."""
+    python = run_scenario(SCENARIO, "default", fmu_dir=fmu_dir, sensor_noise=True, noise_seed=seed)
+    c = run_scenario(SCENARIO, "default", fmu_dir=fmu_dir, sensor_noise=True, noise_seed=seed, all_c=True)
+    ideal = run_scenario(SCENARIO, "default", fmu_dir=fmu_dir, all_c=True)
+    assert np.max(np.abs(c.data["position"] - python.data["position"])) <= POSITION_BOUND
+    assert np.max(np.abs(c.data["u"] - python.data["u"])) <= U_BOUND
+    assert np.max(np.abs(c.data["u"] - ideal.data["u"])) > 1e-3  # the noise did reach the law
+
+
 def test_the_all_c_loop_is_the_python_loop_under_jacobi_too(fmu_dir):
     """libcosim's ordering (each FMU steps, then values cross): the C controller samples at the same
     call as the Python one, so the loops agree as under Gauss-Seidel (measured 7.7e-17 m, 4.2e-15)."""
