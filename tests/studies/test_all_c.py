@@ -189,18 +189,13 @@ def test_the_c_pid_swaps_into_the_all_c_loop_as_into_the_python_plants(fmu_dir):
     assert abs(c["position"][int(0.4 / 1e-3)] - 10e-3) < 5e-4  # the PID did take it to 10 mm
 
 
+# a grid with a failing variant (a negative mass) and another spring, both controllers
 SWEEP = """\
 kind = "grid"
 scenarios = ["step-11-12"]
 controllers = ["default", "pid"]
-
-[parameters.mass]
-unit = "%"
-values = [-150, 20]
-
-[parameters.spring_scale]
-unit = "1"
-values = [1.0, 1.1]
+parameters.mass = {unit = "%", values = [-150, 20]}
+parameters.spring_scale = {unit = "1", values = [1.0, 1.1]}
 """
 
 
