@@ -39,6 +39,10 @@ def _build_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("names", nargs="*", help="FMUs to build (default: all)")
     p.add_argument("--out", type=folder_flag, metavar="DIR",
                    help="output folder (default: the project's build folder, where the other commands look)")
+    p.add_argument("--no-python", action="store_true",
+                   help="a folder that needs no Python (requires --out DIR): the C FMUs only (linux64 and "
+                        "win64 binaries), the all-C systems clutch_loop_c.ssd and launch_c.ssd with their "
+                        "FMUs beside them (and as .ssp archives), clutch_reference.csv")
     p.add_argument("--cross-check", metavar="DIR", type=folder_flag,
                    help="also write the FMI cross-check files DIR/<Model>/<Model>_in.csv, _ref.csv, _ref.opt "
                         "from a reference run of each built FMU")
@@ -48,11 +52,24 @@ def _build(args: argparse.Namespace) -> int:
     from .build import build_all, default_fmu_dir, known_names
 
     names = known_names(args.names or None)
-    out = args.out or default_fmu_dir()
-    print(f"building {', '.join(names)} into {out}/", file=sys.stderr, flush=True)
-    paths = build_all(out, names)
-    for path in paths:
-        print(f"built {path}")
+    if args.no_python:
+        from .no_python import c_fmu_names, write_no_python
+
+        if args.out is None:
+            return exits.error(PROG, "build: --no-python writes a folder of its own: name it with --out DIR")
+        names = c_fmu_names(args.names or None)
+        print(f"building {', '.join(names)} and the all-C systems into {args.out}/", file=sys.stderr,
+              flush=True)
+        written = write_no_python(args.out, names)
+        paths = [p for p in written if p.suffix == ".fmu"]
+        for path in written:
+            print(f"{'built' if path.suffix == '.fmu' else 'wrote'} {path}")
+    else:
+        out = args.out or default_fmu_dir()
+        print(f"building {', '.join(names)} into {out}/", file=sys.stderr, flush=True)
+        paths = build_all(out, names)
+        for path in paths:
+            print(f"built {path}")
     if args.cross_check:
         from .studies.crosscheck_inputs import write_cross_check
 
@@ -121,6 +138,11 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--wait", action="store_true",
                    help="if another run writes into the output folder, wait for it (default: fail at once)")
     p.add_argument("--fmus", type=Path, metavar="DIR", help=FMUS_HELP)
+    p.add_argument("--all-c", action="store_true",
+                   help="the system of C FMUs only, no Python: models/systems/clutch_loop_c.ssd "
+                        "(ClutchActuatorC with TripleStepControllerC, or PIDControllerC for pid), "
+                        "launch_c.ssd for a launch; default output folder out/SCENARIO-CONTROLLER-c "
+                        "(out/LAUNCH-c)")
     add_swap_arguments(p, "swap a unit of the clutch loop (Plant, Controller) for this FMU")
     add_supervision_arguments(p)
 
@@ -140,13 +162,14 @@ def _run(args: argparse.Namespace) -> int:
     mismatch = Mismatch.parse(args.mismatch, battery_measured=args.battery == "measured")
     replace = replacements(args.swaps or [])
     load_scenario(args.scenario)  # an unknown name refused before anything is built
-    out = args.out or Path(f"out/{args.scenario}-{args.controller}")
-    fmu_dir = ensure_built(args.fmus, loop_fmus(args.controller, replace))
+    suffix = "-c" if args.all_c else ""
+    out = args.out or Path(f"out/{args.scenario}-{args.controller}{suffix}")
+    fmu_dir = ensure_built(args.fmus, loop_fmus(args.controller, replace, args.all_c))
     supervisor = supervisor_of(args)
     with output_lock(out, wait=args.wait), supervisor or contextlib.nullcontext():
         result, notes = call_in(supervisor, run_scenario_noted, args.scenario, args.controller, mismatch,
                                 fmu_dir, args.sensor_noise, replace=replace or None,
-                                out=out / "results.csv", outputs=[out / "results.csv"])
+                                out=out / "results.csv", all_c=args.all_c, outputs=[out / "results.csv"])
         for note in notes:
             print(f"note: {note}", file=sys.stderr)
         write_run(result, out)
@@ -168,11 +191,11 @@ def _run_launch(args: argparse.Namespace) -> int:
     if args.swaps:
         return exits.error(PROG, "run: --replace is for the clutch-loop scenarios (a launch runs "
                                  "models/systems/launch.ssd with our FMUs)")
-    out = args.out or Path(f"out/{args.scenario}")
+    out = args.out or Path(f"out/{args.scenario}{'-c' if args.all_c else ''}")
     supervisor = supervisor_of(args)
     with output_lock(out, wait=args.wait), supervisor or contextlib.nullcontext():
         result = call_in(supervisor, run_launch, args.scenario, args.fmus, out=out / "results.csv",
-                         outputs=[out / "results.csv"])
+                         all_c=args.all_c, outputs=[out / "results.csv"])
         write_launch(result, out)
     print(launch_table(result))
     print(_wrote(out, "results.csv", "results.json", "metrics.json", "figure.png"))

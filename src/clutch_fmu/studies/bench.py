@@ -8,7 +8,8 @@ in one run on one machine.
     c  fmpy       a hand-written loop of fmpy FMU2Slave getReal/setReal/doStep on the same FMUs
     d  plain      the monolithic plain-Python closed loop of the same model code, no FMI
     e  c-plant    the master with the C plant ClutchActuatorC swapped in (--replace/--map)
-    f  c-master   the all-C loop (TripleStepControllerC + ClutchActuatorC) through our master
+    f  c-master   the all-C loop (models/systems/clutch_loop_c.ssd: TripleStepControllerC + ClutchActuatorC)
+                  through our master
     g  c-libcosim the same two C FMUs in libcosimpy, the unit factors as libcosim linear transformations
     h  c-host     the same two C FMUs in the plain C host tests/chost/fmu_host.c (no Python), gcc-built
                   into a temporary folder, timing its own stepping (f, g, h: `clutch_fmu.studies.bench_c`)

@@ -48,20 +48,19 @@ C_PLANT_MAP = {"duty_percent": "u", "pos_mm": "position", "current_A": "current"
 
 
 def c_loop_replace(fmu_dir: Path) -> dict[str, tuple]:
-    """The clutch loop's units swapped for the C FMUs in `fmu_dir` (the plant's names and units mapped)."""
+    """clutch_loop.ssd's units swapped for the C FMUs in `fmu_dir` (the plant's names and units mapped), as
+    `clutch-fmu sweep --replace` swaps them."""
     fmu_dir = Path(fmu_dir)
     return {"Controller": (fmu_dir / "TripleStepControllerC.fmu", {}),
             "Plant": (fmu_dir / "ClutchActuatorC.fmu", C_PLANT_MAP)}
 
 
 def load_c_loop(fmu_dir: Path):
-    """The all-C clutch loop (close it after use)."""
-    from cosim.master.system import System
+    """The all-C clutch loop, models/systems/clutch_loop_c.ssd with the FMUs of `fmu_dir` (close it after
+    use)."""
+    from .experiment import load_loop
 
-    from .experiment import loop_system_path
-
-    # TODO(allc): load models/systems/clutch_loop_c.ssd once it is on main
-    return System.load(loop_system_path(), replace=c_loop_replace(fmu_dir))
+    return load_loop("default", Path(fmu_dir), all_c=True)
 
 
 def run_master(system, record: Sequence[tuple[str, str]] = RECORD, algorithm: str = "gauss-seidel"):
