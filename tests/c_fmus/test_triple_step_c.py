@@ -13,6 +13,7 @@ import functools
 import numpy as np
 import pytest
 from fmpy import read_model_description
+from triple_step_c_runs import run_c
 
 from clutch_fmu.c_fmus.triple_step_c import triple_step_c_spec
 from clutch_fmu.control.sensors import SensorNoise
@@ -41,25 +42,6 @@ def test_interface_is_the_python_fmus(fmu):
         if w.start is not None:
             start = g.start.lower() == "true" if w.type == "Boolean" else float(g.start)
             assert start == w.start
-
-
-def run_c(fmu, variant: int, rec: np.ndarray, **parameters) -> np.ndarray:
-    """The C FMU's u [1] on the recorded inputs of `rec`, one 1 ms step per row."""
-    host = Host(fmu, "tsc")
-    try:
-        host.slave.setupExperiment(startTime=0.0)
-        host.set(variant=variant, position_ref=rec["reference"][0], position=rec["position"][0],
-                 current=rec["current"][0], **parameters)
-        host.slave.enterInitializationMode()
-        host.slave.exitInitializationMode()
-        out = np.empty(len(rec))
-        for k in range(len(rec)):
-            host.set(position_ref=rec["reference"][k], position=rec["position"][k], current=rec["current"][k])
-            out[k] = host.get("u")[0]
-            host.slave.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
-        return out
-    finally:
-        host.close()
 
 
 # measured max |u_C - u_Python| per sample [1] (u in [-1, 1], so relative to full scale): 5e-15 for

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
+from triple_step_c_runs import run_c
 
 from clutch_fmu.control.settings import VARIANTS, load_controller
 from clutch_fmu.studies.closed_loop import run_closed_loop
@@ -33,22 +34,8 @@ def fmu(fmu_dir):
 
 def drive(fmu, variant: int, rec: np.ndarray, vbat: float) -> np.ndarray:
     """u of the FMU fed the recorded reference, position and current sample by sample (set, get,
-    step: the Gauss-Seidel order of the master)."""
-    host = Host(fmu, "cases")
-    try:
-        host.slave.setupExperiment(startTime=0.0)
-        host.set(variant=variant, position_ref=rec["reference"][0], position=rec["position"][0],
-                 current=rec["current"][0], battery_voltage=vbat)
-        host.slave.enterInitializationMode()
-        host.slave.exitInitializationMode()
-        out = np.empty(len(rec))
-        for k in range(len(rec)):
-            host.set(position_ref=rec["reference"][k], position=rec["position"][k], current=rec["current"][k])
-            out[k] = host.get("u")[0]
-            host.slave.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
-        return out
-    finally:
-        host.close()
+    step: the Gauss-Seidel order of the master), the battery voltage `vbat` [V]."""
+    return run_c(fmu, variant, rec, battery_voltage=vbat)
 
 
 def assert_same_u(got: np.ndarray, rec: np.ndarray) -> float:
