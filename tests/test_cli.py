@@ -73,6 +73,8 @@ CLUTCH_CASES = {
     "check missing waiver file": (["check", "--static-only", "--waivers", "no.toml", "@fmu"], 2,
                                   "no.toml: waiver file not found"),
     "bench --repeat 0": (["bench", "--repeat", "0"], 2, "--repeat must be >= 1, got 0"),
+    "bench --scaling-repeats 0": (["bench", "--scaling-repeats", "0"], 2,
+                                  "--scaling-repeats must be >= 1, got 0"),
     "bench --fmus missing": (["bench", "--repeat", "1", "--fmus", NOWHERE], 2,
                              f"{NOWHERE}: FMU folder not found"),
     "sweep unknown name": (["sweep", "no-such"], 2, "unknown sweep 'no-such'"),

@@ -131,7 +131,7 @@ def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path
     default-controller runs with the Python FMUs and with the C units."""
     out = tmp_path / "bench.json"
     assert cli.main(["bench", "--fmus", str(fmu_dir), "--repeat", "1", "--ways", "plain", "--scaling",
-                     "--json", str(out)]) == 0
+                     "--scaling-repeats", "1", "--json", str(out)]) == 0
     printed = capsys.readouterr().out
     s = json.loads(out.read_text())["scaling"]
     assert s["runs"] == 16 and s["runs_per_second_1"] > 0 and s["runs_per_second_2"] > 0

@@ -510,17 +510,19 @@ def c_lines(result: BenchResult) -> list[str]:
 ROBUSTNESS_SPEC = "models/sweeps/robustness.toml"
 
 
-def measure_robustness(fmu_dir: Path | None = None):
+def measure_robustness(fmu_dir: Path | None = None, repeats: int = 3):
     """The robustness sweep's runs of the default controller (27: mass x friction x battery) on 1 and 2
-    workers, supervised: (with the Python FMUs, with the C units swapped in as `sweep --replace` does)."""
+    workers, supervised, the best of `repeats` batches: (with the Python FMUs, with the C units swapped
+    in as `sweep --replace` does)."""
     from ..build import ensure_built
     from ..datafile import models_dir
     from .sweep import measure_spec_scaling
 
     spec = models_dir() / "sweeps" / "robustness.toml"
     folder = ensure_built(fmu_dir, BENCH_FMUS).resolve()
-    python = measure_spec_scaling(spec, folder, ["default"])
-    c_units = measure_spec_scaling(spec, folder, ["default"], bench_c.c_loop_replace(folder), "C units")
+    python = measure_spec_scaling(spec, folder, ["default"], repeats=repeats)
+    c_units = measure_spec_scaling(spec, folder, ["default"], bench_c.c_loop_replace(folder), "C units",
+                                   repeats=repeats)
     return python, c_units
 
 
@@ -549,6 +551,8 @@ def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also the sweep's runs per second on a Dask LocalCluster of 1 and 2 workers, "
                              "and the parallel efficiency, with each run supervised and in-process "
                              "(about 30 s)")
+    parser.add_argument("--scaling-repeats", type=int, default=3, metavar="N",
+                        help="batches per scaling measurement, the best counts (default 3)")
     parser.add_argument("--supervision", action="store_true",
                         help="also `clutch-fmu run` end to end supervised and --in-process, the overhead of "
                              "the supervising child (about 2 x (repeat + 1) runs of 2 s)")
@@ -566,6 +570,8 @@ def run_bench_command(args: argparse.Namespace) -> int:
 
     if args.repeat < 1:
         return exits.error("clutch-fmu", f"--repeat must be >= 1, got {args.repeat}")
+    if args.scaling_repeats < 1:
+        return exits.error("clutch-fmu", f"--scaling-repeats must be >= 1, got {args.scaling_repeats}")
     if args.recording is not None and not 1.0 < args.recording < 1e6:
         return exits.error("clutch-fmu", f"--recording must be > 1 and < 1e6 s, got {args.recording:g}")
     fmu_dir = Path(args.fmus) if args.fmus else None
@@ -578,12 +584,12 @@ def run_bench_command(args: argparse.Namespace) -> int:
     if args.scaling:
         from .sweep import measure_supervised_scaling
 
-        scaling, in_process = measure_supervised_scaling(fmu_dir)
+        scaling, in_process = measure_supervised_scaling(fmu_dir, repeats=args.scaling_repeats)
         print(f"  {scaling.line()}")
         print(f"  {in_process.line()}")
         print(f"  supervision keeps {scaling_share(scaling, in_process)} of the in-process runs/s "
               f"(aim: at least {SUPERVISED_SWEEP_AIM:.0%})")
-        robustness, robustness_c = measure_robustness(fmu_dir)
+        robustness, robustness_c = measure_robustness(fmu_dir, args.scaling_repeats)
         print(f"  {ROBUSTNESS_SPEC}, the default controller's runs, with the Python FMUs and with the C "
               "units (as `sweep --replace Controller=TripleStepControllerC.fmu --replace "
               "Plant=ClutchActuatorC.fmu --map ...`):")
