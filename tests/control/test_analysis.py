@@ -100,7 +100,8 @@ def test_paper_is_lightly_damped_near_the_simulated_52_rad_s(settings):
 
 
 def test_filter_lag_decides(settings):
-    # omega_n = 900: the same law (39)-(40) is well damped; fDD kept at omega_n = 280 is unstable (71 Hz)
+    # omega_n = 900, (s + 130)^4: the same law (39)-(40) is well damped (measured least damping 0.495);
+    # fDD kept at omega_n = 280 is unstable (71 Hz)
     filtered = closed_loop_poles(settings, "filtered", X)
     assert all(p.stable and p.damping > 0.4 for p in filtered.poles)
     full = closed_loop_poles(settings, "full", X).least_damped()

@@ -207,7 +207,7 @@ def error_dynamics_polynomial(f: tuple[float, float, float, float], a1: float, a
     return np.array([1.0, -a2 + (b * f_dd if with_fdd else 0.0), -a1 + b * f_d, b * f_p, b * f_i])
 
 
-@pytest.mark.parametrize("variant, pole", [("paper", 100.0), ("full", 100.0), ("filtered", 100.0),
+@pytest.mark.parametrize("variant, pole", [("paper", 100.0), ("full", 100.0), ("filtered", 130.0),
                                            ("default", 110.0)])
 def test_gains_place_the_error_dynamics_at_a_fourfold_pole(settings, variant, pole):
     model = ControllerModel(settings.plant)
@@ -556,14 +556,13 @@ def test_unknown_low_battery_voltage_breaks_the_overshoot(run, scenarios, settin
 
 
 @pytest.mark.parametrize("name", STEP_SCENARIOS)
-def test_filtered_meets_settling_and_steady_error(run, scenarios, name):
-    sc = scenarios[name]
+def test_filtered_meets_the_specification_on_every_step(run, scenarios, name):
+    """models/controller.toml [variants.filtered]: (s + 130)^4, 4 ms tracking. Measured worst: overshoot
+    0.028 mm (full-stroke 13 -> 0), settling 0.132 s (0 -> 13), steady error 0.018 mm; at (s + 100)^4 with
+    20 ms the overshoot was 0.28-0.49 mm on every step (issue 19)."""
     out = run(name, "filtered")
-    for i, m in enumerate(segments(sc, out)):
-        assert m.steady_state_error < STEADY_SPEC  # measured worst 0.027 mm
-        # omega_n = 900, 20 ms tracking: worst 0.146 s (13 -> 0 mm) for seeds 0-6; at 800 rad/s a slow
-        # friction hunting near 0 mm (no spring there) stretched that segment to 0.198 s
-        assert settling(m) < SETTLING_SPEC, f"segment {i}: {m.settling_time}"
+    assert_spec(scenarios[name], out, overshoot=OVERSHOOT_SPEC)
+    assert_spec(scenarios[name], out, settle=0.14, steady=0.05e-3, overshoot=0.05e-3)  # regression
 
 
 @pytest.mark.parametrize("name", ["step-0-10-11-0", "full-stroke"])
@@ -699,4 +698,4 @@ def test_without_anti_windup_the_integral_winds_up(scenarios, settings, variant)
     with_aw = segments(sc, run_closed_loop(sc, variant, settings=settings, noise=PAPER_NOISE))
     without = segments(sc, run_closed_loop(sc, variant, settings=windup, noise=PAPER_NOISE))
     assert max(m.overshoot for m in with_aw) < 0.5e-3
-    assert max(m.overshoot for m in without) > 2e-3  # measured: filtered 13.3 mm, default 2.6 mm
+    assert max(m.overshoot for m in without) > 2e-3  # measured: filtered 23.1 mm, default 2.6 mm

@@ -138,7 +138,7 @@ def test_variant_presets_and_host_values(triple_fmu):
     host.close()
     host = Host(triple_fmu, "ctrl")
     host.initialize(variant=3, k3=120.0)
-    assert host.get("k0", "k3", "omega_n") == [-1e6, 120.0, 900.0]
+    assert host.get("k0", "k3", "omega_n") == [-2.197e6, 120.0, 900.0]  # k0 of (s + 130)^4
     host.close()
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import re
@@ -15,7 +16,7 @@ from clutch_fmu import cli
 from clutch_fmu.studies.closed_loop import CONTROLLERS
 from clutch_fmu.studies.experiment import RESULT_COLUMNS, Mismatch, Run, read_results
 from clutch_fmu.studies.metrics import SegmentMetrics, scenario_metrics
-from clutch_fmu.studies.report import ReportJob, Results, render, summarize, write_report
+from clutch_fmu.studies.report import ReportJob, Results, overshoot_bound, render, summarize, write_report
 from clutch_fmu.studies.scenarios import load_scenario, scenario_names
 
 SCENARIO = "step-0-10-11-0"
@@ -200,6 +201,27 @@ def test_the_reading_follows_the_numbers_not_a_script():
     assert row(claims, "NL settles < 0.15 s with steady error < 0.1 mm")[3].startswith("no")
     assert row(claims, "PID settling time")[3] == "no"
     assert row(claims, "NL's control signal dithers far less than the PID's")[3].startswith("no")
+
+
+@pytest.mark.parametrize(("default_mm", "filtered_mm", "verdict"), [
+    (0.02, 0.03, "`default` and `filtered` within it"),
+    (0.02, 0.49, "`default` within it; `filtered` above it"),   # issue 19: `filtered` before its tuning
+    (0.30, 0.03, "`filtered` within it; `default` above it"),
+])
+def test_the_overshoot_reading_follows_the_numbers(default_mm, filtered_mm, verdict):
+    """The observer paragraph names which design keeps the overshoot bound of paper-spec.toml."""
+    scenario = load_scenario(SCENARIO)
+    data = np.zeros(3, dtype=[(c, float) for c in RESULT_COLUMNS])
+    results = Results()
+    for controller, over in (("default", default_mm), ("filtered", filtered_mm)):
+        seg = dataclasses.replace(segment(0.1, 0.01e-3), overshoot=over * 1e-3)
+        results.add(ReportJob(SCENARIO, controller, Mismatch(), f"{SCENARIO}/{controller}"),
+                    Run(scenario, controller, Mismatch(), data, [seg] * 3))
+    reading = section(render(results, quick=True, elapsed=0.0, count=2), "Reading")
+    assert f"against the overshoot bound of {overshoot_bound() * 1e3:.3f} mm" in reading
+    assert f"overshoots at most {default_mm:.3f} mm" in reading
+    assert f") {filtered_mm:.3f} mm, against" in reading
+    assert f"paper-spec.toml`): {verdict};" in reading
 
 
 def test_dither_with_sensor_noise_is_measured_not_quoted(quick):

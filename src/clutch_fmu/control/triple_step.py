@@ -5,8 +5,8 @@ after it):
 - `paper`: (39)-(40) as printed; y*, y*', y*'' and y, y', y'' from the input-shaping filter (34)
   applied to the reference and to the measured position; fs, A1, A2 at (y, y', measured current).
 - `full`: (31)-(32) with y*''' fed forward and fDD e1'' kept, same filters.
-- `filtered`: the paper's structure with the filter at omega_n = 900 (see controller.toml and
-  docs/paper-findings.md#the-printed-law-oscillates).
+- `filtered`: the paper's structure with the filter at omega_n = 900, (s + 130)^4 (see controller.toml
+  and docs/paper-findings.md#the-printed-law-oscillates).
 - `default`: the full law on the state observer's estimates (docs/paper-findings.md#observer-based-default):
   e1 = y* - x1_hat, e1' = y*' - x2_hat, e1'' = y*'' - (model acceleration at x_hat, d_hat); fs, A1, A2
   at x_hat; the reference shaped by the rest-to-rest set-point generator (jumps) or passed through

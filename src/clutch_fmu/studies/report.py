@@ -26,7 +26,7 @@ from cosim.atomic import atomic_write_text
 from .closed_loop import CONTROLLERS
 from .experiment import Mismatch, Run, run_scenario, write_run
 from .metrics import SegmentMetrics, SineMetrics
-from .requirements import paper_spec
+from .requirements import load_requirements, paper_spec
 from .scenarios import Scenario, scenario_names
 
 if TYPE_CHECKING:
@@ -63,7 +63,8 @@ def controller_notes() -> dict[str, str]:
         "paper": f"law (39)-(40) exactly as printed, filter (34) at {v['paper'].omega_n:g} rad/s",
         "full": f"full law (31)-(32) with fDD e1'' and the reference jerk, filter (34) at "
                 f"{v['full'].omega_n:g} rad/s",
-        "filtered": f"law (39)-(40), filter (34) at {v['filtered'].omega_n:g} rad/s, "
+        "filtered": f"law (39)-(40), (s + {v['filtered'].k3:g})⁴, filter (34) at "
+                    f"{v['filtered'].omega_n:g} rad/s, "
                     f"{v['filtered'].anti_windup_time * 1e3:g} ms anti-windup tracking "
                     "(`docs/paper-findings.md#the-printed-law-oscillates`)",
         "pid": "the paper's PID baseline, gains read as percent duty "
@@ -620,31 +621,40 @@ def _reading_printed_law(results: Results) -> str:
     return text
 
 
+def overshoot_bound() -> float | None:
+    """The strictest overshoot bound [m] of `models/requirements/paper-spec.toml`; None without one."""
+    found = [r.bound for r in load_requirements().requirements if r.metric == "overshoot"]
+    return min(found) if found else None
+
+
 def _reading_observer(results: Results) -> str:
     have = {c: results.nominal_steps(c) for c in ("default", "filtered", "full") if results.nominal_steps(c)}
     if "default" not in have:
         return ""
-    d = summarize(have["default"])
+    worst = {c: summarize(have[c]).overshoot for c in ("default", "filtered") if c in have}
     notes = controller_notes()
-    text = (f"The observer design (`default`: {notes['default']}) overshoots at most {mm(d.overshoot)} mm")
-    if "filtered" in have:
-        f = summarize(have["filtered"])
-        text += (f", the filter design (`filtered`: {notes['filtered']}) {mm(f.overshoot)} mm")
-        if d.overshoot < 0.5 * f.overshoot:
-            text += ("; the observer removes the overshoot, as "
-                     "`docs/paper-findings.md#observer-based-default` says, which points at the lag of the "
-                     "filtered speed inside fs, A1 and A2 as its cause "
-                     "(the suspicion of `docs/paper-findings.md#the-printed-law-oscillates`)")
-        else:
-            text += ("; here the observer does not remove most of the overshoot, contrary to "
-                     "`docs/paper-findings.md#observer-based-default`")
+    text = f"The observer design (`default`: {notes['default']}) overshoots at most {mm(worst['default'])} mm"
+    if "filtered" in worst:
+        text += f", the filter design (`filtered`: {notes['filtered']}) {mm(worst['filtered'])} mm"
+    bound = overshoot_bound()
+    if bound is not None:
+        within = [f"`{c}`" for c, x in worst.items() if x < bound]
+        missed = [f"`{c}`" for c, x in worst.items() if x >= bound]
+        text += (f", against the overshoot bound of {mm(bound)} mm (`models/requirements/paper-spec.toml`): "
+                 + ("; ".join(([" and ".join(within) + " within it"] if within else [])
+                              + ([" and ".join(missed) + " above it"] if missed else []))))
+    if "filtered" in worst:
+        text += ("; with the filter in the loop the bound needs faster law poles and a short anti-windup "
+                 "tracking time, not only a faster filter "
+                 "(`docs/paper-findings.md#the-printed-law-oscillates`)")
     if "full" in have:
         u = summarize(have["full"])
         text += (". Keeping fDD·e1'' on the filtered signals (`full`) "
                  + ("also meets the spec" if u.spec else "is no cure")
                  + f": worst settling {seconds_unit(u.settling)}, overshoot {mm(u.overshoot)} mm, "
                  f"steady error {mm(u.steady)} mm")
-    return text + " (tests: `test_default_meets_the_specification_on_every_step` and the report's own test)."
+    return text + (" (tests: `test_default_meets_the_specification_on_every_step`, "
+                   "`test_filtered_meets_the_specification_on_every_step` and the report's own test).")
 
 
 def _reading_pid(results: Results) -> str:
