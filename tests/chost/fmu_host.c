@@ -317,6 +317,25 @@ static void instantiate(Unit *unit, const char *name, fmi2Boolean logging)
     }
 }
 
+/* The communication step [s] (> 0) and the number of steps (>= min_steps) of the command line. */
+static void parse_steps(const char *step_text, const char *count_text, long min_steps, double *step,
+                        long *n_steps)
+{
+    char *end;
+    *step = strtod(step_text, &end);
+    if (*end || !(*step > 0)) usage();
+    *n_steps = strtol(count_text, &end, 10);
+    if (*end || *n_steps < min_steps) usage();
+}
+
+/* After an item of a comma-separated list ends at `end`: the next item, or NULL at the list's end. */
+static const char *next_item(const char *end)
+{
+    if (*end == '\0') return NULL;
+    if (*end != ',') usage();
+    return end + 1;
+}
+
 /* One FMU, stepped alone (the first usage line). */
 static int run_one(int argc, char **argv)
 {
@@ -327,10 +346,9 @@ static int run_one(int argc, char **argv)
 
     if (argc < 6) usage();
     const char *dir = argv[1], *identifier = argv[2], *guid = argv[3];
-    double step = strtod(argv[4], &end);
-    if (*end || !(step > 0)) usage();
-    long n_steps = strtol(argv[5], &end, 10);
-    if (*end || n_steps < 0) usage();
+    double step;
+    long n_steps;
+    parse_steps(argv[4], argv[5], 0, &step, &n_steps);
 
     for (int i = 6; i < argc; i++) {
         if (strcmp(argv[i], "--log") == 0) {
@@ -339,13 +357,9 @@ static int run_one(int argc, char **argv)
             keep_loaded = 1;
         } else if (strcmp(argv[i], "--out") == 0) {
             if (++i >= argc) usage();
-            const char *p = argv[i];
-            for (;;) {
+            for (const char *p = argv[i]; p; p = next_item(end)) {
                 if (unit->n_out == MAX_VALUES || !parse_vr(p, &end, &unit->out_vr[unit->n_out])) usage();
                 unit->n_out++;
-                if (*end == '\0') break;
-                if (*end != ',') usage();
-                p = end + 1;
             }
         } else if (!parse_start(unit, argv[i])) {
             usage();
@@ -533,10 +547,9 @@ static int run_loop(int argc, char **argv)
     char *end;
 
     if (argc < 4) usage();
-    double step = strtod(argv[2], &end);
-    if (*end || !(step > 0)) usage();
-    long n_steps = strtol(argv[3], &end, 10);
-    if (*end || n_steps < 1) usage();
+    double step;
+    long n_steps;
+    parse_steps(argv[2], argv[3], 1, &step, &n_steps);
     if (!(step < 9e9)) usage();
     long long step_ns = (long long)(step * 1e9 + 0.5); /* whole nanoseconds, as the master's plan */
     if (step_ns <= 0) usage();
@@ -579,8 +592,7 @@ static int run_loop(int argc, char **argv)
             parse_unit_vr(argv[i + 1], &in->to, &vr, &end);
             if (*end) usage();
             in->target = slot(units[in->to].in_vr, &units[in->to].n_in, vr);
-            const char *p = argv[i + 2];
-            for (;;) {
+            for (const char *p = argv[i + 2]; p; p = next_item(end)) {
                 if (in->n == MAX_SWITCHES) usage();
                 in->times[in->n] = strtod(p, &end);
                 if (end == p || *end != ':') usage();
@@ -588,23 +600,16 @@ static int run_loop(int argc, char **argv)
                 in->values[in->n] = strtod(p, &end);
                 if (end == p || (in->n && !(in->times[in->n] > in->times[in->n - 1]))) usage();
                 in->n++;
-                if (*end == '\0') break;
-                if (*end != ',') usage();
-                p = end + 1;
             }
             i += 2;
         } else if (strcmp(argv[i], "--out") == 0) {
             if (++i >= argc) usage();
-            const char *p = argv[i];
-            for (;;) {
+            for (const char *p = argv[i]; p; p = next_item(end)) {
                 fmi2ValueReference vr;
                 if (n_record == MAX_VALUES) usage();
                 parse_unit_vr(p, &record_unit[n_record], &vr, &end);
                 Unit *unit = &units[record_unit[n_record]];
                 record_index[n_record++] = slot(unit->out_vr, &unit->n_out, vr);
-                if (*end == '\0') break;
-                if (*end != ',') usage();
-                p = end + 1;
             }
         } else {
             usage();
