@@ -15,8 +15,19 @@ from dataclasses import dataclass
 from ..errors import ClutchFmuError, IntegrationError
 from .dynamics import ActuatorDynamics, clip_duty
 from .parameters import ActuatorParameters
-from .rodas import Rodas3, RodasState, RodasStats
+from .rodas import INF, Rodas3, RodasState, RodasStats
 from .stickslip import STICK, advance_exact, choose_mode, holding_force
+from .stops import (
+    MAX_STOP_EVENTS,
+    EndStops,
+    contact_rhs,
+    contact_side,
+    contact_solver,
+    driving_force,
+    impact,
+    pushes_into,
+    release_current,
+)
 
 REGULARIZED, EXACT = "regularized", "exact"
 FRICTION_MODELS = (REGULARIZED, EXACT)
@@ -52,6 +63,7 @@ class ActuatorPlant:
         if friction_model not in FRICTION_MODELS:
             raise ClutchFmuError(f"friction model must be one of {FRICTION_MODELS}, got {friction_model!r}")
         self.model = ActuatorDynamics(params, external_spring)
+        self.stops = EndStops.from_parameters(params)
         self.friction_model = friction_model
         self.tolerances = tolerances or SolverTolerances()
         self.solver = Rodas3(rtol=self.tolerances.rtol, atol=self.tolerances.atol)
@@ -64,7 +76,12 @@ class ActuatorPlant:
         self.reset(0.0, 0.0, 0.0)
 
     def reset(self, position: float, velocity: float, current: float, time: float = 0.0) -> None:
-        """Set the initial state; the exact model starts sticking if at rest within the break-away force."""
+        """Set the initial state; the exact model starts sticking if at rest within the break-away force;
+        at rest on an end stop with the driving force pushing into it, the plant starts in contact."""
+        stops = self.stops
+        if not stops.lower <= position <= stops.upper:
+            raise ClutchFmuError(f"initial position {position} m outside the end stops "
+                                 f"[{stops.lower}, {stops.upper}] m")
         self.time = time
         self.y = (position, velocity, current)
         self.solver_state = RodasState()
@@ -74,6 +91,19 @@ class ActuatorPlant:
             self.mode = -1
         else:
             self.mode = choose_mode(self.model, position, current, self.load)
+        self._settle()
+
+    def _settle(self) -> None:
+        """Contact as the inputs now are: at rest on a stop, contact while the driving force pushes
+        into it; a contact ends when it pulls away (the mode then as at rest)."""
+        x1, x2, x3 = self.y
+        side = contact_side(self.mode)
+        if side and not pushes_into(self.model, side, x1, x3, self.load):
+            self.mode = choose_mode(self.model, x1, x3, self.load)
+        elif not side and x2 == 0.0:
+            side = self.stops.side_at(x1)
+            if side and pushes_into(self.model, side, x1, x3, self.load):
+                self.mode = 2 * side
 
     def advance(self, u: float, load: float, span: float) -> None:
         """Integrate over `span` s with duty u (clipped to [-1, 1]) and load [N] held."""
@@ -82,19 +112,48 @@ class ActuatorPlant:
         self.u, self.load = u, load
         duty = clip_duty(u)
         model = self.model
+        if self.mode > 1 or self.mode < -1 or self.y[1] == 0.0:
+            self._settle()
         if self.friction_model == REGULARIZED:
-            self.y = self.solver.integrate(
-                model.rhs(duty, load), model.rosenbrock_solver, self.y, span,
-                self.solver_state)
+            self._advance_regularized(duty, load, span)
         else:
             tol = self.tolerances
             self.y, self.mode, nfev, _ = advance_exact(model, self.y, self.mode, duty, load, span,
-                                                       tol.rtol, tol.atol)
+                                                       tol.rtol, tol.atol, self.stops)
             self.solver_state.stats.rhs_evaluations += nfev
         x1, x2, x3 = self.y
         if not (math.isfinite(x1) and math.isfinite(x2) and math.isfinite(x3)):
             raise IntegrationError(f"state became non-finite at t={self.time + span:.6g} s: {self.y}")
         self.time += span
+
+    def _advance_regularized(self, duty: float, load: float, span: float) -> None:
+        """Rodas3 over `span` s, free or in contact, with the end stops as events (`stops.py`)."""
+        model, stops, solver, state = self.model, self.stops, self.solver, self.solver_state
+        y, mode, t = self.y, self.mode, 0.0
+        free_rhs = model.rhs(duty, load)
+        for _ in range(MAX_STOP_EVENTS):
+            side = contact_side(mode)
+            if not side:
+                y, dt, hit = solver.integrate_bounded(free_rhs, model.rosenbrock_solver, y, span - t, state,
+                                                      0, stops.lower, stops.upper)
+            else:  # in contact: the event is the current crossing the release current
+                i_release = release_current(model, y[0], load)
+                y, dt, hit = solver.integrate_bounded(
+                    contact_rhs(model, duty), contact_solver(model), y, span - t, state, 2,
+                    i_release if side > 0 else -INF, INF if side > 0 else i_release)
+            if not hit:
+                self.y, self.mode = y, mode
+                return
+            t += dt
+            if not side:  # reached a stop: the impact law
+                y, bounced = impact(stops, hit, y)
+                mode = -hit if bounced else 2 * hit if pushes_into(model, hit, y[0], y[2], load) else \
+                    choose_mode(model, y[0], y[2], load)
+            else:  # the driving force pulls away: free, at rest at the stop
+                y = (y[0], 0.0, y[2])
+                mode = choose_mode(model, y[0], y[2], load)
+        self.y, self.mode = y, mode
+        raise IntegrationError(f"more than {MAX_STOP_EVENTS} end-stop events in one step")
 
     # -- outputs ------------------------------------------------------------------------------
     @property
@@ -107,10 +166,25 @@ class ActuatorPlant:
         """Ff [N], positive opposing positive speed; while sticking, the force that holds."""
         if self.friction_model == REGULARIZED:
             return self.model.friction_force(self.y)
+        if contact_side(self.mode):
+            return 0.0
         if self.mode == STICK:
             return holding_force(self.model, self.y, self.load)
         return self.model.friction.exact(self.y[0], self.y[1]) if self.y[1] != 0.0 else (
             self.mode * self.model.friction.level(self.y[0]))
+
+    @property
+    def stop_force(self) -> float:
+        """Force of the end stops on the translating parts [N], positive towards larger positions: in
+        contact it balances the driving force (F_stop = -F), else 0."""
+        if contact_side(self.mode):
+            return -driving_force(self.model, self.y[0], self.y[2], self.load)
+        return 0.0
+
+    @property
+    def contact(self) -> int:
+        """+1 resting on the upper stop, -1 on the lower, 0 free."""
+        return contact_side(self.mode)
 
     @property
     def stats(self) -> RodasStats:

@@ -47,6 +47,13 @@ PLANT_SCHEMA: tuple[ParameterSpec, ...] = (
     ParameterSpec("spring_c3", "N/m3", "Fs c3", "any", "spring load polynomial, cubic coefficient"),
     ParameterSpec("friction_velocity_scale", "m/s", "v_eps", "positive",
                   "speed scale of the regularized friction tanh(x2/v_eps)"),
+    # end stops (issue 19 item 1)
+    ParameterSpec("stop_lower_position", "m", "x_min", "any", "lower end stop: the travel's engaged end"),
+    ParameterSpec("stop_upper_position", "m", "x_max", "any", "upper end stop: the travel's released end"),
+    ParameterSpec("stop_restitution", "1", "e", "nonnegative",
+                  "restitution coefficient of an end-stop impact, v+ = -e v- (0 inelastic ... 1 elastic)"),
+    ParameterSpec("stop_rest_speed", "m/s", "v_rest", "nonnegative",
+                  "impact speed below which an end-stop impact is inelastic (ends repeated tiny bounces)"),
 )
 PLANT_KEYS = tuple(spec.key for spec in PLANT_SCHEMA)
 
@@ -71,6 +78,11 @@ class ActuatorParameters:
     spring_c2: float
     spring_c3: float
     friction_velocity_scale: float
+    # end stops (issue 19 item 1)
+    stop_lower_position: float
+    stop_upper_position: float
+    stop_restitution: float
+    stop_rest_speed: float
     voltage_map: VoltageMap
 
     def values(self) -> dict[str, float]:
@@ -111,6 +123,7 @@ def from_values(values: Mapping[str, float], voltage_map: VoltageMap, origin: st
         raise ParameterError(f"{origin}: missing parameter(s) {', '.join(missing)}")
     checked = {key: check_value(key, values[key], origin) for key in PLANT_KEYS}
     params = ActuatorParameters(voltage_map=voltage_map, **checked)
+    _check_stops(params, origin)
     _check_spring(params, origin)
     return params
 
@@ -138,14 +151,30 @@ def load_actuator(path: str | Path | None = None) -> ActuatorParameters:
     return from_values(values, voltage_map, str(path))
 
 
+def _check_stops(params: ActuatorParameters, origin: str) -> None:
+    """The end stops must enclose a stroke; the restitution lies in [0, 1]."""
+    if not params.stop_lower_position < params.stop_upper_position:
+        raise ParameterError(f"{origin}: [stop_lower_position] must be below [stop_upper_position], got "
+                             f"{params.stop_lower_position} >= {params.stop_upper_position} m")
+    if not params.stop_restitution <= 1.0:
+        raise ParameterError(f"{origin}: [stop_restitution] must be <= 1, got {params.stop_restitution}")
+
+
 def _check_spring(params: ActuatorParameters, origin: str) -> None:
-    """The spring polynomial must have its contact point x0 in the stroke (see `spring.py`)."""
+    """The spring polynomial must have its contact point x0 in the stroke, and its load Fs must stay
+    >= 0 from x0 to the upper end stop (see `spring.py`): a spring that pulls is wrong data."""
     from .spring import SpringLoad  # local import: spring.py depends on nothing here
 
     try:
-        SpringLoad.from_parameters(params)
+        spring = SpringLoad.from_parameters(params)
     except ValueError as exc:
         raise ParameterError(f"{origin}: [spring_c0..spring_c3] {exc}") from None
+    upper = params.stop_upper_position
+    x, fs = spring.lowest_beyond_contact(upper)
+    if fs < 0.0:
+        raise ParameterError(f"{origin}: [spring_c0..spring_c3] spring load Fs turns negative within the "
+                             f"stroke ({fs:.4g} N at {x * 1e3:.4g} mm, upper end stop at "
+                             f"{upper * 1e3:.4g} mm)")
 
 
 _SPEC_BY_KEY = {spec.key: spec for spec in PLANT_SCHEMA}

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from ..errors import IntegrationError
 
 Vector = tuple[float, ...]
+INF = float("inf")
 
 # Rodas3 coefficients in the form (I/(h g) - J) k_i = f(y + sum a_ij k_j) + sum (c_ij/h) k_j
 GAMMA = 0.5
@@ -68,8 +69,29 @@ class Rodas3:
         state: RodasState,
     ) -> Vector:
         """Advance y over `span` seconds; update `state` (next step size, counters) in place."""
+        return self.integrate_bounded(f, linear_solver, y, span, state)[0]
+
+    def integrate_bounded(
+        self,
+        f: Callable[[Vector], Vector],
+        linear_solver: Callable[[Vector, float], Callable[[Vector], Vector] | None],
+        y: Vector,
+        span: float,
+        state: RodasState,
+        index: int = 0,
+        lower: float = -INF,
+        upper: float = INF,
+    ) -> tuple[Vector, float, int]:
+        """Advance y over `span` seconds or until y[index] reaches `lower` or `upper` (an event).
+
+        Returns (y, time reached [s] from the start, side): side 0 if the span was completed, +1 if
+        y[index] reached `upper`, -1 `lower`. An accepted step that ends beyond a bound is cut to land
+        on it (the crossing located on the step's cubic Hermite interpolant, `crossing_fraction`) and
+        retried, until it ends beyond the bound by at most atol[index]; y[index] is then set to the
+        bound. Far from the bounds this costs one comparison per accepted step.
+        """
         if span <= 0.0:
-            return y
+            return y, 0.0, 0
         stats = state.stats
         atol, rtol = self.atol, self.rtol
         n = len(y)
@@ -108,8 +130,26 @@ class Rodas3:
             if err != err:  # NaN
                 err = float("inf")
             if err <= 1.0:
+                side = 0
+                xe = y_new[index]
+                if xe > upper or xe < lower:  # the step crossed a bound: land on it (event)
+                    side = 1 if xe > upper else -1
+                    bound = upper if side > 0 else lower
+                    tol = atol[index]
+                    if side * (xe - bound) > tol:  # beyond the tolerance: cut the step, retry
+                        f_new = f(y_new)
+                        stats.rhs_evaluations += 1
+                        stats.rejected += 1
+                        h = step * crossing_fraction(y[index], f0[index], xe, f_new[index],
+                                                     bound + 0.5 * side * tol, step)
+                        if h < min_step:
+                            raise IntegrationError(f"step size {h:.3g} s below the minimum at t+{t:.6g} s "
+                                                   f"(locating a bound of y[{index}])")
+                        continue
+                    y_new = tuple(bound if i == index else y_new[i] for i in range(n))
+                    last = True
                 stats.steps += 1
-                t = span if last else t + step
+                t = span if last and not side else t + step
                 y = y_new
                 factor = self.max_factor if err == 0.0 else min(
                     self.max_factor, max(self.min_factor, self.safety * err ** (-1.0 / 3.0)))
@@ -117,7 +157,7 @@ class Rodas3:
                     h = min(step * factor, self.max_step)
                 if last:
                     state.next_step = h
-                    return y
+                    return y, t, side
                 f0 = f(y)
                 stats.rhs_evaluations += 1
             else:
@@ -127,6 +167,26 @@ class Rodas3:
                 h = step * factor
                 if h < min_step:
                     raise IntegrationError(f"step size {h:.3g} s below the minimum at t+{t:.6g} s")
+
+
+def crossing_fraction(a: float, da: float, b: float, db: float, target: float, step: float) -> float:
+    """The fraction theta in (0, 1] of a step of `step` s at which the cubic Hermite interpolant of one
+    component (a, da/dt at the start; b, db/dt at the end) reaches `target`, which lies between a
+    and b: 60 bisections (deterministic; the same operations as the C plant's crossing_fraction)."""
+    pa, pb = a - target, b - target
+    ha, hb = step * da, step * db
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        s2 = mid * mid
+        s3 = s2 * mid
+        g = (2.0 * s3 - 3.0 * s2 + 1.0) * pa + (s3 - 2.0 * s2 + mid) * ha + (3.0 * s2 - 2.0 * s3) * pb \
+            + (s3 - s2) * hb
+        if (g > 0.0) == (pa > 0.0):
+            lo = mid
+        else:
+            hi = mid
+    return hi
 
 
 def _stages3(f, solve, y, f0, ih, atol, rtol):

@@ -42,6 +42,16 @@ class SpringLoad:
     def from_parameters(cls, p) -> SpringLoad:
         return cls.from_coefficients(p.spring_c0, p.spring_c1, p.spring_c2, p.spring_c3)
 
+    def lowest_beyond_contact(self, upper: float) -> tuple[float, float]:
+        """(x [m], Fs(x) [N]) where the polynomial is lowest on (x0, upper]: at `upper` or at a local
+        minimum inside (roots of dFs/dx, eq. 35). (upper, 0) if upper <= x0 (no spring in the stroke)."""
+        if upper <= self.x0:
+            return upper, 0.0
+        points = [upper]
+        slope = np.roots([3.0 * self.c3, 2.0 * self.c2, self.c1]) if self.c3 != 0.0 or self.c2 != 0.0 else []
+        points += [float(r.real) for r in slope if abs(r.imag) < 1e-12 and self.x0 < r.real < upper]
+        return min(((x, self.force(x)) for x in points), key=lambda p: p[1])
+
     def force(self, x: float) -> float:
         """Fs(x) [N], eq. (Fig. 4) with the x0 clamp."""
         if x < self.x0:

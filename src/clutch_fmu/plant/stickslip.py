@@ -14,6 +14,7 @@ from scipy.integrate import solve_ivp
 
 from ..errors import IntegrationError
 from .dynamics import ActuatorDynamics
+from .stops import EndStops, contact_side, impact, pushes_into
 
 STICK, FORWARD, BACKWARD = 0, 1, -1
 MAX_SWITCHES = 10_000  # per call: more means the mode logic chatters (Zeno), which is a bug
@@ -44,12 +45,16 @@ def advance_exact(
     span: float,
     rtol: float,
     atol: tuple[float, float, float],
+    stops: EndStops | None = None,
 ) -> tuple[tuple[float, float, float], int, int, int]:
-    """Integrate over `span` s with held u, load. Returns (y, mode, rhs evaluations, mode switches)."""
+    """Integrate over `span` s with held u, load. Returns (y, mode, rhs evaluations, mode switches).
+
+    With `stops` (`stops.py`): slip ends at a stop by the impact law; at rest on a stop the plant is
+    in contact (mode +-2) while the driving force pushes into it, and sticks when it pulls away."""
     spring, fr, va = model.spring, model.friction, model.va
     k_f, k_e, m, la, vbat = (model.thrust_per_ampere, model.emf_per_speed, model.equivalent_mass,
                              model.inductance, model.battery_voltage)
-    if mode == STICK or y[1] == 0.0:
+    if contact_side(mode) == 0 and (mode == STICK or y[1] == 0.0):
         entered = choose_mode(model, y[0], y[2], load)
         if mode == STICK or entered == STICK:
             mode = entered
@@ -76,19 +81,42 @@ def advance_exact(
     def breakaway_backward(_t, s):
         return -(k_f * s[2] - spring.force(s[0]) - load) - fr.level(s[0])
 
-    for ev in (zero_speed, breakaway_forward, breakaway_backward):
+    # end stops (issue 19 item 1): slip reaches a stop; contact ends, or sticking on a stop
+    # turns into contact, when the driving force changes sign
+    inf = float("inf")
+    lower, upper = (stops.lower, stops.upper) if stops is not None else (-inf, inf)
+
+    def hit_upper(_t, s):
+        return s[0] - upper
+
+    def hit_lower(_t, s):
+        return s[0] - lower
+
+    def into_stop(_t, s):  # side * F: rises through 0 when F turns into the stop, falls when it leaves
+        return side * (k_f * s[2] - spring.force(s[0]) - load)
+
+    for ev in (zero_speed, breakaway_forward, breakaway_backward, hit_upper, hit_lower, into_stop):
         ev.terminal = True
     breakaway_forward.direction = 1.0
     breakaway_backward.direction = 1.0
+    hit_upper.direction = 1.0
+    hit_lower.direction = -1.0
+    side = 0
 
     t, nfev, switches = 0.0, 0, 0
     state = np.array(y, dtype=float)
     while t < span:
-        if mode == STICK:
-            rhs, events = stick_rhs, (breakaway_forward, breakaway_backward)
+        side = contact_side(mode)
+        if side:
+            into_stop.direction = -1.0
+            rhs, events = stick_rhs, (into_stop,)
+        elif mode == STICK:
+            side = 0 if stops is None else stops.side_at(float(state[0]))
+            into_stop.direction = 1.0
+            rhs, events = stick_rhs, (breakaway_forward, breakaway_backward, *((into_stop,) if side else ()))
         else:
             zero_speed.direction = -1.0 if mode == FORWARD else 1.0
-            rhs, events = slip_rhs(mode), (zero_speed,)
+            rhs, events = slip_rhs(mode), (zero_speed, hit_upper if mode == FORWARD else hit_lower)
         sol = solve_ivp(rhs, (t, span), state, method="DOP853", rtol=rtol, atol=atol, events=events)
         nfev += sol.nfev
         if sol.status < 0:
@@ -100,9 +128,20 @@ def advance_exact(
         switches += 1
         if switches > MAX_SWITCHES:
             raise IntegrationError(f"more than {MAX_SWITCHES} stick/slip switches in one step")
-        if mode == STICK:
+        if contact_side(mode):  # the driving force pulls away from the stop: stick there
+            state[1] = 0.0
+            mode = choose_mode(model, state[0], state[2], load)
+        elif mode == STICK and side and len(sol.t_events[2]):  # sticking on a stop, pushed into it
+            mode = 2 * side
+        elif mode == STICK:
             # break away in the direction of the event that fired
             mode = FORWARD if len(sol.t_events[0]) else BACKWARD
+        elif len(sol.t_events[1]):  # reached the stop in the direction of travel: the impact law
+            hit = mode
+            after, bounced = impact(stops, hit, (float(state[0]), float(state[1]), float(state[2])))
+            state = np.array(after, dtype=float)
+            mode = -hit if bounced else 2 * hit if pushes_into(model, hit, after[0], after[2], load) else \
+                choose_mode(model, after[0], after[2], load)
         else:
             state[1] = 0.0
             mode = choose_mode(model, state[0], state[2], load)
