@@ -2,9 +2,10 @@
 
 Inputs duty_percent [%] (the duty ratio x 100, clipped to +-100 % like the Python plant's u) and
 load_force_N [N]; outputs pos_mm [mm], speed_mm_s [mm/s], current_A [A], spring_force_N [N],
-friction_force_N [N]. Parameters: every plant parameter of models/actuator.toml under the Python
-FMU's keys (SI; start values from the file), pos_start_mm [mm], current_start_A [A], external_spring
-(Boolean: the spring force left out, as the Python plant's), and the solver tolerances (start
+friction_force_N [N], stop_force_N [N] (the end stops', issue 19 item 1). Parameters: every plant
+parameter of models/actuator.toml under the Python FMU's keys (SI; start values from the file; the
+end stops' positions and restitution among them), pos_start_mm [mm], current_start_A [A],
+external_spring (Boolean: the spring force left out, as the Python plant's), and the solver tolerances (start
 values from `clutch_fmu.plant.actuator.DEFAULT_TOLERANCES`). The va(x3) table and the spring contact point
 x0 of the shipped parameters go into the generated header as constants (`actuator_c_constants`).
 """
@@ -50,6 +51,9 @@ def actuator_c_variables() -> list[Variable]:
         Variable("external_spring", "parameter", "true: the diaphragm spring load Fs(x1) is left out of "
                  "the plant and arrives through load_force_N (a clutch or driveline model's release force)",
                  None, type="Boolean", start=False),
+        # end stops (issue 19 item 1): last, for the same reason; direct feedthrough of the load at rest
+        Variable("stop_force_N", "output", text.STOP_FORCE, "N", depends=("load_force_N",),
+                 initial_depends=None),
     ]
     return out
 

@@ -14,6 +14,8 @@ POSITION = "clutch actuator position x1 (0 = engaged end, grows when releasing)"
 SPEED = "actuator speed x2"
 CURRENT = "armature current x3"
 SPRING_FORCE = "diaphragm spring load Fs(x1), pushing towards smaller positions"
+STOP_FORCE = ("force of the end stops on the actuator, positive towards larger positions: while resting "
+              "on a stop it balances the driving force, else 0")
 
 # the PID baseline (PIDController, PIDControllerC), by quantity
 PID_KP = "proportional gain, duty per metre (paper: 70000 %/m)"

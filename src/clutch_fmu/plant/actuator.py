@@ -176,8 +176,9 @@ class ActuatorPlant:
     @property
     def stop_force(self) -> float:
         """Force of the end stops on the translating parts [N], positive towards larger positions: in
-        contact it balances the driving force (F_stop = -F), else 0."""
-        if contact_side(self.mode):
+        contact, while the driving force F pushes into the stop, it balances it (F_stop = -F), else 0."""
+        side = contact_side(self.mode)
+        if side and pushes_into(self.model, side, self.y[0], self.y[2], self.load):
             return -driving_force(self.model, self.y[0], self.y[2], self.load)
         return 0.0
 

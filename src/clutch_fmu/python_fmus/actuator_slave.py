@@ -1,7 +1,9 @@
 """The ClutchActuator FMU: `ActuatorPlant` behind FMI 2.0 co-simulation.
 
 Inputs u [1] (clipped to [-1, 1]) and load_force [N]; outputs position [m], velocity [m/s],
-current [A], spring_force [N], friction_force [N]; parameters: every entry of models/actuator.toml,
+current [A], spring_force [N], friction_force [N], stop_force [N] (the end stops' force, issue 19
+item 1); parameters: every entry of models/actuator.toml (the end stops' positions and restitution
+among them),
 the initial state, the friction model (0 regularized, 1 exact stick/slip) and solver tolerances.
 `do_step` integrates over any communication step with the variable-step Rodas3 solver.
 """
@@ -40,6 +42,7 @@ def actuator_variables(params: ActuatorParameters) -> list[Variable]:
         Variable("friction_force", "output", "friction force Ff, positive opposing positive speed; while "
                  "sticking (exact model) the force that holds", "N", depends=("load_force",),
                  initial_depends=None),
+        Variable("stop_force", "output", text.STOP_FORCE, "N", depends=("load_force",), initial_depends=None),
     ]
     out += plant_parameter_variables(values)
     out += [
@@ -118,15 +121,18 @@ class ActuatorSlave(SlaveBase):
     _derived_due = False
     _spring_force = 0.0
     _friction_force = 0.0
+    _stop_force = 0.0
 
     def _derived(self) -> None:
         if self._derived_due:
             self._spring_force = self.plant.spring_force
             self._friction_force = self.plant.friction_force
+            self._stop_force = self.plant.stop_force
             self._derived_due = False
 
     spring_force = _derived_output("_spring_force", "Fs(x1) [N]")
     friction_force = _derived_output("_friction_force", "Ff [N], positive opposing positive speed")
+    stop_force = _derived_output("_stop_force", "end stops' force [N], positive towards larger positions")
 
     feedthrough_inputs = frozenset({"load_force"})
 
@@ -134,15 +140,15 @@ class ActuatorSlave(SlaveBase):
         plant = self.plant
         if plant is not None and plant.load != self.load_force:
             plant.load = self.load_force
-            self._derived_due = True  # friction_force: direct feedthrough while sticking
+            self._derived_due = True  # friction_force, stop_force: direct feedthrough while at rest
 
     def snapshot(self) -> dict:
         return self.plant.snapshot()
 
     def check_snapshot(self, snap) -> None:
         super().check_snapshot(snap)
-        if snap["mode"] not in (-1, 0, 1) or snap["next_step"] < 0.0 or min(snap["stats"]) < 0:
-            raise ValueError(f"model: mode {snap['mode']!r} (not -1, 0, 1), next_step or stats out of range")
+        if snap["mode"] not in (-2, -1, 0, 1, 2) or snap["next_step"] < 0.0 or min(snap["stats"]) < 0:
+            raise ValueError(f"model: mode {snap['mode']!r} (not -2 ... 2), next_step or stats out of range")
 
     def restore(self, snap: dict) -> None:
         self.plant.restore(snap)

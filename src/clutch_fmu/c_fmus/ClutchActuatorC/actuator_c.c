@@ -19,6 +19,13 @@
  *     Fc(x1) = F_coulomb + (2 pi/h) Tmf + k_load max(x1 - x0, 0)            (6b), (37)
  *     va(x3): PCHIP of the table (Fig. 6), slopes as scipy's PchipInterpolator, linear outside
  *
+ * End stops (issue 19 item 1, clutch_fmu/plant/stops.py): x1 stays in [stop_lower_position,
+ * stop_upper_position]. The solver lands on a stop (a step that ends beyond it is cut, the crossing
+ * located on the step's cubic Hermite interpolant, until it ends beyond by at most atol_position);
+ * the impact law v+ = -e v- (e = stop_restitution; inelastic below stop_rest_speed); at rest on a
+ * stop with the driving force F = (2 pi/h) Kt x3 - Fs - F_load pushing into it, contact: x1, x2
+ * frozen, x3' = (vbat u - va(x3)) / La, the stop force -F, until x3 crosses the release current.
+ *
  * Every fmi2DoStep integrates over the communication step with the inputs held by Rodas3 (Sandu et
  * al. 1997), restarting at the step's start but keeping the step size the control chose last.
  * The numbers of the model (parameters, va table, contact point x0, which parameters must be > 0)
@@ -69,8 +76,12 @@ struct CfmuModel {
     double v_eps;             /* m/s, regularization speed */
     double va_slope[N_KNOTS]; /* V/A, PCHIP slope at each knot of the va table */
     double rtol, atol[3];
+    double stop_lower, stop_upper; /* m, end stops */
+    double restitution;            /* 1, e of v+ = -e v- */
+    double rest_speed;             /* m/s: impacts slower than this are inelastic */
     /* state */
     double y[3];      /* x1 [m], x2 [m/s], x3 [A] */
+    int contact;      /* +1 resting on the upper stop, -1 on the lower, 0 free */
     double next_step; /* s: step size to try first; 0 = choose one */
     double steps, rejected, rhs_evaluations, jacobian_evaluations;
 };
@@ -211,9 +222,29 @@ static void derivatives(struct CfmuModel *m, const double y[3], double u, double
     m->rhs_evaluations += 1.0;
 }
 
+/* in contact with a stop (stops.contact_rhs): x1, x2 frozen, (5c) with x2 = 0 */
+static void contact_derivatives(struct CfmuModel *m, const double y[3], double u, double dy[3])
+{
+    double dva;
+    double v = va(m, y[2], &dva);
+    dy[0] = 0.0;
+    dy[1] = 0.0;
+    dy[2] = (m->battery_voltage * u - v) / m->inductance;
+    m->rhs_evaluations += 1.0;
+}
+
+static void rhs(struct CfmuModel *m, int contact, const double y[3], double u, double load, double dy[3])
+{
+    if (contact)
+        contact_derivatives(m, y, u, dy);
+    else
+        derivatives(m, y, u, load, dy);
+}
+
 /* (I/(h gamma) - J(y)), tridiagonal (J11 = J13 = J31 = 0, J12 = 1), factored by Thomas elimination */
 typedef struct {
     double d1, d2, d3, l2, l3, j23;
+    int contact; /* J = diag(0, 0, J33): k = (r1 / a, r2 / a, r3 / d3) (stops.contact_solver) */
 } Factors;
 
 /* 0 if a pivot is not positive (the step is then rejected and shortened), else 1 */
@@ -245,11 +276,29 @@ static int factor(const struct CfmuModel *m, const double y[3], double a, Factor
     f->d3 = (a - j33) - f->l3 * (-j23);
     if (!(f->d3 > 0.0)) return 0;
     f->j23 = j23;
+    f->contact = 0;
+    return 1;
+}
+
+static int contact_factor(const struct CfmuModel *m, const double y[3], double a, Factors *f)
+{
+    double dva;
+    (void)va(m, y[2], &dva);
+    f->d1 = a;
+    f->d3 = a + dva / m->inductance;
+    if (!(f->d3 > 0.0)) return 0;
+    f->contact = 1;
     return 1;
 }
 
 static void solve(const Factors *f, const double r[3], double k[3])
 {
+    if (f->contact) {
+        k[0] = r[0] / f->d1;
+        k[1] = r[1] / f->d1;
+        k[2] = r[2] / f->d3;
+        return;
+    }
     double z1 = r[0];
     double z2 = r[1] - f->l2 * z1;
     double z3 = r[2] - f->l3 * z2;
@@ -258,17 +307,43 @@ static void solve(const Factors *f, const double r[3], double k[3])
     k[0] = (z1 + k[1]) / f->d1;
 }
 
-/* -- Rodas3 with step control over one span (rodas.Rodas3.integrate) ------------------------------- */
-static int integrate(CfmuInstance *c, double u, double load, double span)
+/* The fraction of a step at which the cubic Hermite interpolant of one component reaches `target`
+ * (rodas.crossing_fraction: 60 bisections, the same operations) */
+static double crossing_fraction(double a, double da, double b, double db, double target, double step)
+{
+    double pa = a - target, pb = b - target;
+    double ha = step * da, hb = step * db;
+    double lo = 0.0, hi = 1.0;
+    for (int k = 0; k < 60; k++) {
+        double mid = 0.5 * (lo + hi);
+        double s2 = mid * mid;
+        double s3 = s2 * mid;
+        double g = (2.0 * s3 - 3.0 * s2 + 1.0) * pa + (s3 - 2.0 * s2 + mid) * ha + (3.0 * s2 - 2.0 * s3) * pb +
+                   (s3 - s2) * hb;
+        if ((g > 0.0) == (pa > 0.0))
+            lo = mid;
+        else
+            hi = mid;
+    }
+    return hi;
+}
+
+/* -- Rodas3 with step control over one span (rodas.Rodas3.integrate_bounded) ----------------------- */
+/* Free (contact 0) or in contact with a stop; stops at y[index] reaching lower or upper: *reached
+ * the time reached [s] from the start, *hit 0 (span completed), +1 (upper), -1 (lower). */
+static int integrate(CfmuInstance *c, int contact, double u, double load, double span, int index, double lower,
+                     double upper, double *reached, int *hit)
 {
     struct CfmuModel *m = c->m;
     double y[3] = {m->y[0], m->y[1], m->y[2]};
-    double f0[3], f3[3], f4[3], k1[3], k2[3], k3[3], k4[3], r[3], y3[3], y4[3], y_new[3];
+    double f0[3], f3[3], f4[3], f_new[3], k1[3], k2[3], k3[3], k4[3], r[3], y3[3], y4[3], y_new[3];
     double h = m->next_step > 0.0 ? m->next_step : (FIRST_STEP < span ? FIRST_STEP : span);
     double t = 0.0;
     double min_step = 1e-14 * span + 1e-15;
+    *reached = 0.0;
+    *hit = 0;
     if (span <= 0.0) return 0;
-    derivatives(m, y, u, load, f0);
+    rhs(m, contact, y, u, load, f0);
     for (;;) {
         double remaining = span - t;
         int last = h >= remaining * (1.0 - 1e-12);
@@ -276,7 +351,7 @@ static int integrate(CfmuInstance *c, double u, double load, double span)
         double err;
         Factors f;
         m->jacobian_evaluations += 1.0;
-        if (!factor(m, y, 1.0 / (GAMMA * step), &f)) {
+        if (!(contact ? contact_factor(m, y, 1.0 / (GAMMA * step), &f) : factor(m, y, 1.0 / (GAMMA * step), &f))) {
             err = HUGE_VAL;
         } else {
             double ih = 1.0 / step;
@@ -284,11 +359,11 @@ static int integrate(CfmuInstance *c, double u, double load, double span)
             for (int i = 0; i < 3; i++) r[i] = f0[i] + C21 * ih * k1[i];
             solve(&f, r, k2);
             for (int i = 0; i < 3; i++) y3[i] = y[i] + A31 * k1[i];
-            derivatives(m, y3, u, load, f3);
+            rhs(m, contact, y3, u, load, f3);
             for (int i = 0; i < 3; i++) r[i] = f3[i] + ih * (C31 * k1[i] + C32 * k2[i]);
             solve(&f, r, k3);
             for (int i = 0; i < 3; i++) y4[i] = y[i] + A41 * k1[i] + A43 * k3[i];
-            derivatives(m, y4, u, load, f4);
+            rhs(m, contact, y4, u, load, f4);
             for (int i = 0; i < 3; i++) r[i] = f4[i] + ih * (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]);
             solve(&f, r, k4);
             err = 0.0;
@@ -303,8 +378,29 @@ static int integrate(CfmuInstance *c, double u, double load, double span)
         }
         if (err <= 1.0) {
             double factor_ = err == 0.0 ? MAX_FACTOR : SAFETY * pow(err, -1.0 / 3.0);
+            int side = 0;
+            double xe = y_new[index];
+            if (xe > upper || xe < lower) { /* the step crossed a bound: land on it (event) */
+                side = xe > upper ? 1 : -1;
+                double bound = side > 0 ? upper : lower;
+                double tol = m->atol[index];
+                if (side * (xe - bound) > tol) { /* beyond the tolerance: cut the step, retry */
+                    rhs(m, contact, y_new, u, load, f_new);
+                    m->rejected += 1.0;
+                    h = step * crossing_fraction(y[index], f0[index], xe, f_new[index], bound + 0.5 * side * tol,
+                                                 step);
+                    if (h < min_step) {
+                        cfmu_error(c, "step size %.3g s below the minimum at t+%.6g s (locating a bound of y[%d])",
+                                   h, t, index);
+                        return 1;
+                    }
+                    continue;
+                }
+                y_new[index] = bound;
+                last = 1;
+            }
             m->steps += 1.0;
-            t = last ? span : t + step;
+            t = last && !side ? span : t + step;
             for (int i = 0; i < 3; i++) y[i] = y_new[i];
             if (err != 0.0) {
                 if (!(factor_ > MIN_FACTOR)) factor_ = MIN_FACTOR;
@@ -314,9 +410,11 @@ static int integrate(CfmuInstance *c, double u, double load, double span)
             if (last) {
                 m->next_step = h;
                 for (int i = 0; i < 3; i++) m->y[i] = y[i];
+                *reached = t;
+                *hit = side;
                 return 0;
             }
-            derivatives(m, y, u, load, f0);
+            rhs(m, contact, y, u, load, f0);
         } else {
             double factor_ = MIN_FACTOR;
             m->rejected += 1.0;
@@ -333,10 +431,80 @@ static int integrate(CfmuInstance *c, double u, double load, double span)
     }
 }
 
+/* -- end stops (stops.py) ------------------------------------------------------------------------ */
+#define MAX_STOP_EVENTS 1000 /* per communication step: more means the contact logic chatters (a bug) */
+
+static double driving_force(const struct CfmuModel *m, double x1, double x3, double load) /* F [N], (5b) */
+{
+    return m->thrust_per_ampere * x3 - spring_force(m, x1) - load;
+}
+
+static int pushes_into(const struct CfmuModel *m, int side, double x1, double x3, double load)
+{
+    return side * driving_force(m, x1, x3, load) > 0.0;
+}
+
+/* contact as the inputs now are (ActuatorPlant._settle) */
+static void settle(struct CfmuModel *m, double load)
+{
+    if (m->contact && !pushes_into(m, m->contact, m->y[0], m->y[2], load)) {
+        m->contact = 0;
+    } else if (!m->contact && m->y[1] == 0.0) {
+        int side = m->y[0] == m->stop_upper ? 1 : m->y[0] == m->stop_lower ? -1 : 0;
+        if (side && pushes_into(m, side, m->y[0], m->y[2], load)) m->contact = side;
+    }
+}
+
+/* one communication step, free or in contact, the stops as events (ActuatorPlant._advance_regularized) */
+static int advance(CfmuInstance *c, double u, double load, double span)
+{
+    struct CfmuModel *m = c->m;
+    double t = 0.0;
+    if (m->contact || m->y[1] == 0.0) settle(m, load);
+    for (int k = 0; k < MAX_STOP_EVENTS; k++) {
+        int side = m->contact, hit;
+        double dt;
+        if (!side) {
+            if (integrate(c, 0, u, load, span - t, 0, m->stop_lower, m->stop_upper, &dt, &hit) != 0) return 1;
+        } else { /* in contact: the event is the current crossing the release current */
+            double i_release = (spring_force(m, m->y[0]) + load) / m->thrust_per_ampere;
+            if (integrate(c, 1, u, load, span - t, 2, side > 0 ? i_release : -HUGE_VAL,
+                          side > 0 ? HUGE_VAL : i_release, &dt, &hit) != 0)
+                return 1;
+        }
+        if (!hit) return 0;
+        t += dt;
+        if (!side) { /* reached a stop: the impact law (stops.impact) */
+            double v = m->y[1];
+            m->y[0] = hit > 0 ? m->stop_upper : m->stop_lower;
+            if (m->restitution > 0.0 && fabs(v) >= m->rest_speed) {
+                m->y[1] = -m->restitution * v;
+            } else {
+                m->y[1] = 0.0;
+                m->contact = pushes_into(m, hit, m->y[0], m->y[2], load) ? hit : 0;
+            }
+        } else { /* the driving force pulls away: free, at rest at the stop */
+            m->y[1] = 0.0;
+            m->contact = 0;
+        }
+    }
+    cfmu_error(c, "more than %d end-stop events in one step", MAX_STOP_EVENTS);
+    return 1;
+}
+
+/* F_stop [N], positive towards larger positions: -F while resting on a stop and pushed into it */
+static double stop_force(const struct CfmuModel *m, double load)
+{
+    if (m->contact && pushes_into(m, m->contact, m->y[0], m->y[2], load))
+        return -driving_force(m, m->y[0], m->y[2], load);
+    return 0.0;
+}
+
 /* -- outputs ------------------------------------------------------------------------------------- */
 static void set_outputs(CfmuInstance *c)
 {
     const struct CfmuModel *m = c->m;
+    c->v[VR_stop_force_N] = stop_force(m, c->v[VR_load_force_N]);
     c->v[VR_pos_mm] = m->y[0] * 1000.0;
     c->v[VR_speed_mm_s] = m->y[1] * 1000.0;
     c->v[VR_current_A] = m->y[2];
@@ -363,6 +531,45 @@ static int contact_point(CfmuInstance *c, double *x0)
     cfmu_error(c, "[spring_c0..spring_c3] spring polynomial has no contact point (rising root) within 0..%g mm",
                SPRING_X0_MAX * 1000.0);
     return 1;
+}
+
+/* Fs >= 0 from x0 to the upper stop (parameters._check_spring, SpringLoad.lowest_beyond_contact): at
+ * the stop and at the polynomial's turning points inside; the polynomial itself, with or without
+ * external_spring (the data are wrong either way). */
+static int spring_check(CfmuInstance *c)
+{
+    const struct CfmuModel *m = c->m;
+    const double cf[4] = {m->c0, m->c1, m->c2, m->c3};
+    double upper = m->stop_upper, points[3] = {upper, upper, upper};
+    int n = 1;
+    if (!(upper > m->x0)) return 0;
+    double a = 3.0 * m->c3, b = 2.0 * m->c2, cc = m->c1;
+    if (a != 0.0) {
+        double disc = b * b - 4.0 * a * cc;
+        if (disc >= 0.0) {
+            double q = -0.5 * (b + (b >= 0.0 ? sqrt(disc) : -sqrt(disc)));
+            points[n++] = q / a;
+            if (q != 0.0) points[n++] = cc / q;
+        }
+    } else if (b != 0.0) {
+        points[n++] = -cc / b;
+    }
+    double x_low = upper, fs_low = spring_cubic(cf, upper);
+    for (int k = 1; k < n; k++) {
+        double x = points[k];
+        if (!(m->x0 < x && x < upper)) continue;
+        double fs = spring_cubic(cf, x);
+        if (fs < fs_low) {
+            x_low = x;
+            fs_low = fs;
+        }
+    }
+    if (fs_low < 0.0) {
+        cfmu_error(c, "[spring_c0..spring_c3] spring load Fs turns negative within the stroke (%.4g N at %.4g mm, "
+                   "upper end stop at %.4g mm)", fs_low, x_low * 1e3, upper * 1e3);
+        return 1;
+    }
+    return 0;
 }
 
 int cfmu_model_setup(CfmuInstance *c)
@@ -397,9 +604,30 @@ int cfmu_model_setup(CfmuInstance *c)
     m->atol[0] = v[VR_atol_position];
     m->atol[1] = v[VR_atol_velocity];
     m->atol[2] = v[VR_atol_current];
+    m->stop_lower = v[VR_stop_lower_position];
+    m->stop_upper = v[VR_stop_upper_position];
+    m->restitution = v[VR_stop_restitution];
+    m->rest_speed = v[VR_stop_rest_speed];
+    if (!(m->stop_lower < m->stop_upper)) {
+        cfmu_error(c, "[stop_lower_position] must be below [stop_upper_position], got %g >= %g m", m->stop_lower,
+                   m->stop_upper);
+        return 1;
+    }
+    if (!(m->restitution <= 1.0)) {
+        cfmu_error(c, "[stop_restitution] must be <= 1, got %g", m->restitution);
+        return 1;
+    }
+    if (spring_check(c) != 0) return 1;
     m->y[0] = v[VR_pos_start_mm] / 1000.0;
     m->y[1] = 0.0;
     m->y[2] = v[VR_current_start_A];
+    if (!(m->stop_lower <= m->y[0] && m->y[0] <= m->stop_upper)) {
+        cfmu_error(c, "initial position pos_start_mm = %g mm outside the end stops [%g, %g] mm", v[VR_pos_start_mm],
+                   m->stop_lower * 1000.0, m->stop_upper * 1000.0);
+        return 1;
+    }
+    m->contact = 0;
+    settle(m, v[VR_load_force_N]);
     m->next_step = 0.0;
     m->steps = m->rejected = m->rhs_evaluations = m->jacobian_evaluations = 0.0;
     set_outputs(c);
@@ -408,7 +636,8 @@ int cfmu_model_setup(CfmuInstance *c)
 
 int cfmu_model_outputs(CfmuInstance *c)
 {
-    (void)c; /* no output depends directly on an input */
+    /* stop_force_N depends on load_force_N while resting on a stop; the others on no input */
+    c->v[VR_stop_force_N] = stop_force(c->m, c->v[VR_load_force_N]);
     return 0;
 }
 
@@ -417,7 +646,7 @@ int cfmu_model_step(CfmuInstance *c, double t, double h)
     double u = c->v[VR_duty_percent] / 100.0;
     double load = c->v[VR_load_force_N];
     u = u < -1.0 ? -1.0 : u > 1.0 ? 1.0 : u; /* the bridge's range (plant.clip_duty) */
-    if (integrate(c, u, load, h) != 0) return 1;
+    if (advance(c, u, load, h) != 0) return 1;
     if (!(isfinite(c->m->y[0]) && isfinite(c->m->y[1]) && isfinite(c->m->y[2]))) {
         cfmu_error(c, "state became non-finite at t=%.6g s: (%g, %g, %g)", t + h, c->m->y[0], c->m->y[1],
                    c->m->y[2]);
