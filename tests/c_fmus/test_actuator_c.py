@@ -20,7 +20,6 @@ from scipy.interpolate import PchipInterpolator
 from clutch_fmu.c_fmus import c_fmus
 from clutch_fmu.c_fmus.actuator_c import actuator_c_constants
 from clutch_fmu.c_fmus.build import build_c_fmu
-from clutch_fmu.errors import IntegrationError
 from clutch_fmu.plant.actuator import DEFAULT_TOLERANCES, ActuatorPlant, SolverTolerances
 from clutch_fmu.plant.open_loop import run_open_loop
 from clutch_fmu.plant.parameters import PLANT_KEYS, load_actuator
@@ -28,7 +27,7 @@ from cosim.conformance.check import check_fmu, failures
 from cosim.master.fmilog import release, routed_callbacks
 
 STEP = 1e-3
-OUTPUTS = ("pos_mm", "speed_mm_s", "current_A", "spring_force_N", "friction_force_N")
+OUTPUTS = ("pos_mm", "speed_mm_s", "current_A", "spring_force_N", "friction_force_N", "stop_force_N")
 TOLERANCE_KEYS = ("rtol", "atol_position", "atol_velocity", "atol_current")
 
 
@@ -134,7 +133,7 @@ def python_plant(params=None, tolerances: SolverTolerances = DEFAULT_TOLERANCES)
 
 def compare(c: np.ndarray, ref: np.ndarray) -> dict[str, float]:
     """Largest differences C - Python over the run, SI."""
-    names = ("position", "velocity", "current", "spring_force", "friction_force")
+    names = ("position", "velocity", "current", "spring_force", "friction_force", "stop_force")
     return {n: float(np.max(np.abs(c[:, j] - ref[n]))) for j, n in enumerate(names)}
 
 
@@ -210,9 +209,9 @@ def test_external_spring_and_start_current_match_the_python_plant(c_plant):
 def test_initial_outputs_follow_the_start_position(c_plant):
     c_plant.slave.enterInitializationMode()
     c_plant.set(pos_start_mm=12.5)
-    pos, speed, current, fs, ff = c_plant.get(*OUTPUTS)  # in initialization mode
+    pos, speed, current, fs, ff, f_stop = c_plant.get(*OUTPUTS)  # in initialization mode
     spring = python_plant().model.spring
-    assert (pos, speed, current, ff) == (12.5, 0.0, 0.0, 0.0)
+    assert (pos, speed, current, ff, f_stop) == (12.5, 0.0, 0.0, 0.0, 0.0)
     assert fs == pytest.approx(spring.force(12.5e-3), rel=1e-14)
     c_plant.slave.exitInitializationMode()
     assert c_plant.get("pos_mm") == [12.5]
@@ -313,10 +312,14 @@ def test_interface_names_units_and_start_values_from_the_data(fmu):
     md = read_model_description(str(fmu))
     by_name = {v.name: v for v in md.modelVariables}
     units = {"duty_percent": "%", "load_force_N": "N", "pos_mm": "mm", "speed_mm_s": "mm/s",
-             "current_A": "A", "spring_force_N": "N", "friction_force_N": "N", "pos_start_mm": "mm"}
+             "current_A": "A", "spring_force_N": "N", "friction_force_N": "N", "pos_start_mm": "mm",
+             "stop_force_N": "N", "stop_lower_position": "m", "stop_upper_position": "m",
+             "stop_restitution": "1"}
     assert {n: by_name[n].unit for n in units} == units
     assert [o.variable.name for o in md.outputs] == list(OUTPUTS)
-    assert all(o.dependencies == [] for o in md.outputs)  # no direct feedthrough
+    feedthrough = {o.variable.name: [d.name for d in o.dependencies] for o in md.outputs}
+    # no direct feedthrough but the stop force's: at rest on a stop it balances the load too
+    assert feedthrough == {**{name: [] for name in OUTPUTS}, "stop_force_N": ["load_force_N"]}
     assert (float(by_name["duty_percent"].min), float(by_name["duty_percent"].max)) == (-100.0, 100.0)
     params = load_actuator()
     for key in PLANT_KEYS:
@@ -324,7 +327,9 @@ def test_interface_names_units_and_start_values_from_the_data(fmu):
         assert float(by_name[key].start) == getattr(params, key), key
     for key in TOLERANCE_KEYS:
         assert float(by_name[key].start) == getattr(DEFAULT_TOLERANCES, key)
-    initial = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.initialUnknowns}
+    initial = {u.variable.name: None if u.dependencies is None else sorted(d.name for d in u.dependencies)
+               for u in md.initialUnknowns}
+    assert initial["stop_force_N"] is None  # the start state, the load and most parameters
     assert initial["pos_mm"] == ["pos_start_mm"]
     assert initial["spring_force_N"] == sorted(["pos_start_mm", "spring_c0", "spring_c1", "spring_c2",
                                                 "spring_c3", "external_spring"])
@@ -375,24 +380,67 @@ def test_a_spring_without_contact_point_is_an_error(c_plant):
     assert "no contact point" in c_plant.errors()[0]
 
 
-def test_a_runaway_fails_like_the_python_plant(c_plant):
-    """Full duty held: past the spring's hump nothing holds the actuator, the state runs away and the
-    step size control gives up, in both implementations at the same communication step."""
-    plant, k_python = python_plant(), None
-    for k in range(400):
-        try:
-            plant.advance(1.0, 0.0, STEP)
-        except IntegrationError:
-            k_python = k
-            break
-    assert k_python is not None
+@pytest.mark.parametrize("u", [0.5, -0.5, 1.0])
+def test_a_held_duty_rests_on_the_end_stop_like_the_python_plant(c_plant, u):
+    """A constant duty from rest, no load, for 1 s (before the end stops both failed near 0.58 s at
+    +-0.5, with "step size below the minimum"): both run into the stop, land on it and rest there;
+    the steady current is va^-1(vbat u) and the stop force balances thrust minus spring (stops.py)."""
+    plant = python_plant()
+    ref = run_open_loop(plant, lambda t: u, 1.0, STEP)
     c_plant.initialize()
-    c_plant.set(duty_percent=100.0)
+    c = run_c(c_plant, 1.0, lambda t: u, lambda t: 0.0)
+    diff = compare(c, ref)
+    assert diff["position"] <= POSITION_BOUND
+    assert diff["current"] <= CURRENT_BOUND * np.ptp(ref["current"])
+    assert diff["stop_force"] <= 1e-3 * np.ptp(ref["stop_force"])
+    model, stops = plant.model, plant.stops
+    stop = stops.upper if u > 0 else stops.lower
+    assert ref["position"][-1] == stop and c[-1, 0] == pytest.approx(stop, abs=1e-18)  # mm -> m
+    assert ref["velocity"][-1] == 0.0 and c[-1, 1] == 0.0
+    assert ref["position"].max() <= stops.upper and ref["position"].min() >= stops.lower
+    i_steady = model.va.inverse(model.battery_voltage * u)
+    assert c[-1, 2] == pytest.approx(i_steady, rel=1e-6)
+    expected = -(model.thrust_per_ampere * i_steady - model.spring.force(stop))
+    assert c[-1, 5] == pytest.approx(expected, rel=1e-6)
+    assert ref["stop_force"][-1] == pytest.approx(expected, rel=1e-6)
+    assert np.sign(expected) == -np.sign(u)  # the stop pushes back
+
+
+def test_bounces_and_leaving_the_stop_match_the_python_plant(c_plant):
+    """Restitution 0.5: the bounces end (below stop_rest_speed the impact is inelastic); then the duty
+    reverses, the contact ends as the current falls through the release current, and the actuator
+    travels back to the lower stop: the C plant as the Python one."""
+    changes = {"stop_restitution": 0.5}
+    plant = python_plant(load_actuator().replace(**changes))
+    profile = lambda t: 1.0 if t < 0.3 else -0.6  # noqa: E731
+    ref = run_open_loop(plant, profile, 0.6, STEP)
+    c_plant.initialize(**changes)
+    c = run_c(c_plant, 0.6, profile, lambda t: 0.0)
+    diff = compare(c, ref)
+    assert diff["position"] <= POSITION_BOUND
+    assert diff["current"] <= CURRENT_BOUND * np.ptp(ref["current"])
+    near = int(np.argmax(ref["position"] > plant.stops.upper - 0.1e-3))
+    rest = int(np.argmax(ref["position"] == plant.stops.upper))
+    assert near < rest < int(0.3 / STEP)  # bounced for a while, then at rest on the stop
+    assert ref["velocity"][near:rest].min() < -0.02  # thrown back: v+ = -e v- (v- = 0.14 m/s)
+    assert ref["velocity"][rest] == 0.0 and ref["stop_force"][rest] < 0.0
+    assert ref["position"][-1] == plant.stops.lower  # left the upper stop, travelled to the lower
+    assert c[rest, 0] == pytest.approx(plant.stops.upper, abs=1e-18)
+    assert c[-1, 0] == pytest.approx(plant.stops.lower, abs=1e-18)
+
+
+@pytest.mark.parametrize("name, value, message", [
+    ("stop_upper_position", 0.0195, "spring load Fs turns negative within the stroke"),
+    ("stop_lower_position", 0.02, "must be below [stop_upper_position]"),
+    ("stop_restitution", 1.5, "[stop_restitution] must be <= 1"),
+    ("stop_lower_position", 0.001, "outside the end stops"),  # pos_start_mm = 0 is below it
+])
+def test_bad_end_stops_are_a_clear_error_at_initialization(c_plant, name, value, message):
+    c_plant.slave.enterInitializationMode()
+    c_plant.set(**{name: value})
     with pytest.raises(FMICallException):
-        for k in range(400):
-            c_plant.slave.doStep(k * STEP, STEP)
-    assert k == k_python
-    assert any("step size" in m and "below the minimum" in m for m in c_plant.errors())
+        c_plant.slave.exitInitializationMode()
+    assert message in c_plant.errors()[0]
 
 
 def test_the_c_and_the_python_plant_describe_each_quantity_alike():

@@ -19,7 +19,7 @@ from clutch_fmu.python_fmus.actuator_slave import DEFAULT_TOLERANCES
 
 from fmi_host import Host
 
-OUTPUTS = ("position", "velocity", "current", "spring_force", "friction_force")
+OUTPUTS = ("position", "velocity", "current", "spring_force", "friction_force", "stop_force")
 
 
 def duty_profile(k: int) -> float:
@@ -47,6 +47,7 @@ def test_fmu_validates_and_describes_everything(actuator_fmu):
     assert {u.variable.name for u in md.initialUnknowns} == set(OUTPUTS)
     feedthrough = {o.variable.name: [d.name for d in o.dependencies] for o in md.outputs}
     assert feedthrough["position"] == [] and feedthrough["friction_force"] == ["load_force"]
+    assert feedthrough["stop_force"] == ["load_force"]  # at rest on a stop it balances the load too
     cs = md.coSimulation
     assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and cs.canHandleVariableCommunicationStepSize
     with zipfile.ZipFile(actuator_fmu) as z:
@@ -69,7 +70,7 @@ def test_fmu_reproduces_the_plain_python_plant(actuator_fmu, params):
         fmu_rows.append(host.get(*OUTPUTS))
         plant.time = k * 1e-3
         plant.advance(duty_profile(k), load_profile(k), 1e-3)
-        plain_rows.append([*plant.y, plant.spring_force, plant.friction_force])
+        plain_rows.append([*plant.y, plant.spring_force, plant.friction_force, plant.stop_force])
     host.close()
     fmu_rows, plain_rows = np.array(fmu_rows), np.array(plain_rows)
     assert fmu_rows[:, 0].max() > 5e-3  # it moved
@@ -87,7 +88,7 @@ def test_outputs_are_valid_at_initialization(actuator_fmu):
     host.close()
     spring_5mm = -0.86 * 125 + 17.97 * 25 - 33.08 * 5 + 2.38  # Fig. 4 polynomial at 5 mm, by hand
     assert during == pytest.approx([5e-3, 2.0, spring_5mm], rel=1e-12)
-    assert after == pytest.approx([5e-3, 0.0, 2.0, spring_5mm, 0.0], rel=1e-12, abs=1e-15)
+    assert after == pytest.approx([5e-3, 0.0, 2.0, spring_5mm, 0.0, 0.0], rel=1e-12, abs=1e-15)
 
 
 def test_step_size_independence_through_fmi(actuator_fmu):
@@ -190,9 +191,9 @@ def test_many_instances_in_one_process(actuator_fmu):
     first = Host(actuator_fmu, "i0")
     for k in range(25):
         host = Host(actuator_fmu, f"i{k + 1}", unzip_dir=first.unzip_dir)
-        host.initialize(position_start=1e-3 * k)
+        host.initialize(position_start=0.6e-3 * k)  # within the end stops, -2...17 mm
         host.slave.doStep(0.0, 1e-3)
-        assert host.get("position")[0] == pytest.approx(1e-3 * k, abs=1e-5)
+        assert host.get("position")[0] == pytest.approx(0.6e-3 * k, abs=1e-5)
         host.close()
     first.slave.freeInstance()
 

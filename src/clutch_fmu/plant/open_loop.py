@@ -9,7 +9,7 @@ import numpy as np
 from .actuator import ActuatorPlant
 
 RESULT_FIELDS = ("time", "u", "load_force", "position", "velocity", "current", "spring_force",
-                 "friction_force")
+                 "friction_force", "stop_force")
 
 
 def run_open_loop(
@@ -29,7 +29,7 @@ def run_open_loop(
     t0 = plant.time
 
     def record(k: int, u: float, f: float) -> None:
-        rows[k] = (t0 + k * step, u, f, *plant.y, plant.spring_force, plant.friction_force)
+        rows[k] = (t0 + k * step, u, f, *plant.y, plant.spring_force, plant.friction_force, plant.stop_force)
 
     u, f = duty(t0), load(t0)
     record(0, u, f)
