@@ -40,6 +40,18 @@ def _edit(path, old, new):
     ("[screw_lead]", "[screw_leed]", r"missing key \[screw_lead\]"),
     ('[mass]\nvalue = 1.0', '[mass]\nvalue = "heavy"', r"\[mass\] value must be a number"),
     ("[spring_c0]\nvalue = 2.38", "[spring_c0]\nvalue = 2000.0", r"spring_c0..spring_c3.*no contact point"),
+    # end stops (issue 19 item 1): the spring map checked over the whole stroke, the stops' data
+    ("[stop_upper_position]\nvalue = 17.0e-3", "[stop_upper_position]\nvalue = 19.5e-3",
+     r"\[spring_c0..spring_c3\] spring load Fs turns negative within the stroke \(-186.4 N at 19.5 mm"),
+    ("[stop_lower_position]\nvalue = -2.0e-3", "[stop_lower_position]\nvalue = 17.0e-3",
+     r"\[stop_lower_position\] must be below \[stop_upper_position\]"),
+    ("[stop_restitution]\nvalue = 0.0", "[stop_restitution]\nvalue = 1.2",
+     r"\[stop_restitution\] must be <= 1"),
+    ("[stop_restitution]\nvalue = 0.0", "[stop_restitution]\nvalue = -0.1",
+     r"\[stop_restitution\] must be >= 0"),
+    ('[stop_restitution]\nvalue = 0.0\nunit = "1"', '[stop_restitution]\nvalue = 0.0\nunit = "%"',
+     r"\[stop_restitution\] unit must be '1'"),
+    ("[stop_rest_speed]", "[stop_rest_sped]", r"missing key \[stop_rest_speed\]"),
 ])
 def test_bad_parameter_file_names_file_and_key(model_copy, old, new, message):
     _edit(model_copy, old, new)
@@ -86,3 +98,18 @@ def test_data_files_by_name_or_path(load, kind, folder, tmp_path):
     with pytest.raises(ParameterError, match=f"{missing}: .*file not found"):
         loader(str(missing))
     loader(shipped[0])  # a shipped name loads
+
+
+def test_a_spring_that_pulls_inside_the_stroke_is_refused(model_copy):
+    """Fs = 1e10 (x - 2 mm)(x - 5 mm)(x - 8 mm) N: rising through zero at x0 = 2 mm and positive at the
+    upper stop, but negative between 5 and 8 mm (its minimum, -103.9 N at 6.732 mm): refused."""
+    coefficients = {"spring_c0": -800.0, "spring_c1": 6.6e5, "spring_c2": -1.5e8, "spring_c3": 1e10}
+    for key, value in coefficients.items():
+        text = model_copy.read_text()
+        start = text.index(f"[{key}]\nvalue = ")
+        end = text.index("\n", start + len(key) + 3 + 8)
+        model_copy.write_text(text[:start] + f"[{key}]\nvalue = {value!r}" + text[end:])
+    message = r"\[spring_c0..spring_c3\] spring load Fs turns negative within the stroke \(-103.9 N at 6.73"
+    with pytest.raises(ParameterError, match=message) as info:
+        load_actuator(model_copy)
+    assert str(model_copy) in str(info.value) and "\n" not in str(info.value)
