@@ -112,10 +112,20 @@ class ActuatorPlant:
         self.u, self.load = u, load
         duty = clip_duty(u)
         model = self.model
-        if self.mode > 1 or self.mode < -1 or self.y[1] == 0.0:
+        if not (-1 <= self.mode <= 1 and self.y[1] != 0.0):  # in contact, or at rest: on a stop?
             self._settle()
         if self.friction_model == REGULARIZED:
-            self._advance_regularized(duty, load, span)
+            if -1 <= self.mode <= 1:  # free, the common case: the stops are the solver's bounds on x1
+                stops = self.stops
+                y, dt, hit = self.solver.integrate_bounded(
+                    model.rhs(duty, load), model.rosenbrock_solver, self.y, span, self.solver_state,
+                    0, stops.lower, stops.upper)
+                if hit:
+                    self._after_stop_event(duty, load, span, y, dt, hit)
+                else:
+                    self.y = y
+            else:
+                self._after_stop_event(duty, load, span, self.y, 0.0, 0)
         else:
             tol = self.tolerances
             self.y, self.mode, nfev, _ = advance_exact(model, self.y, self.mode, duty, load, span,
@@ -126,16 +136,25 @@ class ActuatorPlant:
             raise IntegrationError(f"state became non-finite at t={self.time + span:.6g} s: {self.y}")
         self.time += span
 
-    def _advance_regularized(self, duty: float, load: float, span: float) -> None:
-        """Rodas3 over `span` s, free or in contact, with the end stops as events (`stops.py`)."""
+    def _after_stop_event(self, duty: float, load: float, span: float, y, t: float, hit: int) -> None:
+        """The regularized model's step from the state y at t [s] into it, where the solver stopped on
+        a stop (hit = +-1) or which starts in contact (hit = 0): the impact law or the end of the
+        contact, then Rodas3 on, free or in contact, the stops as events (`stops.py`)."""
         model, stops, solver, state = self.model, self.stops, self.solver, self.solver_state
-        y, mode, t = self.y, self.mode, 0.0
-        free_rhs = model.rhs(duty, load)
+        mode = self.mode
         for _ in range(MAX_STOP_EVENTS):
             side = contact_side(mode)
+            if hit and not side:  # reached a stop: the impact law
+                y, bounced = impact(stops, hit, y)
+                mode = -hit if bounced else 2 * hit if pushes_into(model, hit, y[0], y[2], load) else \
+                    choose_mode(model, y[0], y[2], load)
+            elif hit:  # the driving force pulls away: free, at rest at the stop
+                y = (y[0], 0.0, y[2])
+                mode = choose_mode(model, y[0], y[2], load)
+            side = contact_side(mode)
             if not side:
-                y, dt, hit = solver.integrate_bounded(free_rhs, model.rosenbrock_solver, y, span - t, state,
-                                                      0, stops.lower, stops.upper)
+                y, dt, hit = solver.integrate_bounded(model.rhs(duty, load), model.rosenbrock_solver, y,
+                                                      span - t, state, 0, stops.lower, stops.upper)
             else:  # in contact: the event is the current crossing the release current
                 i_release = release_current(model, y[0], load)
                 y, dt, hit = solver.integrate_bounded(
@@ -145,13 +164,6 @@ class ActuatorPlant:
                 self.y, self.mode = y, mode
                 return
             t += dt
-            if not side:  # reached a stop: the impact law
-                y, bounced = impact(stops, hit, y)
-                mode = -hit if bounced else 2 * hit if pushes_into(model, hit, y[0], y[2], load) else \
-                    choose_mode(model, y[0], y[2], load)
-            else:  # the driving force pulls away: free, at rest at the stop
-                y = (y[0], 0.0, y[2])
-                mode = choose_mode(model, y[0], y[2], load)
         self.y, self.mode = y, mode
         raise IntegrationError(f"more than {MAX_STOP_EVENTS} end-stop events in one step")
 

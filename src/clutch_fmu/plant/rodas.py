@@ -130,7 +130,6 @@ class Rodas3:
             if err != err:  # NaN
                 err = float("inf")
             if err <= 1.0:
-                side = 0
                 xe = y_new[index]
                 if xe > upper or xe < lower:  # the step crossed a bound: land on it (event)
                     side = 1 if xe > upper else -1
@@ -146,10 +145,15 @@ class Rodas3:
                             raise IntegrationError(f"step size {h:.3g} s below the minimum at t+{t:.6g} s "
                                                    f"(locating a bound of y[{index}])")
                         continue
-                    y_new = tuple(bound if i == index else y_new[i] for i in range(n))
-                    last = True
+                    stats.steps += 1
+                    factor = self.max_factor if err == 0.0 else min(
+                        self.max_factor, max(self.min_factor, self.safety * err ** (-1.0 / 3.0)))
+                    if step >= h * (1.0 - 1e-12):
+                        h = min(step * factor, self.max_step)
+                    state.next_step = h
+                    return tuple(bound if i == index else y_new[i] for i in range(n)), t + step, side
                 stats.steps += 1
-                t = span if last and not side else t + step
+                t = span if last else t + step
                 y = y_new
                 factor = self.max_factor if err == 0.0 else min(
                     self.max_factor, max(self.min_factor, self.safety * err ** (-1.0 / 3.0)))
@@ -157,7 +161,7 @@ class Rodas3:
                     h = min(step * factor, self.max_step)
                 if last:
                     state.next_step = h
-                    return y, t, side
+                    return y, span, 0
                 f0 = f(y)
                 stats.rhs_evaluations += 1
             else:
