@@ -77,6 +77,35 @@ def test_fmu_reproduces_the_plain_python_plant(actuator_fmu, params):
     assert np.array_equal(fmu_rows, plain_rows)  # same code, same floating-point operations
 
 
+@pytest.mark.parametrize("friction_model", [0, 1])
+def test_end_stops_through_fmi(actuator_fmu, params, friction_model):
+    """Held full duty with restitution 0.5 set as a start value: the FMU bounces and comes to rest on
+    the upper stop as the plain-Python plant does; at rest the stop force is an output with direct
+    feedthrough of the load (it balances thrust - spring - load; 0 once the load pulls it off)."""
+    host = Host(actuator_fmu, f"stops{friction_model}")
+    host.initialize(stop_restitution=0.5, friction_model=friction_model)
+    model = "exact" if friction_model else "regularized"
+    plant = ActuatorPlant(params.replace(stop_restitution=0.5), model, tolerances=DEFAULT_TOLERANCES)
+    fmu_rows, plain_rows = [], []
+    for k in range(300):
+        host.set(u=1.0)
+        host.slave.doStep(k * 1e-3, 1e-3)
+        fmu_rows.append(host.get(*OUTPUTS))
+        plant.time = k * 1e-3
+        plant.advance(1.0, 0.0, 1e-3)
+        plain_rows.append([*plant.y, plant.spring_force, plant.friction_force, plant.stop_force])
+    assert np.array_equal(np.array(fmu_rows), np.array(plain_rows))
+    position, speed, current = fmu_rows[-1][:3]
+    assert (position, speed) == (params.stop_upper_position, 0.0)
+    thrust = plant.model.thrust_per_ampere * current
+    spring = plant.model.spring.force(position)
+    for load in (100.0, thrust - spring + 1.0):  # pushed into the stop; then pulled off it
+        host.set(load_force=load)
+        expected = -(thrust - spring - load) if thrust - spring - load > 0.0 else 0.0
+        assert host.get("stop_force")[0] == pytest.approx(expected, rel=1e-12, abs=0.0)
+    host.close()
+
+
 def test_outputs_are_valid_at_initialization(actuator_fmu):
     host = Host(actuator_fmu)
     host.slave.setupExperiment(startTime=0.0)
