@@ -406,6 +406,19 @@ def test_a_held_duty_rests_on_the_end_stop_like_the_python_plant(c_plant, u):
     assert np.sign(expected) == -np.sign(u)  # the stop pushes back
 
 
+def test_the_stop_force_follows_the_load_at_once(c_plant):
+    """At rest on the upper stop the stop force is -(thrust - spring - load): a direct feedthrough of
+    load_force_N (no step between), 0 once the load pulls the actuator off the stop."""
+    c_plant.initialize()
+    c = run_c(c_plant, 0.4, lambda t: 0.5, lambda t: 0.0)
+    model = python_plant().model
+    thrust, spring = model.thrust_per_ampere * c[-1, 2], model.spring.force(c[-1, 0])
+    for load in (300.0, thrust - spring + 1.0):
+        c_plant.set(load_force_N=load)
+        expected = -(thrust - spring - load) if thrust - spring - load > 0.0 else 0.0
+        assert c_plant.get("stop_force_N")[0] == pytest.approx(expected, rel=1e-12, abs=0.0)
+
+
 def test_bounces_and_leaving_the_stop_match_the_python_plant(c_plant):
     """Restitution 0.5: the bounces end (below stop_rest_speed the impact is inelastic); then the duty
     reverses, the contact ends as the current falls through the release current, and the actuator

@@ -212,7 +212,7 @@ BROKEN = {  # case: (old, new, {failing rule: [elements]})
         {"real-unit-declared": ['ScalarVariable "load_force"']},
     ),
     "output missing from InitialUnknowns": (
-        '<Unknown index="5" dependencies="26" dependenciesKind="dependent"/>',
+        '<Unknown index="5" dependencies="31" dependenciesKind="dependent"/>',
         "",
         {
             "initial-unknowns-complete": ['ScalarVariable "current"'],
@@ -235,8 +235,8 @@ BROKEN = {  # case: (old, new, {failing rule: [elements]})
         {"causality-variability-initial": ['ScalarVariable "u"']},
     ),
     "output depending on a parameter": (
-        'dependencies="2" dependenciesKind',
-        'dependencies="14" dependenciesKind',
+        '<Unknown index="7" dependencies="2" dependenciesKind',
+        '<Unknown index="7" dependencies="14" dependenciesKind',
         {"dependencies-valid": ["ModelStructure/Outputs/Unknown[index=7]"]},
     ),
     "serialization without get/set": (

@@ -17,7 +17,8 @@ from cosim.conformance.static import STATIC_RULES
 
 # the ClutchActuator's `current` output (index 5) made to depend on a fixed parameter (index 14): a
 # warning of dependencies-valid (FMI 2.0 2.2.8 does not show parameters; harmless)
-ON_A_PARAMETER = ('dependencies="2" dependenciesKind', 'dependencies="14" dependenciesKind')
+ON_A_PARAMETER = ('<Unknown index="7" dependencies="2" dependenciesKind',
+                  '<Unknown index="7" dependencies="14" dependenciesKind')
 
 
 @pytest.fixture

@@ -29,13 +29,14 @@ from cosim.conformance.crosscheck import (
 SPECS = all_specs()  # the Python FMUs and the C ones
 FMUS = list(SPECS)
 OUTPUTS = {
-    "ClutchActuator": ["position", "velocity", "current", "spring_force", "friction_force"],
+    "ClutchActuator": ["position", "velocity", "current", "spring_force", "friction_force", "stop_force"],
     "TripleStepController": ["u", "velocity_estimate", "force_estimate"],
     "PIDController": ["u"],
     "VehicleDriveline": ["engine_speed", "vehicle_speed", "clutch_slip_speed", "clutch_torque",
                          "clutch_capacity", "release_force", "engine_work", "clutch_heat", "driveline_loss",
                          "resistance_work", "kinetic_energy", "clutch_locked", "engine_stalled"],
-    "ClutchActuatorC": ["pos_mm", "speed_mm_s", "current_A", "spring_force_N", "friction_force_N"],
+    "ClutchActuatorC": ["pos_mm", "speed_mm_s", "current_A", "spring_force_N", "friction_force_N",
+                        "stop_force_N"],
     "PIDControllerC": ["duty_percent"],
     "TripleStepControllerC": ["u", "velocity_estimate", "force_estimate"],
 }
@@ -181,7 +182,8 @@ def test_a_missing_folder_or_column_is_a_clear_error(fmu_dir, reference_dir, tmp
         reference_findings([fmu], tmp_path)
     files = copy_model(reference_dir, tmp_path, "ClutchActuator")
     reference = read_csv(files.ref_csv)
-    write_signals(files.ref_csv, reference[["time", "position", "current", "spring_force", "friction_force"]])
+    write_signals(files.ref_csv, reference[["time", "position", "current", "spring_force", "friction_force",
+                                            "stop_force"]])
     with pytest.raises(CrossCheckError, match=r"_ref\.csv: output column\(s\) velocity missing"):
         reference_findings([fmu], tmp_path)
     shutil.copy(reference_dir / "ClutchActuator" / "ClutchActuator_ref.csv", files.ref_csv)

@@ -6,8 +6,9 @@ the FMUs again on them. The signals are piecewise linear and deterministic (no n
 `sensor_noise` stays off), and every step lies on a communication point (multiples of the 1 ms step),
 where a repeated time row switches the value for the step that starts there.
 
-ClutchActuator        u steps 0 -> 0.3 at 20 ms -> -0.2 at 300 ms, no load, 0.6 s: the actuator
-                      releases about 9 mm and travels back past 0, so every output moves.
+ClutchActuator        u steps 0 -> 0.3 at 20 ms -> -0.3 at 300 ms, no load, 0.6 s: the actuator
+                      releases about 9 mm and travels back onto the lower end stop (-2 mm, from
+                      0.51 s), so every output moves, the stop force too.
 TripleStepController, position_ref steps 0 -> 8 mm at 10 ms while the measured position ramps to 4 mm
 TripleStepControllerC at 110 ms and 8 mm at 210 ms and the current ramps to 10 A, then back to 2 A;
 PIDController         12 V battery, 0.3 s: u saturates, then falls as the error closes (both
@@ -55,8 +56,8 @@ RELTOL = DEFAULT_TOLERANCES.rtol
 PLANT = CrossCheckCase(
     Experiment(0.0, 0.6, STEP, RELTOL),
     ("u", "load_force"),
-    ((0.0, 0.0, 0.0), (0.02, 0.0, 0.0), (0.02, 0.3, 0.0), (0.3, 0.3, 0.0), (0.3, -0.2, 0.0),
-     (0.6, -0.2, 0.0)),
+    ((0.0, 0.0, 0.0), (0.02, 0.0, 0.0), (0.02, 0.3, 0.0), (0.3, 0.3, 0.0), (0.3, -0.3, 0.0),
+     (0.6, -0.3, 0.0)),
 )
 
 MM = 1e-3
