@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 from ..errors import IntegrationError
 
 Vector = tuple[float, ...]
+Rhs = Callable[[Vector], Vector]                                   # y -> dy/dt
+LinearSolver = Callable[[Vector, float], Callable[[Vector], Vector] | None]  # (y, 1/(h gamma)) -> solve
 INF = float("inf")
 
 # Rodas3 coefficients in the form (I/(h g) - J) k_i = f(y + sum a_ij k_j) + sum (c_ij/h) k_j
@@ -60,28 +62,14 @@ class Rodas3:
     min_factor: float = 0.2
     max_factor: float = 5.0
 
-    def integrate(
-        self,
-        f: Callable[[Vector], Vector],
-        linear_solver: Callable[[Vector, float], Callable[[Vector], Vector] | None],
-        y: Vector,
-        span: float,
-        state: RodasState,
-    ) -> Vector:
+    def integrate(self, f: Rhs, linear_solver: LinearSolver, y: Vector, span: float,
+                  state: RodasState) -> Vector:
         """Advance y over `span` seconds; update `state` (next step size, counters) in place."""
         return self.integrate_bounded(f, linear_solver, y, span, state)[0]
 
-    def integrate_bounded(
-        self,
-        f: Callable[[Vector], Vector],
-        linear_solver: Callable[[Vector, float], Callable[[Vector], Vector] | None],
-        y: Vector,
-        span: float,
-        state: RodasState,
-        index: int = 0,
-        lower: float = -INF,
-        upper: float = INF,
-    ) -> tuple[Vector, float, int]:
+    def integrate_bounded(self, f: Rhs, linear_solver: LinearSolver, y: Vector, span: float,
+                          state: RodasState, index: int = 0, lower: float = -INF,
+                          upper: float = INF) -> tuple[Vector, float, int]:
         """Advance y over `span` seconds or until y[index] reaches `lower` or `upper` (an event).
 
         Returns (y, time reached [s] from the start, side): side 0 if the span was completed, +1 if
