@@ -5,6 +5,12 @@ A requirements file names the scenarios to run, the controller and the requireme
 them; `load_requirements` checks the file and holds everything in SI. `verify.py` runs and checks
 them (`clutch-fmu verify`).
 
+A file with an `[envelope]` table (`envelope_spec.py`; models/requirements/robustness.toml) is checked
+over the envelope's cases (`envelope.py`). Its requirements may also give a settling bound relative to
+the case's fastest saturated settling time (`unit = "T_min"`, `fastest.py`), `fraction` (the share of
+the cases that must meet it, default 1), `cases` ("all", "corners" or "samples": which of them count)
+and `aim = true` (reported, never failing the run).
+
 `paper_spec()`: the specification a step must meet in the report and the sweep (settling within the
 bound, steady-state error below the bound), read from the settling_time and steady_state_error
 requirements of paper-spec.toml: the one home of those bounds.
@@ -15,7 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..datafile import check_number, read_toml, reject_unknown, resolve_named
 from ..errors import ParameterError
@@ -24,9 +30,15 @@ from .closed_loop import CONTROLLERS
 from .metrics import SegmentMetrics
 from .scenarios import load_scenario, scenario_names
 
+if TYPE_CHECKING:
+    from .envelope_spec import Envelope
+
 DEFAULT_REQUIREMENTS = "paper-spec"
-_TOP_KEYS = {"description", "controller", "scenarios", "requirements"}
+_TOP_KEYS = {"description", "controller", "scenarios", "requirements", "envelope"}
 _REQUIREMENT_KEYS = {"metric", "bound", "unit", "source", "scenarios"}
+_ENVELOPE_KEYS = {"fraction", "cases", "aim"}  # requirement keys of a file with an [envelope]
+RELATIVE_UNIT = "T_min"  # a settling bound as a factor on the case's fastest settling time (fastest.py)
+CASE_GROUPS = ("all", "corners", "samples")
 
 
 @dataclass(frozen=True)
@@ -56,7 +68,10 @@ METRICS = {
 
 @dataclass(frozen=True)
 class Requirement:
-    """`metric` < `bound` [SI] on each of `scenarios`; `unit` is the file's (for display)."""
+    """`metric` < `bound` [SI] on each of `scenarios`; `unit` is the file's (for display).
+
+    In an envelope file: `relative` (unit T_min): the bound is a factor on each step's T_min;
+    `fraction` of the `cases` group must meet it; an `aim` is reported and never fails."""
 
     name: str
     metric: str
@@ -64,14 +79,21 @@ class Requirement:
     unit: str
     source: str
     scenarios: tuple[str, ...]
+    relative: bool = False
+    fraction: float = 1.0
+    cases: str = "all"
+    aim: bool = False
 
     def shown(self, value: float | None) -> str:
-        """A value [SI] of this requirement's metric as people read it: `0.108 s`, `0.004 mm`."""
+        """A value [SI] of this requirement's metric as people read it: `0.108 s`, `0.004 mm`
+        (relative: `1.57 T_min`)."""
         metric = METRICS[self.metric]
         if value is None:
             return "never"
         if not math.isfinite(value):
             return "n/a"
+        if self.relative:
+            return f"{value:.2f} {RELATIVE_UNIT}"
         return f"{value * metric.scale:.{metric.digits}f} {self.unit}"
 
 
@@ -85,6 +107,7 @@ class Requirements:
     controller: str
     scenarios: tuple[str, ...]
     requirements: tuple[Requirement, ...]
+    envelope: Envelope | None = None
 
 
 def requirements_dir() -> Path:
@@ -113,18 +136,32 @@ def load_requirements(name_or_path: str | Path | None = None) -> Requirements:
         if scenario.kind == "steps" and not scenario.segments():
             raise ParameterError(f"{path}: scenarios: {name} has no step to check")
         kinds[name] = scenario.kind
+    envelope = None
+    if "envelope" in data:
+        from .envelope_spec import load_envelope
+
+        envelope = load_envelope(path, data["envelope"])
+        sines = [name for name in scenarios if kinds[name] != "steps"]
+        if sines:
+            raise ParameterError(f"{path}: scenarios: an envelope is checked on step scenarios, not on "
+                                 f"{', '.join(sines)}")
     table = data.get("requirements")
     if not isinstance(table, dict) or not table:
         raise ParameterError(f"{path}: needs [requirements.NAME] tables (metric, bound, unit, source)")
-    requirements = tuple(_requirement(path, name, item, kinds) for name, item in table.items())
-    return Requirements(path, path.stem, description, controller, scenarios, requirements)
+    requirements = tuple(_requirement(path, name, item, kinds, envelope is not None)
+                         for name, item in table.items())
+    return Requirements(path, path.stem, description, controller, scenarios, requirements, envelope)
 
 
-def _requirement(path: Path, name: str, item: Any, kinds: dict[str, str]) -> Requirement:
+def _requirement(path: Path, name: str, item: Any, kinds: dict[str, str],
+                 envelope: bool = False) -> Requirement:
     where = f"{path}: [requirements.{name}]"
     if not isinstance(item, dict):
         raise ParameterError(f"{where} must be a table (metric, bound, unit, source)")
-    reject_unknown(item, _REQUIREMENT_KEYS, where)
+    extra = sorted(set(item) & _ENVELOPE_KEYS)
+    if extra and not envelope:
+        raise ParameterError(f"{where} {extra[0]}: only in a file with an [envelope] table")
+    reject_unknown(item, _REQUIREMENT_KEYS | (_ENVELOPE_KEYS if envelope else set()), where)
     metric_name = _string(item, "metric", where)
     metric = METRICS.get(metric_name)
     if metric is None:
@@ -133,9 +170,21 @@ def _requirement(path: Path, name: str, item: Any, kinds: dict[str, str]) -> Req
     if "bound" not in item:
         raise ParameterError(f"{where}: missing key 'bound'")
     unit = _string(item, "unit", where)
-    if unit != metric.unit:
-        raise ParameterError(f"{where} unit: must be '{metric.unit}' for {metric.name}, got '{unit}'")
-    bound = check_number(item["bound"], "positive", f"{where} bound", unit) / metric.scale
+    relative = envelope and metric.name == "settling_time" and unit == RELATIVE_UNIT
+    if unit != metric.unit and not relative:
+        also = f" (or '{RELATIVE_UNIT}')" if envelope and metric.name == "settling_time" else ""
+        raise ParameterError(f"{where} unit: must be '{metric.unit}'{also} for {metric.name}, got '{unit}'")
+    bound = check_number(item["bound"], "positive", f"{where} bound", unit)
+    bound /= 1.0 if relative else metric.scale
+    fraction = item.get("fraction", 1.0)
+    if isinstance(fraction, bool) or not isinstance(fraction, int | float) or not 0.0 < fraction <= 1.0:
+        raise ParameterError(f"{where} fraction: must be a number in (0, 1], got {fraction!r}")
+    cases = item.get("cases", "all")
+    if cases not in CASE_GROUPS:
+        raise ParameterError(f"{where} cases: must be one of {', '.join(CASE_GROUPS)}, got {cases!r}")
+    aim = item.get("aim", False)
+    if not isinstance(aim, bool):
+        raise ParameterError(f"{where} aim: must be true or false, got {aim!r}")
     source = _string(item, "source", where)
     chosen = _names(item, "scenarios", where, list(kinds), "scenario of the file's 'scenarios'")
     if chosen is None:
@@ -147,7 +196,7 @@ def _requirement(path: Path, name: str, item: Any, kinds: dict[str, str]) -> Req
     if wrong:
         raise ParameterError(f"{where} scenarios: {metric.name} is measured on {metric.kind} scenarios, "
                              f"not on {', '.join(wrong)}")
-    return Requirement(name, metric.name, bound, unit, source, chosen)
+    return Requirement(name, metric.name, bound, unit, source, chosen, relative, float(fraction), cases, aim)
 
 
 def _key(where: str, key: str) -> str:

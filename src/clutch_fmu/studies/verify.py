@@ -247,6 +247,9 @@ def run_verify(args: argparse.Namespace) -> int:
         replace = replacements(args.swaps or [])
         from ..build import ensure_built
 
+        if spec.envelope is not None:
+            return _run_envelope(args, spec, controller, replace)
+
         notes: list[str] = []
         fmu_dir = ensure_built(Path(args.fmus) if args.fmus else None,
                                loop_fmus(controller, replace, args.all_c))
@@ -268,3 +271,26 @@ def run_verify(args: argparse.Namespace) -> int:
     except (ClutchFmuError, RuntimeError, OSError) as exc:
         return exits.fail("clutch-fmu", exc)
     return exits.OK if all(o.passed for o in outcomes) else exits.FAILED
+
+
+def _run_envelope(args: argparse.Namespace, spec, controller: str, replace) -> int:
+    """`clutch-fmu verify` of a file with an [envelope] (`envelope.py`): the pass-fraction table; 0 if
+    every required requirement passes, 1 if one fails."""
+    from ..build import ensure_built
+    from .envelope import envelope_table, junit_cases, verify_envelope
+
+    if replace:
+        raise ParameterError("--replace: not with an [envelope] file (the envelope runs the loop's own FMUs)")
+    all_c = bool(args.all_c or spec.envelope.all_c)
+    fmu_dir = ensure_built(Path(args.fmus) if args.fmus else None, loop_fmus(controller, None, all_c))
+    supervisor = supervisor_of(args)
+    with supervisor or contextlib.nullcontext():
+        result = verify_envelope(spec, controller, fmu_dir, supervisor=supervisor, all_c=all_c)
+    loop = "all-C loop" if all_c else "Python FMUs"
+    print(envelope_table(result, f"verify {spec.name} ({spec.path}): controller {controller}, {loop}"))
+    if args.junit:
+        from cosim.junit import write_junit
+
+        path = write_junit(args.junit, f"{spec.name} ({controller})", junit_cases(spec.name, result))
+        print(f"wrote {path}")
+    return exits.OK if result.passed else exits.FAILED
