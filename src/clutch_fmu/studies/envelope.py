@@ -216,6 +216,22 @@ def _share(met: int, total: int) -> str:
     return "-" if not total else f"{met}/{total} ({100.0 * met / total:.1f} %)"
 
 
+def _shown(q: Requirement, value: float) -> str:
+    """A worst value: `never` for a step that never settles (or a failed run)."""
+    return "never" if math.isinf(value) and value > 0 else q.shown(value)
+
+
+def slowest(result: EnvelopeResult) -> tuple[float, str]:
+    """The largest T_min [s] over the cases and steps, and where."""
+    worst = (-math.inf, "")
+    for c in result.cases:
+        for name, times in c.t_min.items():
+            for step, t in enumerate(times, start=1):
+                if t > worst[0]:
+                    worst = (t, f"{c.case.label}, {name} step {step}")
+    return worst
+
+
 def _verdict(r: RequirementResult) -> str:
     if r.requirement.aim:
         return "aim met" if r.passed else "aim MISSED"
@@ -236,6 +252,9 @@ def envelope_table(result: EnvelopeResult, title: str = "") -> str:
                  f"steps each; {result.seconds:.1f} s")
     lines.append("  T_min of the nominal plant [s]: " + "; ".join(
         f"{name} " + " ".join(f"{t:.4f}" for t in times) for name, times in result.nominal_t_min.items()))
+    if result.cases:
+        t, where = slowest(result)
+        lines.append(f"  largest T_min over the cases: {t:.4f} s at {where}")
     header = ("requirement", "bound", "need", "corners", "samples", "all", "worst", "result")
     rows = [header]
     for r in result.requirements:
@@ -243,7 +262,7 @@ def envelope_table(result: EnvelopeResult, title: str = "") -> str:
         need = f"{q.fraction:.0%} of {q.cases}" if q.fraction < 1.0 or q.cases != "all" else "every case"
         shares = tuple(_share(r.met[g], r.total[g]) for g in ("corners", "samples", "all"))
         rows.append((q.name + (" (aim)" if q.aim else ""), f"< {q.shown(q.bound)}", need, *shares,
-                     q.shown(r.worst[0]) if r.total["all"] else "-", _verdict(r)))
+                     _shown(q, r.worst[0]) if r.total["all"] else "-", _verdict(r)))
     widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
     for row in rows:
         cells = [c.ljust(w) if i < 3 else c.rjust(w)
@@ -251,7 +270,7 @@ def envelope_table(result: EnvelopeResult, title: str = "") -> str:
         lines.append("  " + "  ".join(cells).rstrip())
     for r in result.requirements:
         if r.total["all"] and r.met["all"] < r.total["all"]:
-            lines.append(f"  worst {r.requirement.name}: {r.requirement.shown(r.worst[0])} at {r.worst[1]}")
+            lines.append(f"  worst {r.requirement.name}: {_shown(r.requirement, r.worst[0])} at {r.worst[1]}")
     lines.append(unit_note())
     lines.append(summary(result))
     return "\n".join(lines)
@@ -284,7 +303,7 @@ def junit_cases(suite: str, result: EnvelopeResult) -> list:
         q = r.requirement
         shares = ", ".join(f"{g} {_share(r.met[g], r.total[g])}" for g in ("corners", "samples", "all"))
         text = (f"{q.name}: {q.metric} < {q.shown(q.bound)} on {q.fraction:.0%} of the {q.cases} cases; "
-                f"met by {shares}; worst {q.shown(r.worst[0])} at {r.worst[1]}\nsource: {q.source}")
+                f"met by {shares}; worst {_shown(q, r.worst[0])} at {r.worst[1]}\nsource: {q.source}")
         props = tuple((f"pass_fraction_{g}", f"{r.fraction(g):.6f}") for g in ("corners", "samples", "all")
                       if r.fraction(g) is not None)
         failure = None if r.passed or q.aim else text

@@ -92,7 +92,8 @@ class Envelope:
         parts = []
         for p, (low, high) in self.bounds.items():
             info = PARAMETERS[p]
-            parts.append(f"{p} {low / info.to_si:g}..{high / info.to_si:g} {info.unit}")
+            unit = "" if info.unit == "1" else f" {info.unit}"
+            parts.append(f"{p} {low / info.to_si:g}..{high / info.to_si:g}{unit}")
         return ", ".join(parts) + f"; battery {'measured' if self.battery_measured else 'unknown'}"
 
 
