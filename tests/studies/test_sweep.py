@@ -191,9 +191,10 @@ def test_mismatch_spring_and_inductance():
     assert m.label() == "spring x1.1, inductance +20%"
     nominal = load_actuator()
     changed = m.apply(nominal)
-    assert changed.spring_c2 == nominal.spring_c2 * 1.1 and changed.inductance == nominal.inductance * 1.2
-    x0 = SpringLoad.from_parameters(nominal).x0
-    assert SpringLoad.from_parameters(changed).x0 == pytest.approx(x0, abs=1e-12)  # contact point kept
+    assert changed.spring_scale == 1.1 and changed.inductance == nominal.inductance * 1.2
+    spring, scaled = SpringLoad.from_parameters(nominal), SpringLoad.from_parameters(changed)
+    assert scaled.x0 == spring.x0  # contact point kept, bit for bit
+    assert scaled.force(0.01) == pytest.approx(1.1 * spring.force(0.01), rel=1e-15)
     with pytest.raises(ValueError, match="spring"):
         Mismatch.parse("spring=1.1")
 

@@ -72,14 +72,14 @@ def test_samples_must_be_a_positive_integer(tmp_path, capsys, no_planning, text)
 
 
 def test_grid_product_beyond_64_bits_is_one_line(tmp_path, capsys, no_planning):
-    """5 axes of 7000 values: 7000**5 = 1.7e19 points, more than an int64 holds."""
+    """Every parameter an axis of 7000 values: 7000**5 = 1.7e19 points already exceed an int64."""
     values = ", ".join(str(v) for v in range(7000))
     tables = "".join(f'\n[parameters.{name}]\nunit = "{info.unit}"\nvalues = [{values}]\n'
                      for name, info in PARAMETERS.items())
     spec = tmp_path / "grid.toml"
     spec.write_text('kind = "grid"\nscenarios = ["step-11-12"]\ncontrollers = ["pid", "default"]\n' + tables)
-    count = 7000**5 * 2
-    assert count > 2**63
+    count = 7000**len(PARAMETERS) * 2
+    assert count > 2**63 and len(PARAMETERS) >= 5
     assert run_cli(spec, tmp_path) == 2
     axes = " x ".join(f"7000 {name}" for name in PARAMETERS)
     assert capsys.readouterr().err == (

@@ -55,8 +55,9 @@ def actuator_c_variables() -> list[Variable]:
 
 
 def actuator_c_constants() -> dict[str, float | list[float]]:
-    """The va(x3) table (knots, as read from va_map.csv); the spring contact point x0 of the shipped
-    spring coefficients and the range it must lie in (the C model finds x0 itself only when a host
+    """The va(x3) table (knots, as read from va_map.csv) and the resistance it describes (the C model
+    shifts it to its armature_resistance); the spring contact point x0 of the shipped spring
+    coefficients and the range it must lie in (the C model finds x0 itself only when a host
     changes the coefficients); the value references of the parameters that must be > 0 (the schema's
     positive plant parameters and the tolerances; the others are >= 0 by their min)."""
     params = load_actuator()
@@ -66,6 +67,7 @@ def actuator_c_constants() -> dict[str, float | list[float]]:
     return {
         "VA_CURRENT": list(va.current),
         "VA_VOLTAGE": list(va.voltage),
+        "VA_RESISTANCE": va.resistance,
         "SPRING_X0": SpringLoad.from_parameters(params).x0,
         "SPRING_X0_MAX": MAX_CONTACT_POSITION,
         "POSITIVE_VR": [float(names.index(key)) for key in positive],

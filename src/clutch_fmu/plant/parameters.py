@@ -3,11 +3,17 @@
 Every value is SI. The file gives each key a `value`, a `unit` (checked against the schema) and a
 `source`; `voltage_map` names the CSV table of va(x3) beside it. The same validation serves the file
 loader and an FMU whose parameters a host has changed, so both fail with the same clear message.
+
+The armature resistance R (`armature_resistance`) is a parameter beside the table: the plant's map is
+va_table(x3) + (R - R_table) x3 with R_table the table's own resistance (`voltage_map.py` says why the
+brush drop stays); `spring_scale` multiplies Fs(x1) with the contact point x0 unchanged (`spring.py`).
+Both are 1:1 at their shipped values, so the nominal plant is the table's and the polynomial's.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -47,13 +53,18 @@ PLANT_SCHEMA: tuple[ParameterSpec, ...] = (
     ParameterSpec("spring_c3", "N/m3", "Fs c3", "any", "spring load polynomial, cubic coefficient"),
     ParameterSpec("friction_velocity_scale", "m/s", "v_eps", "positive",
                   "speed scale of the regularized friction tanh(x2/v_eps)"),
+    # every plant parameter a parameter (issue 19 item 3)
+    ParameterSpec("armature_resistance", "Ohm", "R", "positive",
+                  "armature resistance: va(x3) = va_table(x3) + (R - R_table) x3"),
+    ParameterSpec("spring_scale", "1", "Fs scale", "positive",
+                  "factor on the spring load Fs(x1), its contact point x0 unchanged"),
 )
 PLANT_KEYS = tuple(spec.key for spec in PLANT_SCHEMA)
 
 
 @dataclass(frozen=True)
 class ActuatorParameters:
-    """Validated plant parameters (SI) and the va(x3) map."""
+    """Validated plant parameters (SI) and the va(x3) map of the winding (at `armature_resistance`)."""
 
     battery_voltage: float
     inductance: float
@@ -71,7 +82,10 @@ class ActuatorParameters:
     spring_c2: float
     spring_c3: float
     friction_velocity_scale: float
-    voltage_map: VoltageMap
+    # every plant parameter a parameter (issue 19 item 3)
+    armature_resistance: float
+    spring_scale: float
+    voltage_map: VoltageMap  # the winding's va(x3) at armature_resistance (the table shifted, voltage_map.py)
 
     def values(self) -> dict[str, float]:
         """The scalar parameters by key (the voltage map left out)."""
@@ -105,12 +119,14 @@ def check_value(key: str, value: object, origin: str) -> float:
 
 
 def from_values(values: Mapping[str, float], voltage_map: VoltageMap, origin: str) -> ActuatorParameters:
-    """Validate a complete mapping key -> SI value and build the parameters."""
+    """Validate a complete mapping key -> SI value and build the parameters; `voltage_map` (a table, or
+    another parameter set's map) is shifted to the armature resistance of `values`."""
     missing = [key for key in PLANT_KEYS if key not in values]
     if missing:
         raise ParameterError(f"{origin}: missing parameter(s) {', '.join(missing)}")
     checked = {key: check_value(key, values[key], origin) for key in PLANT_KEYS}
-    params = ActuatorParameters(voltage_map=voltage_map, **checked)
+    winding = voltage_map.with_resistance(checked["armature_resistance"], origin)
+    params = ActuatorParameters(voltage_map=winding, **checked)
     _check_spring(params, origin)
     return params
 
@@ -135,6 +151,11 @@ def load_actuator(path: str | Path | None = None) -> ActuatorParameters:
     if not isinstance(map_name, str):
         raise ParameterError(f"{path}: 'voltage_map' must name the va(x3) table file")
     voltage_map = load_voltage_map(path.parent / map_name)
+    table = voltage_map.resistance
+    if abs(values["armature_resistance"] - table) > 0.01 * table:
+        warnings.warn(f"{path}: [armature_resistance] {values['armature_resistance']:g} Ohm differs from the "
+                      f"resistance of {map_name} ({table:g} Ohm, its end slopes) by more than 1 %: the "
+                      "table is shifted by the difference", stacklevel=2)
     return from_values(values, voltage_map, str(path))
 
 

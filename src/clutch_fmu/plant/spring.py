@@ -40,7 +40,11 @@ class SpringLoad:
 
     @classmethod
     def from_parameters(cls, p) -> SpringLoad:
-        return cls.from_coefficients(p.spring_c0, p.spring_c1, p.spring_c2, p.spring_c3)
+        """The load of plant parameters `p`: the polynomial times p.spring_scale, x0 that of the
+        unscaled polynomial (a root of both; found once, so a scale leaves it bit for bit)."""
+        spring = cls.from_coefficients(p.spring_c0, p.spring_c1, p.spring_c2, p.spring_c3)
+        s = p.spring_scale
+        return cls(s * p.spring_c0, s * p.spring_c1, s * p.spring_c2, s * p.spring_c3, spring.x0)
 
     def force(self, x: float) -> float:
         """Fs(x) [N], eq. (Fig. 4) with the x0 clamp."""

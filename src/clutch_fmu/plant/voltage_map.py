@@ -4,6 +4,20 @@ A table of measured or assumed points, interpolated by a monotone cubic (PCHIP: 
 between points) and extrapolated linearly with the end slopes. The slopes at the knots come from
 scipy's PchipInterpolator once at load; evaluation is scalar pure Python because it runs inside the
 plant's right-hand side tens of thousands of times per simulated second.
+
+The armature resistance R is a parameter of its own (issue 19 item 3): the table describes a winding of
+resistance R_table, its own resistance read from the table as the mean of its two end slopes (at large
+|x3| the brush drop has saturated and va rises as R x3 alone). A plant with resistance R uses
+
+    va(x3) = va_table(x3) + (R - R_table) x3                                  (5c), Fig. 6
+
+i.e. the winding's ohmic part changes and the nonlinear part near zero current (the brush drop, a
+contact voltage that does not scale with the copper's resistance) stays. Scaling the whole table by
+R / R_table instead would scale the brush drop with the copper, which a warm winding does not do.
+`with_resistance` shifts the knot values by (R - R_table) x_k and the knot slopes by (R - R_table):
+the Hermite cubic reproduces a linear function exactly, so the shifted map is va_table + (R - R_table) x3
+to rounding everywhere (between the knots and in the linear extrapolation), without a new PCHIP fit.
+At R = R_table the map is the table itself, bit for bit.
 """
 
 from __future__ import annotations
@@ -25,11 +39,13 @@ VOLTAGE_HEADER = "voltage [V]"
 
 @dataclass(frozen=True)
 class VoltageMap:
-    """va(i): knots `current` [A] strictly increasing, `voltage` [V], PCHIP `slope` [V/A] at each knot."""
+    """va(i): knots `current` [A] strictly increasing, `voltage` [V], PCHIP `slope` [V/A] at each knot;
+    `resistance` [Ohm] the winding resistance it describes (a table's: the mean of its end slopes)."""
 
     current: tuple[float, ...]
     voltage: tuple[float, ...]
     slope: tuple[float, ...]
+    resistance: float
 
     @classmethod
     def from_points(cls, current, voltage, origin: str = "voltage map") -> VoltageMap:
@@ -45,7 +61,36 @@ class VoltageMap:
         if np.any(np.diff(v) < 0):
             raise ParameterError(f"{origin}: voltage must not decrease with current (a resistive map)")
         slope = PchipInterpolator(i, v).derivative()(i)
-        return cls(tuple(i.tolist()), tuple(v.tolist()), tuple(float(s) for s in slope))
+        resistance = 0.5 * (float(slope[0]) + float(slope[-1]))
+        if not resistance > 0.0:
+            raise ParameterError(f"{origin}: the end slopes (the winding's resistance R_table) must be > 0 "
+                                 f"V/A, got {float(slope[0]):g} and {float(slope[-1]):g}")
+        return cls(tuple(i.tolist()), tuple(v.tolist()), tuple(float(s) for s in slope), resistance)
+
+    def with_resistance(self, resistance: float, origin: str = "voltage map") -> VoltageMap:
+        """The map of a winding with resistance R [Ohm]: va(i) + (R - self.resistance) i (module text);
+        this map itself if R is its own. ParameterError if the shifted map would decrease somewhere
+        between or at the knots (R far below the table's)."""
+        shift = resistance - self.resistance
+        if shift == 0.0:
+            return self
+        x = self.current
+        shifted = VoltageMap(x, tuple(v + shift * i for v, i in zip(self.voltage, x, strict=True)),
+                             tuple(s + shift for s in self.slope), resistance)
+        if shifted.min_slope() < 0.0:
+            raise ParameterError(f"{origin}: [armature_resistance] {resistance:g} Ohm makes va(x3) decrease "
+                                 f"(the table's own resistance is {self.resistance:g} Ohm, its smallest "
+                                 f"slope {self.min_slope():g} V/A)")
+        return shifted
+
+    def min_slope(self) -> float:
+        """The smallest dva/di [V/A] anywhere: per interval the quadratic (m_k + t (2 c2 + 3 c3 t)) / h_k
+        at t = 0, 1 and its vertex; outside the knots the end slopes."""
+        lows = [self.slope[0], self.slope[-1]]
+        for _xk, h, _y0, m0, c2, c3, _d2, _d3 in self._pieces:
+            ts = [0.0, 1.0] + ([-c2 / (3.0 * c3)] if c3 > 0.0 and 0.0 < -c2 / (3.0 * c3) < 1.0 else [])
+            lows += [(m0 + t * (2.0 * c2 + 3.0 * c3 * t)) / h for t in ts]
+        return min(lows)
 
     def __post_init__(self) -> None:
         # per interval k the cubic in power form of t = (i - x_k) / h_k, computed once:

@@ -32,9 +32,10 @@ from ..control.settings import VARIANTS
 from ..datafile import models_dir
 from ..errors import ParameterError
 from ..plant.dynamics import ActuatorDynamics
-from ..plant.parameters import ActuatorParameters, load_actuator
+from ..plant.parameters import load_actuator
 from .closed_loop import CONTROLLERS, holding_current
 from .metrics import SegmentMetrics, SineMetrics, scenario_metrics
+from .mismatch import Mismatch
 from .scenarios import Scenario, load_scenario
 from .tables import Column, read_series, write_series
 
@@ -55,82 +56,7 @@ RESULT_COLUMNS = tuple(c.name for c in RESULT_TABLE)
 RECORDED = {"reference": "Controller.position_ref", "position": "Plant.position",
             "velocity": "Plant.velocity", "current": "Plant.current", "u": "Controller.u"}
 VARIANT_CODES = {name: code for code, name in enumerate(VARIANTS)}  # the FMU's `variant` parameter
-FRICTION_KEYS = ("coulomb_friction", "motor_friction_torque", "viscous_friction", "load_friction_slope")
-SPRING_KEYS = ("spring_c0", "spring_c1", "spring_c2", "spring_c3")
-_MISMATCH_KEYS = ("mass", "friction", "vbat", "spring", "inductance")
-
-
-@dataclass(frozen=True)
-class Mismatch:
-    """Plant perturbations: relative mass, friction and inductance changes, a factor on the spring
-    polynomial, an absolute battery voltage [V]."""
-
-    mass: float = 0.0  # relative: +0.2 is +20 % (mass and rotor inertia)
-    friction: float = 0.0  # relative, on every friction parameter
-    battery_voltage: float | None = None  # V; None: the nominal
-    battery_measured: bool = True
-    spring_scale: float = 1.0  # factor on spring_c0..spring_c3 (the contact point, a root, stays)
-    inductance: float = 0.0  # relative
-
-    @classmethod
-    def parse(cls, text: str | None, battery_measured: bool = True) -> Mismatch:
-        """From `mass=+20%,friction=-50%,vbat=10,spring=x1.1,inductance=+20%`: mass, friction and
-        inductance in percent, vbat in volts, spring as a factor (`x1.1`) or in percent (`+10%`)."""
-        values: dict[str, float] = {}
-        for item in filter(None, (text or "").split(",")):
-            key, sep, value = item.partition("=")
-            key, value = key.strip(), value.strip()
-            if not sep or key not in _MISMATCH_KEYS:
-                raise ParameterError(
-                    f"--mismatch: '{item}' is not mass=..%, friction=..%, vbat=..V, spring=x.. "
-                    "or inductance=..%"
-                )
-            try:
-                if key == "vbat":
-                    values["battery_voltage"] = float(value.rstrip("V"))
-                elif key == "spring" and value[:1] in ("x", "*"):
-                    values["spring_scale"] = float(value[1:])
-                elif not value.endswith("%"):
-                    raise ValueError
-                elif key == "spring":
-                    values["spring_scale"] = 1.0 + float(value[:-1]) / 100.0
-                else:
-                    values[key] = float(value[:-1]) / 100.0
-            except ValueError:
-                raise ParameterError(
-                    f"--mismatch: '{item}': give mass, friction and inductance in percent (mass=+20%), "
-                    "vbat in volts (vbat=10), spring as a factor (spring=x1.1) or in percent"
-                ) from None
-        return cls(**values, battery_measured=battery_measured)
-
-    def apply(self, params: ActuatorParameters, origin: str = "--mismatch") -> ActuatorParameters:
-        """The perturbed, validated plant parameters (`origin` names the source in errors)."""
-        changes = {}
-        if self.mass:
-            changes.update(
-                mass=params.mass * (1 + self.mass), rotor_inertia=params.rotor_inertia * (1 + self.mass)
-            )
-        if self.friction:
-            changes.update({k: getattr(params, k) * (1 + self.friction) for k in FRICTION_KEYS})
-        if self.battery_voltage is not None:
-            changes["battery_voltage"] = self.battery_voltage
-        if self.spring_scale != 1.0:
-            changes.update({k: getattr(params, k) * self.spring_scale for k in SPRING_KEYS})
-        if self.inductance:
-            changes["inductance"] = params.inductance * (1 + self.inductance)
-        return params.replace(origin, **changes) if changes else params
-
-    def label(self) -> str:
-        parts = [
-            f"mass {self.mass:+.0%}" if self.mass else "",
-            f"friction {self.friction:+.0%}" if self.friction else "",
-            f"vbat {self.battery_voltage:g} V ({'measured' if self.battery_measured else 'unknown'})"
-            if self.battery_voltage is not None
-            else "",
-            f"spring x{self.spring_scale:g}" if self.spring_scale != 1.0 else "",
-            f"inductance {self.inductance:+.0%}" if self.inductance else "",
-        ]
-        return ", ".join(p for p in parts if p) or "nominal"
+__all__ = ["Mismatch", "Run", "run_scenario"]  # Mismatch lives in mismatch.py; imported from here too
 
 
 @dataclass

@@ -97,16 +97,8 @@ class ReportJob:
 
 
 def mismatch_slug(mismatch: Mismatch) -> str:
-    """A folder name for a mismatch: mass+20-friction-50, vbat10-unknown."""
-    parts = []
-    if mismatch.mass:
-        parts.append(f"mass{mismatch.mass * 100:+.0f}")
-    if mismatch.friction:
-        parts.append(f"friction{mismatch.friction * 100:+.0f}")
-    if mismatch.battery_voltage is not None:
-        known = "measured" if mismatch.battery_measured else "unknown"
-        parts.append(f"vbat{mismatch.battery_voltage:g}-{known}")
-    return "-".join(parts) or "nominal"
+    """A folder name for a mismatch: mass+20-friction-50, resistance+35, vbat10-unknown (`Mismatch.slug`)."""
+    return mismatch.slug()
 
 
 def robustness_mismatches(quick: bool) -> list[Mismatch]:

@@ -71,7 +71,7 @@ from .sweep_output import (
     write_csv,
     write_parquet,
 )
-from .sweep_spec import MAX_RUNS, PARAMETERS, SweepSpec, check_size, load_spec, mismatch_of
+from .sweep_spec import MAX_RUNS, PARAMETERS, SweepSpec, check_size, load_spec, mismatch_of, nominal_point
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -108,8 +108,7 @@ def plan_jobs(spec: SweepSpec, fmu_dir: Path, replace: Mapping[str, Replacement]
               all_c: bool = False) -> list[SweepJob]:
     """The sweep's runs in run-index order: plant point, then scenario, then controller; `replace`:
     units of the loop swapped for other FMUs in every run (as `run_scenario`); `all_c`: the all-C loop."""
-    nominal = {"mass": 0.0, "friction": 0.0, "battery_voltage": load_actuator().battery_voltage,
-               "spring_scale": 1.0, "inductance": 0.0}
+    nominal = nominal_point(load_actuator().battery_voltage)
     jobs: list[SweepJob] = []
     for point in spec.points():
         mismatch = mismatch_of(point, spec.battery_measured)
@@ -663,8 +662,7 @@ def _measure(fmu_dir: Path | None, runs: int, scenario: str, controller: str, re
     from ..build import ensure_built
 
     fmu_dir = ensure_built(fmu_dir, loop_fmus(controller))
-    values = {"mass": 0.0, "friction": 0.0, "battery_voltage": load_actuator().battery_voltage,
-              "spring_scale": 1.0, "inductance": 0.0}
+    values = nominal_point(load_actuator().battery_voltage)
     jobs = [SweepJob(i, scenario, controller, Mismatch(mass=float(m)), {**values, "mass": float(m)},
                 str(Path(fmu_dir).resolve())) for i, m in enumerate(np.linspace(-0.2, 0.2, runs))]
     rates = _rates(jobs, modes, repeats)

@@ -24,8 +24,10 @@ into runs.
 
 Parameters (file unit -> SI in the results): `mass` % (relative change of the moving mass and the
 rotor inertia), `friction` % (every friction parameter), `inductance` % (armature inductance),
-`battery_voltage` V (absolute), `spring_scale` 1 (a factor on the spring polynomial, contact point
-unchanged). A parameter not named stays nominal.
+`battery_voltage` V (absolute), `spring_scale` 1 (a factor on the spring load, contact point
+unchanged), `resistance` % (armature resistance), `inertia` % (rotor inertia alone), `lead` % (screw
+lead), `torque_constant` % (Kt), `back_emf_constant` % (Kv). They are the `Mismatch` fields of
+`mismatch.KNOBS`. A parameter not named stays nominal.
 
 Runs: for each plant point (grid: every combination, the parameters in the order above, the last
 varying fastest; monte-carlo: `samples` draws), each scenario, each controller, in the order of the
@@ -51,7 +53,7 @@ import numpy as np
 from ..datafile import models_dir, read_toml, reject_unknown, resolve_named
 from ..errors import ParameterError
 from .closed_loop import CONTROLLERS
-from .experiment import Mismatch
+from .mismatch import KNOBS, NEUTRAL, Mismatch, mismatch_fields
 from .scenarios import _as_number, _require, _string, scenario_names
 
 KINDS = ("grid", "monte-carlo")
@@ -87,7 +89,20 @@ PARAMETERS: dict[str, ParameterInfo] = {
                                   "spring scale [-]"),
     "inductance": ParameterInfo("%", 0.01, "1", "relative change of the armature inductance",
                                 "inductance change [%]"),
+    # every plant parameter a parameter (issue 19 item 3); appended, so the others' Monte Carlo streams stay
+    "resistance": ParameterInfo("%", 0.01, "1", "relative change of the armature resistance R",
+                                "resistance change [%]"),
+    "inertia": ParameterInfo("%", 0.01, "1", "relative change of the rotor inertia Jm alone",
+                             "rotor inertia change [%]"),
+    "lead": ParameterInfo("%", 0.01, "1", "relative change of the ball-screw lead h",
+                          "screw lead change [%]"),
+    "torque_constant": ParameterInfo("%", 0.01, "1", "relative change of the motor torque constant Kt",
+                                     "Kt change [%]"),
+    "back_emf_constant": ParameterInfo("%", 0.01, "1", "relative change of the motor back-EMF constant Kv",
+                                       "Kv change [%]"),
 }
+if set(PARAMETERS) != set(mismatch_fields()):
+    raise AssertionError("every Mismatch knob (mismatch.KNOBS) needs its sweep parameter, and only those")
 
 
 @dataclass(frozen=True)
@@ -171,14 +186,16 @@ def check_size(spec: SweepSpec, max_runs: int = MAX_RUNS) -> int:
 
 def mismatch_of(point: dict[str, float], battery_measured: bool) -> Mismatch:
     """The plant mismatch of a point ({parameter: SI value}); parameters not in it stay nominal."""
-    return Mismatch(
-        mass=point.get("mass", 0.0),
-        friction=point.get("friction", 0.0),
-        battery_voltage=point.get("battery_voltage"),
-        battery_measured=battery_measured,
-        spring_scale=point.get("spring_scale", 1.0),
-        inductance=point.get("inductance", 0.0),
-    )
+    return Mismatch(**{k.field: point.get(k.field, NEUTRAL[k.kind]) for k in KNOBS},
+                    battery_measured=battery_measured)
+
+
+def nominal_point(battery_voltage: float) -> dict[str, float]:
+    """Every PARAMETERS entry at its nominal value (no change, factor 1; the battery at `battery_voltage`
+    [V]): what a sweep's table shows for a parameter it does not sweep."""
+    kinds = {k.field: k.kind for k in KNOBS}
+    return {name: battery_voltage if kinds[name] == "absolute" else NEUTRAL[kinds[name]]
+            for name in PARAMETERS}
 
 
 def sweeps_dir() -> Path:

@@ -14,10 +14,12 @@
  *     x2' = ((2 pi/h) Kt x3 - Fs(x1) - Ff(x1, x2) - F_load) / m_bar           (5b)
  *     x3' = (-(2 pi/h) Kv x2 - va(x3) + vbat u) / La                          (5c)
  *     m_bar = m + (2 pi/h)^2 Jm                                             (6a)
- *     Fs(x1) = c3 x1^3 + c2 x1^2 + c1 x1 + c0 for x1 >= x0, else 0           (Fig. 4, 35)
+ *     Fs(x1) = s (c3 x1^3 + c2 x1^2 + c1 x1 + c0) for x1 >= x0, else 0       (Fig. 4, 35)
+ *              s = spring_scale, x0 the contact point of the unscaled polynomial
  *     Ff = Fc(x1) tanh(x2 / v_eps) + b x2                                   (36), (38), regularized
  *     Fc(x1) = F_coulomb + (2 pi/h) Tmf + k_load max(x1 - x0, 0)            (6b), (37)
- *     va(x3): PCHIP of the table (Fig. 6), slopes as scipy's PchipInterpolator, linear outside
+ *     va(x3): PCHIP of the table (Fig. 6), slopes as scipy's PchipInterpolator, linear outside,
+ *             plus (R - R_table) x3: R = armature_resistance, R_table = VA_RESISTANCE (voltage_map.py)
  *
  * Every fmi2DoStep integrates over the communication step with the inputs held by Rodas3 (Sandu et
  * al. 1997), restarting at the step's start but keeping the step size the control chose last.
@@ -67,7 +69,8 @@ struct CfmuModel {
     double load_slope;        /* N/m (37) */
     double viscous;           /* N.s/m (38) */
     double v_eps;             /* m/s, regularization speed */
-    double va_slope[N_KNOTS]; /* V/A, PCHIP slope at each knot of the va table */
+    double va_voltage[N_KNOTS]; /* V, the table's voltages + (R - R_table) x_k (voltage_map.with_resistance) */
+    double va_slope[N_KNOTS];   /* V/A, PCHIP slope at each knot of the table + (R - R_table) */
     double rtol, atol[3];
     /* state */
     double y[3];      /* x1 [m], x2 [m/s], x3 [A] */
@@ -133,7 +136,7 @@ static void pchip_slopes(const double *x, const double *y, double *slope)
  * outside them (voltage_map.VoltageMap.__call__). */
 static double va(const struct CfmuModel *m, double i, double *dva)
 {
-    const double *x = VA_CURRENT, *v = VA_VOLTAGE, *sl = m->va_slope;
+    const double *x = VA_CURRENT, *v = m->va_voltage, *sl = m->va_slope;
     int lo = 0, hi = N_KNOTS; /* k = bisect_right(x, i) - 1 */
     while (lo < hi) {
         int mid = (lo + hi) / 2;
@@ -171,7 +174,50 @@ double clutch_actuator_c_va(double i, double *dva)
 {
     struct CfmuModel m;
     pchip_slopes(VA_CURRENT, VA_VOLTAGE, m.va_slope);
+    for (int k = 0; k < N_KNOTS; k++) m.va_voltage[k] = VA_VOLTAGE[k];
     return va(&m, i, dva);
+}
+
+/* The winding's map at resistance R (voltage_map.VoltageMap.with_resistance): the table's knots shifted
+ * by (R - R_table) x_k, its slopes by (R - R_table); 1 (and an error) if the shifted map decreases
+ * anywhere (VoltageMap.min_slope: each interval's dva/di at t = 0, 1 and its vertex, the end slopes). */
+static int winding_map(CfmuInstance *c, double resistance)
+{
+    struct CfmuModel *m = c->m;
+    double shift = resistance - VA_RESISTANCE, table_min = HUGE_VAL, shifted_min = HUGE_VAL;
+    pchip_slopes(VA_CURRENT, VA_VOLTAGE, m->va_slope);
+    for (int k = 0; k < N_KNOTS; k++) m->va_voltage[k] = VA_VOLTAGE[k];
+    if (shift == 0.0) return 0;
+    for (int pass = 0; pass < 2; pass++) { /* the table's smallest slope (for the message), the shifted one */
+        const double *x = VA_CURRENT, *y = m->va_voltage, *sl = m->va_slope;
+        double low = sl[0] < sl[N_KNOTS - 1] ? sl[0] : sl[N_KNOTS - 1];
+        for (int k = 0; k < N_KNOTS - 1; k++) {
+            double h = x[k + 1] - x[k], m0 = sl[k] * h, m1 = sl[k + 1] * h;
+            double c2 = 3.0 * (y[k + 1] - y[k]) - 2.0 * m0 - m1, c3 = 2.0 * (y[k] - y[k + 1]) + m0 + m1;
+            double ts[3] = {0.0, 1.0, 0.0};
+            int n = 2;
+            if (c3 > 0.0 && 0.0 < -c2 / (3.0 * c3) && -c2 / (3.0 * c3) < 1.0) ts[n++] = -c2 / (3.0 * c3);
+            for (int j = 0; j < n; j++) {
+                double d = (m0 + ts[j] * (2.0 * c2 + 3.0 * c3 * ts[j])) / h;
+                if (d < low) low = d;
+            }
+        }
+        if (pass == 0) {
+            table_min = low;
+            for (int k = 0; k < N_KNOTS; k++) {
+                m->va_voltage[k] = VA_VOLTAGE[k] + shift * VA_CURRENT[k];
+                m->va_slope[k] += shift;
+            }
+        } else {
+            shifted_min = low;
+        }
+    }
+    if (shifted_min < 0.0) {
+        cfmu_error(c, "[armature_resistance] %g Ohm makes va(x3) decrease (the table's own resistance is %g Ohm, "
+                   "its smallest slope %g V/A)", resistance, VA_RESISTANCE, table_min);
+        return 1;
+    }
+    return 0;
 }
 
 /* -- forces ------------------------------------------------------------------------------------ */
@@ -353,13 +399,14 @@ static void set_outputs(CfmuInstance *c)
  * coefficients (a host changed them) are solved by spring_rising_root. */
 static int contact_point(CfmuInstance *c, double *x0)
 {
-    struct CfmuModel *m = c->m;
-    if (m->c0 == CFMU_VARIABLES[VR_spring_c0].start && m->c1 == CFMU_VARIABLES[VR_spring_c1].start &&
-        m->c2 == CFMU_VARIABLES[VR_spring_c2].start && m->c3 == CFMU_VARIABLES[VR_spring_c3].start) {
+    const double *v = c->v; /* the unscaled polynomial: spring_scale leaves x0 (spring.SpringLoad.from_parameters) */
+    double c0 = v[VR_spring_c0], c1 = v[VR_spring_c1], c2 = v[VR_spring_c2], c3 = v[VR_spring_c3];
+    if (c0 == CFMU_VARIABLES[VR_spring_c0].start && c1 == CFMU_VARIABLES[VR_spring_c1].start &&
+        c2 == CFMU_VARIABLES[VR_spring_c2].start && c3 == CFMU_VARIABLES[VR_spring_c3].start) {
         *x0 = SPRING_X0;
         return 0;
     }
-    if (spring_rising_root(m->c0, m->c1, m->c2, m->c3, SPRING_X0_MAX, x0) == 0) return 0;
+    if (spring_rising_root(c0, c1, c2, c3, SPRING_X0_MAX, x0) == 0) return 0;
     cfmu_error(c, "[spring_c0..spring_c3] spring polynomial has no contact point (rising root) within 0..%g mm",
                SPRING_X0_MAX * 1000.0);
     return 1;
@@ -382,17 +429,17 @@ int cfmu_model_setup(CfmuInstance *c)
     m->equivalent_mass = v[VR_mass] + pow(lead_ratio, 2.0) * v[VR_rotor_inertia];    /* (6a) */
     m->battery_voltage = v[VR_battery_voltage];
     m->inductance = v[VR_inductance];
-    m->c0 = v[VR_spring_c0];
-    m->c1 = v[VR_spring_c1];
-    m->c2 = v[VR_spring_c2];
-    m->c3 = v[VR_spring_c3];
+    m->c0 = v[VR_spring_scale] * v[VR_spring_c0]; /* Fs times spring_scale, x0 unchanged */
+    m->c1 = v[VR_spring_scale] * v[VR_spring_c1];
+    m->c2 = v[VR_spring_scale] * v[VR_spring_c2];
+    m->c3 = v[VR_spring_scale] * v[VR_spring_c3];
     if (contact_point(c, &m->x0) != 0) return 1; /* kept with external_spring: friction (37) uses it */
     m->external_spring = v[VR_external_spring] != 0.0;
     m->coulomb = v[VR_coulomb_friction] + lead_ratio * v[VR_motor_friction_torque]; /* (6b) */
     m->load_slope = v[VR_load_friction_slope];
     m->viscous = v[VR_viscous_friction];
     m->v_eps = v[VR_friction_velocity_scale];
-    pchip_slopes(VA_CURRENT, VA_VOLTAGE, m->va_slope);
+    if (winding_map(c, v[VR_armature_resistance]) != 0) return 1;
     m->rtol = v[VR_rtol];
     m->atol[0] = v[VR_atol_position];
     m->atol[1] = v[VR_atol_velocity];
