@@ -91,7 +91,8 @@ def test_the_shipped_envelope_loads_with_its_box_and_requirements():
     assert env is not None and not env.battery_measured and env.all_c
     assert env.samples == 200 and env.seed is not None and env.corners
     box = {"mass": (-0.2, 0.2), "friction": (-0.5, 0.5), "spring_scale": (0.9, 1.1),
-           "inductance": (-0.3, 0.3), "battery_voltage": (9.0, 16.0)}
+           "inductance": (-0.3, 0.3), "battery_voltage": (9.0, 16.0), "resistance": (-0.35, 0.35),
+           "inertia": (-0.1, 0.1)}
     for name, (low, high) in box.items():
         assert env.bounds[name] == pytest.approx((low, high))
     assert list(env.bounds) == [p for p in PARAMETERS if p in env.bounds]  # canonical order
@@ -140,12 +141,13 @@ def test_the_corners_are_every_combination_of_the_bounds_once():
     env = load_requirements(SHIPPED).envelope
     corners = env.corner_points()
     names = list(env.bounds)
-    assert len(corners) == 2 ** len(names) == 32  # 2^7 = 128 with resistance and motor inertia
+    assert len(corners) == 2 ** len(names) == 128  # 7 parameters: all corners, none left out
     combos = [tuple(c[n] for n in names) for c in corners]
     assert combos == list(itertools.product(*(env.bounds[n] for n in names)))  # the last varies fastest
     assert len(set(combos)) == len(combos)
     cases = env.cases()
-    assert [c.kind for c in cases[:32]] == [CORNER] * 32 and cases[0].mismatch.battery_voltage == 9.0
+    assert [c.kind for c in cases[:128]] == [CORNER] * 128 and cases[0].mismatch.battery_voltage == 9.0
+    assert cases[0].mismatch.resistance == pytest.approx(-0.35) and cases[-1].kind == SAMPLE
     assert not cases[0].mismatch.battery_measured
 
 
@@ -261,4 +263,4 @@ def test_the_full_envelope_runs_and_reports_every_case(fmu_dir, capsys):
     status = run_verify(parser.parse_args([str(SHIPPED), "--fmus", str(fmu_dir)]))
     out = capsys.readouterr().out
     print(out)
-    assert status in (0, 1) and "cases:" in out and "232 cases" in out
+    assert status in (0, 1) and "cases:" in out and "328 cases" in out

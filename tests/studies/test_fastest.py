@@ -4,7 +4,6 @@ the default controller never settles faster on the nominal steps."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -12,6 +11,7 @@ import pytest
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
+from clutch_fmu.plant.parameters import from_values
 from clutch_fmu.plant.voltage_map import VoltageMap
 from clutch_fmu.studies.fastest import fastest_step
 from clutch_fmu.studies.metrics import SETTLING_TOLERANCE
@@ -24,10 +24,11 @@ STEPS = ("step-0-10-11-0", "step-1-11", "step-11-12", "full-stroke")
 def linear_plant(params, inductance: float, back_emf: float):
     """The plant without friction or spring (contact point at 19 mm, beyond the steps here) and with
     va = R i: a linear DC motor driving a mass."""
-    linear = params.replace("test", coulomb_friction=0.0, motor_friction_torque=0.0, viscous_friction=0.0,
-                            load_friction_slope=0.0, spring_c0=-0.019, spring_c1=1.0, spring_c2=0.0,
-                            spring_c3=0.0, inductance=inductance, back_emf_constant=back_emf)
-    return dataclasses.replace(linear, voltage_map=VoltageMap.from_points([-1e3, 1e3], [-R * 1e3, R * 1e3]))
+    values = {**params.values(), "coulomb_friction": 0.0, "motor_friction_torque": 0.0,
+              "viscous_friction": 0.0, "load_friction_slope": 0.0, "spring_c0": -0.019, "spring_c1": 1.0,
+              "spring_c2": 0.0, "spring_c3": 0.0, "inductance": inductance, "back_emf_constant": back_emf,
+              "armature_resistance": R}
+    return from_values(values, VoltageMap.from_points([-1e3, 1e3], [-R * 1e3, R * 1e3]), "test")
 
 
 def constants(p):
