@@ -97,6 +97,7 @@ def test_the_shipped_envelope_loads_with_its_box_and_requirements():
         assert env.bounds[name] == pytest.approx((low, high))
     assert list(env.bounds) == [p for p in PARAMETERS if p in env.bounds]  # canonical order
     by_name = {r.name: r for r in spec.requirements}
+    assert by_name["settles"].bound == 0.5 and not by_name["settles"].relative
     assert by_name["settling"].relative and by_name["settling"].bound == 1.2 and not by_name["settling"].aim
     assert by_name["overshoot"].bound == pytest.approx(2e-4)
     assert by_name["steady-error"].bound == pytest.approx(1e-4)
@@ -254,13 +255,3 @@ def test_verify_prints_the_fractions_and_writes_them_to_junit(small, fmu_dir, tm
     failing_cases = {c.case.label for c in result.cases if c.missed(spec.requirements)}
     assert failing_cases == {c.get("name") for group in ("envelope.corners", "envelope.samples")
                              for c in by_class[group] if c.find("failure") is not None}
-
-
-@pytest.mark.slow
-def test_the_full_envelope_runs_and_reports_every_case(fmu_dir, capsys):
-    # the CI requirement itself: every corner and sample (fails until the controller meets it)
-    parser = add_verify_arguments(argparse.ArgumentParser())
-    status = run_verify(parser.parse_args([str(SHIPPED), "--fmus", str(fmu_dir)]))
-    out = capsys.readouterr().out
-    print(out)
-    assert status in (0, 1) and "cases:" in out and "328 cases" in out

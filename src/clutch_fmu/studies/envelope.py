@@ -15,6 +15,7 @@ cases, the worst value and case; it passes when at least `fraction` of its `case
 from __future__ import annotations
 
 import math
+import statistics
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -93,6 +94,7 @@ class RequirementResult:
     met: dict[str, int]  # group ("corners", "samples", "all") -> cases meeting it
     total: dict[str, int]  # group -> cases
     worst: tuple[float, str] = (-math.inf, "")  # the worst value and where (case, scenario, step)
+    median: float = math.nan  # the median over the cases of each case's worst value (inf: never)
 
     def fraction(self, group: str) -> float | None:
         return self.met[group] / self.total[group] if self.total[group] else None
@@ -204,11 +206,14 @@ def requirement_result(requirement: Requirement, results: Sequence[CaseResult]) 
     met = {g: sum(r.meets(requirement) for r in items) for g, items in groups.items()}
     total = {g: len(items) for g, items in groups.items()}
     worst: tuple[float, str] = (-math.inf, "")
+    each = []
     for r in results:
         value, scenario, step = r.worst(requirement)
+        each.append(value)
         if value > worst[0]:
             worst = (value, f"{r.case.label}, {scenario}" + (f" step {step}" if step else " (run failed)"))
-    return RequirementResult(requirement, met, total, worst)
+    median = statistics.median(each) if each else math.nan
+    return RequirementResult(requirement, met, total, worst, median)
 
 
 # -- reporting -------------------------------------------------------------------------------------------
@@ -255,14 +260,15 @@ def envelope_table(result: EnvelopeResult, title: str = "") -> str:
     if result.cases:
         t, where = slowest(result)
         lines.append(f"  largest T_min over the cases: {t:.4f} s at {where}")
-    header = ("requirement", "bound", "need", "corners", "samples", "all", "worst", "result")
+    header = ("requirement", "bound", "need", "corners", "samples", "all", "median", "worst", "result")
     rows = [header]
     for r in result.requirements:
         q = r.requirement
         need = f"{q.fraction:.0%} of {q.cases}" if q.fraction < 1.0 or q.cases != "all" else "every case"
         shares = tuple(_share(r.met[g], r.total[g]) for g in ("corners", "samples", "all"))
         rows.append((q.name + (" (aim)" if q.aim else ""), f"< {q.shown(q.bound)}", need, *shares,
-                     _shown(q, r.worst[0]) if r.total["all"] else "-", _verdict(r)))
+                     *((_shown(q, r.median), _shown(q, r.worst[0])) if r.total["all"] else ("-", "-")),
+                     _verdict(r)))
     widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
     for row in rows:
         cells = [c.ljust(w) if i < 3 else c.rjust(w)
@@ -271,6 +277,7 @@ def envelope_table(result: EnvelopeResult, title: str = "") -> str:
     for r in result.requirements:
         if r.total["all"] and r.met["all"] < r.total["all"]:
             lines.append(f"  worst {r.requirement.name}: {_shown(r.requirement, r.worst[0])} at {r.worst[1]}")
+    lines.append("  median, worst: of each case's worst step")
     lines.append(unit_note())
     lines.append(summary(result))
     return "\n".join(lines)
