@@ -2,7 +2,7 @@
 robustness envelope (`envelope.py`, issue 19 item 5). SI throughout (m, m/s, A, s).
 
 The plant is `plant.actuator.ActuatorPlant` (paper eq. 1-6 in `plant/dynamics.py`, its default friction
-model, tighter solver tolerances) with the case's parameters, no load. A step from r0 to r1 starts at
+model, the solver's default tolerances) with the case's parameters, no load. A step from r0 to r1 starts at
 rest on r0 with the current that balances the spring there (as the loop starts), s = sign(r1 - r0):
 
     x(0) = (r0, 0, Fs(r0) / ((2 pi/h) Kt))
@@ -16,7 +16,7 @@ time the u = +s trajectory passes r1, and found by Illinois regula falsi to 0.1 
 monotone on [0, t_r], so once within the band it stays there until it rests on r1; holding it there
 after t_r is left to the controller (T_min counts only the approach, as the settling time does). The
 switch instants are found on states saved every 0.5 ms of the first phase (`snapshot`/`restore`); the
-second phase is sampled every 0.1 ms, and crossings (x2 = 0, the band's edge) are located in a sample
+second phase is sampled every 0.2 ms, and crossings (x2 = 0, the band's edge) are located in a sample
 interval by cubic Hermite interpolation of x1 (from x1, x2) and x2 (from x2, x2') at its ends.
 
 What it bounds: a controller with |u| <= 1 does not settle faster than this in practice (checked
@@ -40,10 +40,11 @@ from .metrics import SETTLING_TOLERANCE
 from .scenarios import Segment
 
 FIRST_CHUNK = 5e-4  # s: the first phase's states are saved this often (switch candidates)
-SECOND_CHUNK = 1e-4  # s: the second phase's sampling (it lasts a few ms on the shipped plant)
+SECOND_CHUNK = 2e-4  # s: the second phase's sampling (it lasts a few ms on the shipped plant)
 MAX_TIME = 1.0  # s: a first phase that has not passed r1 by then: the step is out of reach
 SHOOTING_TOLERANCE = 1e-7  # m: |g(t_s)| at which the switch instant is taken
-TOLERANCES = SolverTolerances(rtol=1e-7, atol_position=1e-10, atol_velocity=1e-7, atol_current=1e-5)
+# the solver's own defaults (1e-6, 1 nm): T_min within 0.03 us of rtol 1e-7 and 0.1 nm, 6x faster
+TOLERANCES = SolverTolerances()
 
 State = tuple[float, float, float]
 
