@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ..errors import ClutchFmuError
 from ..plant.parameters import load_actuator
 from .envelope_spec import CORNER, SAMPLE, Case
 from .experiment import Mismatch
@@ -137,7 +138,11 @@ def case_t_min(case: Case, scenarios: Sequence[str]) -> dict[str, list[float]]:
         for seg in load_scenario(name).segments():
             key = (seg.previous, seg.target)
             if key not in known:
-                known[key] = fastest_steps(params, [seg])[0].settling_time
+                try:
+                    known[key] = fastest_steps(params, [seg])[0].settling_time
+                except RuntimeError as exc:
+                    raise ClutchFmuError(f"T_min of {case.label}, {name} {seg.previous * 1e3:g} -> "
+                                         f"{seg.target * 1e3:g} mm: {exc}") from None
             times.append(known[key])
         out[name] = times
     return out
