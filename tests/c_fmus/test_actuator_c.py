@@ -20,7 +20,7 @@ from scipy.interpolate import PchipInterpolator
 from clutch_fmu.c_fmus import c_fmus
 from clutch_fmu.c_fmus.actuator_c import actuator_c_constants
 from clutch_fmu.c_fmus.build import build_c_fmu
-from clutch_fmu.errors import IntegrationError
+from clutch_fmu.errors import IntegrationError, ParameterError
 from clutch_fmu.plant.actuator import DEFAULT_TOLERANCES, ActuatorPlant, SolverTolerances
 from clutch_fmu.plant.open_loop import run_open_loop
 from clutch_fmu.plant.parameters import PLANT_KEYS, load_actuator
@@ -187,6 +187,27 @@ def test_matches_with_other_parameters_tolerances_and_start(c_plant):
     assert c_plant.counters()["solver_steps"] > 2 * default_steps.stats.steps  # the tolerances arrived
 
 
+# issue 19 item 3: the parameters that were not parameters, and the motor's, changed by the host
+ITEM3_CHANGES = ({"armature_resistance": 0.2025}, {"armature_resistance": 0.0975}, {"screw_lead": 0.0044},
+                 {"spring_scale": 1.1}, {"spring_scale": 0.9, "spring_c0": -20.0},
+                 {"torque_constant": 0.0495, "back_emf_constant": 0.0405, "rotor_inertia": 5.5e-5})
+
+
+@pytest.mark.parametrize("changes", ITEM3_CHANGES, ids=lambda c: ",".join(f"{k}={v:g}" for k, v in c.items()))
+def test_matches_with_changed_resistance_lead_spring_scale_and_motor(c_plant, changes):
+    plant = python_plant(load_actuator().replace(**changes))
+    ref = run_open_loop(plant, duty, 0.6, STEP, load)
+    nominal = run_open_loop(python_plant(), duty, 0.6, STEP, load)
+    c_plant.initialize(**changes)
+    c = run_c(c_plant, 0.6)
+    diff = compare(c, ref)
+    assert diff["position"] <= POSITION_BOUND
+    assert diff["current"] <= CURRENT_BOUND * np.ptp(ref["current"])
+    assert diff["spring_force"] <= 1e-3 * np.ptp(ref["spring_force"])
+    # the change arrived in both: far beyond the bound from the nominal run
+    assert np.max(np.abs(ref["position"] - nominal["position"])) > 100 * POSITION_BOUND
+
+
 def test_external_spring_and_start_current_match_the_python_plant(c_plant):
     """The launch's plant (launch_c.ssd): the spring's force left out (it arrives as load_force_N,
     here a driveline-like release force), at rest on 9 mm with a start current; the Python plant with
@@ -351,7 +372,8 @@ def test_a_duty_above_100_percent_is_refused(c_plant):
 
 
 @pytest.mark.parametrize("name, value", [("mass", 0.0), ("inductance", 0.0), ("screw_lead", 0.0),
-                                         ("rtol", 0.0), ("atol_current", 0.0)])
+                                         ("rtol", 0.0), ("atol_current", 0.0), ("armature_resistance", 0.0),
+                                         ("spring_scale", 0.0)])
 def test_a_non_positive_parameter_is_a_clear_error_at_initialization(c_plant, name, value):
     c_plant.slave.enterInitializationMode()
     c_plant.set(**{name: value})  # within min = 0: accepted by the set, refused by the model
@@ -373,6 +395,18 @@ def test_a_spring_without_contact_point_is_an_error(c_plant):
     with pytest.raises(FMICallException):
         c_plant.slave.exitInitializationMode()
     assert "no contact point" in c_plant.errors()[0]
+
+
+def test_a_resistance_that_makes_va_decrease_is_an_error_as_in_python(c_plant):
+    """1 uOhm: the shipped table's smallest slope (0.149991 V/A) minus its 0.15 Ohm is below 0."""
+    with pytest.raises(ParameterError) as python:
+        load_actuator().replace("plant", armature_resistance=1e-6)
+    c_plant.slave.enterInitializationMode()
+    c_plant.set(armature_resistance=1e-6)
+    with pytest.raises(FMICallException):
+        c_plant.slave.exitInitializationMode()
+    message = "[armature_resistance] 1e-06 Ohm makes va(x3) decrease (the table's own resistance is 0.15 Ohm"
+    assert message in c_plant.errors()[0] and message in str(python.value)
 
 
 def test_a_runaway_fails_like_the_python_plant(c_plant):

@@ -178,7 +178,8 @@ def test_a_negative_noise_seed_is_refused_as_in_the_python_fmu(fmu, fmu_dir):
 # -- the observer gain alone: C (its own expm and Riccati iteration) against observer.observer_gain --------
 MODEL_CHANGES = ({}, {"model_mass": 1.6, "model_inductance": 3e-4}, {"model_spring_c1": -30000.0},
                  {"observer_linearization_position": 0.012, "observer_force_noise": 50.0},
-                 {"adc_enabled": 0.0, "sensor_current_noise": 0.2})
+                 {"adc_enabled": 0.0, "sensor_current_noise": 0.2},
+                 {"model_armature_resistance": 0.2025}, {"model_spring_scale": 1.1})  # issue 19 item 3
 
 
 def python_gain(changes: dict) -> np.ndarray:

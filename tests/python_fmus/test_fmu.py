@@ -76,6 +76,41 @@ def test_fmu_reproduces_the_plain_python_plant(actuator_fmu, params):
     assert np.array_equal(fmu_rows, plain_rows)  # same code, same floating-point operations
 
 
+@pytest.mark.parametrize("changes", [
+    {"armature_resistance": 0.2025, "spring_scale": 1.1},
+    {"screw_lead": 0.0036, "rotor_inertia": 5.5e-5, "back_emf_constant": 0.05}])
+def test_start_values_of_the_item3_parameters_reach_the_plant(actuator_fmu, params, changes):
+    """Issue 19 item 3: armature resistance, spring scale, lead, inertia, Kv as start values: the FMU
+    runs the plain-Python plant of the changed parameters, bit for bit, and not the nominal one."""
+    host = Host(actuator_fmu)
+    host.initialize(**changes)
+    plant = ActuatorPlant(params.replace(**changes), tolerances=DEFAULT_TOLERANCES)
+    nominal = ActuatorPlant(params, tolerances=DEFAULT_TOLERANCES)
+    rows, plain, other = [], [], []
+    for k in range(150):
+        host.set(u=duty_profile(k), load_force=load_profile(k))
+        host.slave.doStep(k * 1e-3, 1e-3)
+        rows.append(host.get(*OUTPUTS))
+        for p, out in ((plant, plain), (nominal, other)):
+            p.time = k * 1e-3
+            p.advance(duty_profile(k), load_profile(k), 1e-3)
+            out.append([*p.y, p.spring_force, p.friction_force])
+    host.close()
+    assert np.array_equal(np.array(rows), np.array(plain))
+    assert np.max(np.abs(np.array(rows)[:, 0] - np.array(other)[:, 0])) > 1e-5
+
+
+def test_a_resistance_that_makes_va_decrease_is_refused_at_initialization(actuator_fmu, capsys):
+    host = Host(actuator_fmu, "plant")
+    host.slave.setupExperiment(startTime=0.0)
+    host.set(armature_resistance=1e-6)  # a legal value alone; the shifted map would fall somewhere
+    host.slave.enterInitializationMode()
+    with pytest.raises(FMICallException, match=r"status 3 \(error\)"):
+        host.slave.exitInitializationMode()
+    assert "plant: [armature_resistance] 1e-06 Ohm makes va(x3) decrease" in capsys.readouterr().out
+    host.slave.freeInstance()
+
+
 def test_outputs_are_valid_at_initialization(actuator_fmu):
     host = Host(actuator_fmu)
     host.slave.setupExperiment(startTime=0.0)

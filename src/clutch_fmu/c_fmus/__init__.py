@@ -37,7 +37,7 @@ def c_fmus() -> dict:
             "other names and units (mm, percent duty); hand-written C",
             ("actuator_c.c",), _lazy("actuator_c", "actuator_c_variables"),
             _lazy("actuator_c", "actuator_c_constants"), ("actuator.toml", "va_map.csv"),
-            shared=("spring_root.h",)),
+            shared=("spring_root.h", "va_winding.h")),
         "PIDControllerC": CFmuSpec(
             "PIDControllerC",
             "PID position controller of the clutch actuator in C (the paper's baseline, sampled, "

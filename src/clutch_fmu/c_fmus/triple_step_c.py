@@ -32,6 +32,7 @@ def triple_step_c_constants() -> dict[str, float | list[float]]:
         "VA_CURRENT": list(va.current),
         "VA_VOLTAGE": list(va.voltage),
         "VA_SLOPE": list(va.slope),
+        "VA_RESISTANCE": va.resistance,
         "SPRING_X0": SpringLoad.from_parameters(settings.plant).x0,
         "SPRING_X0_MAX": MAX_CONTACT_POSITION,
         "GRID_TOLERANCE": GRID_TOLERANCE,
@@ -56,4 +57,5 @@ def triple_step_c_spec():
         "hand-written C twin of the Python TripleStepController",
         ("triple_step_c.c",), triple_step_c_variables, triple_step_c_constants,
         ("controller.toml", "actuator.toml", "va_map.csv"),
-        shared=("spring_root.h", "numpy_normal.h", "numpy_ziggurat.h"), positive=triple_step_c_positive)
+        shared=("spring_root.h", "numpy_normal.h", "numpy_ziggurat.h", "va_winding.h"),
+        positive=triple_step_c_positive)

@@ -32,6 +32,7 @@
 
 #include "cfmu.h"
 #include "spring_root.h"
+#include "va_winding.h"
 
 _Static_assert(VA_CURRENT_N == VA_VOLTAGE_N, "the va table needs as many voltages as currents");
 _Static_assert(VA_CURRENT_N >= 2, "the va table needs at least two points");
@@ -178,46 +179,18 @@ double clutch_actuator_c_va(double i, double *dva)
     return va(&m, i, dva);
 }
 
-/* The winding's map at resistance R (voltage_map.VoltageMap.with_resistance): the table's knots shifted
- * by (R - R_table) x_k, its slopes by (R - R_table); 1 (and an error) if the shifted map decreases
- * anywhere (VoltageMap.min_slope: each interval's dva/di at t = 0, 1 and its vertex, the end slopes). */
+/* The winding's map at resistance R (va_winding.h): the table shifted by (R - R_table) x3 */
 static int winding_map(CfmuInstance *c, double resistance)
 {
     struct CfmuModel *m = c->m;
-    double shift = resistance - VA_RESISTANCE, table_min = HUGE_VAL, shifted_min = HUGE_VAL;
-    pchip_slopes(VA_CURRENT, VA_VOLTAGE, m->va_slope);
-    for (int k = 0; k < N_KNOTS; k++) m->va_voltage[k] = VA_VOLTAGE[k];
-    if (shift == 0.0) return 0;
-    for (int pass = 0; pass < 2; pass++) { /* the table's smallest slope (for the message), the shifted one */
-        const double *x = VA_CURRENT, *y = m->va_voltage, *sl = m->va_slope;
-        double low = sl[0] < sl[N_KNOTS - 1] ? sl[0] : sl[N_KNOTS - 1];
-        for (int k = 0; k < N_KNOTS - 1; k++) {
-            double h = x[k + 1] - x[k], m0 = sl[k] * h, m1 = sl[k + 1] * h;
-            double c2 = 3.0 * (y[k + 1] - y[k]) - 2.0 * m0 - m1, c3 = 2.0 * (y[k] - y[k + 1]) + m0 + m1;
-            double ts[3] = {0.0, 1.0, 0.0};
-            int n = 2;
-            if (c3 > 0.0 && 0.0 < -c2 / (3.0 * c3) && -c2 / (3.0 * c3) < 1.0) ts[n++] = -c2 / (3.0 * c3);
-            for (int j = 0; j < n; j++) {
-                double d = (m0 + ts[j] * (2.0 * c2 + 3.0 * c3 * ts[j])) / h;
-                if (d < low) low = d;
-            }
-        }
-        if (pass == 0) {
-            table_min = low;
-            for (int k = 0; k < N_KNOTS; k++) {
-                m->va_voltage[k] = VA_VOLTAGE[k] + shift * VA_CURRENT[k];
-                m->va_slope[k] += shift;
-            }
-        } else {
-            shifted_min = low;
-        }
-    }
-    if (shifted_min < 0.0) {
-        cfmu_error(c, "[armature_resistance] %g Ohm makes va(x3) decrease (the table's own resistance is %g Ohm, "
-                   "its smallest slope %g V/A)", resistance, VA_RESISTANCE, table_min);
-        return 1;
-    }
-    return 0;
+    double slope[N_KNOTS], table_min = 0.0;
+    pchip_slopes(VA_CURRENT, VA_VOLTAGE, slope);
+    if (va_winding(VA_CURRENT, VA_VOLTAGE, slope, N_KNOTS, VA_RESISTANCE, resistance, m->va_voltage, m->va_slope,
+                   &table_min) == 0)
+        return 0;
+    cfmu_error(c, "[armature_resistance] %g Ohm makes va(x3) decrease (the table's own resistance is %g Ohm, "
+               "its smallest slope %g V/A)", resistance, VA_RESISTANCE, table_min);
+    return 1;
 }
 
 /* -- forces ------------------------------------------------------------------------------------ */

@@ -60,6 +60,7 @@
 #include "cfmu.h"
 #include "numpy_normal.h"
 #include "spring_root.h"
+#include "va_winding.h"
 
 #define N_KNOTS VA_CURRENT_N
 enum { DEFAULT = 0, PAPER = 1, FULL = 2, FILTERED = 3, N_VARIANTS = 4 };
@@ -74,6 +75,7 @@ typedef struct { /* the controller's plant model (model.py), from the model_* pa
     double coulomb;           /* Fc at zero load [N] (36), (6b) */
     double load_slope;        /* [N/m] (37) */
     double viscous;           /* [N s/m] (38) */
+    double va_voltage[N_KNOTS], va_slope[N_KNOTS]; /* va(x3) at model_armature_resistance (va_winding.h) */
 } Model;
 
 typedef struct { double a00, a01, a10, a11, y, v; } Shaping; /* (34): transition, state (y [m], y' [m/s]) */
@@ -141,9 +143,9 @@ static void measure(Controller *c, double position, double current, double z[2])
 
 /* -- the controller's plant model (model.py, eq. 7-10) ---------------------------------------- */
 /* va(i) [V] and dva/di [V/A]: cubic Hermite between the knots, linear outside (voltage_map.py) */
-static double va(double i, double *dva)
+static double va(const Model *m, double i, double *dva)
 {
-    const double *x = VA_CURRENT, *v = VA_VOLTAGE, *s = VA_SLOPE;
+    const double *x = VA_CURRENT, *v = m->va_voltage, *s = m->va_slope;
     int lo = 0, hi = N_KNOTS, k;
     double h, t, m0, m1, c2, c3;
     while (lo < hi) { /* k = bisect_right(x, i) - 1 */
@@ -195,7 +197,7 @@ static double model_steady(const Model *m, double x2, double x3, double vbat) /*
 {
     double dva;
     const double a3 = -m->emf / m->inductance;
-    return (-a3 * x2 * m->inductance + va(x3, &dva)) / vbat;
+    return (-a3 * x2 * m->inductance + va(m, x3, &dva)) / vbat;
 }
 
 static double model_acceleration(const Model *m, double x1, double x2, double x3, double d) /* x2' (5b) */
@@ -281,7 +283,7 @@ static void observer_predict(Controller *c, double duty, double vbat)
     double x1 = c->x[0], x2 = c->x[1], x3 = c->x[2];
     const double d = c->x[3], dt = c->ts / c->substeps, drive = vbat * duty;
     for (int s = 0; s < c->substeps; s++) {
-        double dv, v = va(x3, &dv), x2_next;
+        double dv, v = va(m, x3, &dv), x2_next;
         const double x3_next = x3 + dt * (drive - m->emf * x2 - v) / (m->inductance + dt * dv); /* (5c) */
         const double fs = x1 < m->x0 ? 0.0 : ((m->c3 * x1 + m->c2) * x1 + m->c1) * x1 + m->c0;
         const double force = m->thrust * x3 - fs - d;                    /* (5b) without friction */
@@ -355,7 +357,7 @@ static int observer_gain(CfmuInstance *inst, Controller *c, const double r_diag[
     const double x_lin = v[VR_observer_linearization_position];
     const double current = spring_force(m, x_lin) / m->thrust;
     double dva, a[16] = {0.0}, ad[16], q[16], p[16], force[4], volt[4];
-    va(current, &dva);
+    va(m, current, &dva);
     a[1] = 1.0;
     a[4] = -spring_stiffness(m, x_lin) / m->mass; a[5] = -m->viscous / m->mass;
     a[6] = m->thrust / m->mass; a[7] = -1.0 / m->mass;
@@ -501,7 +503,19 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
     m->inductance = v[VR_model_inductance];
     m->c0 = v[VR_model_spring_c0]; m->c1 = v[VR_model_spring_c1];
     m->c2 = v[VR_model_spring_c2]; m->c3 = v[VR_model_spring_c3];
-    if (contact_point(inst, m)) return 1;
+    if (contact_point(inst, m)) return 1; /* x0 of the unscaled polynomial (spring.SpringLoad.from_parameters) */
+    m->c0 *= v[VR_model_spring_scale]; m->c1 *= v[VR_model_spring_scale];
+    m->c2 *= v[VR_model_spring_scale]; m->c3 *= v[VR_model_spring_scale];
+    {
+        double table_min = 0.0;
+        if (va_winding(VA_CURRENT, VA_VOLTAGE, VA_SLOPE, N_KNOTS, VA_RESISTANCE, v[VR_model_armature_resistance],
+                       m->va_voltage, m->va_slope, &table_min)) {
+            cfmu_error(inst, "%s: [armature_resistance] %g Ohm makes va(x3) decrease (the table's own resistance "
+                       "is %g Ohm, its smallest slope %g V/A)", inst->name, v[VR_model_armature_resistance],
+                       VA_RESISTANCE, table_min);
+            return 1;
+        }
+    }
     m->coulomb = v[VR_model_coulomb_friction] + lead * v[VR_model_motor_friction_torque];
     m->load_slope = v[VR_model_load_friction_slope];
     m->viscous = v[VR_model_viscous_friction];
