@@ -128,7 +128,7 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
                    help="default, paper, full, filtered (triple-step variants) or pid")
     p.add_argument("--mismatch", metavar="SPEC",
                    help="plant perturbation, e.g. mass=+20%%,friction=-50%%,vbat=10,spring=x1.1,"
-                        "inductance=+20%%")
+                        "inductance=+20%%,resistance=+35%%,inertia=+10%%,lead=-5%%,kt=+5%%,kv=+5%%")
     p.add_argument("--battery", choices=("measured", "unknown"), default="measured",
                    help="whether the controller measures the battery voltage (default measured)")
     p.add_argument("--sensor-noise", action="store_true",
