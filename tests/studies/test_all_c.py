@@ -74,11 +74,13 @@ def test_the_all_c_loop_is_the_python_loop_under_jacobi_too(fmu_dir):
     assert np.max(np.abs(c["u"] - python["u"])) <= U_BOUND
 
 
-def test_a_plant_mismatch_reaches_the_c_plant_under_its_own_names(fmu_dir):
-    """The mismatch's parameters (mass, friction: the C plant's names are the Python plant's), and
-    step-11-12's start at 11 mm, held by the current whose thrust balances the spring there
-    (ClutchActuatorC's pos_start_mm and current_start_A)."""
-    mismatch = Mismatch.parse("mass=+20%,friction=-50%")
+@pytest.mark.parametrize("text", ["mass=+20%,friction=-50%",
+                                  "resistance=+35%,inertia=+10%,lead=-5%,spring=x1.1,kt=+5%,kv=-5%"])
+def test_a_plant_mismatch_reaches_the_c_plant_under_its_own_names(fmu_dir, text):
+    """The mismatch's parameters (mass, friction, resistance, ...: the C plant's names are the Python
+    plant's), and step-11-12's start at 11 mm, held by the current whose thrust balances the spring
+    there (ClutchActuatorC's pos_start_mm and current_start_A)."""
+    mismatch = Mismatch.parse(text)
     python = run_scenario("step-11-12", "default", mismatch, fmu_dir=fmu_dir)
     c = run_scenario("step-11-12", "default", mismatch, fmu_dir=fmu_dir, all_c=True)
     nominal = run_scenario("step-11-12", "default", fmu_dir=fmu_dir, all_c=True)
