@@ -13,6 +13,8 @@ import pytest
 from cfmu_build import patched_c_fmu
 from fmu_edit import edited_copy
 
+from clutch_fmu.plant.parameters import load_actuator
+from clutch_fmu.python_fmus.actuator_slave import actuator_variables
 from cosim.conformance.check import (
     JUNIT_NAME,
     add_check_arguments,
@@ -29,6 +31,8 @@ from cosim.fmi import fmilog
 from cosim.junit import junit_xml
 
 OUR_FMUS = ("ClutchActuator", "TripleStepController", "PIDController")
+# ClutchActuator's current_start (1-based index): where it is moves as plant parameters are added
+CURRENT_START = 1 + [v.name for v in actuator_variables(load_actuator())].index("current_start")
 PYTHONFMU_LEAK = "no-leak"  # the known finding on our FMUs (see test_our_fmus_do_not_leak)
 OUR_WAIVERS = Path(__file__).resolve().parents[2] / "models" / "conformance-waivers.toml"
 # what our FMUs fail without an error (info): step-sizes, the controllers refuse (fmi2Error, as FMI 2.0
@@ -212,7 +216,7 @@ BROKEN = {  # case: (old, new, {failing rule: [elements]})
         {"real-unit-declared": ['ScalarVariable "load_force"']},
     ),
     "output missing from InitialUnknowns": (
-        '<Unknown index="5" dependencies="26" dependenciesKind="dependent"/>',
+        f'<Unknown index="5" dependencies="{CURRENT_START}" dependenciesKind="dependent"/>',
         "",
         {
             "initial-unknowns-complete": ['ScalarVariable "current"'],

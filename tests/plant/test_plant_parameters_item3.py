@@ -41,6 +41,13 @@ def test_the_winding_map_is_the_table_plus_the_ohmic_difference(resistance):
         assert v == pytest.approx(resistance * i + BRUSH_DROP * math.tanh(i / BRUSH_CURRENT), abs=2e-3)
 
 
+def test_every_path_to_a_resistance_gives_the_same_map():
+    direct = NOMINAL.replace(armature_resistance=0.2).voltage_map
+    via = NOMINAL.replace(armature_resistance=0.31).replace(armature_resistance=0.2).voltage_map
+    assert via == direct and via.table is TABLE  # bit for bit: shifted from the table each time
+    assert NOMINAL.replace(armature_resistance=0.2).replace(armature_resistance=0.15).voltage_map is TABLE
+
+
 def test_a_resistance_that_makes_va_decrease_is_refused():
     # the table's smallest slope (0.2 V/A between -5 and 5 A) is below its end slopes' mean
     table = VoltageMap.from_points([-10.0, -5.0, 5.0, 10.0], [-3.0, -1.0, 1.0, 3.0])

@@ -25,7 +25,7 @@ from __future__ import annotations
 import csv
 import math
 from bisect import bisect_right
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +46,7 @@ class VoltageMap:
     voltage: tuple[float, ...]
     slope: tuple[float, ...]
     resistance: float
+    table: VoltageMap | None = field(default=None, compare=False, repr=False)  # shifted from: that table
 
     @classmethod
     def from_points(cls, current, voltage, origin: str = "voltage map") -> VoltageMap:
@@ -68,19 +69,21 @@ class VoltageMap:
         return cls(tuple(i.tolist()), tuple(v.tolist()), tuple(float(s) for s in slope), resistance)
 
     def with_resistance(self, resistance: float, origin: str = "voltage map") -> VoltageMap:
-        """The map of a winding with resistance R [Ohm]: va(i) + (R - self.resistance) i (module text);
-        this map itself if R is its own. ParameterError if the shifted map would decrease somewhere
-        between or at the knots (R far below the table's)."""
-        shift = resistance - self.resistance
+        """The map of a winding with resistance R [Ohm]: the table's va(i) + (R - R_table) i (module
+        text), always shifted from the table itself (a shifted map's `table`), so every path to R gives
+        the same bits; the table if R is its own. ParameterError if the shifted map would decrease
+        somewhere (R far below the table's)."""
+        table = self.table or self
+        shift = resistance - table.resistance
         if shift == 0.0:
-            return self
-        x = self.current
-        shifted = VoltageMap(x, tuple(v + shift * i for v, i in zip(self.voltage, x, strict=True)),
-                             tuple(s + shift for s in self.slope), resistance)
+            return table
+        x = table.current
+        shifted = VoltageMap(x, tuple(v + shift * i for v, i in zip(table.voltage, x, strict=True)),
+                             tuple(s + shift for s in table.slope), resistance, table)
         if shifted.min_slope() < 0.0:
             raise ParameterError(f"{origin}: [armature_resistance] {resistance:g} Ohm makes va(x3) decrease "
-                                 f"(the table's own resistance is {self.resistance:g} Ohm, its smallest "
-                                 f"slope {self.min_slope():g} V/A)")
+                                 f"(the table's own resistance is {table.resistance:g} Ohm, its smallest "
+                                 f"slope {table.min_slope():g} V/A)")
         return shifted
 
     def min_slope(self) -> float:

@@ -112,30 +112,26 @@ class Mismatch:
 
     def label(self) -> str:
         """For people: "mass +20%, resistance +35%, vbat 10 V (unknown)", or "nominal"."""
-        parts = []
-        for knob in self.changed():
-            value = getattr(self, knob.field)
-            if knob.kind == "absolute":
-                known = "measured" if self.battery_measured else "unknown"
-                parts.append(f"{knob.key} {value:g} V ({known})")
-            elif knob.kind == "factor":
-                parts.append(f"{knob.key} x{value:g}")
-            else:
-                parts.append(f"{knob.key} {_percent(value)}")
-        return ", ".join(parts) or "nominal"
+        return ", ".join(self._parts(folder=False)) or "nominal"
 
     def slug(self) -> str:
         """A folder name: mass+20-friction-50, resistance+35, springx1.1, vbat10-unknown, or nominal."""
+        return "-".join(self._parts(folder=True)) or "nominal"
+
+    def _parts(self, folder: bool) -> list[str]:
+        """Each changed knob as "resistance +35%" (folder: "resistance+35")."""
         parts = []
         for knob in self.changed():
             value = getattr(self, knob.field)
+            known = "measured" if self.battery_measured else "unknown"
             if knob.kind == "absolute":
-                parts.append(f"{knob.key}{value:g}-{'measured' if self.battery_measured else 'unknown'}")
+                text = f"{value:g}-{known}" if folder else f"{value:g} V ({known})"
             elif knob.kind == "factor":
-                parts.append(f"{knob.key}x{value:g}")
+                text = f"x{value:g}"
             else:
-                parts.append(f"{knob.key}{_percent(value)[:-1]}")
-        return "-".join(parts) or "nominal"
+                text = _percent(value)[:-1] if folder else _percent(value)
+            parts.append(knob.key + ("" if folder else " ") + text)
+        return parts
 
 
 def mismatch_fields() -> tuple[str, ...]:
