@@ -10,6 +10,7 @@ tests/c_fmus/test_wine_unavailable.py, a wine that is not there.
 
 from __future__ import annotations
 
+import fcntl
 import functools
 import os
 import shutil
@@ -63,11 +64,15 @@ def wine_problem() -> str | None:
         if os.environ.get(WINE_VARIABLE):
             return f"{WINE_VARIABLE}={os.environ[WINE_VARIABLE]} is not an executable wine64: {WINE_INSTALL}"
         return f"wine64 not found (on PATH or at {WINE64_DEBIAN}): {WINE_INSTALL}"
-    try:
-        done = subprocess.run([wine, "cmd", "/c", "echo", "wine-ok"], capture_output=True, text=True,
-                              env=wine_environment(), timeout=300, check=False)
-    except subprocess.TimeoutExpired:
-        return f"{wine} cmd /c echo did not end within 300 s: wine cannot start on this machine"
+    env = wine_environment()
+    # the first start creates the prefix: test workers (pytest -n) take turns at it, under a lock
+    with open(Path(env["WINEPREFIX"]).with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            done = subprocess.run([wine, "cmd", "/c", "echo", "wine-ok"], capture_output=True, text=True,
+                                  env=env, timeout=300, check=False)
+        except subprocess.TimeoutExpired:
+            return f"{wine} cmd /c echo did not end within 300 s: wine cannot start on this machine"
     if done.returncode != 0 or "wine-ok" not in done.stdout:
         last = (done.stderr.strip().splitlines() or ["no message"])[-1]
         return f"{wine} cannot start on this machine (exit {done.returncode}: {last})"

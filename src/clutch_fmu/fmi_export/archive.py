@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import hashlib
+import os
+import threading
 import zipfile
 from pathlib import Path
 
@@ -18,8 +20,12 @@ def content_digest(files: dict[str, bytes]) -> str:
 
 
 def write_archive(target: Path, files: dict[str, bytes]) -> Path:
-    """A reproducible FMU archive: sorted entries, fixed timestamps; written aside, then moved in."""
-    partial = target.with_suffix(".fmu.part")
+    """A reproducible FMU archive: sorted entries, fixed timestamps; written aside, then moved in.
+
+    The aside file is this process's own (`<name>.fmu.<pid>-<thread>.part`), so builders running at once (two
+    sweep workers, two test workers finding the same FMU stale) never write into one file: each move
+    is atomic and they write the same bytes."""
+    partial = target.with_name(f"{target.name}.{os.getpid()}-{threading.get_ident()}.part")
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
         for name in sorted(files):
             entry = zipfile.ZipInfo(name, FIXED_TIME)
