@@ -242,6 +242,12 @@ def test_verify_prints_the_fractions_and_writes_them_to_junit(small, fmu_dir, tm
     for r in result.requirements:
         line = next(row for row in out.splitlines() if row.strip().startswith(r.requirement.name + " "))
         assert f"{r.met['corners']}/4 (" in line and f"{r.met['samples']}/2 (" in line, line
+    steps = [row.split() for row in out.split("per step, over the cases:")[1].splitlines()[2:5]]
+    for step, row in enumerate(steps, start=1):
+        settled = sum(c.metrics["step-11-12"][step - 1].settling_time is not None for c in result.cases)
+        within = sum(c.values(result.requirements[0].requirement)[step - 1][2] < 1.2 for c in result.cases)
+        # the columns: ..., settles, < 1.20 T_min (settling), < 6.00 T_min (loose)
+        assert row[:2] == ["step-11-12", str(step)] and row[-3:-1] == [f"{settled}/6", f"{within}/6"], row
     failed = {r.requirement.name for r in result.requirements if not r.passed and not r.requirement.aim}
     assert (f"FAILED ({', '.join(sorted(failed, key=list(SMALL_NAMES).index))})" in out) == bool(failed)
     cases = ET.parse(report).getroot().iter("testcase")

@@ -248,6 +248,40 @@ def _verdict(r: RequirementResult) -> str:
     return "PASS" if r.passed else "FAIL"
 
 
+def step_table(result: EnvelopeResult) -> str:
+    """Per step of the scenarios, over the cases: T_min (nominal, largest), the median settling time
+    and settling / T_min, the share of the cases that settle at all and within the file's relative
+    settling bounds: where the controller falls short."""
+    relative = [r for r in result.spec.requirements if r.relative and r.metric == "settling_time"]
+    header = ("scenario", "step", "to [mm]", "T_min nom [s]", "T_min max [s]", "settling med [s]",
+              "/T_min med", "settles", *(f"< {r.shown(r.bound)}" for r in relative))
+    rows = [header]
+    for name, nominal in result.nominal_t_min.items():
+        segments = load_scenario(name).segments()
+        for step, (seg, t_nom) in enumerate(zip(segments, nominal, strict=True), start=1):
+            settling, ratios = [], []
+            for c in result.cases:
+                metrics = c.metrics[name]
+                value = None if isinstance(metrics, str) else metrics[step - 1].settling_time
+                settling.append(math.inf if value is None else value)
+                ratios.append(math.inf if value is None else value / c.t_min[name][step - 1])
+            n = len(result.cases)
+            shares = [f"{sum(x < r.bound for x in ratios)}/{n}" for r in relative]
+            rows.append((name, str(step), f"{seg.target * 1e3:g}", f"{t_nom:.4f}",
+                         f"{max(c.t_min[name][step - 1] for c in result.cases):.4f}",
+                         _median_text(settling, "{:.3f}"), _median_text(ratios, "{:.2f}"),
+                         f"{sum(math.isfinite(x) for x in settling)}/{n}", *shares))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
+    return "\n".join("  " + "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
+                                      for i, (c, w) in enumerate(zip(row, widths, strict=True))).rstrip()
+                     for row in rows)
+
+
+def _median_text(values: list[float], form: str) -> str:
+    median = statistics.median(values)
+    return "never" if math.isinf(median) else form.format(median)
+
+
 def envelope_table(result: EnvelopeResult, title: str = "") -> str:
     """The pass fractions per requirement (corners, samples, all), the worst case of each, the
     fraction of cases meeting every required one, and T_min of the nominal plant."""
@@ -283,6 +317,9 @@ def envelope_table(result: EnvelopeResult, title: str = "") -> str:
         if r.total["all"] and r.met["all"] < r.total["all"]:
             lines.append(f"  worst {r.requirement.name}: {_shown(r.requirement, r.worst[0])} at {r.worst[1]}")
     lines.append("  median, worst: of each case's worst step")
+    if result.cases:
+        lines.append("  per step, over the cases:")
+        lines.append(step_table(result))
     lines.append(unit_note())
     lines.append(summary(result))
     return "\n".join(lines)
