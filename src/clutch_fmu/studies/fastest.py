@@ -22,9 +22,9 @@ interval by cubic Hermite interpolation of x1 (from x1, x2) and x2 (from x2, x2'
 What it bounds: a controller with |u| <= 1 does not settle faster than this in practice (checked
 against the default controller on the nominal steps), but T_min is not a proven minimum of the
 third-order plant: a trajectory resting on the band's far edge instead of on r1 enters the band
-about 2 delta / v_max earlier (under 2 ms on the shipped steps). `tests/studies/test_fastest.py`
-checks it against the closed forms of a double integrator (T = 2 sqrt(d/a), band entry
-T - sqrt(2 delta/a)) and of a linear DC motor (matrix exponential).
+about 2 delta / v_max earlier (0.09 to 0.21 ms on the shipped steps, measured).
+`tests/studies/test_fastest.py` checks it against the closed forms of a double integrator
+(T = 2 sqrt(d/a), band entry T - sqrt(2 delta/a)) and of a linear DC motor (matrix exponential).
 """
 
 from __future__ import annotations

@@ -10,6 +10,9 @@ the bound (a step that never settles fails a settling bound). `run_verify` print
 table and exits 0 if all pass, 1 if any is missed, 2 if it cannot verify (bad file, failed run);
 `--junit FILE` writes a test case per check (`cosim/junit.py`).
 
+A file with an `[envelope]` (models/requirements/robustness.toml) is checked over the envelope's
+corners and Monte Carlo samples instead, as pass fractions (`envelope.py`, `_run_envelope`).
+
 `--replace NAME=FMU [--map INNER=OUTER ...]` swaps a unit of `models/systems/clutch_loop.ssd`
 (Plant or Controller) for someone's FMU, as `python -m cosim run` does, through `run_scenario`'s
 `replace` (nominal plant, battery voltage measured): the start values `run_scenario` gives the
@@ -224,7 +227,7 @@ def add_verify_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
     """The arguments of `clutch-fmu verify` on `parser` (a subparser); `run_verify` reads them."""
     parser.add_argument("requirements", nargs="?", default=None, metavar="REQUIREMENTS.toml",
                         help="requirements file, or a name in models/requirements/ "
-                             f"(default {DEFAULT_REQUIREMENTS})")
+                             f"(default {DEFAULT_REQUIREMENTS}; robustness: the robustness envelope)")
     parser.add_argument("--controller", default=None,
                         help="default, paper, full, filtered (triple-step variants) or pid "
                              "(default: the file's controller)")
