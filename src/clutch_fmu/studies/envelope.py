@@ -25,9 +25,9 @@ from typing import TYPE_CHECKING
 from ..errors import ClutchFmuError
 from ..plant.parameters import load_actuator
 from .envelope_spec import CORNER, SAMPLE, Case
-from .experiment import Mismatch
 from .fastest import fastest_steps
 from .metrics import SegmentMetrics
+from .mismatch import Mismatch
 from .requirements import RELATIVE_UNIT, Requirement, Requirements
 from .scenarios import load_scenario
 

@@ -28,7 +28,7 @@ from typing import Any
 
 from ..datafile import check_number
 from ..errors import ParameterError
-from .experiment import Mismatch
+from .mismatch import Mismatch
 from .sweep_spec import PARAMETERS, Distribution, SweepSpec, mismatch_of
 
 _KEYS = {"battery", "corners", "samples", "seed", "loop", "parameters"}
