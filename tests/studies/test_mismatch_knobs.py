@@ -114,3 +114,19 @@ def test_a_sweep_over_the_new_knobs_plans_their_mismatches(tmp_path):
 def test_a_sweep_key_in_the_wrong_unit_is_refused(tmp_path):
     with pytest.raises(ParameterError, match=r"key 'parameters.resistance.unit' must be '%', got 'Ohm'"):
         _spec(tmp_path, "bad", RESISTANCE.replace('unit = "%"', 'unit = "Ohm"'))
+
+
+def test_the_cli_refuses_a_bad_knob_in_one_line_and_names_the_good_ones(tmp_path, fmu_dir, capsys,
+                                                                         monkeypatch):
+    from clutch_fmu import cli
+
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", "step-11-12", "--mismatch", "resistance=35", "--fmus", str(fmu_dir)]) == 2
+    err = capsys.readouterr().err
+    assert err == ("clutch-fmu: error: --mismatch: 'resistance=35': write resistance=..% "
+                   "(e.g. resistance=+20%)\n")
+    assert cli.main(["run", "step-11-12", "--mismatch", "resistance=+35%,inertia=+10%",
+                     "--fmus", str(fmu_dir), "--out", "r"]) == 0
+    assert capsys.readouterr().out.startswith("step-11-12, controller default, plant resistance +35%, "
+                                              "inertia +10%\n")
+    assert '"mismatch": "resistance +35%, inertia +10%"' in (tmp_path / "r" / "metrics.json").read_text()
