@@ -195,6 +195,13 @@ def test_a_case_meets_a_requirement_when_every_step_does(tmp_path):
     assert aim.fraction("samples") == 0.5 and not aim.passed
     missed = slow.missed(spec.requirements)
     assert missed == ["settling: step-11-12 step 2: 1.30 T_min, required < 1.20 T_min"]
+    # a run that failed misses every requirement of its scenario, with its error
+    failed = CaseResult(Case(SAMPLE, 3, {}, Mismatch()), {"step-11-12": "ChildFailed: the process crashed"},
+                        {"step-11-12": [0.010, 0.010, 0.010]})
+    assert not any(failed.meets(r) for r in spec.requirements)
+    assert "settling: step-11-12 (run failed: ChildFailed: the process crashed): never" in \
+        failed.missed(spec.requirements)[0]
+    assert requirement_result(by_name["overshoot"], [good, failed]).worst[1].endswith("(run failed)")
 
 
 @pytest.fixture(scope="module")
