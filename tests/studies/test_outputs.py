@@ -87,8 +87,8 @@ SERIES = {  # writer -> (its columns, some of their SI units)
             {"time": "s", "position": "m", "velocity": "m/s", "current": "A", "u": "1"}),
     "launch": (["time", *RECORD], {"engine_speed": "rad/s", "vehicle_speed": "m/s", "clutch_torque": "N.m",
                                    "clutch_heat": "J", "release_force": "N"}),
-    "demo": (["time", "position", "velocity", "current", "spring_force", "friction_force"],
-             {"position": "m", "velocity": "m/s", "spring_force": "N"}),
+    "demo": (["time", "position", "velocity", "current", "spring_force", "friction_force", "stop_force"],
+             {"position": "m", "velocity": "m/s", "spring_force": "N", "stop_force": "N"}),
     "master": (["time", *MASTER_RECORD], {"position": "m", "Plant.position": "m", "Plant.velocity": "m/s",
                                           "Controller.u": "1"}),
 }
