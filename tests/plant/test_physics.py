@@ -51,29 +51,39 @@ def test_friction_sign_and_level(params):
             expected = fr.level(x1) + 190.0 * v
             assert fr.exact(x1, v) == pytest.approx(expected, rel=1e-12)
             assert fr.exact(x1, -v) == pytest.approx(-expected, rel=1e-12)
-            assert fr.regularized(x1, v) == pytest.approx(expected, rel=1e-9)   # tanh(100) = 1
-            assert fr.regularized(x1, -v) == pytest.approx(-expected, rel=1e-9)
-    assert fr.regularized(5e-3, 0.0) == 0.0
+            for net in (-300.0, 0.0, 300.0):  # slipping (|x2| >= 100 v_eps): the Coulomb law exactly
+                assert fr.regularized(x1, v, net) == pytest.approx(expected, rel=1e-12)
+                assert fr.regularized(x1, -v, net) == pytest.approx(-expected, rel=1e-12)
+    level = fr.level(5e-3)
+    for net in (-0.99 * level, 0.0, 0.5 * level):  # at rest within break-away: it holds F_net
+        assert fr.regularized(5e-3, 0.0, net) == net
+    assert fr.regularized(5e-3, 0.0, 1.01 * level) == level  # beyond: Fc
+    assert fr.regularized(5e-3, 0.0, -1.01 * level) == -level
 
 
-def test_jacobian_matches_finite_differences(params):
+@pytest.mark.parametrize("y,load", [
+    ((8e-3, 2e-4, 6.0), 0.0),        # slipping forward
+    ((8e-3, -3e-3, 6.0), 0.0),       # slipping backward
+    ((8e-3, 1e-6, 6.5), 0.0),        # sticking: |F_net + (Fc/v_eps) x2| < Fc
+    ((8e-3, 0.0, 2.0), -300.0),      # at rest, sticking with an external load
+])
+def test_jacobian_matches_finite_differences(params, y, load):
     model = ActuatorDynamics(params)
-    y = (8e-3, 2e-4, 6.0)
-    j21, j22, j23, j32, j33 = model.jacobian(y)
-    eps = (1e-8, 1e-8, 1e-6)
+    j21, j22, j23, j32, j33 = model.jacobian(y, load)
+    eps = (1e-9, 1e-9, 1e-7)
 
     def column(k):
         lo, hi = list(y), list(y)
         lo[k] -= eps[k]
         hi[k] += eps[k]
-        f_lo, f_hi = model.derivatives(tuple(lo), 0.2, 0.0), model.derivatives(tuple(hi), 0.2, 0.0)
+        f_lo, f_hi = model.derivatives(tuple(lo), 0.2, load), model.derivatives(tuple(hi), 0.2, load)
         return [(a - b) / (2 * eps[k]) for a, b in zip(f_hi, f_lo, strict=True)]
 
     c1, c2, c3 = column(0), column(1), column(2)
     assert (c1[0], c2[0], c3[0], c1[2]) == pytest.approx((0.0, 1.0, 0.0, 0.0), abs=1e-6)  # tridiagonal
-    assert c1[1] == pytest.approx(j21, rel=1e-5)
+    assert c1[1] == pytest.approx(j21, rel=1e-5, abs=1e-6)
     assert c2[1] == pytest.approx(j22, rel=1e-5)
-    assert c3[1] == pytest.approx(j23, rel=1e-6)
+    assert c3[1] == pytest.approx(j23, rel=1e-6, abs=1e-9)
     assert c2[2] == pytest.approx(j32, rel=1e-6)
     assert c3[2] == pytest.approx(j33, rel=1e-5)
 

@@ -84,7 +84,7 @@ class ActuatorPlant:
         model = self.model
         if self.friction_model == REGULARIZED:
             self.y = self.solver.integrate(
-                model.rhs(duty, load), model.rosenbrock_solver, self.y, span,
+                model.rhs(duty, load), model.linear_solver(load), self.y, span,
                 self.solver_state)
         else:
             tol = self.tolerances
@@ -106,7 +106,7 @@ class ActuatorPlant:
     def friction_force(self) -> float:
         """Ff [N], positive opposing positive speed; while sticking, the force that holds."""
         if self.friction_model == REGULARIZED:
-            return self.model.friction_force(self.y)
+            return self.model.friction_force(self.y, self.load)
         if self.mode == STICK:
             return holding_force(self.model, self.y, self.load)
         return self.model.friction.exact(self.y[0], self.y[1]) if self.y[1] != 0.0 else (

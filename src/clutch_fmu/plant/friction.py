@@ -1,14 +1,27 @@
-"""Friction force Ff(x1, x2) [N] on the translating parts, paper eq. (36)-(38) with (6b).
+"""Friction force Ff [N] on the translating parts, paper eq. (36)-(38) with (6b).
 
-    Ff = Fc(x1) * sign(x2) + b * x2
+    Ff = Fc(x1) * sign(x2) + b * x2   while slipping
     Fc(x1) = F_coulomb + (2 pi / h) * Tmf + k_load * max(x1 - x0, 0)
 
 Fc is the Coulomb level: the nut's friction, the motor friction torque seen at the nut (6b), and a
-part that grows with the spring load (37). b is the viscous coefficient (38). Positive Ff opposes
-positive speed. Two treatments of sign(x2):
-- exact stick/slip (Karnopp): at x2 = 0 the mechanism sticks while the driving force stays within
-  +-Fc(x1); `clutch_fmu.plant.stickslip` switches modes with solver events. The accuracy reference.
-- regularized: sign(x2) ~ tanh(x2 / v_eps), smooth, for speed (`clutch_fmu.plant.dynamics`).
+part that grows with the spring load (37); it is also the break-away force. b is the viscous
+coefficient (38). Positive Ff opposes positive speed. F_net = motor - spring - load [N] is the
+driving force without friction. Two treatments of sign(x2):
+
+- exact stick/slip (Karnopp): at x2 = 0 the mechanism sticks while |F_net| <= Fc(x1);
+  `clutch_fmu.plant.stickslip` switches modes with solver events. The accuracy reference.
+- regularized, the default (`clutch_fmu.plant.dynamics`, `stick`): a stick damper saturated at the
+  break-away level,
+
+      Ff = sat(F_net + (Fc(x1) / v_eps) * x2, Fc(x1)) + b * x2,   sat(s, L) = max(-L, min(L, s)).
+
+  Inside the saturation (stick) Ff cancels F_net and x2' = -(Fc/v_eps + b) x2 / m_bar: the speed
+  decays to exactly 0 (time constant m_bar v_eps / Fc, 0.15 ms at 8 mm) and the actuator holds under
+  any |F_net| < Fc; at rest it breaks away exactly at |F_net| = Fc. Outside it is the Coulomb law,
+  except over speeds below (|F_net| + Fc) v_eps / Fc, crossed in m_bar v_eps / Fc seconds. Three
+  states, no events: Rodas3 integrates it with the branch's exact Jacobian (docs/paper-findings.md
+  #regularized-friction has the numbers against tanh(x2/v_eps), the default until issue 19,
+  which cannot stick: it crept at F_net v_eps / Fc).
 """
 
 from __future__ import annotations
@@ -20,7 +33,7 @@ from dataclasses import dataclass
 @dataclass(frozen=True)
 class Friction:
     """Friction data: Coulomb level at zero load `coulomb` [N], `load_slope` [N/m] beyond `x0` [m],
-    `viscous` [N.s/m] and the regularization speed `v_eps` [m/s]."""
+    `viscous` [N.s/m] and the stick speed scale `v_eps` [m/s] of the regularized law."""
 
     coulomb: float
     load_slope: float
@@ -40,7 +53,7 @@ class Friction:
         )
 
     def level(self, x1: float) -> float:
-        """Coulomb level Fc(x1) [N] (36)-(37): also the break-away force of the exact model."""
+        """Coulomb level Fc(x1) [N] (36)-(37): also the break-away force of both models."""
         if x1 > self.x0:
             return self.coulomb + self.load_slope * (x1 - self.x0)
         return self.coulomb
@@ -53,6 +66,8 @@ class Friction:
             return -self.level(x1) + self.viscous * x2
         return 0.0
 
-    def regularized(self, x1: float, x2: float) -> float:
-        """Ff [N] with sign(x2) replaced by tanh(x2 / v_eps)."""
-        return self.level(x1) * math.tanh(x2 / self.v_eps) + self.viscous * x2
+    def regularized(self, x1: float, x2: float, net: float) -> float:
+        """Ff [N] of the saturated stick damper, with the driving force `net` = F_net [N]."""
+        level = self.level(x1)
+        s = net + level / self.v_eps * x2
+        return (level if s > level else -level if s < -level else s) + self.viscous * x2
