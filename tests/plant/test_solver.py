@@ -71,8 +71,9 @@ def _scipy_reference(params):
 @pytest.mark.parametrize("tolerances,bound", [
     # default tolerances: global error bound (m, m/s, A), far below the 0.1 mm the spec resolves
     (DEFAULT_TOLERANCES, (1e-6, 1e-4, 0.05)),
-    # 100 x tighter: the differences shrink by about 100^(3/3), as a converging method must
-    (SolverTolerances(1e-7, 1e-10, 1e-7, 1e-5), (2e-9, 2e-7, 1e-4)),
+    # 100 x tighter: the differences shrink by about 100^(3/3), as a converging method must (position:
+    # measured 2.1e-9 m, 1.0e-9 until the friction's stick/slip kink of issue 19; 3.8e-7 at the default)
+    (SolverTolerances(1e-7, 1e-10, 1e-7, 1e-5), (3e-9, 2e-7, 1e-4)),
 ])
 @pytest.mark.slow
 def test_step_size_independence(params, tolerances, bound):
@@ -85,8 +86,8 @@ def test_step_size_independence(params, tolerances, bound):
 
 def test_regularized_friction_agrees_with_exact_stick_slip(params):
     """A duty profile that creeps, sticks, breaks away backwards and forwards. Positions agree to
-    8 um (measured 5.1 um; docs/paper-findings.md#regularized-friction): the
-    regularized model cannot stick, it creeps at about F/(Fc/v_eps) while the exact one holds."""
+    1.5 um (measured 0.70 um; docs/paper-findings.md#regularized-friction): the regularized model
+    sticks as the exact one does (the tanh law before issue 19 crept at F/(Fc/v_eps): 5.1 um)."""
     duty = lambda t: 0.15 if t < 1.5 else 0.13 if t < 1.8 else 0.02 if t < 2.1 else 0.3  # noqa: E731
     regularized = run_open_loop(ActuatorPlant(params, tolerances=DEFAULT_TOLERANCES), duty, 2.4, 1e-3)
     exact_plant = ActuatorPlant(params, EXACT)
@@ -98,5 +99,6 @@ def test_regularized_friction_agrees_with_exact_stick_slip(params):
         rows.append(exact_plant.y[0])
     stuck = np.array(modes) == STICK
     assert stuck[1550:1800].all() and not stuck[1850:].any()  # sticks at 0.13, then slips
+    assert np.abs(regularized["velocity"][1551:1801]).max() < 1e-12  # and so does the default
     difference = np.abs(regularized["position"][1:] - np.array(rows))
-    assert difference.max() < 8e-6
+    assert difference.max() < 1.5e-6
