@@ -211,11 +211,34 @@ def test_initial_outputs_follow_the_start_position(c_plant):
     c_plant.slave.enterInitializationMode()
     c_plant.set(pos_start_mm=12.5)
     pos, speed, current, fs, ff = c_plant.get(*OUTPUTS)  # in initialization mode
-    spring = python_plant().model.spring
-    assert (pos, speed, current, ff) == (12.5, 0.0, 0.0, 0.0)
-    assert fs == pytest.approx(spring.force(12.5e-3), rel=1e-14)
+    model = python_plant().model
+    assert (pos, speed, current) == (12.5, 0.0, 0.0)
+    assert fs == pytest.approx(model.spring.force(12.5e-3), rel=1e-14)
+    # at rest the spring (719 N) beats the break-away level: Ff = -Fc(12.5 mm) (issue 19 friction)
+    assert ff == pytest.approx(-model.friction.level(12.5e-3), rel=1e-14)
     c_plant.slave.exitInitializationMode()
     assert c_plant.get("pos_mm") == [12.5]
+
+
+def test_the_friction_holds_the_load_set_between_steps(c_plant):
+    """At rest at 8 mm on the holding current, friction_force_N follows a load set in step mode before
+    the next step (direct feedthrough), as the Python plant's does: it balances the load while the
+    load is within the break-away level, and is the level beyond it."""
+    plant = python_plant()
+    m = plant.model
+    hold = m.spring.force(8e-3) / m.thrust_per_ampere
+    c_plant.initialize(pos_start_mm=8.0, current_start_A=hold,
+                       duty_percent=100.0 * m.va(hold)[0] / m.battery_voltage)
+    plant.reset(8e-3, 0.0, hold)
+    c_plant.slave.doStep(0.0, 1e-3)
+    plant.advance(m.va(hold)[0] / m.battery_voltage, 0.0, 1e-3)
+    level = m.friction.level(8e-3)
+    for load_force in (30.0, -60.0, 2.0 * level):
+        c_plant.set(load_force_N=load_force)
+        plant.load = load_force
+        (ff,) = c_plant.get("friction_force_N")
+        assert ff == pytest.approx(plant.friction_force, rel=1e-12, abs=1e-9)
+        assert ff == pytest.approx(max(-load_force, -level), rel=1e-6)
 
 
 @pytest.mark.parametrize("c0", [-20.0, 10.0])
@@ -316,7 +339,9 @@ def test_interface_names_units_and_start_values_from_the_data(fmu):
              "current_A": "A", "spring_force_N": "N", "friction_force_N": "N", "pos_start_mm": "mm"}
     assert {n: by_name[n].unit for n in units} == units
     assert [o.variable.name for o in md.outputs] == list(OUTPUTS)
-    assert all(o.dependencies == [] for o in md.outputs)  # no direct feedthrough
+    depends = {o.variable.name: [d.name for d in o.dependencies] for o in md.outputs}
+    # direct feedthrough only of the load into the friction that holds it while sticking (issue 19)
+    assert depends == {**{n: [] for n in OUTPUTS}, "friction_force_N": ["load_force_N"]}
     assert (float(by_name["duty_percent"].min), float(by_name["duty_percent"].max)) == (-100.0, 100.0)
     params = load_actuator()
     for key in PLANT_KEYS:
@@ -324,7 +349,9 @@ def test_interface_names_units_and_start_values_from_the_data(fmu):
         assert float(by_name[key].start) == getattr(params, key), key
     for key in TOLERANCE_KEYS:
         assert float(by_name[key].start) == getattr(DEFAULT_TOLERANCES, key)
-    initial = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.initialUnknowns}
+    initial = {u.variable.name: None if u.dependencies is None else sorted(d.name for d in u.dependencies)
+               for u in md.initialUnknowns}
+    assert initial["friction_force_N"] is None  # at rest Ff balances the start state's net force: all
     assert initial["pos_mm"] == ["pos_start_mm"]
     assert initial["spring_force_N"] == sorted(["pos_start_mm", "spring_c0", "spring_c1", "spring_c2",
                                                 "spring_c3", "external_spring"])

@@ -35,10 +35,11 @@ def actuator_c_variables() -> list[Variable]:
         Variable("current_A", "output", text.CURRENT, "A", depends=(), initial_depends=("current_start_A",)),
         Variable("spring_force_N", "output", text.SPRING_FORCE + " (0 with external_spring)", "N", depends=(),
                  initial_depends=("pos_start_mm", *SPRING_KEYS, "external_spring")),
-        # regularized friction only: a function of the state, not of the load (no direct feedthrough);
-        # at initialization the speed is 0, so Ff = 0 whatever the parameters
+        # regularized friction only; while sticking it holds the net force, load_force_N included
+        # (direct feedthrough), and at initialization it depends on the start state and the parameters
         Variable("friction_force_N", "output", "regularized friction force Ff, positive opposing "
-                 "positive speed", "N", depends=(), initial_depends=()),
+                 "positive speed; while sticking the force that holds", "N", depends=("load_force_N",),
+                 initial_depends=None),
     ]
     out += plant_parameter_variables(values)
     out += [

@@ -46,7 +46,7 @@ PLANT_SCHEMA: tuple[ParameterSpec, ...] = (
     ParameterSpec("spring_c2", "N/m2", "Fs c2", "any", "spring load polynomial, quadratic coefficient"),
     ParameterSpec("spring_c3", "N/m3", "Fs c3", "any", "spring load polynomial, cubic coefficient"),
     ParameterSpec("friction_velocity_scale", "m/s", "v_eps", "positive",
-                  "speed scale of the regularized friction tanh(x2/v_eps)"),
+                  "stick speed scale of the regularized friction: stick damping Fc/v_eps"),
 )
 PLANT_KEYS = tuple(spec.key for spec in PLANT_SCHEMA)
 

@@ -38,7 +38,7 @@ def actuator_variables(params: ActuatorParameters) -> list[Variable]:
         Variable("spring_force", "output", text.SPRING_FORCE + " (0 with external_spring)",
                  "N", depends=(), initial_depends=("position_start", *spring_keys)),
         Variable("friction_force", "output", "friction force Ff, positive opposing positive speed; while "
-                 "sticking (exact model) the force that holds", "N", depends=("load_force",),
+                 "sticking the force that holds", "N", depends=("load_force",),
                  initial_depends=None),
     ]
     out += plant_parameter_variables(values)
@@ -46,8 +46,9 @@ def actuator_variables(params: ActuatorParameters) -> list[Variable]:
         Variable("position_start", "parameter", "initial position x1(0)", "m", start=0.0, display_unit="mm"),
         Variable("velocity_start", "parameter", "initial speed x2(0)", "m/s", start=0.0, display_unit="mm/s"),
         Variable("current_start", "parameter", "initial current x3(0)", "A", start=0.0),
-        Variable("friction_model", "parameter", "0 = regularized tanh friction (default, fast), "
-                 "1 = exact stick/slip with events (reference)", None, type="Integer", start=0, min=0, max=1),
+        Variable("friction_model", "parameter", "0 = regularized friction, a saturated stick damper "
+                 "(default, fast), 1 = exact stick/slip with events (reference)", None, type="Integer",
+                 start=0, min=0, max=1),
         Variable("external_spring", "parameter", "true: the diaphragm spring load Fs(x1) is left out of the "
                  "plant and arrives through load_force (a clutch or driveline model's release force)",
                  None, type="Boolean", start=False),

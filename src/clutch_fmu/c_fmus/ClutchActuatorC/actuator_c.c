@@ -2,7 +2,7 @@
  * ClutchActuatorC: the electric clutch actuator plant of Gao et al. 2014 in C, on the cfmu layer.
  *
  * The same equations, solver and step control as the Python ClutchActuator (clutch_fmu/plant/dynamics.py,
- * spring.py, friction.py with the tanh-regularized friction, voltage_map.py, rodas.py, actuator.py),
+ * spring.py, friction.py with the regularized friction, voltage_map.py, rodas.py, actuator.py),
  * ported operation by operation so the two agree to rounding (and to the solver's tolerance where a
  * step-size decision flips). Other names and units at the interface (clutch_fmu/c_fmus/actuator_c.py):
  * duty in percent, position in mm, speed in mm/s. SI inside.
@@ -11,11 +11,13 @@
  * (clipped to [-1, 1]) and F_load [N] (positive pushes towards smaller positions, like the spring):
  *
  *     x1' = x2                                                              (5a)
- *     x2' = ((2 pi/h) Kt x3 - Fs(x1) - Ff(x1, x2) - F_load) / m_bar           (5b)
+ *     x2' = ((2 pi/h) Kt x3 - Fs(x1) - Ff - F_load) / m_bar                   (5b)
  *     x3' = (-(2 pi/h) Kv x2 - va(x3) + vbat u) / La                          (5c)
  *     m_bar = m + (2 pi/h)^2 Jm                                             (6a)
  *     Fs(x1) = c3 x1^3 + c2 x1^2 + c1 x1 + c0 for x1 >= x0, else 0           (Fig. 4, 35)
- *     Ff = Fc(x1) tanh(x2 / v_eps) + b x2                                   (36), (38), regularized
+ *     Ff = sat(F_net + (Fc(x1)/v_eps) x2, Fc(x1)) + b x2                    (36), (38), regularized
+ *     F_net = (2 pi/h) Kt x3 - Fs(x1) - F_load, sat(s, L) = max(-L, min(L, s)): a stick damper
+ *     saturated at the break-away level (friction.py): sticks (x2 -> 0) while |F_net| < Fc
  *     Fc(x1) = F_coulomb + (2 pi/h) Tmf + k_load max(x1 - x0, 0)            (6b), (37)
  *     va(x3): PCHIP of the table (Fig. 6), slopes as scipy's PchipInterpolator, linear outside
  *
@@ -66,7 +68,7 @@ struct CfmuModel {
     double coulomb;           /* N, Coulomb level at zero spring load (6b) */
     double load_slope;        /* N/m (37) */
     double viscous;           /* N.s/m (38) */
-    double v_eps;             /* m/s, regularization speed */
+    double v_eps;             /* m/s, stick speed scale: stick damping Fc / v_eps */
     double va_slope[N_KNOTS]; /* V/A, PCHIP slope at each knot of the va table */
     double rtol, atol[3];
     /* state */
@@ -193,9 +195,12 @@ static double friction_level(const struct CfmuModel *m, double x1) /* Fc(x1) [N]
     return x1 > m->x0 ? m->coulomb + m->load_slope * (x1 - m->x0) : m->coulomb;
 }
 
-static double friction_force(const struct CfmuModel *m, double x1, double x2) /* Ff, regularized */
+/* Ff [N], regularized (friction.Friction.regularized): sat(F_net + (Fc/v_eps) x2, Fc) + b x2 */
+static double friction_force(const struct CfmuModel *m, const double y[3], double load)
 {
-    return friction_level(m, x1) * tanh(x2 / m->v_eps) + m->viscous * x2; /* (36), (38) */
+    double level = friction_level(m, y[0]);
+    double s = (m->thrust_per_ampere * y[2] - spring_force(m, y[0]) - load) + level / m->v_eps * y[1];
+    return (s > level ? level : s < -level ? -level : s) + m->viscous * y[1]; /* (36), (38) */
 }
 
 /* -- the state equations (5) and their Jacobian -------------------------------------------------- */
@@ -203,10 +208,19 @@ static void derivatives(struct CfmuModel *m, const double y[3], double u, double
 {
     double x1 = y[0], x2 = y[1], x3 = y[2], dva;
     double fs = spring_force(m, x1);
-    double ff = friction_force(m, x1, x2);
+    double level = friction_level(m, x1);
     double v = va(m, x3, &dva);
+    double net = m->thrust_per_ampere * x3 - fs - load; /* driving force without friction */
+    double damping = level / m->v_eps;                  /* stick damper Fc / v_eps [N.s/m] */
+    double s = net + damping * x2;
+    double mb = m->equivalent_mass;
     dy[0] = x2;                                                                      /* (5a) */
-    dy[1] = (m->thrust_per_ampere * x3 - fs - ff - load) / m->equivalent_mass;       /* (5b) */
+    if (s > level)                                      /* slip forward, Ff = Fc + b x2 (5b) */
+        dy[1] = (net - level - m->viscous * x2) / mb;
+    else if (s < -level)                                /* slip backward, Ff = -Fc + b x2 */
+        dy[1] = (net + level - m->viscous * x2) / mb;
+    else                                                /* stick: Ff = F_net + (Fc/v_eps + b) x2 */
+        dy[1] = -(damping + m->viscous) * x2 / mb;
     dy[2] = (m->battery_voltage * u - m->emf_per_speed * x2 - v) / m->inductance;    /* (5c) */
     m->rhs_evaluations += 1.0;
 }
@@ -217,10 +231,9 @@ typedef struct {
 } Factors;
 
 /* 0 if a pivot is not positive (the step is then rejected and shortened), else 1 */
-static int factor(const struct CfmuModel *m, const double y[3], double a, Factors *f)
+static int factor(const struct CfmuModel *m, const double y[3], double load, double a, Factors *f)
 {
-    double x1 = y[0], x2 = y[1], dva;
-    double th = tanh(x2 / m->v_eps);
+    double x1 = y[0], x2 = y[1], x3 = y[2], dva;
     double level, dlevel;
     if (x1 > m->x0) {
         level = m->coulomb + m->load_slope * (x1 - m->x0); /* (37) */
@@ -230,9 +243,23 @@ static int factor(const struct CfmuModel *m, const double y[3], double a, Factor
         dlevel = 0.0;
     }
     double mb = m->equivalent_mass;
-    double j21 = -(spring_stiffness(m, x1) + dlevel * th) / mb;
-    double j22 = -(level * (1.0 - th * th) / m->v_eps + m->viscous) / mb;
-    double j23 = m->thrust_per_ampere / mb;
+    double net = m->thrust_per_ampere * x3 - spring_force(m, x1) - load;
+    double damping = level / m->v_eps;
+    double s = net + damping * x2;
+    double j21, j22, j23;
+    if (s > level) { /* slip forward: Ff = Fc(x1) + b x2 */
+        j21 = -(spring_stiffness(m, x1) + dlevel) / mb;
+        j22 = -m->viscous / mb;
+        j23 = m->thrust_per_ampere / mb;
+    } else if (s < -level) { /* slip backward: Ff = -Fc(x1) + b x2 */
+        j21 = -(spring_stiffness(m, x1) - dlevel) / mb;
+        j22 = -m->viscous / mb;
+        j23 = m->thrust_per_ampere / mb;
+    } else { /* stick: x2' = -(Fc(x1)/v_eps + b) x2 / m_bar */
+        j21 = -(dlevel / m->v_eps * x2) / mb;
+        j22 = -(damping + m->viscous) / mb;
+        j23 = 0.0;
+    }
     double j32 = -m->emf_per_speed / m->inductance;
     (void)va(m, y[2], &dva);
     double j33 = -dva / m->inductance;
@@ -276,7 +303,7 @@ static int integrate(CfmuInstance *c, double u, double load, double span)
         double err;
         Factors f;
         m->jacobian_evaluations += 1.0;
-        if (!factor(m, y, 1.0 / (GAMMA * step), &f)) {
+        if (!factor(m, y, load, 1.0 / (GAMMA * step), &f)) {
             err = HUGE_VAL;
         } else {
             double ih = 1.0 / step;
@@ -341,7 +368,7 @@ static void set_outputs(CfmuInstance *c)
     c->v[VR_speed_mm_s] = m->y[1] * 1000.0;
     c->v[VR_current_A] = m->y[2];
     c->v[VR_spring_force_N] = spring_force(m, m->y[0]);
-    c->v[VR_friction_force_N] = friction_force(m, m->y[0], m->y[1]);
+    c->v[VR_friction_force_N] = friction_force(m, m->y, c->v[VR_load_force_N]);
     c->v[VR_solver_steps] = m->steps;
     c->v[VR_solver_rejected] = m->rejected;
     c->v[VR_rhs_evaluations] = m->rhs_evaluations;
@@ -408,7 +435,8 @@ int cfmu_model_setup(CfmuInstance *c)
 
 int cfmu_model_outputs(CfmuInstance *c)
 {
-    (void)c; /* no output depends directly on an input */
+    /* friction_force_N depends on load_force_N directly while sticking (it holds the net force) */
+    c->v[VR_friction_force_N] = friction_force(c->m, c->m->y, c->v[VR_load_force_N]);
     return 0;
 }
 
