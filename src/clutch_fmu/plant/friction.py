@@ -19,9 +19,12 @@ driving force without friction. Two treatments of sign(x2):
   decays to exactly 0 (time constant m_bar v_eps / Fc, 0.15 ms at 8 mm) and the actuator holds under
   any |F_net| < Fc; at rest it breaks away exactly at |F_net| = Fc. Outside it is the Coulomb law,
   except over speeds below (|F_net| + Fc) v_eps / Fc, crossed in m_bar v_eps / Fc seconds. Three
-  states, no events: Rodas3 integrates it with the branch's exact Jacobian (docs/paper-findings.md
-  #regularized-friction has the numbers against tanh(x2/v_eps), the default until issue 19,
-  which cannot stick: it crept at F_net v_eps / Fc).
+  states, no events: Rodas3 integrates it with the branch's exact Jacobian.
+
+  Why this is the default (docs/paper-findings.md#regularized-friction has the numbers): it holds
+  (0 um in 10 s at 0.9 Fc, where tanh(x2/v_eps), the default until issue 19, crept 575 um) for 5 %
+  more closed-loop time, and agrees with the exact model to 0.7 um where tanh did to 5.1 um; tanh
+  holds to 1 um only at v_eps = 1e-8 m/s, at 3.9x the time.
 """
 
 from __future__ import annotations
