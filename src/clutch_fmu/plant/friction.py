@@ -10,7 +10,7 @@ driving force without friction. Two treatments of sign(x2):
 
 - exact stick/slip (Karnopp): at x2 = 0 the mechanism sticks while |F_net| <= Fc(x1);
   `clutch_fmu.plant.stickslip` switches modes with solver events. The accuracy reference.
-- regularized, the default (`clutch_fmu.plant.dynamics`, `stick`): a stick damper saturated at the
+- regularized, the default (`clutch_fmu.plant.dynamics`): a stick damper saturated at the
   break-away level,
 
       Ff = sat(F_net + (Fc(x1) / v_eps) * x2, Fc(x1)) + b * x2,   sat(s, L) = max(-L, min(L, s)).
