@@ -87,7 +87,9 @@ def test_outputs_are_valid_at_initialization(actuator_fmu):
     host.close()
     spring_5mm = -0.86 * 125 + 17.97 * 25 - 33.08 * 5 + 2.38  # Fig. 4 polynomial at 5 mm, by hand
     assert during == pytest.approx([5e-3, 2.0, spring_5mm], rel=1e-12)
-    assert after == pytest.approx([5e-3, 0.0, 2.0, spring_5mm, 0.0], rel=1e-12, abs=1e-15)
+    # at rest within break-away (|141.4 - 178.7| N < Fc(5 mm) = 62.4 N) the friction holds the net force
+    holding = 2 * math.pi / 0.004 * 0.045 * 2.0 - spring_5mm
+    assert after == pytest.approx([5e-3, 0.0, 2.0, spring_5mm, holding], rel=1e-12, abs=1e-15)
 
 
 def test_step_size_independence_through_fmi(actuator_fmu):
