@@ -13,6 +13,9 @@ import pytest
 from clutch_fmu.plant.actuator import EXACT, REGULARIZED, ActuatorPlant
 from clutch_fmu.plant.stickslip import STICK, advance_exact
 from clutch_fmu.python_fmus.actuator_slave import DEFAULT_TOLERANCES
+from clutch_fmu.studies.closed_loop import run_closed_loop
+from clutch_fmu.studies.metrics import scenario_metrics
+from clutch_fmu.studies.scenarios import load_scenario
 
 X0 = 1.9563e-3  # m, the spring's contact point (docs: Fs = 0 below 1.956 mm)
 
@@ -117,3 +120,19 @@ def test_exact_release_at_every_step_size(params, step):
     assert mode == STICK and y[1] == 0.0
     assert worst <= 2 and total <= 3
     assert y[0] == pytest.approx(3.118072e-3, abs=10e-9)
+
+
+@pytest.mark.parametrize("name", ["step-0-10-11-0", "step-11-12"])
+def test_the_default_follows_the_exact_model_in_the_closed_loop(name):
+    """The default controller on a paper step scenario with each friction model: both stick where the
+    loop comes to rest, so they differ by where they stick. Positions within 0.08 mm (measured 0.039
+    and 0.064 mm; the tanh law: 0.023 and 0.100 mm), settling times within 2 ms (1 ms), overshoot and
+    steady error within 0.07 mm (0.054 mm, step-11-12's last step)."""
+    sc = load_scenario(name)
+    runs = [run_closed_loop(sc, "default", friction_model=model) for model in (REGULARIZED, EXACT)]
+    assert np.abs(runs[0]["position"] - runs[1]["position"]).max() < 0.08e-3
+    metrics = [scenario_metrics(sc, r["time"], r["reference"], r["position"], r["u"]) for r in runs]
+    for a, b in zip(*metrics, strict=True):
+        assert abs(a.settling_time - b.settling_time) <= 2e-3 + 1e-9
+        assert abs(a.overshoot - b.overshoot) < 0.07e-3
+        assert abs(a.steady_state_error - b.steady_state_error) < 0.07e-3
