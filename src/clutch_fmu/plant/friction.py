@@ -22,9 +22,9 @@ driving force without friction. Two treatments of sign(x2):
   states, no events: Rodas3 integrates it with the branch's exact Jacobian.
 
   Why this is the default (docs/paper-findings.md#regularized-friction has the numbers): it holds
-  (0 um in 10 s at 0.9 Fc, where tanh(x2/v_eps), the default until issue 19, crept 575 um) for 4-7 %
-  more closed-loop work (instructions), and agrees with the exact model to 0.7 um where tanh did to 5.1 um; tanh
-  holds to 1 um only at v_eps = 1e-8 m/s, at 3.9x the time.
+  (0 um in 10 s at 0.9 Fc, where tanh(x2/v_eps), the default until issue 19, crept 575 um) for
+  4-7 % more closed-loop work (instructions), and agrees with the exact model to 0.7 um where tanh
+  did to 5.1 um; tanh holds to 1 um only at v_eps = 1e-8 m/s, at 3.9x the time.
 """
 
 from __future__ import annotations
