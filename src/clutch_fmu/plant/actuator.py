@@ -73,7 +73,7 @@ class ActuatorPlant:
         elif velocity < 0.0:
             self.mode = -1
         else:
-            self.mode = choose_mode(self.model, position, current, self.load)
+            self.mode = choose_mode(self.model, position, current, self.load, clip_duty(self.u))
 
     def advance(self, u: float, load: float, span: float) -> None:
         """Integrate over `span` s with duty u (clipped to [-1, 1]) and load [N] held."""
