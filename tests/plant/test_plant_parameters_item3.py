@@ -105,8 +105,9 @@ def test_the_current_that_balances_a_load_is_va_inverse_of_the_drive(resistance)
     wrong.reset(1e-3, 0.0, current)
     for _ in range(200):
         wrong.advance(duty, load, 1e-3)
-    # another resistance: 0.05 Ohm x 2.1 A = 0.1 V off, so it creeps (friction holds it to ~0.1 mm/s)
-    assert abs(wrong.y[0] - 1e-3) > 1e-5
+    # another resistance: 0.05 Ohm x 2.1 A = 0.1 V off, so the current leaves the balance (towards the
+    # other map's inverse; where the thrust change exceeds break-away, the position moves too)
+    assert abs(wrong.y[2] - current) > 0.3
 
 
 @pytest.mark.parametrize("changes", [{}, {"back_emf_constant": 0.054}, {"screw_lead": 0.0036},
