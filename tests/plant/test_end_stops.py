@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from clutch_fmu.errors import ClutchFmuError
-from clutch_fmu.plant.actuator import DEFAULT_TOLERANCES, EXACT, FRICTION_MODELS, ActuatorPlant
+from clutch_fmu.plant.actuator import DEFAULT_TOLERANCES, FRICTION_MODELS, ActuatorPlant
 from clutch_fmu.plant.open_loop import run_open_loop
 from clutch_fmu.plant.rodas import Rodas3, RodasState
 from clutch_fmu.plant.stops import CONTACT_UPPER
@@ -143,11 +143,10 @@ def test_contact_ends_when_the_current_falls_through_the_release_current(params,
     assert plant.contact == 1 and plant.y[:2] == (plant.stops.upper, 0.0)
     plant.advance(u, 0.0, after)
     assert plant.contact == 0 and plant.stop_force == 0.0
-    if model == EXACT:  # the friction holds it where the stop let go (|F| below break-away)
-        assert plant.y[0] == plant.stops.upper and plant.friction_force == pytest.approx(
-            m.thrust_per_ampere * plant.y[2] - m.spring.force(plant.y[0]), rel=1e-12)
-    else:  # the regularized friction lets it creep off (issue 19 item 2 is about that)
-        assert plant.y[0] < plant.stops.upper
+    # the friction holds it where the stop let go (|F| below break-away), in both models (item 2)
+    net = m.thrust_per_ampere * plant.y[2] - m.spring.force(plant.y[0])
+    assert plant.y[0] == pytest.approx(plant.stops.upper, abs=1e-15)
+    assert plant.friction_force == pytest.approx(net, rel=1e-9)
 
 
 def test_a_snapshot_in_contact_continues_bit_for_bit(params):

@@ -64,6 +64,7 @@ class ActuatorPlant:
             raise ClutchFmuError(f"friction model must be one of {FRICTION_MODELS}, got {friction_model!r}")
         self.model = ActuatorDynamics(params, external_spring)
         self.stops = EndStops.from_parameters(params)
+        self._bounds = (self.stops.lower, self.stops.upper)  # x1's, for the solver
         self.friction_model = friction_model
         self.tolerances = tolerances or SolverTolerances()
         self.solver = Rodas3(rtol=self.tolerances.rtol, atol=self.tolerances.atol)
@@ -90,7 +91,7 @@ class ActuatorPlant:
         elif velocity < 0.0:
             self.mode = -1
         else:
-            self.mode = choose_mode(self.model, position, current, self.load)
+            self.mode = choose_mode(self.model, position, current, self.load, clip_duty(self.u))
         self._settle()
 
     def _settle(self) -> None:
@@ -99,7 +100,7 @@ class ActuatorPlant:
         x1, x2, x3 = self.y
         side = contact_side(self.mode)
         if side and not pushes_into(self.model, side, x1, x3, self.load):
-            self.mode = choose_mode(self.model, x1, x3, self.load)
+            self.mode = choose_mode(self.model, x1, x3, self.load, clip_duty(self.u))
         elif not side and x2 == 0.0:
             side = self.stops.side_at(x1)
             if side and pushes_into(self.model, side, x1, x3, self.load):
@@ -112,14 +113,15 @@ class ActuatorPlant:
         self.u, self.load = u, load
         duty = clip_duty(u)
         model = self.model
-        if not (-1 <= self.mode <= 1 and self.y[1] != 0.0):  # in contact, or at rest: on a stop?
+        mode = self.mode
+        if mode > 1 or mode < -1 or self.y[1] == 0.0:  # in contact, or at rest: on a stop?
             self._settle()
+            mode = self.mode
         if self.friction_model == REGULARIZED:
-            if -1 <= self.mode <= 1:  # free, the common case: the stops are the solver's bounds on x1
-                stops = self.stops
+            if -1 <= mode <= 1:  # free, the common case: the stops are the solver's bounds on x1
                 y, dt, hit = self.solver.integrate_bounded(
-                    model.rhs(duty, load), model.rosenbrock_solver, self.y, span, self.solver_state,
-                    0, stops.lower, stops.upper)
+                    model.rhs(duty, load), model.linear_solver(load), self.y, span, self.solver_state,
+                    0, *self._bounds)
                 if hit:
                     self._after_stop_event(duty, load, span, y, dt, hit)
                 else:
@@ -147,13 +149,13 @@ class ActuatorPlant:
             if hit and not side:  # reached a stop: the impact law
                 y, bounced = impact(stops, hit, y)
                 mode = -hit if bounced else 2 * hit if pushes_into(model, hit, y[0], y[2], load) else \
-                    choose_mode(model, y[0], y[2], load)
+                    choose_mode(model, y[0], y[2], load, duty)
             elif hit:  # the driving force pulls away: free, at rest at the stop
                 y = (y[0], 0.0, y[2])
-                mode = choose_mode(model, y[0], y[2], load)
+                mode = choose_mode(model, y[0], y[2], load, duty)
             side = contact_side(mode)
             if not side:
-                y, dt, hit = solver.integrate_bounded(model.rhs(duty, load), model.rosenbrock_solver, y,
+                y, dt, hit = solver.integrate_bounded(model.rhs(duty, load), model.linear_solver(load), y,
                                                       span - t, state, 0, stops.lower, stops.upper)
             else:  # in contact: the event is the current crossing the release current
                 i_release = release_current(model, y[0], load)
@@ -175,11 +177,12 @@ class ActuatorPlant:
 
     @property
     def friction_force(self) -> float:
-        """Ff [N], positive opposing positive speed; while sticking, the force that holds."""
-        if self.friction_model == REGULARIZED:
-            return self.model.friction_force(self.y)
+        """Ff [N], positive opposing positive speed; while sticking, the force that holds; 0 while
+        resting on an end stop (the stop takes the driving force)."""
         if contact_side(self.mode):
             return 0.0
+        if self.friction_model == REGULARIZED:
+            return self.model.friction_force(self.y, self.load)
         if self.mode == STICK:
             return holding_force(self.model, self.y, self.load)
         return self.model.friction.exact(self.y[0], self.y[1]) if self.y[1] != 0.0 else (

@@ -52,7 +52,7 @@ PLANT_SCHEMA: tuple[ParameterSpec, ...] = (
     ParameterSpec("spring_c2", "N/m2", "Fs c2", "any", "spring load polynomial, quadratic coefficient"),
     ParameterSpec("spring_c3", "N/m3", "Fs c3", "any", "spring load polynomial, cubic coefficient"),
     ParameterSpec("friction_velocity_scale", "m/s", "v_eps", "positive",
-                  "speed scale of the regularized friction tanh(x2/v_eps)"),
+                  "stick speed scale of the regularized friction: stick damping Fc/v_eps"),
     # every plant parameter a parameter (issue 19 item 3)
     ParameterSpec("armature_resistance", "Ohm", "R", "positive",
                   "armature resistance: va(x3) = va_table(x3) + (R - R_table) x3"),

@@ -1,10 +1,16 @@
 """Exact stick/slip (Karnopp) integration of the actuator, the accuracy reference for friction.
 
-Three modes: slip forward (+1), slip backward (-1), stick (0). In slip, Ff = +-Fc(x1) + b x2 and
+Three modes: slip forward (+1), slip backward (-1), stick (0); with end stops (`stops.py`) also
+resting on the upper (+2) or lower (-2) stop. In slip, Ff = +-Fc(x1) + b x2 and
 the solver stops at x2 = 0; in stick, x1 and x2 are frozen (x2 = 0) and the solver stops when the
-driving force |motor - spring - load| reaches the break-away level Fc(x1). At each stop the mode is
-chosen anew. Integration by scipy's solve_ivp (DOP853) with terminal events: a well-kept event
-locator, where speed matters less than exactness.
+driving force |F_net| = |motor - spring - load| reaches the break-away level Fc(x1). At each stop
+`choose_mode` picks the mode on the forces there: stick while |F_net| <= Fc, else slip towards F_net;
+on the boundary |F_net| = Fc itself (where a located break-away leaves it, either side by rounding) by
+the direction F_net moves. The events sit a little past their points (`BOUNDARY`, `SPEED_OFFSET`), so a
+mode cannot switch again at the instant it was entered: issue 19's chatter (10000 switches at one
+instant, 0.56 s into a release, at 1 to 10 ms steps) came from a slip begun at zero speed whose own
+zero-speed event fired at its first point. Integration by scipy's solve_ivp (DOP853) with terminal
+events: a well-kept event locator, where speed matters less than exactness.
 """
 
 from __future__ import annotations
@@ -20,10 +26,28 @@ STICK, FORWARD, BACKWARD = 0, 1, -1
 MAX_SWITCHES = 10_000  # per call: more means the mode logic chatters (Zeno), which is a bug
 
 
-def choose_mode(model: ActuatorDynamics, x1: float, x3: float, load: float) -> int:
-    """Mode at zero speed: slip in the direction of the driving force if it exceeds Fc, else stick."""
+BOUNDARY = 1e-9  # relative offset of the break-away events beyond Fc, far above rounding (1e-16)
+SPEED_OFFSET = 1e-12  # m/s: the end-of-slip events fire this far past zero speed
+STICK_FORCE_TOL = 1e-3  # N: absolute tolerance on the motor force while sticking (via the current)
+
+
+def choose_mode(model: ActuatorDynamics, x1: float, x3: float, load: float, u: float = 0.0) -> int:
+    """Mode at zero speed: slip in the direction of the driving force if it exceeds Fc, else stick.
+
+    On the boundary (|F_net| within 2 BOUNDARY * Fc of Fc, where the break-away events put it) slip
+    only if F_net moves outwards:
+    dF_net/dt = (2 pi/h) Kt x3' at x2 = 0, x3' from (5c) with duty u.
+    """
     net = model.thrust_per_ampere * x3 - model.spring.force(x1) - load
     level = model.friction.level(x1)
+    margin = 2.0 * BOUNDARY * level
+    if abs(abs(net) - level) <= margin:
+        rate = model.thrust_per_ampere * (model.battery_voltage * u - model.va(x3)[0]) / model.inductance
+        if net > 0.0 and rate > 0.0:
+            return FORWARD
+        if net < 0.0 and rate < 0.0:
+            return BACKWARD
+        return STICK
     if net > level:
         return FORWARD
     if net < -level:
@@ -55,7 +79,7 @@ def advance_exact(
     k_f, k_e, m, la, vbat = (model.thrust_per_ampere, model.emf_per_speed, model.equivalent_mass,
                              model.inductance, model.battery_voltage)
     if contact_side(mode) == 0 and (mode == STICK or y[1] == 0.0):
-        entered = choose_mode(model, y[0], y[2], load)
+        entered = choose_mode(model, y[0], y[2], load, u)
         if mode == STICK or entered == STICK:
             mode = entered
             if mode == STICK:
@@ -72,17 +96,25 @@ def advance_exact(
     def stick_rhs(_t, s):
         return (0.0, 0.0, (vbat * u - va(s[2])[0]) / la)
 
-    def zero_speed(_t, s):
-        return s[1]
+    # Events sit just beyond the points they detect (SPEED_OFFSET past zero speed, BOUNDARY * Fc past
+    # the break-away level), so a mode entered exactly at its own switching point cannot find a root
+    # at its first instant: the solver has to move before the next switch.
+    def stop_forward(_t, s):
+        return s[1] + SPEED_OFFSET
+
+    def stop_backward(_t, s):
+        return s[1] - SPEED_OFFSET
 
     def breakaway_forward(_t, s):
-        return k_f * s[2] - spring.force(s[0]) - load - fr.level(s[0])
+        level = fr.level(s[0])
+        return k_f * s[2] - spring.force(s[0]) - load - level * (1.0 + BOUNDARY)
 
     def breakaway_backward(_t, s):
-        return -(k_f * s[2] - spring.force(s[0]) - load) - fr.level(s[0])
+        level = fr.level(s[0])
+        return -(k_f * s[2] - spring.force(s[0]) - load) - level * (1.0 + BOUNDARY)
 
-    # end stops (issue 19 item 1): slip reaches a stop; contact ends, or sticking on a stop
-    # turns into contact, when the driving force changes sign
+    # end stops (issue 19 item 1): slip reaches a stop; contact ends, or sticking on a stop turns
+    # into contact, when the driving force changes sign
     inf = float("inf")
     lower, upper = (stops.lower, stops.upper) if stops is not None else (-inf, inf)
 
@@ -95,29 +127,43 @@ def advance_exact(
     def into_stop(_t, s):  # side * F: rises through 0 when F turns into the stop, falls when it leaves
         return side * (k_f * s[2] - spring.force(s[0]) - load)
 
-    for ev in (zero_speed, breakaway_forward, breakaway_backward, hit_upper, hit_lower, into_stop):
+    for ev in (stop_forward, stop_backward, breakaway_forward, breakaway_backward, hit_upper, hit_lower,
+               into_stop):
         ev.terminal = True
+    stop_forward.direction = -1.0
+    stop_backward.direction = 1.0
     breakaway_forward.direction = 1.0
     breakaway_backward.direction = 1.0
     hit_upper.direction = 1.0
     hit_lower.direction = -1.0
     side = 0
 
+    # while sticking, the current decides the break-away through F_net = (2 pi/h) Kt x3 - ...: hold it
+    # to STICK_FORCE_TOL in force, or the solver's own ripple (about atol) breaks away at random
+    stick_atol = (atol[0], atol[1], min(atol[2], STICK_FORCE_TOL / k_f))
     t, nfev, switches = 0.0, 0, 0
     state = np.array(y, dtype=float)
     while t < span:
         side = contact_side(mode)
-        if side:
+        held = mode == STICK or side != 0  # x1, x2 frozen: sticking, or resting on a stop
+        if held:
+            if abs(stick_rhs(t, state)[2]) * (span - t) * k_f <= 1e-9 * STICK_FORCE_TOL:
+                # the current at its fixed point (within 1e-12 N of thrust over the rest of the
+                # step): nothing moves until span. Integrating on, scipy's error norm underflows to
+                # 0/0 (x3 ~ 1e-160 A after a release at u = 0)
+                break
+        if side:  # resting on a stop: the event is F pulling away
             into_stop.direction = -1.0
             rhs, events = stick_rhs, (into_stop,)
-        elif mode == STICK:
+        elif mode == STICK:  # on a stop, F turning into it starts contact
             side = 0 if stops is None else stops.side_at(float(state[0]))
             into_stop.direction = 1.0
             rhs, events = stick_rhs, (breakaway_forward, breakaway_backward, *((into_stop,) if side else ()))
         else:
-            zero_speed.direction = -1.0 if mode == FORWARD else 1.0
-            rhs, events = slip_rhs(mode), (zero_speed, hit_upper if mode == FORWARD else hit_lower)
-        sol = solve_ivp(rhs, (t, span), state, method="DOP853", rtol=rtol, atol=atol, events=events)
+            rhs, events = slip_rhs(mode), ((stop_forward, hit_upper) if mode == FORWARD else
+                                           (stop_backward, hit_lower))
+        sol = solve_ivp(rhs, (t, span), state, method="DOP853", rtol=rtol,
+                        atol=stick_atol if held else atol, events=events)
         nfev += sol.nfev
         if sol.status < 0:
             raise IntegrationError(f"stick/slip integration failed: {sol.message}")
@@ -128,21 +174,22 @@ def advance_exact(
         switches += 1
         if switches > MAX_SWITCHES:
             raise IntegrationError(f"more than {MAX_SWITCHES} stick/slip switches in one step")
-        if contact_side(mode):  # the driving force pulls away from the stop: stick there
-            state[1] = 0.0
-            mode = choose_mode(model, state[0], state[2], load)
-        elif mode == STICK and side and len(sol.t_events[2]):  # sticking on a stop, pushed into it
+        if contact_side(mode):  # F pulls away from the stop: stick there, or slip away
+            mode = choose_mode(model, state[0], state[2], load, u)
+            continue
+        if mode == STICK and side and len(sol.t_events[2]):  # sticking on a stop, F turned into it
             mode = 2 * side
-        elif mode == STICK:
-            # break away in the direction of the event that fired
-            mode = FORWARD if len(sol.t_events[0]) else BACKWARD
-        elif len(sol.t_events[1]):  # reached the stop in the direction of travel: the impact law
+            continue
+        if mode != STICK and len(sol.t_events[1]):  # reached the stop ahead: the impact law
             hit = mode
             after, bounced = impact(stops, hit, (float(state[0]), float(state[1]), float(state[2])))
             state = np.array(after, dtype=float)
             mode = -hit if bounced else 2 * hit if pushes_into(model, hit, after[0], after[2], load) else \
-                choose_mode(model, after[0], after[2], load)
-        else:
+                choose_mode(model, after[0], after[2], load, u)
+            continue
+        if mode != STICK:
             state[1] = 0.0
-            mode = choose_mode(model, state[0], state[2], load)
+        # at the break-away point: slip in the event's direction unless F_net turns back at once;
+        # at the end of a slip: stick unless F_net is beyond the level
+        mode = choose_mode(model, state[0], state[2], load, u)
     return (float(state[0]), float(state[1]), float(state[2])), mode, nfev, switches
