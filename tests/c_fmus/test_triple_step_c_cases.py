@@ -62,8 +62,11 @@ def test_every_mismatch_of_the_report(fmu, mismatch, measured, scenario, variant
     the controller reads is the plant's (measured) or its nominal one."""
     plant = Mismatch.parse(mismatch, measured).apply(SETTINGS.plant, mismatch)
     rec = run_closed_loop(load_scenario(scenario), variant, plant_params=plant, measured_battery=measured)
-    vbat = plant.battery_voltage if measured else SETTINGS.plant.battery_voltage
-    assert_same_u(drive(fmu, VARIANTS.index(variant), rec, vbat), rec)
+    if measured:
+        assert_same_u(drive(fmu, VARIANTS.index(variant), rec, plant.battery_voltage), rec)
+    else:  # not read: a wrong input would show (the default variant estimates vbat, the others assume 12 V)
+        got = run_c(fmu, VARIANTS.index(variant), rec, battery_voltage=99.0, battery_measured=False)
+        assert_same_u(got, rec)
 
 
 # -- the sampling rule in another calling order --------------------------------------------------------

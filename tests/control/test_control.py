@@ -546,12 +546,14 @@ def test_measured_battery_voltage_makes_the_unsaturated_loop_voltage_invariant(r
         np.testing.assert_allclose(out["position"], nominal["position"], rtol=0, atol=1e-9)
 
 
-def test_unknown_low_battery_voltage_breaks_the_overshoot(run, scenarios, settings):
-    """docs/paper-findings.md#battery-voltage: 10 V unknown to the controller gives ~0.54 mm overshoot
-    (measured 0.37, 0.54 mm)."""
+def test_unknown_low_battery_voltage_breaks_the_overshoot_without_the_estimator(run, scenarios, settings):
+    """docs/paper-findings.md#battery-voltage: 10 V unknown to the controller and not estimated (the
+    estimator's prior deviation and drift 0: it keeps the nominal 12 V) gives ~0.54 mm overshoot
+    (measured 0.37, 0.54 mm); the estimator holds the spec there (tests/control/test_battery.py)."""
     sc = scenarios["full-stroke"]
-    out = run(sc.name, "default", "vbat10-unknown", plant_params=settings.plant.replace(battery_voltage=10.0),
-              measured_battery=False)
+    frozen = dataclasses.replace(settings.battery, measured=False, prior_deviation=0.0, drift=0.0)
+    out = run(sc.name, "default", "vbat10-assumed", plant_params=settings.plant.replace(battery_voltage=10.0),
+              settings=dataclasses.replace(settings, battery=frozen), measured_battery=False)
     assert min(m.overshoot for m in segments(sc, out)) > OVERSHOOT_SPEC
 
 

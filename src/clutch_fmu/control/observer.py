@@ -9,7 +9,9 @@ The prediction integrates the controller's plant model (spring with x0, Coulomb 
 sticks at zero speed, viscous friction, the va map) in `substeps` explicit substeps: semi-implicit
 for the current (linearly implicit Euler: the winding's time constant is ~0.15 ms near zero
 current), and a velocity that stops at zero and sticks while the driving force stays within the
-Coulomb level. d is a random walk and pushes like the spring (towards smaller positions).
+Coulomb level. d is a random walk and pushes like the spring (towards smaller positions). Alongside
+the current it integrates the current's sensitivity to vbat, s' = (u - va'(x3) s)/La (the derivative
+of (5c), the same implicit substeps), for the battery estimator (battery.py).
 
 K comes once from the discrete algebraic Riccati equation (the Riccati recursion iterated from Q to
 its fixed point, `small_matrix.kalman_prior`: the same bits in every process and as the C
@@ -78,6 +80,7 @@ class StateObserver:
         self.gain = gain
         self._k = tuple(tuple(float(v) for v in row) for row in gain)
         self.state = (0.0, 0.0, 0.0, 0.0)
+        self.sensitivity = 0.0  # d x3_prior / d vbat [A/V] over the last prediction (battery.py)
 
     @property
     def error_eigenvalues(self) -> np.ndarray:
@@ -110,6 +113,7 @@ class StateObserver:
         knots, pieces, intervals = va.pieces
         dt = self.sample_time / self.substeps
         drive_voltage = vbat * duty
+        sensitivity = 0.0
         copysign = math.copysign
         for _ in range(self.substeps):
             k = bisect_right(knots, x3) - 1
@@ -120,6 +124,7 @@ class StateObserver:
             else:
                 v, dv = va(x3)
             x3_next = x3 + dt * (drive_voltage - kv * x2 - v) / (la + dt * dv)    # (5c), linearly implicit
+            sensitivity += dt * (duty - dv * sensitivity) / (la + dt * dv)          # d x3 / d vbat of (5c)
             fs = 0.0 if x1 < xs else ((c3 * x1 + c2) * x1 + c1) * x1 + c0
             force = kt * x3 - fs - d                                                # (5b) without friction
             level = coulomb + slope * (x1 - xf) if x1 > xf else coulomb             # (36)-(37)
@@ -136,6 +141,12 @@ class StateObserver:
             x1 += 0.5 * dt * (x2 + x2_next)
             x2, x3 = x2_next, x3_next
         self.state = (x1, x2, x3, d)
+        self.sensitivity = sensitivity
+
+    def shift_current(self, change: float) -> None:
+        """x3_prior += change [A] (the battery estimator's correction of the prior, battery.py)."""
+        x1, x2, x3, d = self.state
+        self.state = (x1, x2, x3 + change, d)
 
     def snapshot(self) -> tuple[float, float, float, float]:
         return self.state

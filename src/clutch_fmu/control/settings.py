@@ -61,6 +61,19 @@ class ObserverSettings:
 
 
 @dataclass(frozen=True)
+class BatterySettings:
+    """Whether the battery voltage is measured, and the online estimator used when it is not
+    (`battery.BatteryEstimator`, the default variant only)."""
+
+    measured: bool                 # True: the `battery_voltage` input is used as it comes
+    prior_deviation: float         # V rms, of the nominal vbat before anything is learnt (sqrt P0)
+    drift: float                   # V rms per sample, random walk of vbat (q)
+    innovation_noise: float        # A rms, model error of the predicted current (added to the sensor's in R)
+    minimum: float                 # V, the estimate is clamped to [minimum, maximum]
+    maximum: float                 # V
+
+
+@dataclass(frozen=True)
 class PidSettings:
     kp: float                      # 1/m   (duty per metre)
     ki: float                      # 1/(m s)
@@ -81,6 +94,7 @@ class ControllerSettings:
     setpoint: SetpointSettings
     observer: ObserverSettings
     pid: PidSettings
+    battery: BatterySettings
 
     def with_plant(self, plant: ActuatorParameters) -> ControllerSettings:
         return replace(self, plant=plant)
@@ -173,6 +187,17 @@ def load_controller(path: str | Path | None = None) -> ControllerSettings:
         anti_windup_time=entry(t, "anti_windup_time", "s", w, rule="positive"),
         literal_gains=entry(t, "literal_gains", "", w, bool))
 
-    known = {"plant_parameters", "sampling", "adc", "sensor_noise", "variants", "setpoint", "observer", "pid"}
+    t, w = table("battery", {f.name for f in fields(BatterySettings)})
+    battery = BatterySettings(
+        measured=entry(t, "measured", "", w, bool),
+        prior_deviation=entry(t, "prior_deviation", "V", w, rule="nonnegative"),
+        drift=entry(t, "drift", "V", w, rule="nonnegative"),
+        innovation_noise=entry(t, "innovation_noise", "A", w, rule="nonnegative"),
+        minimum=entry(t, "minimum", "V", w, rule="positive"), maximum=entry(t, "maximum", "V", w))
+    if not battery.maximum > battery.minimum:
+        raise ParameterError(f"{w}: maximum must be > minimum, got {battery.maximum} <= {battery.minimum}")
+
+    known = {"plant_parameters", "sampling", "adc", "sensor_noise", "variants", "setpoint", "observer", "pid",
+             "battery"}
     reject_unknown(data, known, str(path))
-    return ControllerSettings(plant, sample_time, adc, variants, setpoint, observer, pid)
+    return ControllerSettings(plant, sample_time, adc, variants, setpoint, observer, pid, battery)

@@ -12,13 +12,17 @@ after it):
   at x_hat; the reference shaped by the rest-to-rest set-point generator (jumps) or passed through
   (smooth).
 Every variant saturates u to [-1, 1] and uses back-calculation anti-windup (`law.back_calculation`).
-The measured battery voltage enters B and fs.
+The battery voltage enters B and fs (and the observer's prediction): the measured one
+(`settings.battery.measured`, the default), else for `default` the online estimate of
+`battery.BatteryEstimator` (eq. 5c, from the current innovation), for the other variants the plant
+model's nominal battery_voltage; unmeasured, the `vbat` argument of `sample` is not read.
 """
 
 from __future__ import annotations
 
 from ..errors import ParameterError
 from ..plant.dynamics import clip_duty
+from .battery import BatteryEstimator
 from .law import LawTerms, TripleStepLaw, back_calculation
 from .model import ControllerModel
 from .observer import StateObserver
@@ -49,12 +53,19 @@ class TripleStepController:
             self.observer = StateObserver(self.model, settings.observer, ts,
                                           (self.position_adc.noise_variance, self.current_adc.noise_variance))
             self.setpoint = SetpointGenerator(settings.setpoint.pole, ts, settings.setpoint.jump_threshold)
+        self.battery_measured = settings.battery.measured
+        self.nominal_battery = settings.plant.battery_voltage   # V: what an unmeasured battery starts from
+        self.battery: BatteryEstimator | None = None
+        if self.uses_observer and not self.battery_measured:
+            current_variance = settings.observer.current_noise ** 2 + self.current_adc.noise_variance
+            self.battery = BatteryEstimator(settings.battery, self.nominal_battery, current_variance)
         else:
             self.reference_filter = InputShapingFilter(self.gains.omega_n, self.gains.xi, ts)
             self.position_filter = InputShapingFilter(self.gains.omega_n, self.gains.xi, ts)
         self.integral = 0.0         # chi [m s]
         self.unsaturated = 0.0      # u before saturation [1]
         self.speed = 0.0            # x2 the law used at the last sample [m/s]
+        self.vbat = self.nominal_battery  # battery voltage the law used at the last sample [V]
         self.terms: LawTerms | None = None
 
     def reset(self, reference: float, position: float, current: float) -> None:
@@ -63,18 +74,27 @@ class TripleStepController:
         if self.uses_observer:
             self.observer.reset(z_pos, z_cur)
             self.setpoint.reset(reference)
+            if self.battery is not None:
+                self.battery.reset()
         else:
             self.reference_filter.reset(reference)
             self.position_filter.reset(z_pos)
         self.integral = 0.0
         self.unsaturated = 0.0
         self.speed = 0.0
+        self.vbat = self.nominal_battery
         self.terms = None
 
     def sample(self, reference: float, position: float, current: float, vbat: float) -> float:
         """The duty [1], saturated to [-1, 1], from the reference [m], measured position [m] and
-        current [A] and battery voltage [V] at this sample instant."""
+        current [A] and measured battery voltage [V] (not read when unmeasured) at this sample instant."""
         z_pos, z_cur = self.sensors.measure(position, current)
+        battery = self.battery
+        if battery is not None:   # battery.py: vbat from the current innovation, then the prior moved with it
+            self.observer.shift_current(battery.correct(z_cur - self.observer.state[2]))
+            vbat = battery.state[0]
+        elif not self.battery_measured:
+            vbat = self.nominal_battery
         if self.uses_observer:
             x1, x2, x3, d = self.observer.correct(z_pos, z_cur)
             ref = self.setpoint.update(reference)
@@ -93,6 +113,9 @@ class TripleStepController:
                                          self.gains.anti_windup_time, self.sample_time)
         if self.uses_observer:
             self.observer.predict(applied, vbat)
+            if battery is not None:
+                battery.predict(self.observer.sensitivity)
+        self.vbat = vbat
         self.unsaturated, self.terms, self.speed = u, terms, state[1]
         return applied
 
@@ -103,6 +126,8 @@ class TripleStepController:
         if self.uses_observer:
             snap["observer"] = list(self.observer.snapshot())
             snap["setpoint"] = list(self.setpoint.snapshot())
+            if self.battery is not None:
+                snap["battery"] = list(self.battery.snapshot())
         else:
             snap["reference_filter"] = list(self.reference_filter.snapshot())
             snap["position_filter"] = list(self.position_filter.snapshot())
@@ -115,6 +140,8 @@ class TripleStepController:
         if self.uses_observer:
             self.observer.restore(snap["observer"])
             self.setpoint.restore(tuple(snap["setpoint"]))
+            if self.battery is not None:
+                self.battery.restore(snap["battery"])
         else:
             self.reference_filter.restore(tuple(snap["reference_filter"]))
             self.position_filter.restore(tuple(snap["position_filter"]))

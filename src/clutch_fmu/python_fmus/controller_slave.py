@@ -58,7 +58,8 @@ COMMON_ROWS: tuple[Row, ...] = (
     ("position_ref", "input", "m", 0.0, "reference position y*", {"display_unit": "mm"}),
     ("position", "input", "m", 0.0, "measured position x1 (before the ADC)", {"display_unit": "mm"}),
     ("current", "input", "A", 0.0, "measured armature current x3 (before the ADC)", {}),
-    ("battery_voltage", "input", "V", "plant.battery_voltage", "measured battery voltage (used in B and fs)",
+    ("battery_voltage", "input", "V", "plant.battery_voltage",
+     "measured battery voltage (B and fs of the triple-step law, unless its battery_measured is false)",
      {"min": 0.0}),
     ("u", "output", "1", None, "PWM duty ratio in [-1, 1], held between samples",  # depends: per FMU
      {"variability": "discrete", "min": -1.0, "max": 1.0, "initial_depends": None}),
@@ -123,6 +124,24 @@ TRIPLE_STEP_ROWS: tuple[Row, ...] = (
      "process noise: winding voltage, rms per sample", {"min": 0.0}),
     ("observer_disturbance_noise", "parameter", "N", "observer.disturbance_noise",
      "process noise: axial force random walk, rms per sample", {"min": 0.0}),
+    # the battery voltage when nobody measures it (issue 19 item 4, control/battery.py)
+    ("battery_measured", "parameter", None, "battery.measured",
+     "true: battery_voltage is measured and used; false: it is not read, the default variant estimates "
+     "vbat online from the current (5c) starting from model_battery_voltage, the others assume that",
+     BOOLEAN),
+    ("battery_prior_deviation", "parameter", "V", "battery.prior_deviation",
+     "battery estimator: rms deviation of model_battery_voltage from the true vbat", {"min": 0.0}),
+    ("battery_drift", "parameter", "V", "battery.drift",
+     "battery estimator: random walk of vbat, rms per sample", {"min": 0.0}),
+    ("battery_innovation_noise", "parameter", "A", "battery.innovation_noise",
+     "battery estimator: model error of the predicted current, rms", {"min": 0.0}),
+    ("battery_minimum", "parameter", "V", "battery.minimum", "battery estimator: lower clamp of the estimate",
+     {"min": 0.0}),
+    ("battery_maximum", "parameter", "V", "battery.maximum", "battery estimator: upper clamp of the estimate",
+     {"min": 0.0}),
+    ("battery_voltage_estimate", "output", "V", None,
+     "battery voltage the law used: the input (measured), the online estimate (default, unmeasured) or "
+     "model_battery_voltage", SAMPLED),
 )
 
 PID_ROWS: tuple[Row, ...] = (
@@ -346,7 +365,16 @@ class TripleStepSlave(SampledControllerSlave):
         setpoint = dataclasses.replace(
             settings.setpoint, pole=self.setpoint_pole, jump_threshold=self.jump_threshold
         )
-        settings = dataclasses.replace(settings, observer=observer, setpoint=setpoint)
+        battery = dataclasses.replace(
+            settings.battery, measured=bool(self.battery_measured),
+            prior_deviation=self.battery_prior_deviation, drift=self.battery_drift,
+            innovation_noise=self.battery_innovation_noise,
+            minimum=self.battery_minimum, maximum=self.battery_maximum,
+        )
+        if not (battery.maximum > battery.minimum > 0.0):
+            raise self.fail(f"battery_maximum must be > battery_minimum > 0 V, got {battery.maximum} and "
+                            f"{battery.minimum}")
+        settings = dataclasses.replace(settings, observer=observer, setpoint=setpoint, battery=battery)
         try:
             return TripleStepController(settings, variant, gains, self.sensor_noise_model())
         except ClutchFmuError as exc:
@@ -359,6 +387,7 @@ class TripleStepSlave(SampledControllerSlave):
         else:
             self.velocity_estimate = ctrl.speed
             self.force_estimate = 0.0
+        self.battery_voltage_estimate = ctrl.vbat
 
 
 class PidSlave(SampledControllerSlave):

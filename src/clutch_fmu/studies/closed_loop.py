@@ -10,6 +10,7 @@ initial position with the current whose thrust balances the spring there.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -57,12 +58,15 @@ def run_closed_loop(
     """Simulate a scenario; returns a structured array of LOOP_FIELDS (SI), one row per sample.
 
     `plant_params` default to the controller's own plant data (no mismatch). With
-    `measured_battery` the controller sees the plant's battery voltage, else its nominal one.
+    `measured_battery` the controller sees the plant's battery voltage, else it does not read it
+    (`settings.battery.measured` off: the default variant estimates it, the others assume the nominal).
     `plant`: a prepared plant to run (its solver counters can be read afterwards); it overrides
     `plant_params`, `friction_model` and `tolerances`. `timing`: gets "stepping", the wall seconds
     of the sample loop alone (without building the controller: what a master's stepping is).
     """
     settings = settings or load_controller()
+    if not measured_battery and settings.battery.measured:
+        settings = replace(settings, battery=replace(settings.battery, measured=False))
     ctrl = make_controller(settings, controller, noise)
     if plant is None:
         plant = ActuatorPlant(plant_params or settings.plant, friction_model,

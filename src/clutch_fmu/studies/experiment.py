@@ -7,8 +7,9 @@ home of that mapping: `controller_fmu`, `controller_start_values`, `loop_replace
 may be swapped for another FMU (`run_scenario(replace=...)`, verify's `--replace`). The plant
 starts at rest on the scenario's first reference with the current whose thrust balances the spring
 there. A mismatch perturbs only the plant's parameters (the controller keeps its nominal model); the
-battery voltage reaches the controller's `battery_voltage` input when it is measured, else the
-controller assumes the nominal 12 V.
+battery voltage reaches the controller's `battery_voltage` input when it is measured; else the
+triple-step controller's `battery_measured` is false: the default variant estimates vbat online
+(control/battery.py), the others assume the nominal 12 V.
 
 `all_c=True` runs the all-C loop `models/systems/clutch_loop_c.ssd` instead (TripleStepControllerC,
 SI, and ClutchActuatorC, mm and percent duty; no Python in either): the same scenario, start state,
@@ -305,6 +306,8 @@ def run_scenario(
     # the PID law reads no battery voltage (control/pid.py), and the C PID has no such input
     if mismatch.battery_measured and not (controller == "pid" and files.pid_map is not None):
         controller_start["battery_voltage"] = plant.battery_voltage
+    elif not mismatch.battery_measured and controller != "pid":
+        controller_start["battery_measured"] = False  # the default variant estimates vbat (battery.py)
     start_values = {"Plant": plant_start, "Controller": controller_start}
     if system is None:
         fmu_dir = ensure_built(fmu_dir, loop_fmus(controller, replace, all_c))

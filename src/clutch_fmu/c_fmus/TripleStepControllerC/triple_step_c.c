@@ -18,6 +18,9 @@
  *   observer_correct()  observer.py: x_hat = x_prior + K (z - C x_prior), z = (q(x1), q(x3))
  *   observer_predict()  observer.py: `substeps` explicit substeps of the nonlinear model, current
  *                       linearly implicit, stick/slip at zero speed, d a random walk
+ *   battery_correct()   battery.py: an unmeasured battery's vbat from the current innovation of (5c), a
+ *   battery_predict()   scalar Kalman filter (random walk, clamped), its sensitivity phi = d x3_prior / d vbat
+ *                       from observer_predict; x3_prior moves by phi times the estimate's change
  *   observer_gain()     observer.py: K of the linear model at linearization_position, discretized by
  *                       expm (scaling and squaring, Taylor), from the discrete Riccati equation solved
  *                       by the Riccati recursion iterated to its fixed point (change <= 1e-15 of the
@@ -28,7 +31,7 @@
  *
  * State (struct CfmuModel, plain data so FMU state get/set is a byte copy): chi, the last unsaturated
  * u and speed, the observer state (x1, x2, x3, d) and the set-point generator (r_(k-1), w0..w3, S', S'')
- * for the default variant; the two shaping filters (y, y') for paper/full/filtered; the held duty,
+ * for the default variant, with the battery estimate (v, P, phi) when unmeasured; the two shaping filters (y, y') for paper/full/filtered; the held duty,
  * the sample grid's start time and the sample_due flag; the derived data of setup (K, the filters'
  * transition matrices, the model constants, the spring contact point).
  *
@@ -95,6 +98,15 @@ typedef struct { /* the sensors' noise before the ADC (sensors.py) */
     NumpyPcg64 rng;                /* numpy's PCG64(noise_seed), as it stands */
 } Noise;
 
+typedef struct { /* battery.py: vbat when nobody measures it, a scalar Kalman filter on (5c) */
+    int measured;             /* battery_measured: the input is read */
+    int estimating;           /* unmeasured and the default variant: the estimate is used */
+    double nominal;           /* model_battery_voltage [V]: the prior (and the unmeasured others' vbat) */
+    double p0, q, r;          /* prior variance [V^2], drift per sample [V^2], innovation noise [A^2] */
+    double low, high;         /* clamp of the estimate [V] */
+    double v, p, phi;         /* estimate [V], its variance [V^2], d x3_prior / d vbat [A/V] */
+} Battery;
+
 typedef struct { /* everything that determines the next samples, plus setup's derived data */
     Model model;
     Adc adc;
@@ -110,6 +122,8 @@ typedef struct { /* everything that determines the next samples, plus setup's de
     double unsaturated;       /* u before saturation [1] */
     double speed;             /* x2 the law used at the last sample [m/s] */
     double duty;              /* the duty held since the last sample [1] */
+    double vbat;              /* battery voltage the law used at the last sample [V] */
+    Battery battery;          /* the online estimate of vbat (battery.py), unmeasured default only */
 } Controller;
 
 struct CfmuModel {
@@ -275,14 +289,16 @@ static void observer_correct(Controller *c, double position, double current)
     for (int i = 0; i < 4; i++) c->x[i] = c->x[i] + c->k[i][0] * ip + c->k[i][1] * ic;
 }
 
-static void observer_predict(Controller *c, double duty, double vbat)
+/* returns d x3_prior / d vbat [A/V]: s' = (u - va'(x3) s)/La, the derivative of (5c), same substeps */
+static double observer_predict(Controller *c, double duty, double vbat)
 {
     const Model *m = &c->model;
-    double x1 = c->x[0], x2 = c->x[1], x3 = c->x[2];
+    double x1 = c->x[0], x2 = c->x[1], x3 = c->x[2], sensitivity = 0.0;
     const double d = c->x[3], dt = c->ts / c->substeps, drive = vbat * duty;
     for (int s = 0; s < c->substeps; s++) {
         double dv, v = va(x3, &dv), x2_next;
         const double x3_next = x3 + dt * (drive - m->emf * x2 - v) / (m->inductance + dt * dv); /* (5c) */
+        sensitivity += dt * (duty - dv * sensitivity) / (m->inductance + dt * dv);
         const double fs = x1 < m->x0 ? 0.0 : ((m->c3 * x1 + m->c2) * x1 + m->c1) * x1 + m->c0;
         const double force = m->thrust * x3 - fs - d;                    /* (5b) without friction */
         const double level = friction_level(m, x1);                      /* (36)-(37) */
@@ -298,6 +314,27 @@ static void observer_predict(Controller *c, double duty, double vbat)
         x3 = x3_next;
     }
     c->x[0] = x1; c->x[1] = x2; c->x[2] = x3;
+    return sensitivity;
+}
+
+/* -- the battery estimator (battery.py): nu = z3 - x3_prior, g = P phi / (phi^2 P + R),
+ * v <- clamp(v + g nu), P <- (1 - g phi) P; returns phi (v_new - v_old), the shift of x3_prior */
+static double battery_correct(Battery *b, double innovation)
+{
+    const double v = b->v, p = b->p, phi = b->phi;
+    const double gain = p * phi / (phi * phi * p + b->r);
+    double estimate = v + gain * innovation;
+    estimate = estimate < b->low ? b->low : estimate > b->high ? b->high : estimate;
+    b->v = estimate;
+    b->p = (1.0 - gain * phi) * p;
+    return phi * (estimate - v);
+}
+
+static void battery_predict(Battery *b, double sensitivity) /* P + q, at most P0; phi for the next */
+{
+    const double p = b->p + b->q;
+    b->p = p > b->p0 ? b->p0 : p;
+    b->phi = sensitivity;
 }
 
 /* -- small dense linear algebra for setup ---------------------------------------------------- */
@@ -432,6 +469,29 @@ static int observer_gain(CfmuInstance *inst, Controller *c, const double r_diag[
 }
 
 /* -- setup: parameters -> the controller at rest ---------------------------------------------- */
+/* The battery estimator of an unmeasured battery (TripleStepController: R = the current's measurement
+ * variance, the observer's, plus the innovation noise^2), at its prior. Returns 0, or 1 after cfmu_error. */
+static int setup_battery(CfmuInstance *inst, Battery *b, double current_variance)
+{
+    const double *v = inst->v;
+    const double deviation = v[VR_battery_prior_deviation], drift = v[VR_battery_drift];
+    const double noise = v[VR_battery_innovation_noise];
+    b->low = v[VR_battery_minimum];
+    b->high = v[VR_battery_maximum];
+    if (!(b->high > b->low && b->low > 0.0)) {
+        cfmu_error(inst, "battery_maximum must be > battery_minimum > 0 V, got %g and %g", b->high, b->low);
+        return 1;
+    }
+    b->estimating = !b->measured;
+    b->p0 = deviation * deviation;
+    b->q = drift * drift;
+    b->r = current_variance + noise * noise;
+    b->v = b->nominal;
+    b->p = b->p0;
+    b->phi = 0.0;
+    return 0;
+}
+
 /* The spring contact point (spring.SpringLoad.from_coefficients, spring_root.h): the shipped
  * coefficients' x0 is the constant SPRING_X0 (numpy's), others are solved by spring_rising_root (as
  * ClutchActuatorC). */
@@ -524,6 +584,8 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
         numpy_pcg64_seed(&c->noise.rng, (uint64_t)v[VR_noise_seed]);
     }
     if (law_gains(inst, c)) return 1;
+    c->battery.measured = v[VR_battery_measured] != 0.0;
+    c->battery.nominal = c->vbat = v[VR_model_battery_voltage];
     if (c->variant == DEFAULT) {
         static const double fourfold[4] = {1.0, 4.0, 6.0, 4.0}; /* (sigma + 1)^4 */
         for (int i = 0; i < 2; i++) { /* measurement noise: the sensor's plus the ADC's lsb^2/12 */
@@ -531,6 +593,7 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
             r_diag[i] = sensor * sensor + (c->adc.enabled ? c->adc.lsb[i] * c->adc.lsb[i] / 12.0 : 0.0);
         }
         if (observer_gain(inst, c, r_diag)) return 1;
+        if (setup_battery(inst, &c->battery, r_diag[1])) return 1;
         if (!positive(inst, VR_setpoint_pole, "rad/s")) return 1;
         if (!(v[VR_jump_threshold] >= 0.0)) { cfmu_error(inst, "jump_threshold must be >= 0 m"); return 1; }
         companion_zoh(4, fourfold, v[VR_setpoint_pole], c->ts, c->setpoint.ad);
@@ -560,11 +623,17 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
 /* One sample (triple_step.sample) with the inputs now: returns the applied duty [1]. */
 static double sample(const CfmuInstance *inst, Controller *c)
 {
-    const double *v = inst->v, vbat = v[VR_battery_voltage];
-    double z[2], z_pos, z_cur, ref[4], x[3], e[3], u, applied;
+    const double *v = inst->v;
+    double z[2], z_pos, z_cur, ref[4], x[3], e[3], u, applied, vbat = v[VR_battery_voltage];
     measure(c, v[VR_position], v[VR_current], z);
     z_pos = z[0];
     z_cur = z[1];
+    if (c->battery.estimating) { /* battery.py: vbat from the current innovation, the prior moved with it */
+        c->x[2] = c->x[2] + battery_correct(&c->battery, z_cur - c->x[2]);
+        vbat = c->battery.v;
+    } else if (!c->battery.measured) {
+        vbat = c->battery.nominal;
+    }
     if (c->variant == DEFAULT) {
         observer_correct(c, z_pos, z_cur);
         setpoint_update(&c->setpoint, c->ts, v[VR_position_ref], ref);
@@ -582,7 +651,11 @@ static double sample(const CfmuInstance *inst, Controller *c)
     u = law_terms(c, x, ref, e, c->integral, vbat);
     applied = u < -1.0 ? -1.0 : u > 1.0 ? 1.0 : u;
     c->integral = back_calculation(c, e[0], u, applied, vbat);
-    if (c->variant == DEFAULT) observer_predict(c, applied, vbat);
+    if (c->variant == DEFAULT) {
+        const double sensitivity = observer_predict(c, applied, vbat);
+        if (c->battery.estimating) battery_predict(&c->battery, sensitivity);
+    }
+    c->vbat = vbat;
     c->unsaturated = u;
     c->speed = x[1];
     c->duty = applied;
@@ -594,6 +667,7 @@ static void set_outputs(CfmuInstance *inst, const Controller *c)
     inst->v[VR_u] = c->duty;
     inst->v[VR_velocity_estimate] = c->variant == DEFAULT ? c->x[1] : c->speed;
     inst->v[VR_force_estimate] = c->variant == DEFAULT ? c->x[3] : 0.0;
+    inst->v[VR_battery_voltage_estimate] = c->vbat;
 }
 
 int cfmu_model_outputs(CfmuInstance *inst)
