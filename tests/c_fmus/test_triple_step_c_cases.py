@@ -9,12 +9,16 @@ law's terms cancel (u ~ 1e-5 at rest is the sum of terms ~ 0.1 rounded in anothe
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 from triple_step_c_runs import run_c
 
+from clutch_fmu.control.sensors import SensorNoise
 from clutch_fmu.control.settings import VARIANTS, load_controller
+from clutch_fmu.control.triple_step import TripleStepController
 from clutch_fmu.studies.closed_loop import run_closed_loop
 from clutch_fmu.studies.experiment import Mismatch
 from clutch_fmu.studies.report import ROBUSTNESS_MISMATCHES, ROBUSTNESS_SCENARIOS
@@ -67,6 +71,41 @@ def test_every_mismatch_of_the_report(fmu, mismatch, measured, scenario, variant
     else:  # not read: a wrong input would show (the default variant estimates vbat, the others assume 12 V)
         got = run_c(fmu, VARIANTS.index(variant), rec, battery_voltage=99.0, battery_measured=False)
         assert_same_u(got, rec)
+
+
+@pytest.mark.parametrize("vbat,seed", [(9.0, None), (15.5, 3)])
+def test_the_battery_estimate_is_pythons(fmu, vbat, seed):
+    """An unmeasured battery (battery.py): the C controller's estimate (battery_voltage_estimate) and u
+    are the Python controller's on the same inputs, ideal and with seeded sensor noise (measured:
+    identical)."""
+    settings = dataclasses.replace(SETTINGS, battery=dataclasses.replace(SETTINGS.battery, measured=False))
+    noise = SensorNoise(2e-6, 0.05, seed) if seed is not None else None
+    rec = run_closed_loop(load_scenario("step-0-10-11-0"), "default", settings=settings, noise=noise,
+                          plant_params=SETTINGS.plant.replace(battery_voltage=vbat))
+    ctrl = TripleStepController(settings, noise=noise)
+    ctrl.reset(rec["reference"][0], rec["position"][0], rec["current"][0])
+    estimates = []
+    for r, x1, x3 in zip(rec["reference"], rec["position"], rec["current"], strict=True):
+        ctrl.sample(r, x1, x3, 12.0)
+        estimates.append(ctrl.vbat)
+    assert abs(np.median(estimates[100:]) - vbat) < 0.1  # it did estimate the plant's voltage
+    host = Host(fmu, "battery")
+    try:
+        host.slave.setupExperiment(startTime=0.0)
+        host.set(position_ref=rec["reference"][0], position=rec["position"][0], current=rec["current"][0],
+                 battery_measured=False, battery_voltage=50.0,
+                 **({"sensor_noise": True, "noise_seed": seed} if seed is not None else {}))
+        host.slave.enterInitializationMode()
+        host.slave.exitInitializationMode()
+        got = np.empty((len(rec), 2))
+        for k in range(len(rec)):
+            host.set(position_ref=rec["reference"][k], position=rec["position"][k], current=rec["current"][k])
+            got[k] = host.get("u", "battery_voltage_estimate")
+            host.slave.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
+    finally:
+        host.close()
+    assert_same_u(got[:, 0], rec)
+    assert np.max(np.abs(got[:, 1] - np.array(estimates))) <= 1e-12 * vbat
 
 
 # -- the sampling rule in another calling order --------------------------------------------------------
@@ -149,6 +188,7 @@ BAD_PARAMETERS = (
     ({"model_mass": -1.0}, "mass"),
     ({"observer_force_noise": 0.0, "observer_voltage_noise": 0.0, "observer_disturbance_noise": 0.0,
       "sensor_position_noise": 0.0, "sensor_current_noise": 0.0, "adc_enabled": False}, "noise"),
+    ({"battery_measured": False, "battery_minimum": 15.0, "battery_maximum": 10.0}, "battery_maximum"),
 )
 
 

@@ -10,8 +10,8 @@ sticks at zero speed, viscous friction, the va map) in `substeps` explicit subst
 for the current (linearly implicit Euler: the winding's time constant is ~0.15 ms near zero
 current), and a velocity that stops at zero and sticks while the driving force stays within the
 Coulomb level. d is a random walk and pushes like the spring (towards smaller positions). Alongside
-the current it integrates the current's sensitivity to vbat, s' = (u - va'(x3) s)/La (the derivative
-of (5c), the same implicit substeps), for the battery estimator (battery.py).
+the current it integrates the current's sensitivity to the drive voltage vbat u, s' = (1 - va'(x3) s)/La
+(the derivative of (5c), the same implicit substeps), for the battery estimator (battery.py).
 
 K comes once from the discrete algebraic Riccati equation (the Riccati recursion iterated from Q to
 its fixed point, `small_matrix.kalman_prior`: the same bits in every process and as the C
@@ -80,7 +80,7 @@ class StateObserver:
         self.gain = gain
         self._k = tuple(tuple(float(v) for v in row) for row in gain)
         self.state = (0.0, 0.0, 0.0, 0.0)
-        self.sensitivity = 0.0  # d x3_prior / d vbat [A/V] over the last prediction (battery.py)
+        self.sensitivity = 0.0  # d x3_prior / d(vbat u) [A/V] over the last prediction (battery.py)
 
     @property
     def error_eigenvalues(self) -> np.ndarray:
@@ -124,7 +124,7 @@ class StateObserver:
             else:
                 v, dv = va(x3)
             x3_next = x3 + dt * (drive_voltage - kv * x2 - v) / (la + dt * dv)    # (5c), linearly implicit
-            sensitivity += dt * (duty - dv * sensitivity) / (la + dt * dv)          # d x3 / d vbat of (5c)
+            sensitivity += dt * (1.0 - dv * sensitivity) / (la + dt * dv)           # d x3 / d(vbat u) of (5c)
             fs = 0.0 if x1 < xs else ((c3 * x1 + c2) * x1 + c1) * x1 + c0
             force = kt * x3 - fs - d                                                # (5b) without friction
             level = coulomb + slope * (x1 - xf) if x1 > xf else coulomb             # (36)-(37)

@@ -69,6 +69,8 @@ class BatterySettings:
     prior_deviation: float         # V rms, of the nominal vbat before anything is learnt (sqrt P0)
     drift: float                   # V rms per sample, random walk of vbat (q)
     innovation_noise: float        # A rms, model error of the predicted current (added to the sensor's in R)
+    inductance_error: float        # 1, relative error of the predicted current change (its share of R)
+    winding_error: float           # V rms, model error of the winding's voltage (its share of R)
     minimum: float                 # V, the estimate is clamped to [minimum, maximum]
     maximum: float                 # V
 
@@ -193,6 +195,8 @@ def load_controller(path: str | Path | None = None) -> ControllerSettings:
         prior_deviation=entry(t, "prior_deviation", "V", w, rule="nonnegative"),
         drift=entry(t, "drift", "V", w, rule="nonnegative"),
         innovation_noise=entry(t, "innovation_noise", "A", w, rule="nonnegative"),
+        inductance_error=entry(t, "inductance_error", "1", w, rule="nonnegative"),
+        winding_error=entry(t, "winding_error", "V", w, rule="nonnegative"),
         minimum=entry(t, "minimum", "V", w, rule="positive"), maximum=entry(t, "maximum", "V", w))
     if not battery.maximum > battery.minimum:
         raise ParameterError(f"{w}: maximum must be > minimum, got {battery.maximum} <= {battery.minimum}")

@@ -114,7 +114,7 @@ class TripleStepController:
         if self.uses_observer:
             self.observer.predict(applied, vbat)
             if battery is not None:
-                battery.predict(self.observer.sensitivity)
+                battery.predict(applied, self.observer.sensitivity, self.observer.state[2] - x3)
         self.vbat = vbat
         self.unsaturated, self.terms, self.speed = u, terms, state[1]
         return applied

@@ -135,6 +135,10 @@ TRIPLE_STEP_ROWS: tuple[Row, ...] = (
      "battery estimator: random walk of vbat, rms per sample", {"min": 0.0}),
     ("battery_innovation_noise", "parameter", "A", "battery.innovation_noise",
      "battery estimator: model error of the predicted current, rms", {"min": 0.0}),
+    ("battery_inductance_error", "parameter", "1", "battery.inductance_error",
+     "battery estimator: relative error of the predicted current change", {"min": 0.0}),
+    ("battery_winding_error", "parameter", "V", "battery.winding_error",
+     "battery estimator: model error of the winding voltage, rms", {"min": 0.0}),
     ("battery_minimum", "parameter", "V", "battery.minimum", "battery estimator: lower clamp of the estimate",
      {"min": 0.0}),
     ("battery_maximum", "parameter", "V", "battery.maximum", "battery estimator: upper clamp of the estimate",
@@ -368,7 +372,8 @@ class TripleStepSlave(SampledControllerSlave):
         battery = dataclasses.replace(
             settings.battery, measured=bool(self.battery_measured),
             prior_deviation=self.battery_prior_deviation, drift=self.battery_drift,
-            innovation_noise=self.battery_innovation_noise,
+            innovation_noise=self.battery_innovation_noise, inductance_error=self.battery_inductance_error,
+            winding_error=self.battery_winding_error,
             minimum=self.battery_minimum, maximum=self.battery_maximum,
         )
         if not (battery.maximum > battery.minimum > 0.0):

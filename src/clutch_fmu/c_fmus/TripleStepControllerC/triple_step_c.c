@@ -102,9 +102,10 @@ typedef struct { /* battery.py: vbat when nobody measures it, a scalar Kalman fi
     int measured;             /* battery_measured: the input is read */
     int estimating;           /* unmeasured and the default variant: the estimate is used */
     double nominal;           /* model_battery_voltage [V]: the prior (and the unmeasured others' vbat) */
-    double p0, q, r;          /* prior variance [V^2], drift per sample [V^2], innovation noise [A^2] */
+    double p0, q, r0;         /* prior variance [V^2], drift per sample [V^2], innovation noise [A^2] */
+    double le, ve;            /* inductance_error [1], winding_error [V]: the model's errors in R */
     double low, high;         /* clamp of the estimate [V] */
-    double v, p, phi;         /* estimate [V], its variance [V^2], d x3_prior / d vbat [A/V] */
+    double v, p, phi, r;      /* estimate [V], its variance [V^2], d x3_prior / d vbat [A/V], R [A^2] */
 } Battery;
 
 typedef struct { /* everything that determines the next samples, plus setup's derived data */
@@ -289,7 +290,7 @@ static void observer_correct(Controller *c, double position, double current)
     for (int i = 0; i < 4; i++) c->x[i] = c->x[i] + c->k[i][0] * ip + c->k[i][1] * ic;
 }
 
-/* returns d x3_prior / d vbat [A/V]: s' = (u - va'(x3) s)/La, the derivative of (5c), same substeps */
+/* returns d x3_prior / d(vbat u) [A/V]: s' = (1 - va'(x3) s)/La, the derivative of (5c), same substeps */
 static double observer_predict(Controller *c, double duty, double vbat)
 {
     const Model *m = &c->model;
@@ -298,7 +299,7 @@ static double observer_predict(Controller *c, double duty, double vbat)
     for (int s = 0; s < c->substeps; s++) {
         double dv, v = va(x3, &dv), x2_next;
         const double x3_next = x3 + dt * (drive - m->emf * x2 - v) / (m->inductance + dt * dv); /* (5c) */
-        sensitivity += dt * (duty - dv * sensitivity) / (m->inductance + dt * dv);
+        sensitivity += dt * (1.0 - dv * sensitivity) / (m->inductance + dt * dv);
         const double fs = x1 < m->x0 ? 0.0 : ((m->c3 * x1 + m->c2) * x1 + m->c1) * x1 + m->c0;
         const double force = m->thrust * x3 - fs - d;                    /* (5b) without friction */
         const double level = friction_level(m, x1);                      /* (36)-(37) */
@@ -330,11 +331,14 @@ static double battery_correct(Battery *b, double innovation)
     return phi * (estimate - v);
 }
 
-static void battery_predict(Battery *b, double sensitivity) /* P + q, at most P0; phi for the next */
+/* P + q, at most P0; phi = u s and R = R0 + (e_V s)^2 + (e_L (x3_prior - x3_hat))^2 for the next
+ * correction (s: the sensitivity to the drive voltage from observer_predict) */
+static void battery_predict(Battery *b, double duty, double sensitivity, double change)
 {
-    const double p = b->p + b->q;
+    const double p = b->p + b->q, voltage_error = b->ve * sensitivity, change_error = b->le * change;
     b->p = p > b->p0 ? b->p0 : p;
-    b->phi = sensitivity;
+    b->phi = duty * sensitivity;
+    b->r = b->r0 + voltage_error * voltage_error + change_error * change_error;
 }
 
 /* -- small dense linear algebra for setup ---------------------------------------------------- */
@@ -485,7 +489,9 @@ static int setup_battery(CfmuInstance *inst, Battery *b, double current_variance
     b->estimating = !b->measured;
     b->p0 = deviation * deviation;
     b->q = drift * drift;
-    b->r = current_variance + noise * noise;
+    b->r0 = b->r = current_variance + noise * noise;
+    b->le = v[VR_battery_inductance_error];
+    b->ve = v[VR_battery_winding_error];
     b->v = b->nominal;
     b->p = b->p0;
     b->phi = 0.0;
@@ -653,7 +659,7 @@ static double sample(const CfmuInstance *inst, Controller *c)
     c->integral = back_calculation(c, e[0], u, applied, vbat);
     if (c->variant == DEFAULT) {
         const double sensitivity = observer_predict(c, applied, vbat);
-        if (c->battery.estimating) battery_predict(&c->battery, sensitivity);
+        if (c->battery.estimating) battery_predict(&c->battery, applied, sensitivity, c->x[2] - x[2]);
     }
     c->vbat = vbat;
     c->unsaturated = u;
