@@ -130,7 +130,8 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
                    help="plant perturbation, e.g. mass=+20%%,friction=-50%%,vbat=10,spring=x1.1,"
                         "inductance=+20%%")
     p.add_argument("--battery", choices=("measured", "unknown"), default="measured",
-                   help="whether the controller measures the battery voltage (default measured)")
+                   help="whether the controller measures the battery voltage (default measured); "
+                        "unknown: the default variant estimates it online, the others assume 12 V")
     p.add_argument("--sensor-noise", action="store_true",
                    help="seeded sensor noise (2 um, 50 mA rms) before the controller's ADC")
     p.add_argument("--out", type=folder_flag, metavar="DIR",

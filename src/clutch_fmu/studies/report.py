@@ -516,7 +516,9 @@ def robustness_section(results: Results) -> list[str]:
         "",
         f"Every controller on {names(bounded)}; the mismatch perturbs the plant only, the controller keeps "
         "its nominal model. \"measured\": the controller's `battery_voltage` input gets the plant's voltage "
-        "(used in B and fs); \"unknown\": it assumes 12 V. Worst over all steps of these scenarios.",
+        "(used in B and fs); \"unknown\": it does not read it (`battery_measured` false): `default` "
+        "estimates vbat online from the current (`control/battery.py`), the other variants assume 12 V. "
+        "Worst over all steps of these scenarios.",
         "",
     ]
     rows = []
@@ -780,9 +782,9 @@ def _reading_robustness(results: Results) -> str:
     dm = next((s for m, c, s, _ in measured if c == "default"), None)
     if du is not None and dm is not None:
         vbat = unknown[0][0].battery_voltage
-        text += (f" The battery voltage matters through B = b2·vbat/La and fs: at {vbat:g} V the observer "
-                 f"design overshoots {mm(du.overshoot)} mm when the controller assumes 12 V and "
-                 f"{mm(dm.overshoot)} mm when it measures the voltage "
-                 "(`docs/paper-findings.md#battery-voltage`; "
-                 "`test_unknown_low_battery_voltage_breaks_the_overshoot`).")
+        text += (f" The battery voltage matters through B = b2·vbat/La and fs: at {vbat:g} V unknown to it, "
+                 f"`default` estimates the voltage online and settles in {seconds_unit(du.settling)} with "
+                 f"{mm(du.overshoot)} mm overshoot; measuring it, {seconds_unit(dm.settling)} and "
+                 f"{mm(dm.overshoot)} mm (assuming 12 V instead overshoots 0.54 mm: "
+                 "`docs/paper-findings.md#battery-voltage`).")
     return text

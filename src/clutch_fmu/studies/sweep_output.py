@@ -24,7 +24,8 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("scenario", "", "scenario name (models/scenarios)"),
     ("controller", "", "controller: default, paper, full, filtered, pid"),
     *((name, info.si_unit, info.description) for name, info in PARAMETERS.items()),
-    ("battery_measured", "", "true: the controller measures the battery voltage; false: it assumes 12 V"),
+    ("battery_measured", "", "true: the controller measures the battery voltage; false: it does not "
+     "(default estimates it online, the other variants assume 12 V)"),
     ("noise_seed", "", "seed of the controller's sensor noise (from the sweep seed and the run index)"),
     ("status", "", "ok or error"),
     ("error", "", "the error message of a failed run"),

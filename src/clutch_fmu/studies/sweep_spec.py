@@ -7,7 +7,7 @@ into runs.
     kind = "grid"                       # "grid" (full factorial) or "monte-carlo"
     scenarios = ["step-0-10-11-0"]      # names of models/scenarios/*.toml
     controllers = ["default", "pid"]    # default, paper, full, filtered, pid
-    battery = "measured"                # the controller measures the battery voltage, or "unknown" (12 V)
+    battery = "measured"                # the controller measures vbat, or "unknown" (default estimates it)
     sensor_noise = false                # seeded sensor noise, seed per run from `seed` and the run index
     seed = 2014                         # integer >= 0; required for monte-carlo and for sensor noise
     samples = 50                        # monte-carlo only: plant samples
