@@ -108,6 +108,44 @@ def test_the_battery_estimate_is_pythons(fmu, vbat, seed):
     assert np.max(np.abs(got[:, 1] - np.array(estimates))) <= 1e-12 * vbat
 
 
+@pytest.mark.parametrize("name", ["TripleStepController", "TripleStepControllerC"])
+def test_fmu_state_keeps_the_battery_estimate(fmu_dir, name):
+    """getFMUstate mid-run (the estimate still moving), run on, setFMUstate and a serialized copy: the
+    rest of u and of battery_voltage_estimate again, bit for bit, in the Python and the C FMU."""
+    settings = dataclasses.replace(SETTINGS, battery=dataclasses.replace(SETTINGS.battery, measured=False))
+    rec = run_closed_loop(load_scenario("full-stroke"), "default", settings=settings, stop_time=0.3,
+                          plant_params=SETTINGS.plant.replace(battery_voltage=15.0))
+    host = Host(fmu_dir / f"{name}.fmu", "state")
+
+    def run(first: int, last: int) -> np.ndarray:
+        out = np.empty((last - first, 2))
+        for k in range(first, last):
+            host.set(position_ref=rec["reference"][k], position=rec["position"][k], current=rec["current"][k])
+            out[k - first] = host.get("u", "battery_voltage_estimate")
+            host.slave.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
+        return out
+
+    try:
+        host.slave.setupExperiment(startTime=0.0)
+        host.set(position_ref=rec["reference"][0], position=rec["position"][0], current=rec["current"][0],
+                 battery_measured=False)
+        host.slave.enterInitializationMode()
+        host.slave.exitInitializationMode()
+        head = run(0, 52)  # the step at 50 ms: the estimate leaves 12 V
+        state = host.slave.getFMUstate()
+        serialized = host.slave.serializeFMUstate(state)
+        first = run(52, len(rec))
+        host.slave.setFMUstate(state)
+        again = run(52, len(rec))
+        host.slave.setFMUstate(host.slave.deSerializeFMUstate(serialized))
+        copied = run(52, len(rec))
+    finally:
+        host.close()
+    assert np.array_equal(again, first) and np.array_equal(copied, first)
+    assert abs(head[-1, 1] - 15.0) > 0.1 and abs(first[-1, 1] - 15.0) < 0.2  # learnt after the state
+    assert_same_u(np.concatenate([head, first])[:, 0], rec)
+
+
 # -- the sampling rule in another calling order --------------------------------------------------------
 def jacobi_order(fmu, rec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A Jacobi master's order: after each step read u (the sample is taken with the inputs still
