@@ -30,14 +30,14 @@ SPECS = all_specs()  # the Python FMUs and the C ones
 FMUS = list(SPECS)
 OUTPUTS = {
     "ClutchActuator": ["position", "velocity", "current", "spring_force", "friction_force"],
-    "TripleStepController": ["u", "velocity_estimate", "force_estimate"],
+    "TripleStepController": ["u", "velocity_estimate", "force_estimate", "battery_voltage_estimate"],
     "PIDController": ["u"],
     "VehicleDriveline": ["engine_speed", "vehicle_speed", "clutch_slip_speed", "clutch_torque",
                          "clutch_capacity", "release_force", "engine_work", "clutch_heat", "driveline_loss",
                          "resistance_work", "kinetic_energy", "clutch_locked", "engine_stalled"],
     "ClutchActuatorC": ["pos_mm", "speed_mm_s", "current_A", "spring_force_N", "friction_force_N"],
     "PIDControllerC": ["duty_percent"],
-    "TripleStepControllerC": ["u", "velocity_estimate", "force_estimate"],
+    "TripleStepControllerC": ["u", "velocity_estimate", "force_estimate", "battery_voltage_estimate"],
 }
 INPUTS = {
     "ClutchActuator": ["u", "load_force"],
@@ -131,7 +131,8 @@ def test_a_tampered_reference_column_fails_naming_fmu_and_column(fmu_dir, refere
     fmu = fmu_dir / f"{model}.fmu"
     findings = reference_findings([fmu], tmp_path)
     assert {f.element: f.passed for f in findings} == {
-        "output u": True, "output velocity_estimate": True, "output force_estimate": False}
+        "output u": True, "output velocity_estimate": True, "output force_estimate": False,
+        "output battery_voltage_estimate": True}
     failed = next(f for f in findings if not f.passed)
     assert failed.fmu == fmu and failed.rule == RULE
     assert "301 of 301 samples" in failed.message and str(files.ref_csv) in failed.message

@@ -10,8 +10,9 @@ ClutchActuator        u steps 0 -> 0.3 at 20 ms -> -0.2 at 300 ms, no load, 0.6 
                       releases about 9 mm and travels back past 0, so every output moves.
 TripleStepController, position_ref steps 0 -> 8 mm at 10 ms while the measured position ramps to 4 mm
 TripleStepControllerC at 110 ms and 8 mm at 210 ms and the current ramps to 10 A, then back to 2 A;
-PIDController         12 V battery, 0.3 s: u saturates, then falls as the error closes (both
-                      controllers), the observer's velocity and force estimates move (triple-step).
+PIDController         12 V battery (13 V at the end, from 210 ms), 0.3 s: u saturates, then falls as
+                      the error closes (both controllers), the observer's velocity and force estimates
+                      and battery_voltage_estimate (the measured voltage) move (triple-step).
 ClutchActuatorC,      the signals of their Python peers in their own names and units (percent duty,
 PIDControllerC        mm).
 VehicleDriveline      first gear, the clutch released (11 mm), throttle 0 -> 0.4 over 0.1-0.5 s, the
@@ -64,7 +65,7 @@ CONTROLLER = CrossCheckCase(
     Experiment(0.0, 0.3, STEP, RELTOL),
     ("position_ref", "position", "current", "battery_voltage"),
     ((0.0, 0.0, 0.0, 0.0, 12.0), (0.01, 0.0, 0.0, 0.0, 12.0), (0.01, 8 * MM, 0.0, 0.0, 12.0),
-     (0.11, 8 * MM, 4 * MM, 10.0, 12.0), (0.21, 8 * MM, 8 * MM, 2.0, 12.0), (0.3, 8 * MM, 8 * MM, 2.0, 12.0)),
+     (0.11, 8 * MM, 4 * MM, 10.0, 12.0), (0.21, 8 * MM, 8 * MM, 2.0, 12.0), (0.3, 8 * MM, 8 * MM, 2.0, 13.0)),
 )
 
 # The C FMUs, in their own names and units (percent, mm): the same signals as their Python peers.
