@@ -227,6 +227,7 @@ BAD_PARAMETERS = (
     ({"observer_force_noise": 0.0, "observer_voltage_noise": 0.0, "observer_disturbance_noise": 0.0,
       "sensor_position_noise": 0.0, "sensor_current_noise": 0.0, "adc_enabled": False}, "noise"),
     ({"battery_measured": False, "battery_minimum": 15.0, "battery_maximum": 10.0}, "battery_maximum"),
+    ({"variant": 1, "battery_minimum": 0.0}, "battery_minimum"),
 )
 
 

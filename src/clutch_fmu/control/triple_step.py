@@ -53,15 +53,15 @@ class TripleStepController:
             self.observer = StateObserver(self.model, settings.observer, ts,
                                           (self.position_adc.noise_variance, self.current_adc.noise_variance))
             self.setpoint = SetpointGenerator(settings.setpoint.pole, ts, settings.setpoint.jump_threshold)
+        else:
+            self.reference_filter = InputShapingFilter(self.gains.omega_n, self.gains.xi, ts)
+            self.position_filter = InputShapingFilter(self.gains.omega_n, self.gains.xi, ts)
         self.battery_measured = settings.battery.measured
         self.nominal_battery = settings.plant.battery_voltage   # V: what an unmeasured battery starts from
         self.battery: BatteryEstimator | None = None
         if self.uses_observer and not self.battery_measured:
             current_variance = settings.observer.current_noise ** 2 + self.current_adc.noise_variance
             self.battery = BatteryEstimator(settings.battery, self.nominal_battery, current_variance)
-        else:
-            self.reference_filter = InputShapingFilter(self.gains.omega_n, self.gains.xi, ts)
-            self.position_filter = InputShapingFilter(self.gains.omega_n, self.gains.xi, ts)
         self.integral = 0.0         # chi [m s]
         self.unsaturated = 0.0      # u before saturation [1]
         self.speed = 0.0            # x2 the law used at the last sample [m/s]

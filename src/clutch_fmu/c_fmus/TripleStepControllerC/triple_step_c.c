@@ -473,19 +473,29 @@ static int observer_gain(CfmuInstance *inst, Controller *c, const double r_diag[
 }
 
 /* -- setup: parameters -> the controller at rest ---------------------------------------------- */
-/* The battery estimator of an unmeasured battery (TripleStepController: R = the current's measurement
- * variance, the observer's, plus the innovation noise^2), at its prior. Returns 0, or 1 after cfmu_error. */
-static int setup_battery(CfmuInstance *inst, Battery *b, double current_variance)
+/* The battery parameters of every variant: measured or not, the nominal vbat, the clamp (checked as
+ * the Python FMU checks it). Returns 0, or 1 after cfmu_error. */
+static int battery_parameters(CfmuInstance *inst, Battery *b)
 {
     const double *v = inst->v;
-    const double deviation = v[VR_battery_prior_deviation], drift = v[VR_battery_drift];
-    const double noise = v[VR_battery_innovation_noise];
+    b->measured = v[VR_battery_measured] != 0.0;
+    b->nominal = v[VR_model_battery_voltage];
     b->low = v[VR_battery_minimum];
     b->high = v[VR_battery_maximum];
     if (!(b->high > b->low && b->low > 0.0)) {
         cfmu_error(inst, "battery_maximum must be > battery_minimum > 0 V, got %g and %g", b->high, b->low);
         return 1;
     }
+    return 0;
+}
+
+/* The default variant's estimator of an unmeasured battery (TripleStepController: R = the current's
+ * measurement variance, the observer's, plus the innovation noise^2), at its prior. */
+static void setup_battery(CfmuInstance *inst, Battery *b, double current_variance)
+{
+    const double *v = inst->v;
+    const double deviation = v[VR_battery_prior_deviation], drift = v[VR_battery_drift];
+    const double noise = v[VR_battery_innovation_noise];
     b->estimating = !b->measured;
     b->p0 = deviation * deviation;
     b->q = drift * drift;
@@ -495,7 +505,6 @@ static int setup_battery(CfmuInstance *inst, Battery *b, double current_variance
     b->v = b->nominal;
     b->p = b->p0;
     b->phi = 0.0;
-    return 0;
 }
 
 /* The spring contact point (spring.SpringLoad.from_coefficients, spring_root.h): the shipped
@@ -590,8 +599,8 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
         numpy_pcg64_seed(&c->noise.rng, (uint64_t)v[VR_noise_seed]);
     }
     if (law_gains(inst, c)) return 1;
-    c->battery.measured = v[VR_battery_measured] != 0.0;
-    c->battery.nominal = c->vbat = v[VR_model_battery_voltage];
+    if (battery_parameters(inst, &c->battery)) return 1;
+    c->vbat = c->battery.nominal;
     if (c->variant == DEFAULT) {
         static const double fourfold[4] = {1.0, 4.0, 6.0, 4.0}; /* (sigma + 1)^4 */
         for (int i = 0; i < 2; i++) { /* measurement noise: the sensor's plus the ADC's lsb^2/12 */
@@ -599,7 +608,7 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
             r_diag[i] = sensor * sensor + (c->adc.enabled ? c->adc.lsb[i] * c->adc.lsb[i] / 12.0 : 0.0);
         }
         if (observer_gain(inst, c, r_diag)) return 1;
-        if (setup_battery(inst, &c->battery, r_diag[1])) return 1;
+        setup_battery(inst, &c->battery, r_diag[1]);
         if (!positive(inst, VR_setpoint_pole, "rad/s")) return 1;
         if (!(v[VR_jump_threshold] >= 0.0)) { cfmu_error(inst, "jump_threshold must be >= 0 m"); return 1; }
         companion_zoh(4, fourfold, v[VR_setpoint_pole], c->ts, c->setpoint.ad);
