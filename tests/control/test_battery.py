@@ -153,15 +153,7 @@ def test_the_estimate_converges_in_the_closed_loop_within_the_first_step(vbat):
 def worst(vbat: float, measured: bool, noise=None) -> tuple[float, float, float]:
     """(settling [s], overshoot [m], steady error [m]), the worst over the four step scenarios' steps;
     settling inf if a step never settles."""
-    out = [0.0, 0.0, 0.0]
-    for name in STEP_SCENARIOS:
-        sc = load_scenario(name)
-        rec = run_closed_loop(sc, "default", plant_params=SETTINGS.plant.replace(battery_voltage=vbat),
-                              measured_battery=measured, noise=noise)
-        for m in scenario_metrics(sc, rec["time"], rec["reference"], rec["position"], rec["u"]):
-            out = [max(out[0], np.inf if m.settling_time is None else m.settling_time),
-                   max(out[1], m.overshoot), max(out[2], m.steady_state_error)]
-    return out[0], out[1], out[2]
+    return worst_of(SETTINGS.plant.replace(battery_voltage=vbat), measured, noise)
 
 
 @pytest.mark.parametrize("noise", [None, PAPER_NOISE], ids=["ideal", "paper-noise"])
@@ -183,6 +175,35 @@ def test_at_9_volt_unmeasured_is_within_5_percent_of_measured():
     measured, estimated = worst(9.0, True), worst(9.0, False)
     assert estimated[0] <= 1.05 * measured[0]
     assert estimated[1] <= 1.05 * measured[1] and estimated[2] <= 1.05 * measured[2], (estimated, measured)
+
+
+def worst_of(plant, measured: bool, noise=None) -> tuple[float, float, float]:
+    """`worst` for any plant."""
+    out = [0.0, 0.0, 0.0]
+    for name in STEP_SCENARIOS:
+        sc = load_scenario(name)
+        rec = run_closed_loop(sc, "default", plant_params=plant, measured_battery=measured, noise=noise)
+        for m in scenario_metrics(sc, rec["time"], rec["reference"], rec["position"], rec["u"]):
+            out = [max(out[0], np.inf if m.settling_time is None else m.settling_time),
+                   max(out[1], m.overshoot), max(out[2], m.steady_state_error)]
+    return out[0], out[1], out[2]
+
+
+@pytest.mark.parametrize("inductance", [0.7, 1.3])
+@pytest.mark.parametrize("vbat", [9.0, 16.0])
+def test_the_estimate_holds_with_a_heavy_low_friction_plant_and_a_wrong_inductance(vbat, inductance):
+    """The estimator's hardest corners (mass +20 %, friction -50 %: a stick-slip limit cycle at rest;
+    La +-30 %: the current's transients off), unmeasured against measured; measured settling ratios
+    1.013, 1.013 (9 V), 1.067, 1.060 (16 V). Without the winding-error term in R (control/battery.py)
+    the 9 V, La +30 % corner took 0.334 s."""
+    p = SETTINGS.plant
+    friction = ("coulomb_friction", "motor_friction_torque", "viscous_friction", "load_friction_slope")
+    plant = p.replace(battery_voltage=vbat, inductance=inductance * p.inductance, mass=1.2 * p.mass,
+                      rotor_inertia=1.2 * p.rotor_inertia, **{k: 0.5 * getattr(p, k) for k in friction})
+    settling, overshoot, steady = worst_of(plant, False)
+    m_settling, _, _ = worst_of(plant, True)
+    assert settling <= 1.1 * m_settling, (settling, m_settling)
+    assert overshoot < 0.2e-3 and steady < 0.1e-3, (overshoot, steady)
 
 
 # -- measured: the estimator is not there ------------------------------------------------------------
