@@ -19,8 +19,9 @@
  *   observer_predict()  observer.py: `substeps` explicit substeps of the nonlinear model, current
  *                       linearly implicit, stick/slip at zero speed, d a random walk
  *   battery_correct()   battery.py: an unmeasured battery's vbat from the current innovation of (5c), a
- *   battery_predict()   scalar Kalman filter (random walk, clamped), its sensitivity phi = d x3_prior / d vbat
- *                       from observer_predict; x3_prior moves by phi times the estimate's change
+ *   battery_predict()   scalar Kalman filter (random walk, clamped); phi = d x3_prior / d vbat = u s with
+ *                       s = d x3_prior / d(vbat u) from observer_predict; x3_prior moves by phi times the
+ *                       estimate's change; R grows with the model's winding-voltage and inductance errors
  *   observer_gain()     observer.py: K of the linear model at linearization_position, discretized by
  *                       expm (scaling and squaring, Taylor), from the discrete Riccati equation solved
  *                       by the Riccati recursion iterated to its fixed point (change <= 1e-15 of the
@@ -31,9 +32,10 @@
  *
  * State (struct CfmuModel, plain data so FMU state get/set is a byte copy): chi, the last unsaturated
  * u and speed, the observer state (x1, x2, x3, d) and the set-point generator (r_(k-1), w0..w3, S', S'')
- * for the default variant, with the battery estimate (v, P, phi) when unmeasured; the two shaping filters (y, y') for paper/full/filtered; the held duty,
- * the sample grid's start time and the sample_due flag; the derived data of setup (K, the filters'
- * transition matrices, the model constants, the spring contact point).
+ * for the default variant, with the battery estimate (v, P, phi, R) when unmeasured; the two shaping
+ * filters (y, y') for paper/full/filtered; the held duty, the sample grid's start time and the
+ * sample_due flag; the derived data of setup (K, the filters' transition matrices, the model
+ * constants, the spring contact point).
  *
  * Sampling (controller_slave.py): samples at t0 + k sample_time, u held in between (1 ms ZOH). A
  * communication step may not span a sample instant (fmi2Error, the Python message). A sample instant's
