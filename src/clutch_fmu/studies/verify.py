@@ -10,6 +10,9 @@ the bound (a step that never settles fails a settling bound). `run_verify` print
 table and exits 0 if all pass, 1 if any is missed, 2 if it cannot verify (bad file, failed run);
 `--junit FILE` writes a test case per check (`cosim/junit.py`).
 
+A file with an `[envelope]` (models/requirements/robustness.toml) is checked over the envelope's
+corners and Monte Carlo samples instead, as pass fractions (`envelope.py`, `_run_envelope`).
+
 `--replace NAME=FMU [--map INNER=OUTER ...]` swaps a unit of `models/systems/clutch_loop.ssd`
 (Plant or Controller) for someone's FMU, as `python -m cosim run` does, through `run_scenario`'s
 `replace` (nominal plant, battery voltage measured): the start values `run_scenario` gives the
@@ -224,7 +227,7 @@ def add_verify_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
     """The arguments of `clutch-fmu verify` on `parser` (a subparser); `run_verify` reads them."""
     parser.add_argument("requirements", nargs="?", default=None, metavar="REQUIREMENTS.toml",
                         help="requirements file, or a name in models/requirements/ "
-                             f"(default {DEFAULT_REQUIREMENTS})")
+                             f"(default {DEFAULT_REQUIREMENTS}; robustness: the robustness envelope)")
     parser.add_argument("--controller", default=None,
                         help="default, paper, full, filtered (triple-step variants) or pid "
                              "(default: the file's controller)")
@@ -247,6 +250,9 @@ def run_verify(args: argparse.Namespace) -> int:
         replace = replacements(args.swaps or [])
         from ..build import ensure_built
 
+        if spec.envelope is not None:
+            return _run_envelope(args, spec, controller, replace)
+
         notes: list[str] = []
         fmu_dir = ensure_built(Path(args.fmus) if args.fmus else None,
                                loop_fmus(controller, replace, args.all_c))
@@ -268,3 +274,26 @@ def run_verify(args: argparse.Namespace) -> int:
     except (ClutchFmuError, RuntimeError, OSError) as exc:
         return exits.fail("clutch-fmu", exc)
     return exits.OK if all(o.passed for o in outcomes) else exits.FAILED
+
+
+def _run_envelope(args: argparse.Namespace, spec, controller: str, replace) -> int:
+    """`clutch-fmu verify` of a file with an [envelope] (`envelope.py`): the pass-fraction table; 0 if
+    every required requirement passes, 1 if one fails."""
+    from ..build import ensure_built
+    from .envelope import envelope_table, junit_cases, verify_envelope
+
+    if replace:
+        raise ParameterError("--replace: not with an [envelope] file (the envelope runs the loop's own FMUs)")
+    all_c = bool(args.all_c or spec.envelope.all_c)
+    fmu_dir = ensure_built(Path(args.fmus) if args.fmus else None, loop_fmus(controller, None, all_c))
+    supervisor = supervisor_of(args)
+    with supervisor or contextlib.nullcontext():
+        result = verify_envelope(spec, controller, fmu_dir, supervisor=supervisor, all_c=all_c)
+    loop = "all-C loop" if all_c else "Python FMUs"
+    print(envelope_table(result, f"verify {spec.name} ({spec.path}): controller {controller}, {loop}"))
+    if args.junit:
+        from cosim.junit import write_junit
+
+        path = write_junit(args.junit, f"{spec.name} ({controller})", junit_cases(spec.name, result))
+        print(f"wrote {path}")
+    return exits.OK if result.passed else exits.FAILED
