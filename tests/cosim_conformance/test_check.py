@@ -239,8 +239,8 @@ BROKEN = {  # case: (old, new, {failing rule: [elements]})
         {"causality-variability-initial": ['ScalarVariable "u"']},
     ),
     "output depending on a parameter": (
-        'dependencies="2" dependenciesKind',
-        'dependencies="14" dependenciesKind',
+        '<Unknown index="7" dependencies="2" dependenciesKind',
+        '<Unknown index="7" dependencies="14" dependenciesKind',
         {"dependencies-valid": ["ModelStructure/Outputs/Unknown[index=7]"]},
     ),
     "serialization without get/set": (

@@ -19,7 +19,7 @@ from clutch_fmu.python_fmus.actuator_slave import DEFAULT_TOLERANCES
 
 from fmi_host import Host
 
-OUTPUTS = ("position", "velocity", "current", "spring_force", "friction_force")
+OUTPUTS = ("position", "velocity", "current", "spring_force", "friction_force", "stop_force")
 
 
 def duty_profile(k: int) -> float:
@@ -47,6 +47,7 @@ def test_fmu_validates_and_describes_everything(actuator_fmu):
     assert {u.variable.name for u in md.initialUnknowns} == set(OUTPUTS)
     feedthrough = {o.variable.name: [d.name for d in o.dependencies] for o in md.outputs}
     assert feedthrough["position"] == [] and feedthrough["friction_force"] == ["load_force"]
+    assert feedthrough["stop_force"] == ["load_force"]  # at rest on a stop it balances the load too
     cs = md.coSimulation
     assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and cs.canHandleVariableCommunicationStepSize
     with zipfile.ZipFile(actuator_fmu) as z:
@@ -69,11 +70,40 @@ def test_fmu_reproduces_the_plain_python_plant(actuator_fmu, params):
         fmu_rows.append(host.get(*OUTPUTS))
         plant.time = k * 1e-3
         plant.advance(duty_profile(k), load_profile(k), 1e-3)
-        plain_rows.append([*plant.y, plant.spring_force, plant.friction_force])
+        plain_rows.append([*plant.y, plant.spring_force, plant.friction_force, plant.stop_force])
     host.close()
     fmu_rows, plain_rows = np.array(fmu_rows), np.array(plain_rows)
     assert fmu_rows[:, 0].max() > 5e-3  # it moved
     assert np.array_equal(fmu_rows, plain_rows)  # same code, same floating-point operations
+
+
+@pytest.mark.parametrize("friction_model", [0, 1])
+def test_end_stops_through_fmi(actuator_fmu, params, friction_model):
+    """Held full duty with restitution 0.5 set as a start value: the FMU bounces and comes to rest on
+    the upper stop as the plain-Python plant does; at rest the stop force is an output with direct
+    feedthrough of the load (it balances thrust - spring - load; 0 once the load pulls it off)."""
+    host = Host(actuator_fmu, f"stops{friction_model}")
+    host.initialize(stop_restitution=0.5, friction_model=friction_model)
+    model = "exact" if friction_model else "regularized"
+    plant = ActuatorPlant(params.replace(stop_restitution=0.5), model, tolerances=DEFAULT_TOLERANCES)
+    fmu_rows, plain_rows = [], []
+    for k in range(300):
+        host.set(u=1.0)
+        host.slave.doStep(k * 1e-3, 1e-3)
+        fmu_rows.append(host.get(*OUTPUTS))
+        plant.time = k * 1e-3
+        plant.advance(1.0, 0.0, 1e-3)
+        plain_rows.append([*plant.y, plant.spring_force, plant.friction_force, plant.stop_force])
+    assert np.array_equal(np.array(fmu_rows), np.array(plain_rows))
+    position, speed, current = fmu_rows[-1][:3]
+    assert (position, speed) == (params.stop_upper_position, 0.0)
+    thrust = plant.model.thrust_per_ampere * current
+    spring = plant.model.spring.force(position)
+    for load in (100.0, thrust - spring + 1.0):  # pushed into the stop; then pulled off it
+        host.set(load_force=load)
+        expected = -(thrust - spring - load) if thrust - spring - load > 0.0 else 0.0
+        assert host.get("stop_force")[0] == pytest.approx(expected, rel=1e-12, abs=0.0)
+    host.close()
 
 
 @pytest.mark.parametrize("changes", [
@@ -94,7 +124,7 @@ def test_start_values_of_the_item3_parameters_reach_the_plant(actuator_fmu, para
         for p, out in ((plant, plain), (nominal, other)):
             p.time = k * 1e-3
             p.advance(duty_profile(k), load_profile(k), 1e-3)
-            out.append([*p.y, p.spring_force, p.friction_force])
+            out.append([*p.y, p.spring_force, p.friction_force, p.stop_force])
     host.close()
     assert np.array_equal(np.array(rows), np.array(plain))
     assert np.max(np.abs(np.array(rows)[:, 0] - np.array(other)[:, 0])) > 1e-5
@@ -124,7 +154,7 @@ def test_outputs_are_valid_at_initialization(actuator_fmu):
     assert during == pytest.approx([5e-3, 2.0, spring_5mm], rel=1e-12)
     # at rest within break-away (|141.4 - 178.7| N < Fc(5 mm) = 62.4 N) the friction holds the net force
     holding = 2 * math.pi / 0.004 * 0.045 * 2.0 - spring_5mm
-    assert after == pytest.approx([5e-3, 0.0, 2.0, spring_5mm, holding], rel=1e-12, abs=1e-15)
+    assert after == pytest.approx([5e-3, 0.0, 2.0, spring_5mm, holding, 0.0], rel=1e-12, abs=1e-15)
 
 
 def test_step_size_independence_through_fmi(actuator_fmu):
@@ -227,9 +257,9 @@ def test_many_instances_in_one_process(actuator_fmu):
     first = Host(actuator_fmu, "i0")
     for k in range(25):
         host = Host(actuator_fmu, f"i{k + 1}", unzip_dir=first.unzip_dir)
-        host.initialize(position_start=1e-3 * k)
+        host.initialize(position_start=0.6e-3 * k)  # within the end stops, -2...17 mm
         host.slave.doStep(0.0, 1e-3)
-        assert host.get("position")[0] == pytest.approx(1e-3 * k, abs=1e-5)
+        assert host.get("position")[0] == pytest.approx(0.6e-3 * k, abs=1e-5)
         host.close()
     first.slave.freeInstance()
 
