@@ -278,7 +278,8 @@ def write_report(out_dir: Path, fmu_dir: Path | None = None, quick: bool = False
     from ..build import ensure_built
 
     out_dir = Path(out_dir)
-    fmu_dir = ensure_built(fmu_dir, ("ClutchActuator", "TripleStepController", "PIDController"))
+    fmu_dir = ensure_built(fmu_dir, ("ClutchActuator", "TripleStepController", "PIDController",
+                                     "ClutchActuatorC", "TripleStepControllerC"))  # C: the edges
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = plan_jobs(quick)
     results = Results()
@@ -295,13 +296,18 @@ def write_report(out_dir: Path, fmu_dir: Path | None = None, quick: bool = False
         results.add(job, run)
         sys.stderr.write(f"{time.perf_counter() - t0:.1f} s\n")
         sys.stderr.flush()
+    from .report_edges import edges_section
+
+    edges = edges_section(out_dir, fmu_dir, quick)  # issue 19 item 7 (report_edges.py)
     elapsed = time.perf_counter() - started
     path = out_dir / "report.md"
-    atomic_write_text(path, render(results, quick, elapsed, len(jobs)))
+    atomic_write_text(path, render(results, quick, elapsed, len(jobs), edges))
     return path
 
 
-def render(results: Results, quick: bool, elapsed: float, count: int) -> str:
+def render(results: Results, quick: bool, elapsed: float, count: int, edges: Sequence[str] = ()) -> str:
+    """report.md's text; `edges`: the Edges section's lines (`report_edges.edges_section`), after the
+    robustness table."""
     notes = controller_notes()
     spec = paper_spec()
     lines = [
@@ -326,6 +332,8 @@ def render(results: Results, quick: bool, elapsed: float, count: int) -> str:
         lines += scenario_section(results, name) + [""]
     lines += claims_section(results) + [""]
     lines += robustness_section(results) + [""]
+    if edges:
+        lines += [*edges, ""]
     lines += reading_section(results)
     return "\n".join(lines) + "\n"
 
