@@ -20,6 +20,8 @@ from clutch_fmu.studies.report import ReportJob, Results, overshoot_bound, rende
 from clutch_fmu.studies.scenarios import load_scenario, scenario_names
 
 SCENARIO = "step-0-10-11-0"
+EDGES = "Edges: end stops, holding, an unmeasured battery, the robustness envelope"
+EDGES_FIGURES = ("edges/impact.png", "edges/holding.png", "edges/battery-estimate.png")
 PROGRESS = re.compile(r"^\[(\d+)/(\d+)\] (\S+) / (\S+)(?: / (.+))? \.\.\. \d+\.\d s$")
 
 
@@ -93,7 +95,9 @@ def test_png_links_are_relative_files_and_real_pictures(quick):
 
     links = re.findall(r"\]\(([^)]+\.png)\)", quick["text"])
     assert f"{SCENARIO}/default/figure.png" in links and f"{SCENARIO}/pid/figure.png" in links
-    assert len(set(links)) == 4  # two nominal runs, two under the mismatch
+    runs = {link for link in links if not link.startswith("edges/")}
+    assert len(runs) == 4  # two nominal runs, two under the mismatch
+    assert set(links) - runs == set(EDGES_FIGURES)  # report_edges.py's
     for link in set(links):
         assert not Path(link).is_absolute()
         png = quick["out"] / link
@@ -235,6 +239,37 @@ def test_dither_with_sensor_noise_is_measured_not_quoted(quick):
     assert (quick["out"] / "sensor-noise" / "step-0-10-11-0" / "pid" / "figure.png").is_file()
 
 
+def test_quick_report_has_the_edges_section_with_its_figures(quick, params):
+    """Issue 19 item 7: the Edges section after the robustness table, its figures real PNGs beside
+    report.md, its impact rows the runs of `report_edges.impact_run` (mm/s, N, um as shown), its holding
+    travel below 1 um, its battery table 5 voltages x measured/estimated, the quick envelope's fractions."""
+    import matplotlib.image as mpimg
+
+    from clutch_fmu.studies.report_edges import BATTERY_VOLTAGES, QUICK_SAMPLES, impact_run
+
+    text = quick["text"]
+    body = section(text, EDGES)
+    assert text.index("## Robustness") < text.index("## Edges") < text.index("## Reading")
+    for link in EDGES_FIGURES:
+        assert f"]({link})" in body
+        image = mpimg.imread(quick["out"] / link)
+        assert image.shape[0] > 300 and image.shape[1] > 500
+        assert np.mean(np.any(image[..., :3] < 0.9, axis=-1)) > 0.02  # some ink on it
+    for side, e in ((1, 0.0), (-1, 0.5)):
+        run = impact_run(params, side, e)
+        cells = [ln for ln in body.splitlines() if ln.startswith(f"| {side:+d} | {e:g} |")]
+        assert len(cells) == 1
+        cells = [c.strip() for c in cells[0].strip("|").split("|")]
+        assert cells[3] == f"{run.impact_speed * 1e3:.1f}" and cells[7] == f"{run.resting_force:.0f}"
+        assert cells[8] in ("0.000", "-0.000")  # final - stop, um
+    travel = re.findall(r"^\| (?:release|at rest)[^|]*\| `\w+` \| [\d.]+ \| ([\d.]+) \|$", body, re.M)
+    assert len(travel) == 6 and all(float(t) < 1.0 for t in travel)
+    battery = re.findall(r"^\| (\d+) \| (measured|estimated) \|", body, re.M)
+    assert battery == [(f"{v:g}", m) for v in BATTERY_VOLTAGES for m in ("measured", "estimated")]
+    assert f"0 corners + {QUICK_SAMPLES} samples (seed 2019)" in body
+    assert re.search(r"^  settling +< 1\.20 T_min .* (PASS|FAIL)$", body, re.M)
+
+
 @pytest.mark.slow
 def test_full_report_contains_every_scenario_and_controller(fmu_dir, tmp_path):
     """The real thing once (about 25 s): every scenario file gets a section with every controller."""
@@ -252,6 +287,7 @@ def test_full_report_contains_every_scenario_and_controller(fmu_dir, tmp_path):
         "vbat 14 V (measured)",
     ):
         assert label in text
+    assert "128 corners + 200 samples (seed 2019)" in section(text, EDGES)
     links = re.findall(r"\]\(([^)]+\.png)\)", text)
     assert len(links) >= 5 * len(scenario_names()) and all(
         (tmp_path / "full" / link).is_file() for link in links
