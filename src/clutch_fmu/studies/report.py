@@ -4,7 +4,9 @@ Every scenario with every controller through the FMUs and the cosim master (`exp
 each run written by `experiment.write_run` into DIR/<scenario>/<controller>/, the robustness runs
 (plant mismatch, paper Sec. IV) into DIR/robustness/<mismatch>/<scenario>/<controller>/, and
 DIR/report.md: per scenario the metrics per controller beside the paper's claims, the robustness
-table, and a reading generated from the numbers (which claims hold, and why, citing docs/paper-findings.md).
+table, the Edges section (`report_edges.py`: end stops, holding, an unmeasured battery, the robustness
+envelope; figures in DIR/edges/) and a reading generated from the numbers (which claims hold, and
+why, citing docs/paper-findings.md).
 Everything is SI inside; the report shows millimetres, seconds and 1/s.
 """
 
