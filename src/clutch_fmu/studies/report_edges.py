@@ -305,6 +305,15 @@ def _pyplot():
     return plt
 
 
+def _finish(plt, fig, axes, png: Path) -> None:
+    """Grids on every axis, the layout tightened, saved atomically at 100 dpi, closed."""
+    for ax in np.ravel(axes):
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    save_figure(fig, png, dpi=100)
+    plt.close(fig)
+
+
 def impact_figure(runs: Sequence[Impact], png: Path) -> None:
     plt = _pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex="col")
@@ -317,11 +326,8 @@ def impact_figure(runs: Sequence[Impact], png: Path) -> None:
         axes[1, col].set_ylabel("stop force [N]")
         axes[1, col].set_xlabel("time [ms]")
         for ax in axes[:, col]:
-            ax.grid(True, alpha=0.3)
             ax.legend(loc="best")
-    fig.tight_layout()
-    save_figure(fig, png, dpi=100)
-    plt.close(fig)
+    _finish(plt, fig, axes, png)
 
 
 def holding_figure(runs: Sequence[Holding], png: Path) -> None:
@@ -340,11 +346,8 @@ def holding_figure(runs: Sequence[Holding], png: Path) -> None:
     axes[1].set_ylabel("travel [µm]")
     axes[1].set_xlabel("time [s]")
     for ax in axes:
-        ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    save_figure(fig, png, dpi=100)
-    plt.close(fig)
+    _finish(plt, fig, axes, png)
 
 
 def estimate_figure(trace: tuple[np.ndarray, np.ndarray, np.ndarray], voltage: float, scenario: str,
@@ -359,12 +362,8 @@ def estimate_figure(trace: tuple[np.ndarray, np.ndarray, np.ndarray], voltage: f
     axes[1].set_ylabel("battery voltage [V]")
     axes[1].set_xlabel("time [s]")
     axes[1].legend(loc="best")
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
     fig.suptitle(f"{scenario}, default controller, battery {voltage:g} V unmeasured (plain-Python loop)")
-    fig.tight_layout()
-    save_figure(fig, png, dpi=100)
-    plt.close(fig)
+    _finish(plt, fig, axes, png)
 
 
 # -- the section ---------------------------------------------------------------------------------------
