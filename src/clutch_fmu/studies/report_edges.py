@@ -227,17 +227,28 @@ def envelope_run(fmu_dir: Path, quick: bool):
 
 
 def step_medians(result) -> list[tuple[str, int, float, float]]:
-    """(scenario, step, median T_min [s], median settling [s]) over the cases, per step whose every case
-    settles (a failed run or a step that never settles leaves its step out)."""
+    """(scenario, step, median T_min [s], median settling [s]) over the cases, per step; a step that
+    never settles (or a failed run) counts as inf, and a step whose median is inf is left out."""
     out = []
     for name, nominal in result.nominal_t_min.items():
         for step in range(len(nominal)):
-            settle = [None if isinstance(c.metrics[name], str) else c.metrics[name][step].settling_time
-                      for c in result.cases]
-            if result.cases and None not in settle:
+            settle = [_settling(c, name, step) for c in result.cases]
+            median = statistics.median(settle) if settle else math.inf
+            if math.isfinite(median):
                 out.append((name, step + 1, statistics.median(c.t_min[name][step] for c in result.cases),
-                            statistics.median(settle)))
+                            median))
     return out
+
+
+def _settling(case, name: str, step: int) -> float:
+    """A case's settling time [s] of a step (from 0); inf if it never settles or the run failed."""
+    metrics = case.metrics[name]
+    value = None if isinstance(metrics, str) else metrics[step].settling_time
+    return math.inf if value is None else value
+
+
+def _shown(requirement, value: float) -> str:
+    return requirement.shown(value) if math.isfinite(value) else "never"
 
 
 def envelope_reading(result) -> str:
@@ -252,7 +263,7 @@ def envelope_reading(result) -> str:
         for r in failing:
             q = r.requirement
             parts.append(f"`{q.name}` (< {q.shown(q.bound)}) is met by {r.met['all']}/{n} cases (median of "
-                         f"each case's worst step {q.shown(r.median)}, worst {q.shown(r.worst[0])} at "
+                         f"each case's worst step {_shown(q, r.median)}, worst {_shown(q, r.worst[0])} at "
                          f"{r.worst[1]})")
         text = "Failing: " + "; ".join(parts) + "."
     steps = step_medians(result)
@@ -277,7 +288,7 @@ def envelope_reading(result) -> str:
              f"{worst[2] * 1e3:.1f} ms")
     if s_hi / s_lo < 0.5 * t_hi / t_lo and t_ref > 0.8 * worst[3]:
         text += (": the settling time does not scale with what the plant can do, the fixed set-point "
-                 "shaping is the limit, not the plant.")
+                 "shaping, not the plant, limits the settling against T_min.")
     else:
         text += "."
     return text
