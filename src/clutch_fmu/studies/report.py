@@ -27,6 +27,7 @@ from cosim.atomic import atomic_write_text
 
 from .closed_loop import CONTROLLERS
 from .experiment import Mismatch, Run, run_scenario, write_run
+from .markdown import mm, table
 from .metrics import SegmentMetrics, SineMetrics
 from .requirements import load_requirements, paper_spec
 from .scenarios import Scenario, scenario_names
@@ -192,10 +193,6 @@ def residual_swings(run: Run) -> list[tuple[float | None, float, float]]:
 # ------------------------------------------------------------------------------------------------------
 # formatting (mm in the report)
 # ------------------------------------------------------------------------------------------------------
-def mm(x: float) -> str:
-    return f"{x * 1e3:.3f}"
-
-
 def seconds(x: float | None) -> str:
     return "never" if x is None else f"{x:.3f}"
 
@@ -213,14 +210,6 @@ def names(items: Sequence[str]) -> str:
     if not items:
         return "none"
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
-
-
-def table(header: Sequence[str], rows: Iterable[Sequence[str]], align: str = "") -> list[str]:
-    align = align or "l" + "r" * (len(header) - 1)
-    marks = {"l": "---", "r": "---:", "c": ":---:"}
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(marks[a] for a in align) + "|"]
-    lines += ["| " + " | ".join(row) + " |" for row in rows]
-    return lines
 
 
 def link(text: str, folder: str) -> str:

@@ -33,6 +33,7 @@ from ..control.settings import load_controller
 from ..plant.actuator import DEFAULT_TOLERANCES, EXACT, REGULARIZED, ActuatorPlant
 from ..plant.parameters import ActuatorParameters, load_actuator
 from .figures import save_figure
+from .markdown import mm, table
 from .metrics import SETTLING_TOLERANCE
 from .mismatch import Mismatch
 from .scenarios import load_scenario
@@ -388,7 +389,6 @@ def ms(x: float | None) -> str:
 
 def edges_section(out_dir: Path, fmu_dir: Path, quick: bool = False) -> list[str]:
     """Run the four experiments, write their figures into out_dir/edges/, return the section's lines."""
-    from .report import mm, table
     from .requirements import load_requirements
 
     folder = Path(out_dir) / "edges"
