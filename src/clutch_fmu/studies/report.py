@@ -4,7 +4,9 @@ Every scenario with every controller through the FMUs and the cosim master (`exp
 each run written by `experiment.write_run` into DIR/<scenario>/<controller>/, the robustness runs
 (plant mismatch, paper Sec. IV) into DIR/robustness/<mismatch>/<scenario>/<controller>/, and
 DIR/report.md: per scenario the metrics per controller beside the paper's claims, the robustness
-table, and a reading generated from the numbers (which claims hold, and why, citing docs/paper-findings.md).
+table, the Edges section (`report_edges.py`: end stops, holding, an unmeasured battery, the robustness
+envelope; figures in DIR/edges/) and a reading generated from the numbers (which claims hold, and
+why, citing docs/paper-findings.md).
 Everything is SI inside; the report shows millimetres, seconds and 1/s.
 """
 
@@ -25,6 +27,7 @@ from cosim.atomic import atomic_write_text
 
 from .closed_loop import CONTROLLERS
 from .experiment import Mismatch, Run, run_scenario, write_run
+from .markdown import mm, table
 from .metrics import SegmentMetrics, SineMetrics
 from .requirements import load_requirements, paper_spec
 from .scenarios import Scenario, scenario_names
@@ -190,10 +193,6 @@ def residual_swings(run: Run) -> list[tuple[float | None, float, float]]:
 # ------------------------------------------------------------------------------------------------------
 # formatting (mm in the report)
 # ------------------------------------------------------------------------------------------------------
-def mm(x: float) -> str:
-    return f"{x * 1e3:.3f}"
-
-
 def seconds(x: float | None) -> str:
     return "never" if x is None else f"{x:.3f}"
 
@@ -211,14 +210,6 @@ def names(items: Sequence[str]) -> str:
     if not items:
         return "none"
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
-
-
-def table(header: Sequence[str], rows: Iterable[Sequence[str]], align: str = "") -> list[str]:
-    align = align or "l" + "r" * (len(header) - 1)
-    marks = {"l": "---", "r": "---:", "c": ":---:"}
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(marks[a] for a in align) + "|"]
-    lines += ["| " + " | ".join(row) + " |" for row in rows]
-    return lines
 
 
 def link(text: str, folder: str) -> str:
@@ -278,7 +269,8 @@ def write_report(out_dir: Path, fmu_dir: Path | None = None, quick: bool = False
     from ..build import ensure_built
 
     out_dir = Path(out_dir)
-    fmu_dir = ensure_built(fmu_dir, ("ClutchActuator", "TripleStepController", "PIDController"))
+    fmu_dir = ensure_built(fmu_dir, ("ClutchActuator", "TripleStepController", "PIDController",
+                                     "ClutchActuatorC", "TripleStepControllerC"))  # C: the edges
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = plan_jobs(quick)
     results = Results()
@@ -295,13 +287,18 @@ def write_report(out_dir: Path, fmu_dir: Path | None = None, quick: bool = False
         results.add(job, run)
         sys.stderr.write(f"{time.perf_counter() - t0:.1f} s\n")
         sys.stderr.flush()
+    from .report_edges import edges_section
+
+    edges = edges_section(out_dir, fmu_dir, quick)  # issue 19 item 7 (report_edges.py)
     elapsed = time.perf_counter() - started
     path = out_dir / "report.md"
-    atomic_write_text(path, render(results, quick, elapsed, len(jobs)))
+    atomic_write_text(path, render(results, quick, elapsed, len(jobs), edges))
     return path
 
 
-def render(results: Results, quick: bool, elapsed: float, count: int) -> str:
+def render(results: Results, quick: bool, elapsed: float, count: int, edges: Sequence[str] = ()) -> str:
+    """report.md's text; `edges`: the Edges section's lines (`report_edges.edges_section`), after the
+    robustness table."""
     notes = controller_notes()
     spec = paper_spec()
     lines = [
@@ -326,6 +323,8 @@ def render(results: Results, quick: bool, elapsed: float, count: int) -> str:
         lines += scenario_section(results, name) + [""]
     lines += claims_section(results) + [""]
     lines += robustness_section(results) + [""]
+    if edges:
+        lines += [*edges, ""]
     lines += reading_section(results)
     return "\n".join(lines) + "\n"
 
