@@ -47,6 +47,10 @@ class LawGains:
 class SetpointSettings:
     pole: float            # rad/s, of pole^4 / (s + pole)^4
     jump_threshold: float  # m per sample
+    # saturation-aware planner (issue 19 item 5, control/planner.py): off = the shaping filter above
+    planner: bool = False
+    duty_margin: float = 0.9  # 1, the planned bang-bang's |u| (the rest is left to the feedback)
+    braking_time: float = 8e-3  # s, of the planner's septic braking blend
 
 
 @dataclass(frozen=True)
@@ -151,9 +155,15 @@ def load_controller(path: str | Path | None = None) -> ControllerSettings:
         variants[variant] = check_law_gains(gains, w)
     reject_unknown(data["variants"], set(VARIANTS), f"{path}: [variants]")
 
-    t, w = table("setpoint", {"pole", "jump_threshold"})
+    t, w = table("setpoint", {"pole", "jump_threshold", "planner", "duty_margin", "braking_time"})
     setpoint = SetpointSettings(entry(t, "pole", "rad/s", w, rule="positive"),
                                 entry(t, "jump_threshold", "m", w, rule="positive"))
+    if {"planner", "duty_margin", "braking_time"} & set(t):  # optional (issue 19 item 5): all or none
+        setpoint = replace(setpoint, planner=entry(t, "planner", "", w, bool),
+                           duty_margin=entry(t, "duty_margin", "1", w, rule="positive"),
+                           braking_time=entry(t, "braking_time", "s", w, rule="positive"))
+        if not setpoint.duty_margin <= 1.0:
+            raise ParameterError(f"{w} duty_margin: must be in (0, 1], got {setpoint.duty_margin}")
 
     t, w = table("observer", {"substeps", "linearization_position", "force_noise", "voltage_noise",
                               "disturbance_noise"})

@@ -22,6 +22,7 @@ from ..plant.dynamics import clip_duty
 from .law import LawTerms, TripleStepLaw, back_calculation
 from .model import ControllerModel
 from .observer import StateObserver
+from .planner import TrajectoryPlanner
 from .sensors import SensorNoise, Sensors
 from .setpoint import SetpointGenerator
 from .settings import VARIANTS, ControllerSettings, LawGains, check_law_gains
@@ -45,10 +46,16 @@ class TripleStepController:
         self.sensors = Sensors(settings.adc, noise)
         self.position_adc, self.current_adc = self.sensors.position_adc, self.sensors.current_adc
         self.uses_observer = variant == "default"
+        self.setpoint_planned = self.uses_observer and settings.setpoint.planner
         if self.uses_observer:
             self.observer = StateObserver(self.model, settings.observer, ts,
                                           (self.position_adc.noise_variance, self.current_adc.noise_variance))
-            self.setpoint = SetpointGenerator(settings.setpoint.pole, ts, settings.setpoint.jump_threshold)
+            sp = settings.setpoint
+            if sp.planner:  # saturation-aware planner (issue 19 item 5), off by default
+                self.setpoint = TrajectoryPlanner(self.model, ts, sp.jump_threshold, sp.duty_margin,
+                                                  settings.plant.battery_voltage, sp.braking_time)
+            else:
+                self.setpoint = SetpointGenerator(sp.pole, ts, sp.jump_threshold)
         else:
             self.reference_filter = InputShapingFilter(self.gains.omega_n, self.gains.xi, ts)
             self.position_filter = InputShapingFilter(self.gains.omega_n, self.gains.xi, ts)
@@ -77,6 +84,8 @@ class TripleStepController:
         z_pos, z_cur = self.sensors.measure(position, current)
         if self.uses_observer:
             x1, x2, x3, d = self.observer.correct(z_pos, z_cur)
+            if self.setpoint_planned:
+                self.setpoint.voltage = vbat
             ref = self.setpoint.update(reference)
             acceleration = self.model.acceleration(x1, x2, x3, d)
             errors = (ref[0] - x1, ref[1] - x2, ref[2] - acceleration)

@@ -1,0 +1,235 @@
+"""Saturation-aware set-point planner: jumps of r followed along the controller model's own bang-bang
+trajectory at duty +-margin (issue 19 item 5; an alternative to `setpoint.SetpointGenerator`).
+
+Same interface and the same jump/smooth split r = J + S as `SetpointGenerator` (see its module doc):
+smooth changes pass through with backward-difference derivatives; a jump (|r_k - r_(k-1)| >
+jump_threshold [m]) is not filtered but planned. The plan runs the controller's model of the plant,
+eq. (5)-(6) with the regularized friction of `plant.dynamics` and no load, from the reference's current
+state (x1, x2, x3) (at rest: the current whose thrust balances the spring, x3 = Fs(x1) / ((2 pi/h) Kt))
+to the new target r1, s = sign(r1 - x1):
+
+    u(t) = +s m  for 0 <= t < t_s,    u(t) = -s m  for t_s <= t < t_r,    m = duty_margin in (0, 1]
+    t_r: the first time after t_s with s x2(t_r) = 0;  t_s: the root of g(t_s) = s (x1(t_r) - r1)
+
+(the shooting of `studies/fastest.py`, here on a fixed-step RK4 at Ts / substeps, so that a C port is
+plain arithmetic). The model's drive is m * vbat with `voltage` [V] the battery voltage the controller
+uses (set it before `update`): the plan is the fastest saturated trajectory of the nominal model at
+m * vbat, leaving (1 - m) of the duty to the feedback. Sampled at the controller's instants t_k after
+the jump: y* = x1, y*' = x2, y*'' = x2' (the model acceleration), y*''' = x2'' (its time derivative,
+Coulomb friction's slope taken away from x2 = 0 as in `model.ControllerModel.a2`), then at rest on r1
+from t_r on (the braking acceleration at t_r drops to 0 there: a step the feedback absorbs).
+A jump during a plan replans from the plan's state at that sample. A target the model does not reach
+within MAX_TIME at duty m is an error (ClutchFmuError), never silently shortened.
+
+Units: m, m/s^n, A, V, s.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..errors import ClutchFmuError
+from .model import ControllerModel
+
+ZOH_POINTS = 8  # midpoints of the mean planned duty over one sample
+MAX_TIME = 1.0  # s: a plan whose accelerating phase has not passed the target by then is refused
+_REST = (0.0, 0.0, 0.0, 0.0)
+
+State = tuple[float, float, float]
+
+
+def _check(name: str, value: float, low: float, high: float = math.inf) -> float:
+    value = float(value)
+    if not (math.isfinite(value) and low < value <= high):
+        raise ClutchFmuError(f"TrajectoryPlanner: {name} must be in ({low:g}, {high:g}], got {value!r}")
+    return value
+
+
+class TrajectoryPlanner:
+    """Bang-bang rest-to-rest plans at duty +-`duty_margin` on `model` (module doc), sampled at Ts [s].
+
+    `update(r_k)` returns (y*_k, y*'_k, y*''_k, y*'''_k) [m, m/s, m/s^2, m/s^3].
+    """
+
+    def __init__(self, model: ControllerModel, sample_time: float, jump_threshold: float,
+                 duty_margin: float, voltage: float, braking_time: float = 8e-3, substeps: int = 20) -> None:
+        self.model = model
+        self.sample_time = _check("sample_time", sample_time, 0.0)  # Ts [s]
+        self.jump_threshold = float(jump_threshold)  # [m]
+        if not (math.isfinite(self.jump_threshold) and self.jump_threshold >= 0.0):
+            raise ClutchFmuError(f"TrajectoryPlanner: jump_threshold must be >= 0, got {jump_threshold!r}")
+        self.duty_margin = _check("duty_margin", duty_margin, 0.0, 1.0)  # m [1]
+        self.braking_time = _check("braking_time", braking_time, 0.0)  # T_b [s] of the septic blend
+        self.voltage = _check("voltage", voltage, 0.0)  # vbat [V], set by the controller each sample
+        if not (isinstance(substeps, int) and substeps >= 1):
+            raise ClutchFmuError(f"TrajectoryPlanner: substeps must be an integer >= 1, got {substeps!r}")
+        self.step = self.sample_time / substeps  # h [s] of the RK4
+        self.substeps = substeps
+        p = model.plant
+        self._kt, self._kv, self._m, self._la = (p.thrust_per_ampere, p.emf_per_speed, p.equivalent_mass,
+                                                 p.inductance)
+        self.reset(0.0)
+
+    # -- interface of SetpointGenerator -----------------------------------------------------------
+    def reset(self, value: float = 0.0) -> None:
+        """At rest on `value` [m], no plan, smooth-part history zero."""
+        self._r = float(value)
+        self._plan: list[tuple[float, float, float, float, float]] = []  # (x1 - r1, x2, x2', x2'', x3)
+        self._k = 0
+        self._s1 = 0.0
+        self._s2 = 0.0
+
+    def update(self, r: float) -> tuple[float, float, float, float]:
+        """Take the sample r_k [m]; return (y*, y*', y*'', y*''') at t_k."""
+        ts = self.sample_time
+        d = r - self._r
+        r_prev, self._r = self._r, r
+        if d > self.jump_threshold or d < -self.jump_threshold:
+            w = self._current()
+            x1 = r_prev + w[0]  # the reference's absolute position at this sample, before the jump
+            x3 = w[4] if self._plan else self.model.spring.force(x1) / self._kt
+            self._plan = self.plan((x1, w[1], x3), r)
+            self._k = 0
+            s1 = 0.0
+        else:
+            s1 = d / ts
+        s2 = (s1 - self._s1) / ts
+        s3 = (s2 - self._s2) / ts
+        self._s1, self._s2 = s1, s2
+        w0, w1, w2, w3, _ = self._current()
+        if self._plan:
+            self._k += 1
+            if self._k >= len(self._plan):
+                self._plan, self._k = [], 0
+        return r + w0, w1 + s1, w2 + s2, w3 + s3
+
+    def _current(self) -> tuple[float, float, float, float, float]:
+        return self._plan[self._k] if self._plan else (*_REST, 0.0)
+
+    def snapshot(self) -> tuple:
+        """(r_(k-1), S'_(k-1), S''_(k-1), k, plan samples...); `restore` continues bit-identically."""
+        return (self._r, self._s1, self._s2, self._k, *(x for row in self._plan for x in row))
+
+    def restore(self, snap: tuple) -> None:
+        if len(snap) < 4 or (len(snap) - 4) % 5:
+            raise ClutchFmuError(f"TrajectoryPlanner.restore: expected 4 + 5 n values, got {len(snap)}")
+        v = [float(x) for x in snap]
+        self._r, self._s1, self._s2, self._k = v[0], v[1], v[2], int(v[3])
+        self._plan = [tuple(v[i:i + 5]) for i in range(4, len(v), 5)]
+
+    # -- the plan ---------------------------------------------------------------------------------
+    def rhs(self, y: State, u: float) -> State:
+        """(x1', x2', x3') of the model at duty u, drive u * voltage, no load (eq. 5-6, regularized)."""
+        x1, x2, x3 = y
+        model = self.model
+        ff = model.friction.regularized(x1, x2)
+        return (x2, (self._kt * x3 - model.spring.force(x1) - ff) / self._m,
+                (u * self.voltage - self._kv * x2 - model.va.value(x3)) / self._la)
+
+    def rk4(self, y: State, u: float, h: float) -> State:
+        """One classical Runge-Kutta step of `rhs` over h [s] at duty u."""
+        f = self.rhs
+        k1 = f(y, u)
+        k2 = f((y[0] + 0.5 * h * k1[0], y[1] + 0.5 * h * k1[1], y[2] + 0.5 * h * k1[2]), u)
+        k3 = f((y[0] + 0.5 * h * k2[0], y[1] + 0.5 * h * k2[1], y[2] + 0.5 * h * k2[2]), u)
+        k4 = f((y[0] + h * k3[0], y[1] + h * k3[1], y[2] + h * k3[2]), u)
+        return tuple(y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(3))
+
+    def jerk(self, y: State, u: float) -> tuple[float, float]:
+        """(x2', x2'') [m/s^2, m/s^3] at state y and duty u; dFf/dx2 = viscous (as `ControllerModel.a2`)."""
+        x1, x2, _ = y
+        _, a, di = self.rhs(y, u)
+        model = self.model
+        fr = model.friction
+        dff1 = fr.load_slope * math.tanh(x2 / fr.v_eps) if x1 > fr.x0 else 0.0
+        return a, (self._kt * di - (model.spring.stiffness(x1) + dff1) * x2 - fr.viscous * a) / self._m
+
+    def plan(self, start: State, target: float) -> list[tuple[float, float, float, float, float]]:
+        """The samples (x1 - target, x2, x2', x2'', x3) at t = 0, Ts, 2 Ts, ... < t_s + T_b of the plan
+        from `start` to rest on `target` (module doc); [] if already at rest there (within 1e-12 m)."""
+        if abs(target - start[0]) <= 1e-12 and start[1] == 0.0:
+            return []
+        s = 1.0 if target > start[0] else -1.0
+        um, h, tb = s * self.duty_margin, self.step, self.braking_time
+        states = [start]  # phase 1 every h until the blend's distance v T_b / 2 covers the rest
+        y = start
+        while s * (target - y[0]) > 0.5 * tb * s * y[1]:
+            if len(states) * h > MAX_TIME:
+                raise ClutchFmuError(f"TrajectoryPlanner: the model does not reach {target:g} m within "
+                                     f"{MAX_TIME:g} s at duty {self.duty_margin:g} of {self.voltage:g} V")
+            y = self.rk4(y, um, h)
+            states.append(y)
+        n_s = len(states) - 1  # the switch at t_s = n_s h, on the RK4 grid
+        a, j = self.jerk(y, um)
+        blend = septic_blend((y[0], y[1], a, j), target, tb)
+        t_s = n_s * h
+
+        def duty(t: float) -> float:  # the plan's duty at t [s]: +-m, then what the blend needs
+            if t < t_s:
+                return um
+            x1, x2, a, j = blend(min(t - t_s, tb))
+            return self.duty_for((x1, x2, self.current_for(x1, x2, a)), a, j)
+
+        gain = self._kt / self._m * self.voltage / self._la  # B [m/s^3] of the law (model.gain)
+        ts = self.sample_time
+        out = []
+        k = 0
+        while True:
+            t = k * ts
+            if t < t_s - 1e-12:
+                yk = states[int(round(t / h))]
+                a, j = self.jerk(yk, um)
+            elif t - t_s < tb - 1e-12:
+                x1, x2, a, j = blend(t - t_s)
+                yk = (x1, x2, self.current_for(x1, x2, a))
+            else:
+                return out
+            # ZOH: the jerk that makes the law's u the plan's mean duty over [t_k, t_k+1] (midpoint rule)
+            mean = sum(duty(t + (q + 0.5) * ts / ZOH_POINTS) for q in range(ZOH_POINTS)) / ZOH_POINTS
+            out.append((yk[0] - target, yk[1], a, j + gain * (mean - duty(t)), yk[2]))
+            k += 1
+
+    def duty_for(self, y: State, a: float, j: float) -> float:
+        """u [1] for which the model at y [m, m/s, A] has x2' = a [m/s^2] and x2'' = j [m/s^3]."""
+        x1, x2, x3 = y
+        model = self.model
+        fr = model.friction
+        dff1 = fr.load_slope * math.tanh(x2 / fr.v_eps) if x1 > fr.x0 else 0.0
+        di = (self._m * j + (model.spring.stiffness(x1) + dff1) * x2 + fr.viscous * a) / self._kt
+        return (self._la * di + self._kv * x2 + model.va.value(x3)) / self.voltage
+
+    def current_for(self, x1: float, x2: float, a: float) -> float:
+        """x3 [A] whose thrust gives the acceleration a [m/s^2] at (x1, x2) on the model."""
+        model = self.model
+        return (self._m * a + model.spring.force(x1) + model.friction.regularized(x1, x2)) / self._kt
+
+
+# inverse of the septic's end conditions in sigma = tau / T: rows c4..c7 (normalized), columns
+# (position, speed T, acceleration T^2, jerk T^3) defects at sigma = 1
+_SEPTIC = ((35.0, -15.0, 2.5, -1.0 / 6.0), (-84.0, 39.0, -7.0, 0.5), (70.0, -34.0, 6.5, -0.5),
+           (-20.0, 10.0, -2.0, 1.0 / 6.0))
+
+
+def septic_blend(begin: tuple[float, float, float, float], target: float, duration: float):
+    """tau -> (p, dp, d2p, d3p) of the 7th-degree polynomial p on [0, T]: (p, dp, d2p, d3p) = `begin`
+    at 0 and (target, 0, 0, 0) at T = `duration` [s] (rest on the target). Units m, m/s^n, s."""
+    x, v, a, j = begin
+    t = duration
+    e = (target - (x + v * t + a * t * t / 2.0 + j * t ** 3 / 6.0), -(v + a * t + j * t * t / 2.0) * t,
+         -(a + j * t) * t * t, -j * t ** 3)
+    c = [sum(row[i] * e[i] for i in range(4)) / t ** (n + 4) for n, row in enumerate(_SEPTIC)]
+
+    def at(tau: float) -> tuple[float, float, float, float]:
+        p = x + v * tau + a * tau * tau / 2.0 + j * tau ** 3 / 6.0
+        d1 = v + a * tau + j * tau * tau / 2.0
+        d2 = a + j * tau
+        d3 = j
+        for n, cn in enumerate(c):
+            m = n + 4
+            p += cn * tau ** m
+            d1 += m * cn * tau ** (m - 1)
+            d2 += m * (m - 1) * cn * tau ** (m - 2)
+            d3 += m * (m - 1) * (m - 2) * cn * tau ** (m - 3)
+        return p, d1, d2, d3
+
+    return at
