@@ -28,16 +28,29 @@ CASES = {
                         resistance=0.35, inertia=0.1),
     "fastest": Mismatch(mass=-0.2, friction=-0.5, battery_voltage=16.0, spring_scale=0.9, inductance=-0.3,
                         resistance=-0.35, inertia=-0.1),
+    # one knob at a time at its slow end: which mismatch the planned (fast) trajectory is sensitive to
+    "mass+20": Mismatch(mass=0.2),
+    "friction+50": Mismatch(friction=0.5),
+    "vbat9": Mismatch(battery_voltage=9.0),
+    "spring1.1": Mismatch(spring_scale=1.1),
+    "inductance+30": Mismatch(inductance=0.3),
+    "resistance+35": Mismatch(resistance=0.35),
+    "resistance-35": Mismatch(resistance=-0.35),
+    "inertia+10": Mismatch(inertia=0.1),
 }
 
 
-def compare(case: str, margin: float, braking_time: float, scenarios=SCENARIOS) -> list[dict]:
+def compare(case: str, margin: float, braking_time: float, scenarios=SCENARIOS,
+            oracle: bool = False) -> list[dict]:
     """One row per step: case, scenario, step (mm), T_min [s], settling/overshoot/steady error of the
-    shaping ("shaped") and of the planner ("planned")."""
+    shaping ("shaped") and of the planner ("planned"). `oracle`: the controller's model is the case's
+    plant (what an identified model would give), else the nominal."""
     settings = load_controller()
     plant = CASES[case].apply(settings.plant, case)
+    if oracle:
+        settings = settings.with_plant(plant)
     planned = replace(settings, setpoint=replace(settings.setpoint, planner=True, duty_margin=margin,
-                                                            braking_time=braking_time))
+                                                 braking_time=braking_time))
     rows = []
     for name in scenarios:
         scenario = load_scenario(name)
@@ -73,13 +86,15 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--margin", type=float, default=0.9, help="duty margin m of the planner (1)")
     ap.add_argument("--braking-time", type=float, default=8e-3, help="T_b of the braking blend [s]")
+    ap.add_argument("--oracle", action="store_true", help="the controller's model = the case's plant")
     ap.add_argument("--cases", default="nominal,slowest,fastest", help=f"of {', '.join(CASES)}")
     ap.add_argument("--scenarios", default=",".join(SCENARIOS))
     args = ap.parse_args(argv)
     print("case     | step    | T_min ms | shaped ms | /T_min | os mm | ss mm | planned ms | /T_min | os mm "
           "| ss mm")
     for case in args.cases.split(","):
-        for row in compare(case, args.margin, args.braking_time, args.scenarios.split(",")):
+        for row in compare(case, args.margin, args.braking_time, args.scenarios.split(","),
+                           args.oracle):
             print(_fmt(row), flush=True)
 
 
