@@ -151,9 +151,9 @@ class TrajectoryPlanner:
             return []
         s = 1.0 if target > start[0] else -1.0
         um, h, tb = s * self.duty_margin, self.step, self.braking_time
-        states = [start]  # phase 1 every h until the blend's distance v T_b / 2 covers the rest
+        states = [start]  # phase 1 every h until the blend's natural distance covers the rest
         y = start
-        while s * (target - y[0]) > 0.5 * tb * s * y[1]:
+        while s * (target - y[0]) > s * self.blend_distance(y, um):
             if len(states) * h > MAX_TIME:
                 raise ClutchFmuError(f"TrajectoryPlanner: the model does not reach {target:g} m within "
                                      f"{MAX_TIME:g} s at duty {self.duty_margin:g} of {self.voltage:g} V")
@@ -197,6 +197,15 @@ class TrajectoryPlanner:
         dff1 = fr.load_slope * math.tanh(x2 / fr.v_eps) if x1 > fr.x0 else 0.0
         di = (self._m * j + (model.spring.stiffness(x1) + dff1) * x2 + fr.viscous * a) / self._kt
         return (self._la * di + self._kv * x2 + model.va.value(x3)) / self.voltage
+
+    def blend_distance(self, y: State, u: float) -> float:
+        """The distance [m] the braking blend covers from y at duty u: v T/2 + a T^2/12 + j T^3/120.
+        The septic from (v, a, j) to rest over T is monotone iff the distance is at least
+        3/7 v T + 1/14 a T^2 + 1/210 j T^3 (a linear bound, computed numerically; tests/control/
+        test_planner.py): the switch comes with that margin, without overshoot in the plan."""
+        a, j = self.jerk(y, u)
+        tb = self.braking_time
+        return 0.5 * tb * y[1] + tb * tb / 12.0 * a + tb ** 3 / 120.0 * j
 
     def current_for(self, x1: float, x2: float, a: float) -> float:
         """x3 [A] whose thrust gives the acceleration a [m/s^2] at (x1, x2) on the model."""
