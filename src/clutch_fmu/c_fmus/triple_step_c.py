@@ -9,6 +9,8 @@ filters' flush level. Registered in `c_fmus()`, so `clutch-fmu build` builds it 
 
 from __future__ import annotations
 
+import warnings
+
 from ..control.settings import GAIN_UNITS, VARIANTS, load_controller
 from ..control.shaping import TINY
 from ..fmi_export.variables import Variable
@@ -23,6 +25,9 @@ def triple_step_c_variables() -> list[Variable]:
 
 def triple_step_c_constants() -> dict[str, float | list[float]]:
     settings = load_controller()
+    if settings.setpoint.planner:  # issue 19 item 5: the planner is Python only so far
+        warnings.warn("models/controller.toml [setpoint] planner = true: TripleStepControllerC has no "
+                      "planner yet and shapes the jumps with the pole", stacklevel=2)
     va = settings.plant.voltage_map
     names = [v.name for v in triple_step_c_variables()]
     gains = list(GAIN_UNITS)

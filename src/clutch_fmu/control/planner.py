@@ -1,23 +1,27 @@
-"""Saturation-aware set-point planner: jumps of r followed along the controller model's own bang-bang
-trajectory at duty +-margin (issue 19 item 5; an alternative to `setpoint.SetpointGenerator`).
+"""Saturation-aware set-point planner: jumps of r followed along the controller model's own saturated
+trajectory at duty +-margin, then a smooth braking blend (issue 19 item 5; an alternative to
+`setpoint.SetpointGenerator`, docs/architecture.md#set-point-planner).
 
 Same interface and the same jump/smooth split r = J + S as `SetpointGenerator` (see its module doc):
 smooth changes pass through with backward-difference derivatives; a jump (|r_k - r_(k-1)| >
 jump_threshold [m]) is not filtered but planned. The plan runs the controller's model of the plant,
-eq. (5)-(6) with the regularized friction of `plant.dynamics` and no load, from the reference's current
-state (x1, x2, x3) (at rest: the current whose thrust balances the spring, x3 = Fs(x1) / ((2 pi/h) Kt))
-to the new target r1, s = sign(r1 - x1):
+eq. (5)-(6) with the regularized friction of `plant.dynamics` and no load, by RK4 at Ts / substeps
+(plain arithmetic for a C port), from the reference's state (x1, x2, x3) at the jump (at rest: the
+current whose thrust balances the spring, x3 = Fs(x1) / ((2 pi/h) Kt)) to the target r1,
+s = sign(r1 - x1), m = duty_margin in (0, 1]:
 
-    u(t) = +s m  for 0 <= t < t_s,    u(t) = -s m  for t_s <= t < t_r,    m = duty_margin in (0, 1]
-    t_r: the first time after t_s with s x2(t_r) = 0;  t_s: the root of g(t_s) = s (x1(t_r) - r1)
+    phase 1, 0 <= t < t_s:     u = s m, drive u * vbat (`voltage` [V], what the controller uses;
+                               set it before `update`): the model's fastest trajectory at m vbat
+    braking, t_s <= t < t_s + T_b:  the 7th-degree polynomial from (x1, x2, x2', x2'') at t_s to rest
+                               (r1, 0, 0, 0) at t_s + T_b, T_b = braking_time
+    t_s: the first RK4 step at which s (r1 - x1) <= s (x2 T_b/2 + x2' T_b^2/12 + x2'' T_b^3/120), the
+         distance the blend covers without reversing (the bound is 3/7, 1/14, 1/210 of those terms)
 
-(the shooting of `studies/fastest.py`, here on a fixed-step RK4 at Ts / substeps, so that a C port is
-plain arithmetic). The model's drive is m * vbat with `voltage` [V] the battery voltage the controller
-uses (set it before `update`): the plan is the fastest saturated trajectory of the nominal model at
-m * vbat, leaving (1 - m) of the duty to the feedback. Sampled at the controller's instants t_k after
-the jump: y* = x1, y*' = x2, y*'' = x2' (the model acceleration), y*''' = x2'' (its time derivative,
-Coulomb friction's slope taken away from x2 = 0 as in `model.ControllerModel.a2`), then at rest on r1
-from t_r on (the braking acceleration at t_r drops to 0 there: a step the feedback absorbs).
+Sampled at the controller's instants t_k after the jump: y* = x1, y*' = x2, y*'' = x2' (the model
+acceleration), y*''' = x2'' (its time derivative, Coulomb friction's slope taken away from x2 = 0 as
+in `model.ControllerModel.a2`) plus the zero-order-hold correction B (u_mean - u(t_k)): the law's u at
+the plan's state is the plan's duty u(t_k) (the law inverts the same model), while the duty held over
+[t_k, t_k+1) must be the plan's mean duty there (ZOH_POINTS midpoints). Then exactly at rest on r1.
 A jump during a plan replans from the plan's state at that sample. A target the model does not reach
 within MAX_TIME at duty m is an error (ClutchFmuError), never silently shortened.
 
@@ -32,7 +36,7 @@ from ..errors import ClutchFmuError
 from .model import ControllerModel
 
 ZOH_POINTS = 8  # midpoints of the mean planned duty over one sample
-MAX_TIME = 1.0  # s: a plan whose accelerating phase has not passed the target by then is refused
+MAX_TIME = 1.0  # s: a plan whose phase 1 has not reached its switch by then is refused
 _REST = (0.0, 0.0, 0.0, 0.0)
 
 State = tuple[float, float, float]
@@ -46,7 +50,8 @@ def _check(name: str, value: float, low: float, high: float = math.inf) -> float
 
 
 class TrajectoryPlanner:
-    """Bang-bang rest-to-rest plans at duty +-`duty_margin` on `model` (module doc), sampled at Ts [s].
+    """Rest-to-rest plans, saturated at duty +-`duty_margin` on `model`, then a braking blend (module
+    doc), sampled at Ts [s].
 
     `update(r_k)` returns (y*_k, y*'_k, y*''_k, y*'''_k) [m, m/s, m/s^2, m/s^3].
     """

@@ -10,7 +10,8 @@ after it):
 - `default`: the full law on the state observer's estimates (docs/paper-findings.md#observer-based-default):
   e1 = y* - x1_hat, e1' = y*' - x2_hat, e1'' = y*'' - (model acceleration at x_hat, d_hat); fs, A1, A2
   at x_hat; the reference shaped by the rest-to-rest set-point generator (jumps) or passed through
-  (smooth).
+  (smooth); with `[setpoint] planner = true` the jumps are planned by `planner.TrajectoryPlanner`
+  instead (off by default; it gets the battery voltage the law uses at every sample).
 Every variant saturates u to [-1, 1] and uses back-calculation anti-windup (`law.back_calculation`).
 The measured battery voltage enters B and fs.
 """
