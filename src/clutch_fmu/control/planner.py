@@ -124,11 +124,12 @@ class TrajectoryPlanner:
 
     # -- the plan ---------------------------------------------------------------------------------
     def rhs(self, y: State, u: float) -> State:
-        """(x1', x2', x3') of the model at duty u, drive u * voltage, no load (eq. 5-6, regularized)."""
+        """(x1', x2', x3') of the model at duty u, drive u * voltage, no load (eq. 5-6, the regularized
+        friction of `plant.friction`, the saturated stick damper)."""
         x1, x2, x3 = y
         model = self.model
-        ff = model.friction.regularized(x1, x2)
-        return (x2, (self._kt * x3 - model.spring.force(x1) - ff) / self._m,
+        net = self._kt * x3 - model.spring.force(x1)
+        return (x2, (net - model.friction.regularized(x1, x2, net)) / self._m,
                 (u * self.voltage - self._kv * x2 - model.va.value(x3)) / self._la)
 
     def rk4(self, y: State, u: float, h: float) -> State:
@@ -141,13 +142,12 @@ class TrajectoryPlanner:
         return tuple(y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(3))
 
     def jerk(self, y: State, u: float) -> tuple[float, float]:
-        """(x2', x2'') [m/s^2, m/s^3] at state y and duty u; dFf/dx2 = viscous (as `ControllerModel.a2`)."""
+        """(x2', x2'') [m/s^2, m/s^3] at state y and duty u: x2'' = b2 x3' + A1 x2 + A2 x2' with the
+        law's A1, A2 (`ControllerModel.a1`, `a2`: Coulomb friction's slopes away from x2 = 0)."""
         x1, x2, _ = y
         _, a, di = self.rhs(y, u)
         model = self.model
-        fr = model.friction
-        dff1 = fr.load_slope * math.tanh(x2 / fr.v_eps) if x1 > fr.x0 else 0.0
-        return a, (self._kt * di - (model.spring.stiffness(x1) + dff1) * x2 - fr.viscous * a) / self._m
+        return a, self._kt * di / self._m + model.a1(x1, x2) * x2 + model.a2() * a
 
     def plan(self, start: State, target: float) -> list[tuple[float, float, float, float, float]]:
         """The samples (x1 - target, x2, x2', x2'', x3) at t = 0, Ts, 2 Ts, ... < t_s + T_b of the plan
@@ -198,9 +198,7 @@ class TrajectoryPlanner:
         """u [1] for which the model at y [m, m/s, A] has x2' = a [m/s^2] and x2'' = j [m/s^3]."""
         x1, x2, x3 = y
         model = self.model
-        fr = model.friction
-        dff1 = fr.load_slope * math.tanh(x2 / fr.v_eps) if x1 > fr.x0 else 0.0
-        di = (self._m * j + (model.spring.stiffness(x1) + dff1) * x2 + fr.viscous * a) / self._kt
+        di = self._m * (j - model.a1(x1, x2) * x2 - model.a2() * a) / self._kt  # the inverse of `jerk`
         return (self._la * di + self._kv * x2 + model.va.value(x3)) / self.voltage
 
     def blend_distance(self, y: State, u: float) -> float:
@@ -213,9 +211,10 @@ class TrajectoryPlanner:
         return 0.5 * tb * y[1] + tb * tb / 12.0 * a + tb ** 3 / 120.0 * j
 
     def current_for(self, x1: float, x2: float, a: float) -> float:
-        """x3 [A] whose thrust gives the acceleration a [m/s^2] at (x1, x2) on the model."""
+        """x3 [A] whose thrust gives the acceleration a [m/s^2] at (x1, x2) on the model (Coulomb
+        friction sliding, 0 at x2 = 0: at rest the current that balances the spring)."""
         model = self.model
-        return (self._m * a + model.spring.force(x1) + model.friction.regularized(x1, x2)) / self._kt
+        return (self._m * a + model.spring.force(x1) + model.friction.exact(x1, x2)) / self._kt
 
 
 # inverse of the septic's end conditions in sigma = tau / T: rows c4..c7 (normalized), columns
