@@ -177,3 +177,18 @@ def test_closed_loop_with_the_planner_settles_within_1_25_t_min(settings):
     for m, fast in zip(metrics, fastest_steps(settings.plant, segments), strict=True):
         assert m.settling_time is not None and m.settling_time < 1.25 * fast.settling_time
         assert m.overshoot < 0.1e-3 and m.steady_state_error < 0.05e-3
+
+
+def test_a_braking_that_would_need_more_than_the_margin_is_lengthened(settings):
+    """The envelope's slowest plant at 9 V (R +35 %): braking 12 -> 11 mm within 8 ms needs more than
+    the margin; the planner lengthens T_b by 1.25 until it does not."""
+    from clutch_fmu.studies.planner_study import CASES
+
+    slow = ControllerModel(CASES["slowest"].apply(settings.plant))
+    p = TrajectoryPlanner(slow, TS, 1e-4, MARGIN, 9.0, braking_time=8e-3)
+    start = (12e-3, 0.0, slow.spring.force(12e-3) / slow.plant.thrust_per_ampere)
+    _, peak = p._plan_with(start, 11e-3, 8e-3)
+    assert peak > MARGIN
+    plan = p.plan(start, 11e-3)
+    duties = [p.duty_for((row[0] + 11e-3, row[1], row[4]), row[2], row[3]) for row in plan]
+    assert max(abs(u) for u in duties) <= MARGIN + 1e-9

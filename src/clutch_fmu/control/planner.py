@@ -13,7 +13,8 @@ s = sign(r1 - x1), m = duty_margin in (0, 1]:
     phase 1, 0 <= t < t_s:     u = s m, drive u * vbat (`voltage` [V], what the controller uses;
                                set it before `update`): the model's fastest trajectory at m vbat
     braking, t_s <= t < t_s + T_b:  the 7th-degree polynomial from (x1, x2, x2', x2'') at t_s to rest
-                               (r1, 0, 0, 0) at t_s + T_b, T_b = braking_time
+                               (r1, 0, 0, 0) at t_s + T_b; T_b = braking_time, or that times
+                               1.25^n, the first whose duty stays within the margin (else a warning)
     t_s: the first RK4 step at which s (r1 - x1) <= s (x2 T_b/2 + x2' T_b^2/12 + x2'' T_b^3/120), the
          distance the blend covers without reversing (the bound is 3/7, 1/14, 1/210 of those terms)
 
@@ -31,11 +32,14 @@ Units: m, m/s^n, A, V, s.
 from __future__ import annotations
 
 import math
+import warnings
 
 from ..errors import ClutchFmuError
 from .model import ControllerModel
 
 ZOH_POINTS = 8  # midpoints of the mean planned duty over one sample
+BLEND_TRIES = 10  # braking times T_b, T_b g, T_b g^2, ...: the first whose duty stays within the margin
+BLEND_GROWTH = 1.25
 MAX_TIME = 1.0  # s: a plan whose phase 1 has not reached its switch by then is refused
 _REST = (0.0, 0.0, 0.0, 0.0)
 
@@ -154,11 +158,24 @@ class TrajectoryPlanner:
         from `start` to rest on `target` (module doc); [] if already at rest there (within 1e-12 m)."""
         if abs(target - start[0]) <= 1e-12 and start[1] == 0.0:
             return []
+        tb = self.braking_time
+        for _ in range(BLEND_TRIES):  # the first T_b whose blend needs at most the margin
+            out, peak = self._plan_with(start, target, tb)
+            if peak <= self.duty_margin + 1e-9:
+                return out
+            tb *= BLEND_GROWTH
+        warnings.warn(f"TrajectoryPlanner: braking to {target:g} m needs duty {peak:.3g} > margin "
+                      f"{self.duty_margin:g} even over {tb / BLEND_GROWTH:.3g} s", stacklevel=2)
+        return out
+
+    def _plan_with(self, start: State, target: float, tb: float
+              ) -> tuple[list[tuple[float, float, float, float, float]], float]:
+        """`plan` with the braking time tb [s], and the largest |duty| the law is asked for."""
         s = 1.0 if target > start[0] else -1.0
-        um, h, tb = s * self.duty_margin, self.step, self.braking_time
+        um, h = s * self.duty_margin, self.step
         states = [start]  # phase 1 every h until the blend's natural distance covers the rest
         y = start
-        while s * (target - y[0]) > s * self.blend_distance(y, um):
+        while s * (target - y[0]) > s * self.blend_distance(y, um, tb):
             if len(states) * h > MAX_TIME:
                 raise ClutchFmuError(f"TrajectoryPlanner: the model does not reach {target:g} m within "
                                      f"{MAX_TIME:g} s at duty {self.duty_margin:g} of {self.voltage:g} V")
@@ -178,6 +195,7 @@ class TrajectoryPlanner:
         gain = self._kt / self._m * self.voltage / self._la  # B [m/s^3] of the law (model.gain)
         ts = self.sample_time
         out = []
+        peak = 0.0
         k = 0
         while True:
             t = k * ts
@@ -188,10 +206,11 @@ class TrajectoryPlanner:
                 x1, x2, a, j = blend(t - t_s)
                 yk = (x1, x2, self.current_for(x1, x2, a))
             else:
-                return out
+                return out, peak
             # ZOH: the jerk that makes the law's u the plan's mean duty over [t_k, t_k+1] (midpoint rule)
             mean = sum(duty(t + (q + 0.5) * ts / ZOH_POINTS) for q in range(ZOH_POINTS)) / ZOH_POINTS
             out.append((yk[0] - target, yk[1], a, j + gain * (mean - duty(t)), yk[2]))
+            peak = max(peak, abs(mean))
             k += 1
 
     def duty_for(self, y: State, a: float, j: float) -> float:
@@ -201,13 +220,12 @@ class TrajectoryPlanner:
         di = self._m * (j - model.a1(x1, x2) * x2 - model.a2() * a) / self._kt  # the inverse of `jerk`
         return (self._la * di + self._kv * x2 + model.va.value(x3)) / self.voltage
 
-    def blend_distance(self, y: State, u: float) -> float:
+    def blend_distance(self, y: State, u: float, tb: float) -> float:
         """The distance [m] the braking blend covers from y at duty u: v T/2 + a T^2/12 + j T^3/120.
         The septic from (v, a, j) to rest over T is monotone iff the distance is at least
         3/7 v T + 1/14 a T^2 + 1/210 j T^3 (a linear bound, computed numerically; tests/control/
         test_planner.py): the switch comes with that margin, without overshoot in the plan."""
         a, j = self.jerk(y, u)
-        tb = self.braking_time
         return 0.5 * tb * y[1] + tb * tb / 12.0 * a + tb ** 3 / 120.0 * j
 
     def current_for(self, x1: float, x2: float, a: float) -> float:
