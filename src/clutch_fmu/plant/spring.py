@@ -46,6 +46,16 @@ class SpringLoad:
         s = p.spring_scale
         return cls(s * p.spring_c0, s * p.spring_c1, s * p.spring_c2, s * p.spring_c3, spring.x0)
 
+    def lowest_beyond_contact(self, upper: float) -> tuple[float, float]:
+        """(x [m], Fs(x) [N]) where the polynomial is lowest on (x0, upper]: at `upper` or at a local
+        minimum inside (roots of dFs/dx, eq. 35). (upper, 0) if upper <= x0 (no spring in the stroke)."""
+        if upper <= self.x0:
+            return upper, 0.0
+        points = [upper]
+        slope = np.roots([3.0 * self.c3, 2.0 * self.c2, self.c1]) if self.c3 != 0.0 or self.c2 != 0.0 else []
+        points += [float(r.real) for r in slope if abs(r.imag) < 1e-12 and self.x0 < r.real < upper]
+        return min(((x, self.force(x)) for x in points), key=lambda p: p[1])
+
     def force(self, x: float) -> float:
         """Fs(x) [N], eq. (Fig. 4) with the x0 clamp."""
         if x < self.x0:

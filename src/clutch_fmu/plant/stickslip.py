@@ -1,6 +1,7 @@
 """Exact stick/slip (Karnopp) integration of the actuator, the accuracy reference for friction.
 
-Three modes: slip forward (+1), slip backward (-1), stick (0). In slip, Ff = +-Fc(x1) + b x2 and
+Three modes: slip forward (+1), slip backward (-1), stick (0); with end stops (`stops.py`) also
+resting on the upper (+2) or lower (-2) stop. In slip, Ff = +-Fc(x1) + b x2 and
 the solver stops at x2 = 0; in stick, x1 and x2 are frozen (x2 = 0) and the solver stops when the
 driving force |F_net| = |motor - spring - load| reaches the break-away level Fc(x1). At each stop
 `choose_mode` picks the mode on the forces there: stick while |F_net| <= Fc, else slip towards F_net;
@@ -19,6 +20,7 @@ from scipy.integrate import solve_ivp
 
 from ..errors import IntegrationError
 from .dynamics import ActuatorDynamics
+from .stops import EndStops, contact_side, impact, pushes_into
 
 STICK, FORWARD, BACKWARD = 0, 1, -1
 MAX_SWITCHES = 10_000  # per call: more means the mode logic chatters (Zeno), which is a bug
@@ -67,12 +69,16 @@ def advance_exact(
     span: float,
     rtol: float,
     atol: tuple[float, float, float],
+    stops: EndStops | None = None,
 ) -> tuple[tuple[float, float, float], int, int, int]:
-    """Integrate over `span` s with held u, load. Returns (y, mode, rhs evaluations, mode switches)."""
+    """Integrate over `span` s with held u, load. Returns (y, mode, rhs evaluations, mode switches).
+
+    With `stops` (`stops.py`): slip ends at a stop by the impact law; at rest on a stop the plant is
+    in contact (mode +-2) while the driving force pushes into it, and sticks when it pulls away."""
     spring, fr, va = model.spring, model.friction, model.va
     k_f, k_e, m, la, vbat = (model.thrust_per_ampere, model.emf_per_speed, model.equivalent_mass,
                              model.inductance, model.battery_voltage)
-    if mode == STICK or y[1] == 0.0:
+    if contact_side(mode) == 0 and (mode == STICK or y[1] == 0.0):
         entered = choose_mode(model, y[0], y[2], load, u)
         if mode == STICK or entered == STICK:
             mode = entered
@@ -107,12 +113,30 @@ def advance_exact(
         level = fr.level(s[0])
         return -(k_f * s[2] - spring.force(s[0]) - load) - level * (1.0 + BOUNDARY)
 
-    for ev in (stop_forward, stop_backward, breakaway_forward, breakaway_backward):
+    # end stops (issue 19 item 1): slip reaches a stop; contact ends, or sticking on a stop turns
+    # into contact, when the driving force changes sign
+    inf = float("inf")
+    lower, upper = (stops.lower, stops.upper) if stops is not None else (-inf, inf)
+
+    def hit_upper(_t, s):
+        return s[0] - upper
+
+    def hit_lower(_t, s):
+        return s[0] - lower
+
+    def into_stop(_t, s):  # side * F: rises through 0 when F turns into the stop, falls when it leaves
+        return side * (k_f * s[2] - spring.force(s[0]) - load)
+
+    for ev in (stop_forward, stop_backward, breakaway_forward, breakaway_backward, hit_upper, hit_lower,
+               into_stop):
         ev.terminal = True
     stop_forward.direction = -1.0
     stop_backward.direction = 1.0
     breakaway_forward.direction = 1.0
     breakaway_backward.direction = 1.0
+    hit_upper.direction = 1.0
+    hit_lower.direction = -1.0
+    side = 0
 
     # while sticking, the current decides the break-away through F_net = (2 pi/h) Kt x3 - ...: hold it
     # to STICK_FORCE_TOL in force, or the solver's own ripple (about atol) breaks away at random
@@ -120,17 +144,26 @@ def advance_exact(
     t, nfev, switches = 0.0, 0, 0
     state = np.array(y, dtype=float)
     while t < span:
-        if mode == STICK:
+        side = contact_side(mode)
+        held = mode == STICK or side != 0  # x1, x2 frozen: sticking, or resting on a stop
+        if held:
             if abs(stick_rhs(t, state)[2]) * (span - t) * k_f <= 1e-9 * STICK_FORCE_TOL:
                 # the current at its fixed point (within 1e-12 N of thrust over the rest of the
                 # step): nothing moves until span. Integrating on, scipy's error norm underflows to
                 # 0/0 (x3 ~ 1e-160 A after a release at u = 0)
                 break
-            rhs, events = stick_rhs, (breakaway_forward, breakaway_backward)
+        if side:  # resting on a stop: the event is F pulling away
+            into_stop.direction = -1.0
+            rhs, events = stick_rhs, (into_stop,)
+        elif mode == STICK:  # on a stop, F turning into it starts contact
+            side = 0 if stops is None else stops.side_at(float(state[0]))
+            into_stop.direction = 1.0
+            rhs, events = stick_rhs, (breakaway_forward, breakaway_backward, *((into_stop,) if side else ()))
         else:
-            rhs, events = slip_rhs(mode), (stop_forward if mode == FORWARD else stop_backward,)
+            rhs, events = slip_rhs(mode), ((stop_forward, hit_upper) if mode == FORWARD else
+                                           (stop_backward, hit_lower))
         sol = solve_ivp(rhs, (t, span), state, method="DOP853", rtol=rtol,
-                        atol=stick_atol if mode == STICK else atol, events=events)
+                        atol=stick_atol if held else atol, events=events)
         nfev += sol.nfev
         if sol.status < 0:
             raise IntegrationError(f"stick/slip integration failed: {sol.message}")
@@ -141,6 +174,19 @@ def advance_exact(
         switches += 1
         if switches > MAX_SWITCHES:
             raise IntegrationError(f"more than {MAX_SWITCHES} stick/slip switches in one step")
+        if contact_side(mode):  # F pulls away from the stop: stick there, or slip away
+            mode = choose_mode(model, state[0], state[2], load, u)
+            continue
+        if mode == STICK and side and len(sol.t_events[2]):  # sticking on a stop, F turned into it
+            mode = 2 * side
+            continue
+        if mode != STICK and len(sol.t_events[1]):  # reached the stop ahead: the impact law
+            hit = mode
+            after, bounced = impact(stops, hit, (float(state[0]), float(state[1]), float(state[2])))
+            state = np.array(after, dtype=float)
+            mode = -hit if bounced else 2 * hit if pushes_into(model, hit, after[0], after[2], load) else \
+                choose_mode(model, after[0], after[2], load, u)
+            continue
         if mode != STICK:
             state[1] = 0.0
         # at the break-away point: slip in the event's direction unless F_net turns back at once;
