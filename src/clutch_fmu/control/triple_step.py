@@ -10,7 +10,8 @@ after it):
 - `default`: the full law on the state observer's estimates (docs/paper-findings.md#observer-based-default):
   e1 = y* - x1_hat, e1' = y*' - x2_hat, e1'' = y*'' - (model acceleration at x_hat, d_hat); fs, A1, A2
   at x_hat; the reference shaped by the rest-to-rest set-point generator (jumps) or passed through
-  (smooth).
+  (smooth); with `[setpoint] planner = true` the jumps are planned by `planner.TrajectoryPlanner`
+  instead (off by default; it gets the battery voltage the law uses at every sample).
 Every variant saturates u to [-1, 1] and uses back-calculation anti-windup (`law.back_calculation`).
 The battery voltage enters B and fs (and the observer's prediction): the measured one
 (`settings.battery.measured`, the default), else for `default` the online estimate of
@@ -26,6 +27,7 @@ from .battery import BatteryEstimator
 from .law import LawTerms, TripleStepLaw, back_calculation
 from .model import ControllerModel
 from .observer import StateObserver
+from .planner import TrajectoryPlanner
 from .sensors import SensorNoise, Sensors
 from .setpoint import SetpointGenerator
 from .settings import VARIANTS, ControllerSettings, LawGains, check_law_gains
@@ -49,10 +51,16 @@ class TripleStepController:
         self.sensors = Sensors(settings.adc, noise)
         self.position_adc, self.current_adc = self.sensors.position_adc, self.sensors.current_adc
         self.uses_observer = variant == "default"
+        self.setpoint_planned = self.uses_observer and settings.setpoint.planner
         if self.uses_observer:
             self.observer = StateObserver(self.model, settings.observer, ts,
                                           (self.position_adc.noise_variance, self.current_adc.noise_variance))
-            self.setpoint = SetpointGenerator(settings.setpoint.pole, ts, settings.setpoint.jump_threshold)
+            sp = settings.setpoint
+            if sp.planner:  # saturation-aware planner (issue 19 item 5), off by default
+                self.setpoint = TrajectoryPlanner(self.model, ts, sp.jump_threshold, sp.duty_margin,
+                                                  settings.plant.battery_voltage, sp.braking_time)
+            else:
+                self.setpoint = SetpointGenerator(sp.pole, ts, sp.jump_threshold)
         else:
             self.reference_filter = InputShapingFilter(self.gains.omega_n, self.gains.xi, ts)
             self.position_filter = InputShapingFilter(self.gains.omega_n, self.gains.xi, ts)
@@ -97,6 +105,8 @@ class TripleStepController:
             vbat = self.nominal_battery
         if self.uses_observer:
             x1, x2, x3, d = self.observer.correct(z_pos, z_cur)
+            if self.setpoint_planned:
+                self.setpoint.voltage = vbat
             ref = self.setpoint.update(reference)
             acceleration = self.model.acceleration(x1, x2, x3, d)
             errors = (ref[0] - x1, ref[1] - x2, ref[2] - acceleration)
