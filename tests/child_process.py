@@ -41,3 +41,13 @@ def serve_child(namespace: dict) -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(0)
+
+
+def as_from_a_terminal() -> None:
+    """A Popen `preexec_fn`: SIGINT back to its default in the child, as a shell with job control
+    starts a command. A test runner started in the background by a script (`cmd &`, nohup) ignores
+    SIGINT, every child inherits that, and Python then installs no Ctrl-C handler: a test of what
+    Ctrl-C does must not depend on how the runner was started."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

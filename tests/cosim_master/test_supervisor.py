@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 import supervised_calls as calls
+from child_process import as_from_a_terminal
 
 from cosim.errors import SimulationError, SystemFileError
 from cosim.supervisor import ChildFailed, Supervisor, supervised
@@ -127,7 +128,7 @@ def test_ctrl_c_or_sigterm_in_the_parent_kills_the_child_and_names_its_place(tmp
     env = {**os.environ, "TMPDIR": str(tmp_path)}
     script = SCRIPT.format(tests=str(Path(__file__).resolve().parents[1]))
     parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True, env=env)
+                              text=True, env=env, preexec_fn=as_from_a_terminal)
     assert parent.stdout.readline().strip() == "ready"
     time.sleep(1.0)  # the child is up and hanging
     parent.send_signal(getattr(signal, signal_name))

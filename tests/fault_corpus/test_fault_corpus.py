@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from child_process import as_from_a_terminal
 from fault_corpus.builder import FAULT_TIME, FAULTS, SLOW_SECONDS, SLOW_STEPS
 
 from cosim.atomic import partial_path
@@ -516,7 +517,8 @@ def test_ctrl_c_or_sigterm_ends_a_hanging_cosim_run(tmp_path, fault_corpus, cont
     argv = [sys.executable, "-m", "cosim", "run", str(LOOP), "--replace", f"Controller={controller}",
             "--replace", f"Plant={fault_corpus['EndlessLoop']}", "--input", str(REFERENCE), "--out", str(out)]
     process = subprocess.Popen(argv, cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp)}, text=True,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                               preexec_fn=as_from_a_terminal)
     try:
         deadline = time.monotonic() + 120
         hanging = Where("Plant", "fmi2DoStep", FAULT_TIME)
