@@ -36,9 +36,10 @@ def test_the_paper_spec_is_the_requirement_checked_here():
 
 @pytest.mark.parametrize("vbat", [9.0, 10.0, 14.0, 16.0])
 def test_the_all_c_loop_meets_the_steps_with_the_battery_unmeasured(fmu_dir, vbat):
-    """Measured (all-C, ideal sensors), unmeasured against measured worst: 9 V 0.154/0.153 s, 10 V
-    0.142/0.141 s, 14 V 0.117/0.117 s, 16 V 0.114/0.116 s; overshoot <= 0.026 mm, steady <= 0.019 mm.
-    Without the estimator (12 V assumed) 14 V never settled on 3 of 11 steps and 10 V overshot 0.54 mm."""
+    """Measured (all-C, ideal sensors, the holding friction), unmeasured against measured worst: 9 V
+    0.154/0.153 s, 12 V 0.126/0.126 s, 16 V 0.113/0.116 s; overshoot 0.022-0.040 against 0.056 mm,
+    steady error 0.012-0.016 against 0.045 mm (the report's Edges section prints them). Without the
+    estimator (12 V assumed) 14 V never settled on 3 of 11 steps and 10 V overshot 0.54 mm."""
     settling, overshoot, steady = worst(vbat, False, fmu_dir)
     m_settling, m_overshoot, m_steady = worst(vbat, True, fmu_dir)
     assert settling <= 1.05 * m_settling, (settling, m_settling)
