@@ -114,6 +114,15 @@ TRIPLE_STEP_ROWS: tuple[Row, ...] = (
      "pole of the rest-to-rest set-point generator (default)", {"min": 0.0}),
     ("jump_threshold", "parameter", "m", "setpoint.jump_threshold",
      "reference change per sample treated as a set-point jump", {"min": 0.0, "display_unit": "mm"}),
+    # the saturation-aware set-point planner (issue 19 item 5, control/planner.py; plannerc's part)
+    ("setpoint_planner", "parameter", None, "setpoint.planner",
+     "default variant: plan set-point jumps along the model's trajectory at duty +-setpoint_duty_margin, "
+     "then a septic braking blend (false: the p^4/(s+p)^4 shaping of setpoint_pole)", BOOLEAN),
+    ("setpoint_duty_margin", "parameter", "1", "setpoint.duty_margin",
+     "set-point planner: |duty| of the planned saturated phase, in (0, 1]", {"min": 0.0, "max": 1.0}),
+    ("setpoint_braking_time", "parameter", "s", "setpoint.braking_time",
+     "set-point planner: first braking time of the septic blend (lengthened x1.25 until within the margin)",
+     {"min": 0.0}),
     ("observer_substeps", "parameter", None, "observer.substeps",
      "explicit substeps of the observer's prediction", {"type": "Integer", "min": 1}),
     ("observer_linearization_position", "parameter", "m", "observer.linearization_position",
@@ -347,6 +356,10 @@ class TripleStepSlave(SampledControllerSlave):
             raise self.fail(f"variant must be 0..{len(VARIANTS) - 1} ({', '.join(VARIANTS)}), got {value}")
         if name == "observer_substeps" and not value >= 1:
             raise self.fail(f"observer_substeps must be >= 1, got {value}")
+        if name == "setpoint_duty_margin" and not 0.0 < value <= 1.0:
+            raise self.fail(f"setpoint_duty_margin must be in (0, 1], got {value}")
+        if name == "setpoint_braking_time" and not value > 0.0:
+            raise self.fail(f"setpoint_braking_time must be > 0 s, got {value}")
         return value
 
     def build_controller(self, settings: ControllerSettings) -> TripleStepController:
@@ -367,7 +380,9 @@ class TripleStepSlave(SampledControllerSlave):
             current_noise=self.sensor_current_noise,
         )
         setpoint = dataclasses.replace(
-            settings.setpoint, pole=self.setpoint_pole, jump_threshold=self.jump_threshold
+            settings.setpoint, pole=self.setpoint_pole, jump_threshold=self.jump_threshold,
+            planner=bool(self.setpoint_planner), duty_margin=self.setpoint_duty_margin,
+            braking_time=self.setpoint_braking_time,
         )
         battery = dataclasses.replace(
             settings.battery, measured=bool(self.battery_measured),

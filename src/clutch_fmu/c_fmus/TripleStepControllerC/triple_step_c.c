@@ -15,6 +15,10 @@
  *   shaping_update()    shaping.py, (34): exact-ZOH 2nd-order filter in error coordinates, flush < TINY
  *   setpoint_update()   setpoint.py: jumps through p^4/(s+p)^4 (exact ZOH, deviation coordinates),
  *                       the smooth part passed through with backward differences
+ *   planner_update()    planner.py (issue 19 item 5; setpoint_planner): in place of setpoint_update, a jump
+ *                       followed along the model's saturated trajectory at duty +-setpoint_duty_margin (RK4
+ *                       at Ts/20), then a septic braking blend (setpoint_braking_time, x1.25 until within
+ *                       the margin, else a warning); Python's operations in Python's order (bit for bit)
  *   observer_correct()  observer.py: x_hat = x_prior + K (z - C x_prior), z = (q(x1), q(x3))
  *   observer_predict()  observer.py: `substeps` explicit substeps of the nonlinear model, current
  *                       linearly implicit, stick/slip at zero speed, d a random walk
@@ -32,6 +36,7 @@
  *
  * State (struct CfmuModel, plain data so FMU state get/set is a byte copy): chi, the last unsaturated
  * u and speed, the observer state (x1, x2, x3, d) and the set-point generator (r_(k-1), w0..w3, S', S'')
+ * or the planner (r_(k-1), S', S'', the running plan's data: a few numbers, no samples stored)
  * for the default variant, with the battery estimate (v, P, phi, R) when unmeasured; the two shaping
  * filters (y, y') for paper/full/filtered; the held duty, the sample grid's start time and the
  * sample_due flag; the derived data of setup (K, the filters' transition matrices, the model
@@ -91,6 +96,31 @@ typedef struct {
     double r, w[4], s1, s2;         /* r_(k-1) [m], deviation w = z - J, S', S'' */
 } Setpoint;
 
+/* the set-point planner (planner.py, issue 19 item 5; plannerc's part): one plan, plain data. Its
+ * samples are computed when they are due, not stored: those of the saturated phase from the RK4
+ * state `y`, replayed from the start with the same steps as at planning (the same bits), those of
+ * the braking blend from the septic's coefficients. No buffer, so the FMU state stays a byte copy. */
+typedef struct {
+    long samples;             /* the plan's number of samples (0: no plan) */
+    double target, um, tb;    /* r1 [m], the saturated duty s m [1], the braking time T_b [s] */
+    double t_switch;          /* t_s = n_s h [s] */
+    double voltage, gain;     /* vbat [V] at the jump, B [m/s^3] of the law there */
+    double begin[4], c[4];    /* septic_blend: (x1, x2, x2', x2'') at t_s [m, m/s^n], c4..c7 */
+    double y[3];              /* the saturated phase's RK4 state [m, m/s, A] at substep `index` */
+    long index;
+} Plan;
+
+typedef struct { /* planner.TrajectoryPlanner: the state of `update`, its parameters */
+    int on;                   /* setpoint_planner, default variant: jumps planned, not shaped */
+    double margin, braking;   /* setpoint_duty_margin m [1], setpoint_braking_time T_b [s] */
+    double veps;              /* v_eps [m/s] of the model's regularized friction (plant.friction) */
+    double ts, h, threshold;  /* Ts, the RK4 step Ts / PLANNER_SUBSTEPS [s], jump threshold [m] */
+    double voltage;           /* vbat [V] the controller uses at this sample (set before update) */
+    double r, s1, s2;         /* r_(k-1) [m], S'_(k-1), S''_(k-1) of the smooth part */
+    long k;                   /* the running plan's sample due */
+    Plan plan;
+} Planner;
+
 typedef struct { /* the measurement chain (adc.py) */
     double low[2], lsb[2], top[2]; /* position [m], current [A] */
     int enabled;
@@ -122,6 +152,7 @@ typedef struct { /* everything that determines the next samples, plus setup's de
     double k[4][2];           /* observer gain */
     double x[4];              /* observer state x1 [m], x2 [m/s], x3 [A], d [N] */
     Setpoint setpoint;
+    Planner planner;          /* the set-point planner (planner.py), in place of `setpoint` when on */
     Shaping reference_filter, position_filter;
     double integral;          /* chi [m s] */
     double unsaturated;       /* u before saturation [1] */
@@ -285,6 +316,294 @@ static void setpoint_update(Setpoint *s, double ts, double r, double out[4])
         memcpy(s->w, n, sizeof n);
     }
     out[0] = r + w0; out[1] = w1 + s1; out[2] = w2 + s2; out[3] = w3 + s3;
+}
+
+/* -- the set-point planner (planner.py, issue 19 item 5; plannerc's part) ------------------------ *
+ * TrajectoryPlanner's arithmetic, operation for operation in Python's order (a*b/c is (a*b)/c), so
+ * that the reference it gives is Python's bit for bit (tests/c_fmus/test_triple_step_c_planner.py):
+ * x ** n is libm pow (CPython's float_pow), sum() a plain left-to-right sum (CPython 3.11; 3.12's
+ * sum is compensated), max/min keep the first of equals. */
+
+/* x ** n of Python floats: pow(x, n), the exponent hidden from the compiler (GCC would rewrite
+ * pow(x, 2.0) as x * x, which can differ from pow in the last bit) */
+static double py_pow(double x, int n)
+{
+    volatile double e = n;
+    return pow(x, e);
+}
+
+static double friction_exact(const Model *m, double x1, double x2) /* plant.friction exact: Ff [N] */
+{
+    if (x2 > 0.0) return friction_level(m, x1) + m->viscous * x2;
+    if (x2 < 0.0) return -friction_level(m, x1) + m->viscous * x2;
+    return 0.0;
+}
+
+/* rhs: (x1', x2', x3') at duty u, drive u vbat, no load (5)-(6), the saturated stick damper */
+static void plan_rhs(const Planner *p, const Model *m, double voltage, const double y[3], double u, double f[3])
+{
+    double dva;
+    const double net = m->thrust * y[2] - spring_force(m, y[0]);
+    const double level = friction_level(m, y[0]);
+    const double s = net + level / p->veps * y[1];
+    const double ff = (s > level ? level : s < -level ? -level : s) + m->viscous * y[1];
+    f[0] = y[1];
+    f[1] = (net - ff) / m->mass;
+    f[2] = (u * voltage - m->emf * y[1] - va(m, y[2], &dva)) / m->inductance;
+}
+
+/* rk4: one classical Runge-Kutta step of plan_rhs over h [s] at duty u; y may be out */
+static void plan_rk4(const Planner *p, const Model *m, double voltage, const double y[3], double u, double h,
+                     double out[3])
+{
+    double k1[3], k2[3], k3[3], k4[3], z[3];
+    plan_rhs(p, m, voltage, y, u, k1);
+    for (int i = 0; i < 3; i++) z[i] = y[i] + 0.5 * h * k1[i];
+    plan_rhs(p, m, voltage, z, u, k2);
+    for (int i = 0; i < 3; i++) z[i] = y[i] + 0.5 * h * k2[i];
+    plan_rhs(p, m, voltage, z, u, k3);
+    for (int i = 0; i < 3; i++) z[i] = y[i] + h * k3[i];
+    plan_rhs(p, m, voltage, z, u, k4);
+    for (int i = 0; i < 3; i++) out[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
+/* jerk: x2' [m/s^2] (a) and x2'' = b2 x3' + A1 x2 + A2 x2' [m/s^3] (j) at y and duty u */
+static void plan_jerk(const Planner *p, const Model *m, double voltage, const double y[3], double u, double *a,
+                      double *j)
+{
+    double f[3];
+    plan_rhs(p, m, voltage, y, u, f);
+    *a = f[1];
+    *j = m->thrust * f[2] / m->mass + model_a1(m, y[0], y[1]) * y[1] + model_a2(m) * f[1];
+}
+
+/* duty_for: u [1] for which the model at y has x2' = a and x2'' = j (the inverse of plan_jerk) */
+static double plan_duty_for(const Model *m, double voltage, const double y[3], double a, double j)
+{
+    double dva;
+    const double di = m->mass * (j - model_a1(m, y[0], y[1]) * y[1] - model_a2(m) * a) / m->thrust;
+    return (m->inductance * di + m->emf * y[1] + va(m, y[2], &dva)) / voltage;
+}
+
+/* current_for: x3 [A] whose thrust gives the acceleration a at (x1, x2) (Coulomb friction sliding) */
+static double plan_current_for(const Model *m, double x1, double x2, double a)
+{
+    return (m->mass * a + spring_force(m, x1) + friction_exact(m, x1, x2)) / m->thrust;
+}
+
+/* blend_distance: v T/2 + a T^2/12 + j T^3/120 [m], the distance the braking blend covers from y */
+static double plan_blend_distance(const Planner *p, const Model *m, double voltage, const double y[3], double u,
+                                  double tb)
+{
+    double a, j;
+    plan_jerk(p, m, voltage, y, u, &a, &j);
+    return 0.5 * tb * y[1] + tb * tb / 12.0 * a + py_pow(tb, 3) / 120.0 * j;
+}
+
+/* septic_blend: c4..c7 of the 7th-degree polynomial from begin = (x, v, a, j) at 0 to rest on target
+ * at T (PLANNER_SEPTIC: the inverse of its end conditions, rows c4..c7) */
+static void septic_coefficients(const double begin[4], double target, double t, double c[4])
+{
+    const double x = begin[0], v = begin[1], a = begin[2], j = begin[3];
+    const double e[4] = {target - (x + v * t + a * t * t / 2.0 + j * py_pow(t, 3) / 6.0),
+                         -(v + a * t + j * t * t / 2.0) * t, -(a + j * t) * t * t, -j * py_pow(t, 3)};
+    for (int n = 0; n < 4; n++) {
+        double sum = 0.0;
+        for (int i = 0; i < 4; i++) sum += PLANNER_SEPTIC[4 * n + i] * e[i];
+        c[n] = sum / py_pow(t, n + 4);
+    }
+}
+
+/* the blend at tau [s] after t_s: (p, p', p'', p''') [m, m/s^n] */
+static void septic_at(const double begin[4], const double c[4], double tau, double out[4])
+{
+    const double x = begin[0], v = begin[1], a = begin[2], j = begin[3];
+    double p = x + v * tau + a * tau * tau / 2.0 + j * py_pow(tau, 3) / 6.0;
+    double d1 = v + a * tau + j * tau * tau / 2.0, d2 = a + j * tau, d3 = j;
+    for (int n = 0; n < 4; n++) {
+        const int k = n + 4;
+        p += c[n] * py_pow(tau, k);
+        d1 += k * c[n] * py_pow(tau, k - 1);
+        d2 += k * (k - 1) * c[n] * py_pow(tau, k - 2);
+        d3 += k * (k - 1) * (k - 2) * c[n] * py_pow(tau, k - 3);
+    }
+    out[0] = p; out[1] = d1; out[2] = d2; out[3] = d3;
+}
+
+/* the plan's duty at t [s] after the jump: +-m, then what the blend needs */
+static double plan_duty(const Model *m, const Plan *q, double t)
+{
+    double b[4], y[3], tau;
+    if (t < q->t_switch) return q->um;
+    tau = t - q->t_switch;
+    septic_at(q->begin, q->c, q->tb < tau ? q->tb : tau, b);
+    y[0] = b[0]; y[1] = b[1]; y[2] = plan_current_for(m, b[0], b[1], b[2]);
+    return plan_duty_for(m, q->voltage, y, b[2], b[3]);
+}
+
+/* ZOH: the plan's mean duty over [t, t + Ts] (PLANNER_ZOH_POINTS midpoints) */
+static double plan_mean(const Planner *p, const Model *m, const Plan *q, double t)
+{
+    const int points = (int)PLANNER_ZOH_POINTS;
+    double sum = 0.0;
+    for (int i = 0; i < points; i++) sum += plan_duty(m, q, t + (i + 0.5) * p->ts / PLANNER_ZOH_POINTS);
+    return sum / PLANNER_ZOH_POINTS;
+}
+
+/* the phase of sample k: 1 saturated, 2 braking, 0 after the plan (t = k Ts) */
+static int plan_phase(const Planner *p, const Plan *q, long k, double *t)
+{
+    *t = k * p->ts;
+    if (*t < q->t_switch - 1e-12) return 1;
+    if (*t - q->t_switch < q->tb - 1e-12) return 2;
+    return 0;
+}
+
+/* _plan_with: the plan from start to rest on target with the braking time tb [s] into q, and the
+ * largest |mean duty| it asks of the law (peak). Returns 0, or 1 if the model does not reach the
+ * switch within PLANNER_MAX_TIME (q->samples then 0). */
+static int plan_with(const Planner *p, const Model *m, const double start[3], double target, double tb, Plan *q,
+                     double *peak)
+{
+    const double s = target > start[0] ? 1.0 : -1.0, um = s * p->margin, h = p->h, voltage = p->voltage;
+    double y[3] = {start[0], start[1], start[2]}, a, j, t;
+    long states = 1, k = 0;
+    memset(q, 0, sizeof *q);
+    while (s * (target - y[0]) > s * plan_blend_distance(p, m, voltage, y, um, tb)) {
+        if (states * h > PLANNER_MAX_TIME) return 1;
+        plan_rk4(p, m, voltage, y, um, h, y);
+        states++;
+    }
+    plan_jerk(p, m, voltage, y, um, &a, &j);
+    q->target = target;
+    q->um = um;
+    q->tb = tb;
+    q->t_switch = (states - 1) * h;
+    q->voltage = voltage;
+    q->gain = model_gain(m, voltage);
+    q->begin[0] = y[0]; q->begin[1] = y[1]; q->begin[2] = a; q->begin[3] = j;
+    septic_coefficients(q->begin, target, tb, q->c);
+    memcpy(q->y, start, sizeof q->y);
+    q->index = 0;
+    *peak = 0.0;
+    while (plan_phase(p, q, k, &t)) {
+        const double mean = fabs(plan_mean(p, m, q, t));
+        if (mean > *peak) *peak = mean;
+        k++;
+    }
+    q->samples = k;
+    return 0;
+}
+
+/* plan: the plan from start (x1 [m], x2 [m/s], x3 [A]) to rest on target [m] into q, the first braking
+ * time T_b g^n within the margin (else the last, with a warning); none if at rest there (within
+ * 1e-12 m). Returns 0, or 1 after cfmu_error (t [s]: the sample's time, for the messages). */
+static int plan_from(CfmuInstance *inst, const Planner *p, const Model *m, const double start[3], double target,
+                     double t, Plan *q)
+{
+    double tb = p->braking, peak = 0.0;
+    memset(q, 0, sizeof *q);
+    if (fabs(target - start[0]) <= 1e-12 && start[1] == 0.0) return 0;
+    for (int n = 0; n < (int)PLANNER_BLEND_TRIES; n++) {
+        if (plan_with(p, m, start, target, tb, q, &peak)) {
+            cfmu_error(inst, "%s: set-point planner at t = %.9g s: the model does not reach %g m within %g s "
+                       "at duty %g of %g V", inst->name, t, target, PLANNER_MAX_TIME, p->margin, p->voltage);
+            return 1;
+        }
+        if (peak <= p->margin + 1e-9) return 0;
+        tb *= PLANNER_BLEND_GROWTH;
+    }
+    cfmu_warning(inst, "%s: set-point planner at t = %.9g s: braking to %g m needs duty %.3g > margin %g even "
+                 "over %.3g s", inst->name, t, target, peak, p->margin, tb / PLANNER_BLEND_GROWTH);
+    return 0;
+}
+
+/* the plan's sample k (< samples): (x1 - target, x2, x2', x2'' + ZOH correction, x3) */
+static void plan_row(const Planner *p, const Model *m, Plan *q, long k, double row[5])
+{
+    double t, y[3], a, j, b[4];
+    if (plan_phase(p, q, k, &t) == 1) {
+        const long index = (long)nearbyint(t / p->h); /* states[int(round(t / h))] */
+        while (q->index < index) { /* the same RK4 steps as at planning */
+            plan_rk4(p, m, q->voltage, q->y, q->um, p->h, q->y);
+            q->index++;
+        }
+        memcpy(y, q->y, sizeof y);
+        plan_jerk(p, m, q->voltage, y, q->um, &a, &j);
+    } else {
+        septic_at(q->begin, q->c, t - q->t_switch, b);
+        y[0] = b[0]; y[1] = b[1]; y[2] = plan_current_for(m, b[0], b[1], b[2]);
+        a = b[2];
+        j = b[3];
+    }
+    row[0] = y[0] - q->target;
+    row[1] = y[1];
+    row[2] = a;
+    row[3] = j + q->gain * (plan_mean(p, m, q, t) - plan_duty(m, q, t));
+    row[4] = y[2];
+}
+
+/* update: the sample r [m] at time t [s] -> (y*, y*', y*'', y*''') (TrajectoryPlanner.update: a jump is
+ * planned from the plan's state at this sample, or from rest; the smooth part passes through with
+ * backward differences). Returns 0, or 1 after cfmu_error. */
+static int planner_update(CfmuInstance *inst, Planner *p, const Model *m, double r, double t, double out[4])
+{
+    const double ts = p->ts, d = r - p->r, r_prev = p->r;
+    double w[5] = {0.0, 0.0, 0.0, 0.0, 0.0}, s1, s2, s3;
+    p->r = r;
+    if (d > p->threshold || d < -p->threshold) {
+        double start[3];
+        const int running = p->plan.samples > 0;
+        if (running) plan_row(p, m, &p->plan, p->k, w);
+        start[0] = r_prev + w[0];
+        start[1] = w[1];
+        start[2] = running ? w[4] : spring_force(m, start[0]) / m->thrust;
+        if (plan_from(inst, p, m, start, r, t, &p->plan)) return 1;
+        p->k = 0;
+        s1 = 0.0;
+    } else {
+        s1 = d / ts;
+    }
+    s2 = (s1 - p->s1) / ts;
+    s3 = (s2 - p->s2) / ts;
+    p->s1 = s1;
+    p->s2 = s2;
+    w[0] = w[1] = w[2] = w[3] = 0.0;
+    if (p->plan.samples > 0) {
+        plan_row(p, m, &p->plan, p->k, w);
+        if (++p->k >= p->plan.samples) {
+            p->plan.samples = 0;
+            p->k = 0;
+        }
+    }
+    out[0] = r + w[0]; out[1] = w[1] + s1; out[2] = w[2] + s2; out[3] = w[3] + s3;
+    return 0;
+}
+
+/* the planner's parameters (setpoint_*), checked as TrajectoryPlanner checks them, and its reset at
+ * rest on the reference. Returns 0, or 1 after cfmu_error. */
+static int setup_planner(CfmuInstance *inst, Controller *c)
+{
+    const double *v = inst->v;
+    Planner *p = &c->planner;
+    p->margin = v[VR_setpoint_duty_margin];
+    p->braking = v[VR_setpoint_braking_time];
+    if (!(p->margin > 0.0 && p->margin <= 1.0)) {
+        cfmu_error(inst, "%s: setpoint_duty_margin must be in (0, 1], got %g", inst->name, p->margin);
+        return 1;
+    }
+    if (!(p->braking > 0.0 && isfinite(p->braking))) {
+        cfmu_error(inst, "%s: setpoint_braking_time must be > 0 s, got %g", inst->name, p->braking);
+        return 1;
+    }
+    p->on = c->variant == DEFAULT && v[VR_setpoint_planner] != 0.0;
+    p->veps = v[VR_model_friction_velocity_scale];
+    p->ts = c->ts;
+    p->h = c->ts / PLANNER_SUBSTEPS;
+    p->threshold = v[VR_jump_threshold];
+    p->voltage = c->battery.nominal;
+    p->r = v[VR_position_ref];
+    return 0;
 }
 
 /* -- the observer (observer.py) -------------------------------------------------------------- */
@@ -617,6 +936,7 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
     if (law_gains(inst, c)) return 1;
     if (battery_parameters(inst, &c->battery)) return 1;
     c->vbat = c->battery.nominal;
+    if (setup_planner(inst, c)) return 1;
     if (c->variant == DEFAULT) {
         static const double fourfold[4] = {1.0, 4.0, 6.0, 4.0}; /* (sigma + 1)^4 */
         for (int i = 0; i < 2; i++) { /* measurement noise: the sensor's plus the ADC's lsb^2/12 */
@@ -651,8 +971,9 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
     return 0;
 }
 
-/* One sample (triple_step.sample) with the inputs now: returns the applied duty [1]. */
-static double sample(const CfmuInstance *inst, Controller *c)
+/* One sample (triple_step.sample) with the inputs now, at time t [s]: the applied duty [1] into
+ * c->duty. Returns 0, or 1 after cfmu_error (the set-point planner refused a target). */
+static int sample(CfmuInstance *inst, Controller *c, double t)
 {
     const double *v = inst->v;
     double z[2], z_pos, z_cur, ref[4], x[3], e[3], u, applied, vbat = v[VR_battery_voltage];
@@ -667,7 +988,12 @@ static double sample(const CfmuInstance *inst, Controller *c)
     }
     if (c->variant == DEFAULT) {
         observer_correct(c, z_pos, z_cur);
-        setpoint_update(&c->setpoint, c->ts, v[VR_position_ref], ref);
+        if (c->planner.on) { /* planner.py (plannerc's part): it plans with the vbat the law uses */
+            c->planner.voltage = vbat;
+            if (planner_update(inst, &c->planner, &c->model, v[VR_position_ref], t, ref)) return 1;
+        } else {
+            setpoint_update(&c->setpoint, c->ts, v[VR_position_ref], ref);
+        }
         e[0] = ref[0] - c->x[0];
         e[1] = ref[1] - c->x[1];
         e[2] = ref[2] - model_acceleration(&c->model, c->x[0], c->x[1], c->x[2], c->x[3]);
@@ -690,7 +1016,7 @@ static double sample(const CfmuInstance *inst, Controller *c)
     c->unsaturated = u;
     c->speed = x[1];
     c->duty = applied;
-    return applied;
+    return 0;
 }
 
 static void set_outputs(CfmuInstance *inst, const Controller *c)
@@ -705,11 +1031,11 @@ int cfmu_model_outputs(CfmuInstance *inst)
 {
     CfmuModel *m = inst->m;
     if (m->sample_due && inst->phase == CFMU_STEP_MODE) { /* the first get at a sample instant takes it */
-        sample(inst, &m->ctl);
+        if (sample(inst, &m->ctl, inst->time)) return 1;
         m->sample_due = 0;
     } else if (m->sample_due) { /* initialization: the first sample previewed on a copy */
         Controller pending = m->ctl;
-        sample(inst, &pending);
+        if (sample(inst, &pending, inst->time)) return 1;
         set_outputs(inst, &pending);
         return 0;
     }
@@ -739,7 +1065,7 @@ int cfmu_model_step(CfmuInstance *inst, double t, double h)
                    t, h, m->start_time + inner * ts, ts);
         return 1;
     }
-    if (m->sample_due) sample(inst, &m->ctl); /* not read at this instant: taken with the inputs now */
+    if (m->sample_due && sample(inst, &m->ctl, t)) return 1; /* not read at this instant: taken with the inputs now */
     m->sample_due = fabs(end - nearbyint(end)) <= GRID_TOLERANCE;
     set_outputs(inst, &m->ctl);
     inst->dirty = m->sample_due; /* the next sample waits for the first get or the next step */
@@ -769,6 +1095,44 @@ FMI2_Export int triple_step_c_observer_gain(const int *vrs, const double *values
     for (int i = 0; i < 4; i++) {
         k_out[2 * i] = model.ctl.k[i][0];
         k_out[2 * i + 1] = model.ctl.k[i][1];
+    }
+    return 0;
+}
+
+/* The set-point reference (y*, y*', y*'', y*''') [m, m/s^n] (row major, count x 4, into out) of this
+ * binary's default variant for the start values with n parameters changed (vrs, values; the
+ * planner with setpoint_planner true, else the shaping), fed the references r[k] [m] with the
+ * controller's battery voltage vbat[k] [V]: exported for the tests (tests/c_fmus/
+ * test_triple_step_c_planner.py compares it with planner.TrajectoryPlanner bit for bit through
+ * ctypes); no FMI function uses it (plannerc's part). Returns 0; 1 if the parameters are refused, 2 if
+ * the planner refused a target (the reason is not delivered: no logger). */
+#define triple_step_c_setpoint CFMU_NAME(triple_step_c_setpoint)
+FMI2_Export int triple_step_c_setpoint(const int *vrs, const double *values, int n, const double *r,
+                                       const double *vbat, int64_t count, double *out);
+FMI2_Export int triple_step_c_setpoint(const int *vrs, const double *values, int n, const double *r,
+                                       const double *vbat, int64_t count, double *out)
+{
+    static CfmuInstance inst; /* large: not on the stack; the tests call it from one thread */
+    static CfmuModel model;
+    Controller *c = &model.ctl;
+    memset(&inst, 0, sizeof inst);
+    inst.name = (char *)"setpoint";
+    inst.m = &model;
+    for (int i = 0; i < CFMU_N_VARIABLES; i++) inst.v[i] = CFMU_VARIABLES[i].start;
+    for (int i = 0; i < n; i++) {
+        if (vrs[i] < 0 || vrs[i] >= CFMU_N_VARIABLES) return 1;
+        inst.v[vrs[i]] = values[i];
+    }
+    inst.v[VR_variant] = DEFAULT;
+    if (count > 0) inst.v[VR_position_ref] = r[0];
+    if (setup_controller(&inst, c)) return 1;
+    for (int64_t k = 0; k < count; k++) {
+        if (c->planner.on) {
+            c->planner.voltage = vbat[k];
+            if (planner_update(&inst, &c->planner, &c->model, r[k], k * c->ts, out + 4 * k)) return 2;
+        } else {
+            setpoint_update(&c->setpoint, c->ts, r[k], out + 4 * k);
+        }
     }
     return 0;
 }

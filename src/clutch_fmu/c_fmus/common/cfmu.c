@@ -49,6 +49,14 @@ void cfmu_error(CfmuInstance *c, const char *fmt, ...)
     va_end(args);
 }
 
+void cfmu_warning(CfmuInstance *c, const char *fmt, ...)
+{
+    va_list args;
+    va_start(args, fmt);
+    deliver(&c->cb, c->name, fmi2Warning, "logStatusWarning", fmt, args);
+    va_end(args);
+}
+
 void cfmu_info(CfmuInstance *c, const char *fmt, ...)
 {
     va_list args;

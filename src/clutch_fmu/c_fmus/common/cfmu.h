@@ -27,8 +27,8 @@
  * Several C FMUs in one program (FMI 2.0 section 2.1.1, as the Modelica Reference FMUs do it): compile
  * each FMU's sources with -DFMI2_FUNCTION_PREFIX=<modelIdentifier>_ (and its own model_variables.h;
  * buildDescription.xml says so) and every function it exports gets the prefix: the fmi2 functions
- * (<modelIdentifier>_fmi2Instantiate, ...), cfmu_error and cfmu_info, the model's cfmu_model_* and
- * whatever a model exports through CFMU_NAME; all else is static. Without the definition, or with
+ * (<modelIdentifier>_fmi2Instantiate, ...), cfmu_error, cfmu_warning and cfmu_info, the model's
+ * cfmu_model_* and whatever a model exports through CFMU_NAME; all else is static. Without the definition, or with
  * FMI2_OVERRIDE_FUNCTION_PREFIX (FMI 2.0.4), the names are the standard ones (the FMU's own binary).
  * fmpy's copy of fmi2Functions.h adds no prefix (its fmi2FullName is the plain name), so the prefix is
  * applied here, whichever fmi2Functions.h the importer compiles with.
@@ -52,6 +52,7 @@
 #define cfmu_model_outputs CFMU_NAME(cfmu_model_outputs)
 #define cfmu_model_size CFMU_NAME(cfmu_model_size)
 #define cfmu_error CFMU_NAME(cfmu_error)
+#define cfmu_warning CFMU_NAME(cfmu_warning)
 #define cfmu_info CFMU_NAME(cfmu_info)
 #else
 #define CFMU_NAME(name) name
@@ -98,6 +99,9 @@ size_t cfmu_model_size(void); /* defined by CFMU_MODEL_SIZE below, in the model'
 
 /* Log an error (category logStatusError) in the instance's name; always delivered. */
 void cfmu_error(CfmuInstance *c, const char *fmt, ...) __attribute__((format(gnu_printf, 2, 3)));
+/* Log a warning (status fmi2Warning, category logStatusWarning) in the instance's name; always delivered
+ * (the call still returns fmi2OK: the model goes on, the user is told). */
+void cfmu_warning(CfmuInstance *c, const char *fmt, ...) __attribute__((format(gnu_printf, 2, 3)));
 /* Log a message of category logAll, delivered only when logging is on. */
 void cfmu_info(CfmuInstance *c, const char *fmt, ...) __attribute__((format(gnu_printf, 2, 3)));
 
