@@ -33,7 +33,7 @@ from ..errors import ClutchFmuError
 from ..fmi_export import descriptions as text
 from ..fmi_export.variables import Variable, plant_parameter_variables
 from ..plant.parameters import PLANT_SCHEMA, check_value, from_values
-from .slave_base import INF, INITIALIZING, STEPPING, SlaveBase
+from .slave_base import INF, INITIALIZING, STEPPING, SlaveBase, _is_real
 
 GRID_TOLERANCE = 1e-6  # samples: a time within 1e-6 sample periods of an instant is on it
 INPUTS = ("position_ref", "position", "current", "battery_voltage")
@@ -361,6 +361,18 @@ class TripleStepSlave(SampledControllerSlave):
         if name == "setpoint_braking_time" and not value > 0.0:
             raise self.fail(f"setpoint_braking_time must be > 0 s, got {value}")
         return value
+
+    def check_snapshot(self, snap) -> None:
+        """As the base's, but the set-point planner's snapshot holds its plan: 4 + 5 n finite numbers
+        (planner.TrajectoryPlanner.snapshot), n the plan's samples, not the fresh instance's 0."""
+        controller = snap.get("controller") if isinstance(snap, dict) else None
+        if self.controller.setpoint_planned and isinstance(controller, dict) and "setpoint" in controller:
+            setpoint = controller["setpoint"]
+            if not (isinstance(setpoint, list) and len(setpoint) >= 4 and (len(setpoint) - 4) % 5 == 0
+                    and all(_is_real(x) for x in setpoint)):
+                raise ValueError("model.controller.setpoint: not a list of 4 + 5 n finite numbers")
+            snap = {**snap, "controller": {**controller, "setpoint": setpoint[:4]}}
+        super().check_snapshot(snap)
 
     def build_controller(self, settings: ControllerSettings) -> TripleStepController:
         variant = VARIANTS[self.variant]
