@@ -8,12 +8,10 @@ The C FMU is built here from its CFmuSpec (`c_fmus.triple_step_c`; also in the `
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 import pytest
 from fmpy import read_model_description
-from triple_step_c_runs import run_c
+from triple_step_c_runs import c_library, run_c
 
 from clutch_fmu.c_fmus.triple_step_c import triple_step_c_spec
 from clutch_fmu.control.sensors import SensorNoise
@@ -203,19 +201,6 @@ def python_gain(changes: dict) -> np.ndarray:
     k, _ = observer_gain(ControllerModel(params), observer, settings.sample_time,
                          (sensors.position_adc.noise_variance, sensors.current_adc.noise_variance))
     return k
-
-
-@functools.cache
-def c_library(fmu):
-    """The FMU's linux64 binary, loaded through ctypes (for its exported test hooks)."""
-    import ctypes
-    import tempfile
-    import zipfile
-
-    folder = tempfile.mkdtemp(prefix="tsc-lib-")
-    with zipfile.ZipFile(fmu) as z:
-        z.extract("binaries/linux64/TripleStepControllerC.so", folder)
-    return ctypes.CDLL(f"{folder}/binaries/linux64/TripleStepControllerC.so")
 
 
 def gain_hook(fmu, changes: dict) -> np.ndarray | None:

@@ -11,18 +11,15 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
-import functools
 import re
-import tempfile
 import time
 import warnings
-import zipfile
 
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 from test_triple_step_c_cases import STAGES, refusal
-from triple_step_c_runs import run_c
+from triple_step_c_runs import c_library, run_c, state_replay
 
 from clutch_fmu.control.model import ControllerModel
 from clutch_fmu.control.planner import TrajectoryPlanner
@@ -53,15 +50,6 @@ def fmu(fmu_dir):
 
 
 # -- the reference alone: the C hook against TrajectoryPlanner -------------------------------------------
-@functools.cache
-def c_library(fmu):
-    """The FMU's linux64 binary through ctypes (for its exported test hook)."""
-    folder = tempfile.mkdtemp(prefix="tsc-planner-")
-    with zipfile.ZipFile(fmu) as z:
-        z.extract("binaries/linux64/TripleStepControllerC.so", folder)
-    return ctypes.CDLL(f"{folder}/binaries/linux64/TripleStepControllerC.so")
-
-
 def c_reference(fmu, r: np.ndarray, vbat: np.ndarray, changes: dict) -> tuple[int, np.ndarray]:
     """triple_step_c_setpoint: (status, (y*, y*', y*'', y*''') per sample) for the start values with
     `changes`, fed r [m] with the controller's vbat [V]."""
@@ -200,30 +188,14 @@ def test_fmu_state_mid_plan(fmu_dir, name):
     bit for bit, in both FMUs; and Python's u."""
     rec = run_closed_loop(JUMP_IN_PLAN, "default", settings=PLANNED)
     host = Host(fmu_dir / f"{name}.fmu", "state")
-
-    def run(first: int, last: int) -> np.ndarray:
-        out = np.empty(last - first)
-        for k in range(first, last):
-            host.set(position_ref=rec["reference"][k], position=rec["position"][k], current=rec["current"][k])
-            out[k - first] = host.get("u")[0]
-            host.slave.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
-        return out
-
     try:
         host.initialize(setpoint_planner=True, position_ref=rec["reference"][0], position=rec["position"][0],
                         current=rec["current"][0])
-        head = run(0, 65)  # 15 ms into the first plan
-        state = host.slave.getFMUstate()
-        serialized = host.slave.serializeFMUstate(state)
-        first = run(65, len(rec))
-        host.slave.setFMUstate(state)
-        again = run(65, len(rec))
-        host.slave.setFMUstate(host.slave.deSerializeFMUstate(serialized))
-        copied = run(65, len(rec))
+        head, first, again, copied = state_replay(host, rec, 65)  # 15 ms into the first plan
     finally:
         host.close()
     assert np.array_equal(again, first) and np.array_equal(copied, first)
-    assert np.array_equal(np.concatenate([head, first]), rec["u"])
+    assert np.array_equal(np.concatenate([head, first])[:, 0], rec["u"])
 
 
 # -- refusals -------------------------------------------------------------------------------------------

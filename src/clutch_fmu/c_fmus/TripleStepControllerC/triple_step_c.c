@@ -1072,6 +1072,30 @@ int cfmu_model_step(CfmuInstance *inst, double t, double h)
     return 0;
 }
 
+/* The test hooks' instance: the start values with n parameters changed (value references vrs, values),
+ * the reference position_ref [m] if given, the default variant, set up. Returns its controller, or
+ * NULL if the parameters are refused (the reason is not delivered: no logger). One static instance
+ * (large: not on the stack; the tests call the hooks from one thread). */
+static CfmuInstance hook_instance;
+static CfmuModel hook_model;
+
+static Controller *hook_controller(const char *name, const int *vrs, const double *values, int n,
+                                   const double *position_ref)
+{
+    CfmuInstance *inst = &hook_instance;
+    memset(inst, 0, sizeof *inst);
+    inst->name = (char *)name;
+    inst->m = &hook_model;
+    for (int i = 0; i < CFMU_N_VARIABLES; i++) inst->v[i] = CFMU_VARIABLES[i].start;
+    for (int i = 0; i < n; i++) {
+        if (vrs[i] < 0 || vrs[i] >= CFMU_N_VARIABLES) return NULL;
+        inst->v[vrs[i]] = values[i];
+    }
+    inst->v[VR_variant] = DEFAULT;
+    if (position_ref != NULL) inst->v[VR_position_ref] = *position_ref;
+    return setup_controller(inst, &hook_model.ctl) ? NULL : &hook_model.ctl;
+}
+
 /* The observer gain K (row major, 4x2, into k_out) of this binary for the start values with n
  * parameters changed (value references vrs, values): exported for the tests (they compare it with
  * observer.observer_gain through ctypes); no FMI function uses it. Returns 0, or 1 if the
@@ -1080,21 +1104,11 @@ int cfmu_model_step(CfmuInstance *inst, double t, double h)
 FMI2_Export int triple_step_c_observer_gain(const int *vrs, const double *values, int n, double *k_out);
 FMI2_Export int triple_step_c_observer_gain(const int *vrs, const double *values, int n, double *k_out)
 {
-    static CfmuInstance inst; /* large: not on the stack; the tests call it from one thread */
-    static CfmuModel model;
-    memset(&inst, 0, sizeof inst);
-    inst.name = (char *)"observer_gain";
-    inst.m = &model;
-    for (int i = 0; i < CFMU_N_VARIABLES; i++) inst.v[i] = CFMU_VARIABLES[i].start;
-    for (int i = 0; i < n; i++) {
-        if (vrs[i] < 0 || vrs[i] >= CFMU_N_VARIABLES) return 1;
-        inst.v[vrs[i]] = values[i];
-    }
-    inst.v[VR_variant] = DEFAULT;
-    if (setup_controller(&inst, &model.ctl)) return 1;
+    const Controller *c = hook_controller("observer_gain", vrs, values, n, NULL);
+    if (c == NULL) return 1;
     for (int i = 0; i < 4; i++) {
-        k_out[2 * i] = model.ctl.k[i][0];
-        k_out[2 * i + 1] = model.ctl.k[i][1];
+        k_out[2 * i] = c->k[i][0];
+        k_out[2 * i + 1] = c->k[i][1];
     }
     return 0;
 }
@@ -1112,24 +1126,12 @@ FMI2_Export int triple_step_c_setpoint(const int *vrs, const double *values, int
 FMI2_Export int triple_step_c_setpoint(const int *vrs, const double *values, int n, const double *r,
                                        const double *vbat, int64_t count, double *out)
 {
-    static CfmuInstance inst; /* large: not on the stack; the tests call it from one thread */
-    static CfmuModel model;
-    Controller *c = &model.ctl;
-    memset(&inst, 0, sizeof inst);
-    inst.name = (char *)"setpoint";
-    inst.m = &model;
-    for (int i = 0; i < CFMU_N_VARIABLES; i++) inst.v[i] = CFMU_VARIABLES[i].start;
-    for (int i = 0; i < n; i++) {
-        if (vrs[i] < 0 || vrs[i] >= CFMU_N_VARIABLES) return 1;
-        inst.v[vrs[i]] = values[i];
-    }
-    inst.v[VR_variant] = DEFAULT;
-    if (count > 0) inst.v[VR_position_ref] = r[0];
-    if (setup_controller(&inst, c)) return 1;
+    Controller *c = hook_controller("setpoint", vrs, values, n, count > 0 ? r : NULL);
+    if (c == NULL) return 1;
     for (int64_t k = 0; k < count; k++) {
         if (c->planner.on) {
             c->planner.voltage = vbat[k];
-            if (planner_update(&inst, &c->planner, &c->model, r[k], k * c->ts, out + 4 * k)) return 2;
+            if (planner_update(&hook_instance, &c->planner, &c->model, r[k], k * c->ts, out + 4 * k)) return 2;
         } else {
             setpoint_update(&c->setpoint, c->ts, r[k], out + 4 * k);
         }
