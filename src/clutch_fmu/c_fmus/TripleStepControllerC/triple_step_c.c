@@ -352,7 +352,7 @@ static void plan_rhs(const Planner *p, const Model *m, double voltage, const dou
     f[2] = (u * voltage - m->emf * y[1] - va(m, y[2], &dva)) / m->inductance;
 }
 
-/* rk4: one classical Runge-Kutta step of plan_rhs over h [s] at duty u; y may be out */
+/* rk4: one classical Runge-Kutta step of plan_rhs over h [s] at duty u (out may be y) */
 static void plan_rk4(const Planner *p, const Model *m, double voltage, const double y[3], double u, double h,
                      double out[3])
 {
