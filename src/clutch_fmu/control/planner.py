@@ -43,6 +43,7 @@ BLEND_GROWTH = 1.25
 MAX_TIME = 1.0  # s: a plan whose phase 1 has not reached its switch by then is refused
 _REST = (0.0, 0.0, 0.0, 0.0)
 
+
 State = tuple[float, float, float]
 
 
@@ -77,6 +78,7 @@ class TrajectoryPlanner:
         p = model.plant
         self._kt, self._kv, self._m, self._la = (p.thrust_per_ampere, p.emf_per_speed, p.equivalent_mass,
                                                  p.inductance)
+        self.drive_margin = self.duty_margin  # |u| [1] of phase 1 (the braking blend keeps duty_margin)
         self.reset(0.0)
 
     # -- interface of SetpointGenerator -----------------------------------------------------------
@@ -87,6 +89,7 @@ class TrajectoryPlanner:
         self._k = 0
         self._s1 = 0.0
         self._s2 = 0.0
+        self._target: float | None = None  # r1 [m] while `follow` drives towards it (phase 1)
 
     def update(self, r: float) -> tuple[float, float, float, float]:
         """Take the sample r_k [m]; return (y*, y*', y*'', y*''') at t_k."""
@@ -111,6 +114,40 @@ class TrajectoryPlanner:
             if self._k >= len(self._plan):
                 self._plan, self._k = [], 0
         return r + w0, w1 + s1, w2 + s2, w3 + s3
+
+    def follow(self, r: float, state: State) -> tuple[float, float, float, float]:
+        """`update` with the switch decided in feedback, on the observer's `state` (x1, x2, x3)
+        [m, m/s, A] and the model as it is at this sample (its `voltage`, the estimated battery).
+
+        Phase 1 (after a jump to r1, until the switch): the reference is the state itself driven at
+        s drive_margin: (x1, x2, x2', x2'') with x2' the law model's acceleration at the state and
+        x2'' that of `jerk` at this duty, so the law's u is the drive duty (its error terms act only
+        on the observer's load estimate). Each such sample looks one sample of phase 1 ahead
+        (`substeps` RK4 steps from the state); when the switch falls within it, the rest is planned
+        from the state (`plan`: the braking blend at duty_margin) and tracked by the law as `update`
+        tracks a plan. A model that is off (resistance, battery, mass) moves the switch, and the
+        feedback takes the braking. Smooth changes of r during phase 1 move its target with them.
+        """
+        d = r - self._r
+        if d > self.jump_threshold or d < -self.jump_threshold:
+            self._r, self._s1, self._s2 = r, 0.0, 0.0
+            self._plan, self._k, self._target = [], 0, r
+        if self._target is None:
+            return self.update(r)
+        self._target += r - self._r
+        self._r = r
+        x1, x2, x3 = state
+        um = self.drive_margin if self._target > x1 else -self.drive_margin
+        sign = 1.0 if um > 0.0 else -1.0
+        tb = self.braking_time
+        z = state
+        for _ in range(self.substeps):
+            if sign * (self._target - z[0]) <= sign * self.blend_distance(z, um, tb):
+                target, self._target = self._target, None
+                self._plan, self._k = self.plan(state, target), 0
+                return self.update(r)
+            z = self.rk4(z, um, self.step)
+        return x1, x2, self.model.acceleration(x1, x2, x3), self.jerk(state, um)[1]
 
     def _current(self) -> tuple[float, float, float, float, float]:
         return self._plan[self._k] if self._plan else (*_REST, 0.0)
@@ -172,7 +209,7 @@ class TrajectoryPlanner:
               ) -> tuple[list[tuple[float, float, float, float, float]], float]:
         """`plan` with the braking time tb [s], and the largest |duty| the law is asked for."""
         s = 1.0 if target > start[0] else -1.0
-        um, h = s * self.duty_margin, self.step
+        um, h = s * self.drive_margin, self.step
         states = [start]  # phase 1 every h until the blend's natural distance covers the rest
         y = start
         while s * (target - y[0]) > s * self.blend_distance(y, um, tb):
@@ -210,7 +247,11 @@ class TrajectoryPlanner:
             # ZOH: the jerk that makes the law's u the plan's mean duty over [t_k, t_k+1] (midpoint rule)
             mean = sum(duty(t + (q + 0.5) * ts / ZOH_POINTS) for q in range(ZOH_POINTS)) / ZOH_POINTS
             out.append((yk[0] - target, yk[1], a, j + gain * (mean - duty(t)), yk[2]))
-            peak = max(peak, abs(mean))
+            if t >= t_s:  # the braking's duty (phase 1 runs at the drive margin)
+                peak = max(peak, abs(mean))
+            elif t + ts > t_s:  # the sample of the switch: the braking's part of it
+                peak = max(peak, *(abs(duty(t + (q + 0.5) * ts / ZOH_POINTS)) for q in range(ZOH_POINTS)
+                                   if t + (q + 0.5) * ts / ZOH_POINTS >= t_s), 0.0)
             k += 1
 
     def duty_for(self, y: State, a: float, j: float) -> float:

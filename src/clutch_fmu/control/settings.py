@@ -51,6 +51,8 @@ class SetpointSettings:
     planner: bool = False
     duty_margin: float = 0.9  # 1, the planned bang-bang's |u| (the rest is left to the feedback)
     braking_time: float = 8e-3  # s, of the planner's septic braking blend
+    feedback: bool = False  # the planner's switch decided at every sample on the observer's state
+    drive_margin: float = 1.0  # 1, |u| of the feedback planner's phase 1 (the braking keeps duty_margin)
 
 
 @dataclass(frozen=True)
@@ -171,7 +173,8 @@ def load_controller(path: str | Path | None = None) -> ControllerSettings:
         variants[variant] = check_law_gains(gains, w)
     reject_unknown(data["variants"], set(VARIANTS), f"{path}: [variants]")
 
-    t, w = table("setpoint", {"pole", "jump_threshold", "planner", "duty_margin", "braking_time"})
+    t, w = table("setpoint", {"pole", "jump_threshold", "planner", "duty_margin", "braking_time", "feedback",
+                              "drive_margin"})
     setpoint = SetpointSettings(entry(t, "pole", "rad/s", w, rule="positive"),
                                 entry(t, "jump_threshold", "m", w, rule="positive"))
     if {"planner", "duty_margin", "braking_time"} & set(t):  # optional (issue 19 item 5): all or none
@@ -180,6 +183,11 @@ def load_controller(path: str | Path | None = None) -> ControllerSettings:
                            braking_time=entry(t, "braking_time", "s", w, rule="positive"))
         if not setpoint.duty_margin <= 1.0:
             raise ParameterError(f"{w} duty_margin: must be in (0, 1], got {setpoint.duty_margin}")
+    if {"feedback", "drive_margin"} & set(t):  # optional: the planner's switch on the observer's state
+        setpoint = replace(setpoint, feedback=entry(t, "feedback", "", w, bool),
+                           drive_margin=entry(t, "drive_margin", "1", w, rule="positive"))
+        if not setpoint.drive_margin <= 1.0:
+            raise ParameterError(f"{w} drive_margin: must be in (0, 1], got {setpoint.drive_margin}")
 
     t, w = table("observer", {"substeps", "linearization_position", "force_noise", "voltage_noise",
                               "disturbance_noise"})

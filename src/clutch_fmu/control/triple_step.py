@@ -52,6 +52,7 @@ class TripleStepController:
         self.position_adc, self.current_adc = self.sensors.position_adc, self.sensors.current_adc
         self.uses_observer = variant == "default"
         self.setpoint_planned = self.uses_observer and settings.setpoint.planner
+        self.setpoint_feedback = self.setpoint_planned and settings.setpoint.feedback
         if self.uses_observer:
             self.observer = StateObserver(self.model, settings.observer, ts,
                                           (self.position_adc.noise_variance, self.current_adc.noise_variance))
@@ -59,6 +60,8 @@ class TripleStepController:
             if sp.planner:  # saturation-aware planner (issue 19 item 5), off by default
                 self.setpoint = TrajectoryPlanner(self.model, ts, sp.jump_threshold, sp.duty_margin,
                                                   settings.plant.battery_voltage, sp.braking_time)
+                if sp.feedback:
+                    self.setpoint.drive_margin = sp.drive_margin
             else:
                 self.setpoint = SetpointGenerator(sp.pole, ts, sp.jump_threshold)
         else:
@@ -107,7 +110,10 @@ class TripleStepController:
             x1, x2, x3, d = self.observer.correct(z_pos, z_cur)
             if self.setpoint_planned:
                 self.setpoint.voltage = vbat
-            ref = self.setpoint.update(reference)
+            if self.setpoint_feedback:
+                ref = self.setpoint.follow(reference, (x1, x2, x3))
+            else:
+                ref = self.setpoint.update(reference)
             acceleration = self.model.acceleration(x1, x2, x3, d)
             errors = (ref[0] - x1, ref[1] - x2, ref[2] - acceleration)
             state = (x1, x2, x3)

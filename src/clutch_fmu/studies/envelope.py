@@ -248,11 +248,18 @@ def _verdict(r: RequirementResult) -> str:
     return "PASS" if r.passed else "FAIL"
 
 
+def _ratio(c: CaseResult, scenario: str, step: int, metric: str) -> float:
+    """`metric` of the step / its T_min (inf: never settles, or the run failed)."""
+    metrics = c.metrics[scenario]
+    value = None if isinstance(metrics, str) else getattr(metrics[step - 1], metric)
+    return math.inf if value is None else value / c.t_min[scenario][step - 1]
+
+
 def step_table(result: EnvelopeResult) -> str:
     """Per step of the scenarios, over the cases: T_min (nominal, largest), the median settling time
     and settling / T_min, the share of the cases that settle at all and within the file's relative
     settling bounds: where the controller falls short."""
-    relative = [r for r in result.spec.requirements if r.relative and r.metric == "settling_time"]
+    relative = [r for r in result.spec.requirements if r.relative]
     header = ("scenario", "step", "to [mm]", "T_min nom [s]", "T_min max [s]", "settling med [s]",
               "/T_min med", "settles", *(f"< {r.shown(r.bound)}" for r in relative))
     rows = [header]
@@ -266,7 +273,8 @@ def step_table(result: EnvelopeResult) -> str:
                 settling.append(math.inf if value is None else value)
                 ratios.append(math.inf if value is None else value / c.t_min[name][step - 1])
             n = len(result.cases)
-            shares = [f"{sum(x < r.bound for x in ratios)}/{n}" for r in relative]
+            shares = [f"{sum(_ratio(c, name, step, r.metric) < r.bound for c in result.cases)}/{n}"
+                      for r in relative]
             rows.append((name, str(step), f"{seg.target * 1e3:g}", f"{t_nom:.4f}",
                          f"{max(c.t_min[name][step - 1] for c in result.cases):.4f}",
                          _median_text(settling, "{:.3f}"), _median_text(ratios, "{:.2f}"),

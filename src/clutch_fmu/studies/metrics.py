@@ -23,7 +23,8 @@ _MM_PER_M = 1e3
 @dataclass(frozen=True)
 class SegmentMetrics:
     """Metrics of one step segment: start, end [s], target [m], settling_time [s] (None: never settles),
-    overshoot [m] (>= 0), steady_state_error [m] and dither [1/s]."""
+    overshoot [m] (>= 0), steady_state_error [m], dither [1/s] and settling_time_interpolated [s]
+    (`interpolated_settling_time`: the band's last crossing between two samples, None: never)."""
 
     start: float
     end: float
@@ -32,6 +33,7 @@ class SegmentMetrics:
     overshoot: float
     steady_state_error: float
     dither: float
+    settling_time_interpolated: float | None = None
 
     def to_mm_dict(self) -> dict[str, float | None]:
         """JSON-ready values: positions in mm, times in s, dither in 1/s."""
@@ -74,6 +76,26 @@ def settling_time(t: np.ndarray, e: np.ndarray, start: float,
     if last == len(t) - 1:
         return None
     return float(t[last + 1] - start)
+
+
+def interpolated_settling_time(t: np.ndarray, e: np.ndarray, start: float,
+                               tolerance: float = SETTLING_TOLERANCE) -> float | None:
+    """`settling_time` with the last crossing into the band located between its two samples: linear in
+    |e| from the last sample outside (t_k, |e_k| > tolerance) to the next (t_k+1), minus `start` [s].
+
+    For comparing a sampled run with a continuous bound (T_min, `fastest.py`): the sample after the
+    crossing is up to one sample late, 1 ms in 6 ms on the shortest steps of the envelope.
+    """
+    t, e = _arrays(t, e)
+    a = np.abs(e)
+    outside = np.flatnonzero(a > tolerance)
+    if outside.size == 0:
+        return 0.0
+    k = int(outside[-1])
+    if k == len(t) - 1:
+        return None
+    fraction = (a[k] - tolerance) / (a[k] - a[k + 1])  # a[k] > tolerance >= a[k+1]: in (0, 1]
+    return float(t[k] + fraction * (t[k + 1] - t[k]) - start)
 
 
 def rise_time(t: np.ndarray, y: np.ndarray, segment: Segment, low: float = 0.1,
@@ -121,6 +143,7 @@ def segment_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, 
             overshoot=overshoot,
             steady_state_error=float(np.mean(np.abs(r[steady] - y[steady]))) if steady.size else float("nan"),
             dither=float(np.sum(np.abs(u[dither] - u[dither - 1]))) / DITHER_WINDOW,
+            settling_time_interpolated=interpolated_settling_time(t[idx], e, seg.start, tolerance),
         ))
     return results
 

@@ -41,7 +41,7 @@ CASES = {
 
 
 def compare(case: str, margin: float, braking_time: float, scenarios=SCENARIOS,
-            oracle: bool = False) -> list[dict]:
+            oracle: bool = False, feedback: bool = False, measured: bool = True) -> list[dict]:
     """One row per step: case, scenario, step (mm), T_min [s], settling/overshoot/steady error of the
     shaping ("shaped") and of the planner ("planned"). `oracle`: the controller's model is the case's
     plant (what an identified model would give), else the nominal."""
@@ -49,8 +49,10 @@ def compare(case: str, margin: float, braking_time: float, scenarios=SCENARIOS,
     plant = CASES[case].apply(settings.plant, case)
     if oracle:
         settings = settings.with_plant(plant)
+    if not measured:
+        settings = replace(settings, battery=replace(settings.battery, measured=False))
     planned = replace(settings, setpoint=replace(settings.setpoint, planner=True, duty_margin=margin,
-                                                 braking_time=braking_time))
+                                                 braking_time=braking_time, feedback=feedback))
     rows = []
     for name in scenarios:
         scenario = load_scenario(name)
@@ -87,6 +89,8 @@ def main(argv=None) -> None:
     ap.add_argument("--margin", type=float, default=0.9, help="duty margin m of the planner (1)")
     ap.add_argument("--braking-time", type=float, default=8e-3, help="T_b of the braking blend [s]")
     ap.add_argument("--oracle", action="store_true", help="the controller's model = the case's plant")
+    ap.add_argument("--feedback", action="store_true", help="the planner's switch decided on the observer")
+    ap.add_argument("--unmeasured", action="store_true", help="the battery voltage is not measured")
     ap.add_argument("--cases", default="nominal,slowest,fastest", help=f"of {', '.join(CASES)}")
     ap.add_argument("--scenarios", default=",".join(SCENARIOS))
     args = ap.parse_args(argv)
@@ -94,7 +98,7 @@ def main(argv=None) -> None:
           "| ss mm")
     for case in args.cases.split(","):
         for row in compare(case, args.margin, args.braking_time, args.scenarios.split(","),
-                           args.oracle):
+                           args.oracle, args.feedback, not args.unmeasured):
             print(_fmt(row), flush=True)
 
 

@@ -39,6 +39,7 @@ _REQUIREMENT_KEYS = {"metric", "bound", "unit", "source", "scenarios"}
 _ENVELOPE_KEYS = {"fraction", "cases", "aim"}  # requirement keys of a file with an [envelope]
 RELATIVE_UNIT = "T_min"  # a settling bound as a factor on the case's fastest settling time (fastest.py)
 CASE_GROUPS = ("all", "corners", "samples")
+SETTLING_METRICS = ("settling_time", "settling_time_interpolated")  # the ones a T_min bound applies to
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,7 @@ METRICS = {
     m.name: m
     for m in (
         Metric("settling_time", "s", 1.0, "steps"),
+        Metric("settling_time_interpolated", "s", 1.0, "steps", digits=4),
         Metric("overshoot", "mm", 1e3, "steps"),
         Metric("steady_state_error", "mm", 1e3, "steps"),
         Metric("dither", "1/s", 1.0, "steps", digits=1),
@@ -170,9 +172,9 @@ def _requirement(path: Path, name: str, item: Any, kinds: dict[str, str],
     if "bound" not in item:
         raise ParameterError(f"{where}: missing key 'bound'")
     unit = _string(item, "unit", where)
-    relative = envelope and metric.name == "settling_time" and unit == RELATIVE_UNIT
+    relative = envelope and metric.name in SETTLING_METRICS and unit == RELATIVE_UNIT
     if unit != metric.unit and not relative:
-        also = f" (or '{RELATIVE_UNIT}')" if envelope and metric.name == "settling_time" else ""
+        also = f" (or '{RELATIVE_UNIT}')" if envelope and metric.name in SETTLING_METRICS else ""
         raise ParameterError(f"{where} unit: must be '{metric.unit}'{also} for {metric.name}, got '{unit}'")
     bound = check_number(item["bound"], "positive", f"{where} bound", unit)
     bound /= 1.0 if relative else metric.scale
