@@ -192,3 +192,58 @@ def test_a_braking_that_would_need_more_than_the_margin_is_lengthened(settings):
     plan = p.plan(start, 11e-3)
     duties = [p.duty_for((row[0] + 11e-3, row[1], row[4]), row[2], row[3]) for row in plan]
     assert max(abs(u) for u in duties) <= MARGIN + 1e-9
+
+
+def test_follow_on_the_plans_own_states_switches_where_the_plan_does(settings):
+    """Fed the plan's own states (an observer on the planner's model), `follow` drives at the margin,
+    switches in the plan's switch sample and then gives the plan's braking rows: the feedback form of
+    the same plan (differences only from the blend's clock, 1e-12 m)."""
+    for a, b in ((1e-3, 11e-3), (11e-3, 1e-3), (12e-3, 11e-3)):
+        p = planner(settings)
+        plan = p.plan(rest(p, a), b)
+        q = planner(settings)
+        q.reset(a)
+        s = 1.0 if b > a else -1.0
+        for row in plan:
+            state = (row[0] + b, row[1], row[4])
+            out = q.follow(b, state)
+            assert out[0] == pytest.approx(row[0] + b, abs=1e-12)
+            assert out[1] == pytest.approx(row[1], abs=1e-9)
+            assert out[3] == pytest.approx(row[3], rel=1e-6, abs=1e-6), (a, b)
+        assert q.follow(b, (b, 0.0, plan[-1][4])) == (b, 0.0, 0.0, 0.0)  # then at rest on the target
+        phase1 = [k for k, row in enumerate(plan) if q.duty_for((row[0] + b, row[1], row[4]), row[2],
+                                                                  row[3]) == pytest.approx(s * MARGIN)]
+        assert phase1 and phase1 == list(range(len(phase1)))  # the drive samples come first
+
+
+@pytest.mark.parametrize("scenario_name", ["step-0-10-11-0", "step-1-11", "step-11-12", "full-stroke"])
+def test_feedback_at_full_drive_settles_within_1_1_t_min_on_the_nominal_plant(settings, scenario_name):
+    """The envelope's aim on the nominal plant: the switch in feedback with phase 1 at full duty
+    settles within 1.1 T_min (1.01-1.08 measured, the band's crossing interpolated), the open-loop plan
+    at margin 0.9 in 1.10-1.14 T_min on every step."""
+    scenario = load_scenario(scenario_name)
+    segments = scenario.segments()
+    fast = fastest_steps(settings.plant, segments)
+    ratios = {}
+    for label, extra in (("feedback", dict(feedback=True, drive_margin=1.0)), ("open", {})):
+        on = replace(settings, setpoint=replace(settings.setpoint, planner=True, duty_margin=MARGIN, **extra))
+        out = run_closed_loop(scenario, "default", settings=on)
+        metrics = segment_metrics(out["time"], out["reference"], out["position"], out["u"], segments)
+        ratios[label] = [m.settling_time_interpolated / f.settling_time
+                         for m, f in zip(metrics, fast, strict=True)]
+        assert all(m.overshoot < 0.1e-3 and m.steady_state_error < 0.05e-3 for m in metrics), label
+    assert max(ratios["feedback"]) < 1.1
+    assert min(ratios["open"]) > 1.09
+
+
+def test_a_drive_margin_above_one_is_refused_naming_it(settings, tmp_path):
+    from clutch_fmu.datafile import models_dir
+    text = (models_dir() / "controller.toml").read_text()
+    bad = text.replace('drive_margin = { value = 1.0,', 'drive_margin = { value = 1.2,')
+    assert bad != text
+    (tmp_path / "controller.toml").write_text(bad)
+    for name in ("actuator.toml", "va_map.csv"):
+        (tmp_path / name).write_text((models_dir() / name).read_text())
+    with pytest.raises(ParameterError, match=r"\[setpoint\] drive_margin: must be in \(0, 1\]"):
+        load_controller(tmp_path / "controller.toml")
+    assert not settings.setpoint.feedback and settings.setpoint.drive_margin == 1.0

@@ -9,6 +9,7 @@ import argparse
 import itertools
 import math
 import xml.etree.ElementTree as ET
+from dataclasses import replace
 
 import pytest
 
@@ -174,6 +175,27 @@ def _case(kind: str, settling: list[float | None], t_min: list[float]) -> CaseRe
     segments = [SegmentMetrics(0.05 + i, 0.45 + i, 0.012, s, 1e-5, 1e-6, 0.0) for i, s in enumerate(settling)]
     case = Case(kind, 0, {}, Mismatch())
     return CaseResult(case, {"step-11-12": segments}, {"step-11-12": t_min})
+
+
+def test_the_t_min_bounds_read_the_interpolated_settling_time(tmp_path):
+    """The shipped file bounds the band's crossing between samples against T_min (a continuous time):
+    a step settled at the sample 11 ms but crossing at 10.4 ms meets 1.05 T_min of a 10 ms T_min only
+    on the interpolated metric."""
+    shipped = {r.name: r for r in load_requirements(SHIPPED).requirements}
+    assert shipped["settling"].metric == "settling_time_interpolated" and shipped["settling"].relative
+    assert shipped["settling-aim"].metric == "settling_time_interpolated"
+    assert shipped["settles"].metric == "settling_time"  # absolute bounds: the sampled time, as paper-spec
+    text = SMALL.replace('metric = "settling_time"\nbound = 1.2',
+                         'metric = "settling_time_interpolated"\nbound = 1.05')
+    spec = load_requirements(write(tmp_path, text))
+    interpolated = next(r for r in spec.requirements if r.name == "settling")
+    sampled = replace(interpolated, metric="settling_time")
+    segment = SegmentMetrics(0.05, 0.45, 0.012, 0.011, 1e-5, 1e-6, 0.0, settling_time_interpolated=0.0104)
+    case = CaseResult(Case(CORNER, 0, {}, Mismatch()), {"step-11-12": [segment] * 3},
+                      {"step-11-12": [0.010] * 3})
+    assert case.meets(interpolated) and not case.meets(sampled)
+    with pytest.raises(ParameterError, match="unit: must be 's'"):
+        load_requirements(write(tmp_path, text.replace('unit = "T_min"', 'unit = "ms"', 1), "bad.toml"))
 
 
 def test_a_case_meets_a_requirement_when_every_step_does(tmp_path):

@@ -11,8 +11,10 @@ import pytest
 from clutch_fmu.studies.metrics import (
     SegmentMetrics,
     SineMetrics,
+    interpolated_settling_time,
     scenario_metrics,
     segment_metrics,
+    settling_time,
     sine_metrics,
 )
 from clutch_fmu.studies.scenarios import Segment, load_scenario
@@ -64,6 +66,28 @@ def test_settling_uses_the_first_sample_after_the_last_one_outside():
     y[60] -= 5e-4
     m = _one(r, y)[0]
     assert m.settling_time == pytest.approx(0.101 - 0.05, abs=1e-12)
+
+
+def test_interpolated_settling_finds_the_crossing_between_samples():
+    """A linear approach |e| = 0.55 mm - (0.1 m/s) t crosses the 0.1 mm band at 4.5 ms exactly: the
+    sampled settling time says 5 ms (the sample after), the interpolated one 4.5 ms; on the first-order
+    approach it lies within one sample below the sampled one and above the closed form tau ln(100)."""
+    t = np.arange(21) * DT
+    e = np.maximum(0.55e-3 - 0.1 * t, 0.0)
+    assert settling_time(t, e, 0.0) == pytest.approx(5e-3, abs=1e-15)
+    assert interpolated_settling_time(t, e, 0.0) == pytest.approx(4.5e-3, abs=1e-12)
+    assert interpolated_settling_time(t, -e, 0.0) == pytest.approx(4.5e-3, abs=1e-12)  # either side
+    assert interpolated_settling_time(t, np.full_like(t, 0.5e-4), 0.0) == 0.0
+    assert interpolated_settling_time(t, np.full_like(t, 2e-4), 0.0) is None
+    tau = 0.02
+    r = _step_reference()
+    y = np.where(T >= 0.05, 0.010 * (1.0 - np.exp(-(T - 0.05) / tau)), 0.0)
+    y = np.where(T < 0.45 - 1e-12, y, 0.0)
+    first = _one(r, y)[0]
+    expected = tau * math.log(0.010 / 1e-4)
+    assert first.settling_time - DT < first.settling_time_interpolated < first.settling_time
+    # |e| is convex: its chord lies above it, so the chord crosses later, by (dt^2/8) e''/e' = 2.3 us
+    assert expected < first.settling_time_interpolated < expected + 3e-6
 
 
 def test_overshoot_of_a_known_peak_in_the_step_direction():
