@@ -187,8 +187,8 @@ def test_a_braking_that_would_need_more_than_the_margin_is_lengthened(settings):
     slow = ControllerModel(CASES["slowest"].apply(settings.plant))
     p = TrajectoryPlanner(slow, TS, 1e-4, MARGIN, 9.0, braking_time=8e-3)
     start = (12e-3, 0.0, slow.spring.force(12e-3) / slow.plant.thrust_per_ampere)
-    _, peak = p._plan_with(start, 11e-3, 8e-3)
-    assert peak > MARGIN
+    _, braking, driving = p._plan_with(start, 11e-3, 8e-3)
+    assert max(braking, driving) > MARGIN
     plan = p.plan(start, 11e-3)
     duties = [p.duty_for((row[0] + 11e-3, row[1], row[4]), row[2], row[3]) for row in plan]
     assert max(abs(u) for u in duties) <= MARGIN + 1e-9

@@ -90,6 +90,8 @@ class TrajectoryPlanner:
         self._s1 = 0.0
         self._s2 = 0.0
         self._target: float | None = None  # r1 [m] while `follow` drives towards it (phase 1)
+        self._braking = self.braking_time  # T_b [s] `follow` switches on: the open-loop plan's at the jump
+        self.planned_braking_time = self.braking_time  # T_b [s] the last `plan` chose
 
     def update(self, r: float) -> tuple[float, float, float, float]:
         """Take the sample r_k [m]; return (y*, y*', y*'', y*''') at t_k."""
@@ -132,6 +134,8 @@ class TrajectoryPlanner:
         if d > self.jump_threshold or d < -self.jump_threshold:
             self._r, self._s1, self._s2 = r, 0.0, 0.0
             self._plan, self._k, self._target = [], 0, r
+            self.plan(state, r)  # the open-loop plan from here: the braking time this jump needs
+            self._braking = self.planned_braking_time
         if self._target is None:
             return self.update(r)
         self._target += r - self._r
@@ -139,12 +143,12 @@ class TrajectoryPlanner:
         x1, x2, x3 = state
         um = self.drive_margin if self._target > x1 else -self.drive_margin
         sign = 1.0 if um > 0.0 else -1.0
-        tb = self.braking_time
+        tb = self._braking
         z = state
         for _ in range(self.substeps):
             if sign * (self._target - z[0]) <= sign * self.blend_distance(z, um, tb):
                 target, self._target = self._target, None
-                self._plan, self._k = self.plan(state, target), 0
+                self._plan, self._k = self.plan_braking(state, target, tb), 0
                 return self.update(r)
             z = self.rk4(z, um, self.step)
         return x1, x2, self.model.acceleration(x1, x2, x3), self.jerk(state, um)[1]
@@ -197,17 +201,34 @@ class TrajectoryPlanner:
             return []
         tb = self.braking_time
         for _ in range(BLEND_TRIES):  # the first T_b whose blend needs at most the margin
-            out, peak = self._plan_with(start, target, tb)
-            if peak <= self.duty_margin + 1e-9:
+            out, braking, driving = self._plan_with(start, target, tb)
+            self.planned_braking_time = tb
+            if self._within(braking, driving):
                 return out
             tb *= BLEND_GROWTH
-        warnings.warn(f"TrajectoryPlanner: braking to {target:g} m needs duty {peak:.3g} > margin "
-                      f"{self.duty_margin:g} even over {tb / BLEND_GROWTH:.3g} s", stacklevel=2)
+        warnings.warn(f"TrajectoryPlanner: braking to {target:g} m needs duty {max(braking, driving):.3g} "
+                      f"> margin {self.duty_margin:g} even over {tb / BLEND_GROWTH:.3g} s", stacklevel=2)
         return out
 
+    def plan_braking(self, start: State, target: float, tb: float
+                     ) -> list[tuple[float, float, float, float, float]]:
+        """`plan` with the braking time tb [s] (the one `follow` switched on), a warning naming the
+        duty when the braking needs more than the margin (the feedback takes the rest)."""
+        out, braking, driving = self._plan_with(start, target, tb)
+        if not self._within(braking, driving):
+            warnings.warn(f"TrajectoryPlanner: braking to {target:g} m needs duty {max(braking, driving):.3g}"
+                          f" > margin {self.duty_margin:g} over {tb:.3g} s", stacklevel=3)
+        return out
+
+    def _within(self, braking: float, driving: float) -> bool:
+        """The plan's duty within its bounds: against the motion at most duty_margin, along it at most
+        drive_margin (the same bound when they are equal: |u| <= duty_margin)."""
+        return braking <= self.duty_margin + 1e-9 and driving <= self.drive_margin + 1e-9
+
     def _plan_with(self, start: State, target: float, tb: float
-              ) -> tuple[list[tuple[float, float, float, float, float]], float]:
-        """`plan` with the braking time tb [s], and the largest |duty| the law is asked for."""
+              ) -> tuple[list[tuple[float, float, float, float, float]], float, float]:
+        """`plan` with the braking time tb [s], and the largest duty the law is asked for against the
+        motion (-s u) and along it (s u), s = sign(target - start)."""
         s = 1.0 if target > start[0] else -1.0
         um, h = s * self.drive_margin, self.step
         states = [start]  # phase 1 every h until the blend's natural distance covers the rest
@@ -232,7 +253,7 @@ class TrajectoryPlanner:
         gain = self._kt / self._m * self.voltage / self._la  # B [m/s^3] of the law (model.gain)
         ts = self.sample_time
         out = []
-        peak = 0.0
+        braking = driving = 0.0
         k = 0
         while True:
             t = k * ts
@@ -243,15 +264,11 @@ class TrajectoryPlanner:
                 x1, x2, a, j = blend(t - t_s)
                 yk = (x1, x2, self.current_for(x1, x2, a))
             else:
-                return out, peak
+                return out, braking, driving
             # ZOH: the jerk that makes the law's u the plan's mean duty over [t_k, t_k+1] (midpoint rule)
             mean = sum(duty(t + (q + 0.5) * ts / ZOH_POINTS) for q in range(ZOH_POINTS)) / ZOH_POINTS
             out.append((yk[0] - target, yk[1], a, j + gain * (mean - duty(t)), yk[2]))
-            if t >= t_s:  # the braking's duty (phase 1 runs at the drive margin)
-                peak = max(peak, abs(mean))
-            elif t + ts > t_s:  # the sample of the switch: the braking's part of it
-                peak = max(peak, *(abs(duty(t + (q + 0.5) * ts / ZOH_POINTS)) for q in range(ZOH_POINTS)
-                                   if t + (q + 0.5) * ts / ZOH_POINTS >= t_s), 0.0)
+            braking, driving = max(braking, -s * mean), max(driving, s * mean)
             k += 1
 
     def duty_for(self, y: State, a: float, j: float) -> float:
