@@ -1,16 +1,18 @@
 """TripleStepControllerC's set-point planner (control/planner.py in C, issue 19 item 5) against the
 Python one, bit for bit: the reference alone (the binary's triple_step_c_setpoint hook against
 planner.TrajectoryPlanner: jumps, a jump during a plan, smooth motion, a varying battery voltage, the
-controller's own model mismatched, braking times lengthened and the warning), the u of the C FMU
-on the Python closed loop's inputs with `setpoint_planner` on (nominal; resistance +35 % at 9 V with
-the battery unmeasured; a jump during a running plan), the FMU state mid-plan; the refusals (a bad
-margin or braking time, a target out of reach) and the warning; the all-C loop through the master
-with the planner on, against the plain-Python study's settling."""
+controller's own model mismatched, braking times lengthened, the switch in feedback (`follow`) and
+the warning), the u of the C FMU on the Python closed loop's inputs with `setpoint_planner` on, open
+loop and with `setpoint_feedback` (nominal; resistance +35 % at 9 V with the battery unmeasured; a
+jump during a running plan), the FMU state mid-plan; the refusals (a bad margin or braking time, a
+target out of reach) and the warning; the all-C loop through the master in both modes, against the
+plain-Python study's settling."""
 
 from __future__ import annotations
 
 import ctypes
 import dataclasses
+import functools
 import re
 import time
 import warnings
@@ -50,36 +52,43 @@ def fmu(fmu_dir):
 
 
 # -- the reference alone: the C hook against TrajectoryPlanner -------------------------------------------
-def c_reference(fmu, r: np.ndarray, vbat: np.ndarray, changes: dict) -> tuple[int, np.ndarray]:
+def c_reference(fmu, r: np.ndarray, vbat: np.ndarray, changes: dict, states: np.ndarray | None = None
+                ) -> tuple[int, np.ndarray]:
     """triple_step_c_setpoint: (status, (y*, y*', y*'', y*''') per sample) for the start values with
-    `changes`, fed r [m] with the controller's vbat [V]."""
+    `changes`, fed r [m] with the controller's vbat [V] (and `follow`'s observer states, n x 3)."""
     names = [v.name for v in triple_step_variables(SETTINGS)]
     n = len(changes)
     vrs = (ctypes.c_int * max(n, 1))(*[names.index(k) for k in changes])
     values = (ctypes.c_double * max(n, 1))(*[float(x) for x in changes.values()])
     r, vbat = np.ascontiguousarray(r, float), np.ascontiguousarray(vbat, float)
+    x = np.ascontiguousarray(states if states is not None else np.zeros((len(r), 3)), float)
     out = np.zeros((len(r), 4))
     pointer = ctypes.POINTER(ctypes.c_double)
     status = c_library(fmu).triple_step_c_setpoint(vrs, values, n, r.ctypes.data_as(pointer),
-                                                   vbat.ctypes.data_as(pointer), ctypes.c_int64(len(r)),
-                                                   out.ctypes.data_as(pointer))
+                                                   vbat.ctypes.data_as(pointer), x.ctypes.data_as(pointer),
+                                                   ctypes.c_int64(len(r)), out.ctypes.data_as(pointer))
     return status, out
 
 
-def python_reference(r: np.ndarray, vbat: np.ndarray, changes: dict) -> np.ndarray:
+def python_reference(r: np.ndarray, vbat: np.ndarray, changes: dict, states: np.ndarray | None = None
+                     ) -> np.ndarray:
     """TrajectoryPlanner on the controller's model with the `model_*` changes, as TripleStepController
-    builds it (the vbat of each sample set before its update)."""
+    builds it (the vbat of each sample set before its update; with setpoint_feedback `follow` on the
+    states)."""
     model = {k[len("model_"):]: v for k, v in changes.items() if k.startswith("model_")}
     plant = SETTINGS.plant.replace(**model)
     sp = SETTINGS.setpoint
     planner = TrajectoryPlanner(ControllerModel(plant), TS, sp.jump_threshold,
                                 changes.get("setpoint_duty_margin", sp.duty_margin), plant.battery_voltage,
                                 changes.get("setpoint_braking_time", sp.braking_time))
+    feedback = changes.get("setpoint_feedback", 0.0) != 0.0
+    if feedback:
+        planner.drive_margin = changes.get("setpoint_drive_margin", sp.drive_margin)
     planner.reset(r[0])
     out = np.empty((len(r), 4))
     for k, (rk, vk) in enumerate(zip(r, vbat, strict=True)):
         planner.voltage = vk
-        out[k] = planner.update(rk)
+        out[k] = planner.follow(rk, tuple(states[k])) if feedback else planner.update(rk)
     return out
 
 
@@ -99,17 +108,33 @@ REFERENCE_CASES = {
               "model_inductance": 4e-4},
     # a short first braking time: lengthened (x1.25) until the blend stays within the margin
     "lengthened": {"setpoint_duty_margin": 0.7, "setpoint_braking_time": 3e-3},
+    # the switch in feedback (`follow`) on states of a closed loop, at full and at 0.95 drive
+    "feedback": {"setpoint_feedback": 1.0},
+    "feedback-0.95": {"setpoint_feedback": 1.0, "setpoint_drive_margin": 0.95, "model_mass": 1.6},
 }
+
+
+@functools.cache
+def loop_states() -> np.ndarray:
+    """(x1, x2, x3) [m, m/s, A] per sample of reference_sequence's r through the feedback planner's
+    Python closed loop (a plant's states, as an observer would give them)."""
+    r, _ = reference_sequence()
+    scenario = Scenario("reference-sequence", "reference_sequence's r", (len(r) - 1) * TS, "steps",
+                        times=tuple(np.arange(len(r)) * TS), values=tuple(r))
+    feedback = dataclasses.replace(PLANNED, setpoint=dataclasses.replace(PLANNED.setpoint, feedback=True))
+    rec = run_closed_loop(scenario, "default", settings=feedback)
+    return np.column_stack([rec["position"], rec["velocity"], rec["current"]])
 
 
 @pytest.mark.parametrize("case", REFERENCE_CASES)
 def test_the_reference_is_the_python_planners_bit_for_bit(fmu, case):
     changes = {"setpoint_planner": 1.0, **REFERENCE_CASES[case]}
     r, vbat = reference_sequence()
-    status, got = c_reference(fmu, r, vbat, changes)
+    states = loop_states() if case.startswith("feedback") else None
+    status, got = c_reference(fmu, r, vbat, changes, states)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # every blend within the margin
-        want = python_reference(r, vbat, changes)
+        want = python_reference(r, vbat, changes, states)
     assert status == 0
     assert np.array_equal(got, want), np.max(np.abs(got - want), axis=0)
     # it planned: moves at the model's saturated speeds, jerk fed forward, at rest on each target
@@ -155,24 +180,29 @@ def test_the_hook_refuses_a_margin_the_fmi_set_would(fmu):
 
 
 # -- u through the FMU on the Python closed loop's inputs ---------------------------------------------------
-CLOSED_LOOP_CASES = [(name, measured) for name in (*SCENARIOS, "jump-in-plan") for measured in (True, False)]
+CLOSED_LOOP_CASES = [(name, measured, feedback) for name in (*SCENARIOS, "jump-in-plan")
+                     for measured in (True, False) for feedback in (False, True)]
 
 
-@pytest.mark.parametrize("name,measured", CLOSED_LOOP_CASES,
-                         ids=[f"{n}-{'nominal' if m else 'R+35-9V'}" for n, m in CLOSED_LOOP_CASES])
-def test_u_is_the_python_controllers_bit_for_bit(fmu, name, measured):
-    """setpoint_planner on: the C u equals the Python u sample for sample, on the nominal plant with the
-    battery measured, and on a plant with resistance +35 % at 9 V that the controller does not measure
-    (it estimates vbat and plans with its estimate)."""
+@pytest.mark.parametrize("name,measured,feedback", CLOSED_LOOP_CASES,
+                         ids=[f"{n}-{'nominal' if m else 'R+35-9V'}{'-feedback' if f else ''}"
+                              for n, m, f in CLOSED_LOOP_CASES])
+def test_u_is_the_python_controllers_bit_for_bit(fmu, name, measured, feedback):
+    """setpoint_planner on, the open-loop plan or the switch in feedback (setpoint_feedback): the C u
+    equals the Python u sample for sample, on the nominal plant with the battery measured, and on a
+    plant with resistance +35 % at 9 V that the controller does not measure (it estimates vbat and
+    plans with its estimate)."""
     scenario = JUMP_IN_PLAN if name == "jump-in-plan" else load_scenario(name)
+    settings = dataclasses.replace(PLANNED, setpoint=dataclasses.replace(PLANNED.setpoint, feedback=feedback))
     if measured:
-        rec = run_closed_loop(scenario, "default", settings=PLANNED)
+        rec = run_closed_loop(scenario, "default", settings=settings)
         parameters = {"battery_voltage": SETTINGS.plant.battery_voltage}
     else:
         plant = Mismatch(resistance=0.35, battery_voltage=9.0).apply(SETTINGS.plant, "R+35%, 9 V")
-        rec = run_closed_loop(scenario, "default", settings=PLANNED, plant_params=plant,
+        rec = run_closed_loop(scenario, "default", settings=settings, plant_params=plant,
                               measured_battery=False)
         parameters = {"battery_measured": False, "battery_voltage": 99.0}  # not read
+    parameters["setpoint_feedback"] = feedback
     got = run_c(fmu, 0, rec, setpoint_planner=True, **parameters)
     difference = np.abs(got - rec["u"])
     print(f"{name}: max |u_C - u_Python| = {difference.max():.3g} over {len(rec)} samples")
@@ -182,15 +212,25 @@ def test_u_is_the_python_controllers_bit_for_bit(fmu, name, measured):
     assert np.max(np.abs(shaped - got)) > 0.1  # the parameter reached the law
 
 
-@pytest.mark.parametrize("name", ["TripleStepController", "TripleStepControllerC"])
-def test_fmu_state_mid_plan(fmu_dir, name):
-    """getFMUstate while a plan runs, run on, setFMUstate (and a serialized copy): the rest of u again,
-    bit for bit, in both FMUs; and Python's u."""
-    rec = run_closed_loop(JUMP_IN_PLAN, "default", settings=PLANNED)
+# the Python FMU with feedback: TrajectoryPlanner.snapshot leaves out follow's _target, _braking and
+# planned_braking_time, so a state saved in the driving phase does not replay (planner.py: the lead's)
+PYTHON_FOLLOW_STATE = pytest.mark.xfail(strict=True, reason="TrajectoryPlanner.snapshot lacks follow's state")
+STATE_CASES = [("TripleStepController", False), ("TripleStepControllerC", False),
+               ("TripleStepControllerC", True),
+               pytest.param("TripleStepController", True, marks=PYTHON_FOLLOW_STATE)]
+
+
+@pytest.mark.parametrize("name,feedback", STATE_CASES,
+                         ids=["python", "c", "c-feedback", "python-feedback"])
+def test_fmu_state_mid_plan(fmu_dir, name, feedback):
+    """getFMUstate while a plan runs (with setpoint_feedback: in its driving phase), run on,
+    setFMUstate (and a serialized copy): the rest of u again, bit for bit; and Python's u."""
+    settings = dataclasses.replace(PLANNED, setpoint=dataclasses.replace(PLANNED.setpoint, feedback=feedback))
+    rec = run_closed_loop(JUMP_IN_PLAN, "default", settings=settings)
     host = Host(fmu_dir / f"{name}.fmu", "state")
     try:
-        host.initialize(setpoint_planner=True, position_ref=rec["reference"][0], position=rec["position"][0],
-                        current=rec["current"][0])
+        host.initialize(setpoint_planner=True, setpoint_feedback=feedback, position_ref=rec["reference"][0],
+                        position=rec["position"][0], current=rec["current"][0])
         head, first, again, copied = state_replay(host, rec, 65)  # 15 ms into the first plan
     finally:
         host.close()
@@ -201,7 +241,8 @@ def test_fmu_state_mid_plan(fmu_dir, name):
 # -- refusals -------------------------------------------------------------------------------------------
 BAD_PLANNER = (({"setpoint_duty_margin": 1.5}, "setpoint_duty_margin"),
                ({"setpoint_duty_margin": 0.0}, "setpoint_duty_margin"),
-               ({"setpoint_braking_time": 0.0}, "setpoint_braking_time"))
+               ({"setpoint_braking_time": 0.0}, "setpoint_braking_time"),
+               ({"setpoint_drive_margin": 1.2}, "setpoint_drive_margin"))
 
 
 @pytest.mark.parametrize("parameters,topic", BAD_PLANNER, ids=[f"{p}" for p, _ in BAD_PLANNER])
@@ -241,39 +282,53 @@ def test_a_target_out_of_reach_is_an_error_at_its_sample(fmu_dir, name, capfd):
 
 
 # -- the all-C loop through the master ------------------------------------------------------------------
-def all_c_run(system, scenario: Scenario, planner: bool) -> tuple[np.ndarray, float]:
-    """The all-C loop (clutch_loop_c.ssd) on `scenario`, nominal plant, the controller's planner on or
-    off: the recorded columns and the wall time of the run [s]."""
+MODES = {"off": {"setpoint_planner": False}, "planned": {"setpoint_planner": True},
+         "feedback": {"setpoint_planner": True, "setpoint_feedback": True}}
+
+
+def all_c_run(system, scenario: Scenario, mode: str) -> tuple[np.ndarray, float]:
+    """The all-C loop (clutch_loop_c.ssd) on `scenario`, nominal plant, the controller's set-point
+    `mode` (MODES): the recorded columns and the wall time of the run [s]."""
     x0 = scenario.initial_position
     start = {"Plant": C_LOOP.plant_start(x0, holding_current(ActuatorDynamics(SETTINGS.plant), x0)),
-             "Controller": {"variant": 0, "setpoint_planner": planner}}
+             "Controller": {"variant": 0, **MODES[mode]}}
     begin = time.perf_counter()
     result = system.run(scenario.stop_time, inputs={"position_ref": scenario.reference},
                         record=C_LOOP.recorded, start_values=start)
     return result.data, time.perf_counter() - begin
 
 
-def test_the_all_c_loop_settles_as_the_python_study(fmu_dir):
-    """planner_study's nominal case (plain Python loop, 11-103 ms per step) through the all-C loop and
-    the master: the same settling per step within 1 ms (the C plant is the Python plant's twin, not
-    its bits), overshoot < 0.2 mm, steady error < 0.1 mm. Prints the run time with and without."""
-    study = {(row["scenario"], row["step"]): row["planned"] for row in compare("nominal", 0.9, 8e-3)}
-    timings = {True: 0.0, False: 0.0}
+def settling_as_the_study(data: np.ndarray, scenario: Scenario, study: dict) -> float:
+    """Each step of `data` (an all-C run) against the study's row (segment metrics of the plain-Python
+    loop): settling within 1 ms, overshoot < 0.2 mm, steady error < 0.1 mm. Returns the worst settling [s]."""
+    segments = scenario.segments()
     worst = 0.0
+    for seg, m in zip(segments, segment_metrics(data["time"], data["reference"], data["position"], data["u"],
+                                                segments), strict=True):
+        want = study[(scenario.name, f"{seg.previous * 1e3:g}->{seg.target * 1e3:g}")]
+        assert m.settling_time is not None and want.settling_time is not None
+        assert abs(m.settling_time - want.settling_time) <= 1.0e-3 + 1e-9, (scenario.name, seg, m, want)
+        assert m.overshoot < 2e-4 and m.steady_state_error < 1e-4, (scenario.name, seg, m)
+        worst = max(worst, m.settling_time)
+    return worst
+
+
+def test_the_all_c_loop_settles_as_the_python_study(fmu_dir):
+    """planner_study's nominal case (plain Python loop; the open-loop plan 11-103 ms per step), the
+    open-loop plan and the switch in feedback, through the all-C loop and the master: the same settling
+    per step as the study's (`settling_as_the_study`). Prints the run times of the three modes."""
+    study = {mode: {(row["scenario"], row["step"]): row["planned"]
+                    for row in compare("nominal", 0.9, 8e-3, feedback=mode == "feedback")}
+             for mode in ("planned", "feedback")}
+    timings = dict.fromkeys(MODES, 0.0)
+    worst = dict.fromkeys(study, 0.0)
     with load_loop("default", fmu_dir, all_c=True) as system:
-        for name in SCENARIOS:
-            scenario = load_scenario(name)
-            segments = scenario.segments()
-            for planner in (False, True):
-                data, seconds = all_c_run(system, scenario, planner)
-                timings[planner] += seconds
-            metrics = segment_metrics(data["time"], data["reference"], data["position"], data["u"], segments)
-            for seg, m in zip(segments, metrics, strict=True):
-                want = study[(name, f"{seg.previous * 1e3:g}->{seg.target * 1e3:g}")]
-                assert m.settling_time is not None and want.settling_time is not None
-                assert abs(m.settling_time - want.settling_time) <= 1.0e-3 + 1e-9, (name, seg, m, want)
-                assert m.overshoot < 2e-4 and m.steady_state_error < 1e-4, (name, seg, m)
-                worst = max(worst, m.settling_time)
-    print(f"all-C loop, planner on: worst settling {worst * 1e3:.0f} ms; run time planner on / off = "
-          f"{timings[True]:.3f} s / {timings[False]:.3f} s = {timings[True] / timings[False]:.2f}")
-    assert worst <= 0.104
+        for scenario in map(load_scenario, SCENARIOS):
+            for mode in MODES:
+                data, seconds = all_c_run(system, scenario, mode)
+                timings[mode] += seconds
+                if mode in study:
+                    worst[mode] = max(worst[mode], settling_as_the_study(data, scenario, study[mode]))
+    print("all-C loop: worst settling " + ", ".join(f"{mode} {t * 1e3:.0f} ms" for mode, t in worst.items())
+          + "; run time " + ", ".join(f"{mode} {t:.3f} s" for mode, t in timings.items()))
+    assert worst["planned"] <= 0.104

@@ -64,9 +64,9 @@ def planner_constants() -> dict[str, float | list[float]]:
 def triple_step_c_positive() -> tuple[str, ...]:
     """The parameters the Python FMU refuses at fmi2Set unless > 0 (their min is 0): sample_time and
     the model parameters of rule "positive" (check_parameter, plant.parameters.check_value), the
-    planner's duty margin and braking time."""
+    planner's duty margins and braking time."""
     return ("sample_time", *(MODEL_PREFIX + spec.key for spec in PLANT_SCHEMA if spec.rule == "positive"),
-            "setpoint_duty_margin", "setpoint_braking_time")
+            "setpoint_duty_margin", "setpoint_braking_time", "setpoint_drive_margin")
 
 
 def triple_step_c_spec():

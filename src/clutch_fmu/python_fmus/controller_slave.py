@@ -123,6 +123,12 @@ TRIPLE_STEP_ROWS: tuple[Row, ...] = (
     ("setpoint_braking_time", "parameter", "s", "setpoint.braking_time",
      "set-point planner: first braking time of the septic blend (lengthened x1.25 until within the margin)",
      {"min": 0.0}),
+    ("setpoint_feedback", "parameter", None, "setpoint.feedback",
+     "set-point planner: decide the switch to braking at every sample on the observer's state (false: the "
+     "open-loop plan at the jump)", BOOLEAN),
+    ("setpoint_drive_margin", "parameter", "1", "setpoint.drive_margin",
+     "set-point planner with setpoint_feedback: |duty| of the driving phase, in (0, 1]",
+     {"min": 0.0, "max": 1.0}),
     ("observer_substeps", "parameter", None, "observer.substeps",
      "explicit substeps of the observer's prediction", {"type": "Integer", "min": 1}),
     ("observer_linearization_position", "parameter", "m", "observer.linearization_position",
@@ -358,6 +364,8 @@ class TripleStepSlave(SampledControllerSlave):
             raise self.fail(f"observer_substeps must be >= 1, got {value}")
         if name == "setpoint_duty_margin" and not 0.0 < value <= 1.0:
             raise self.fail(f"setpoint_duty_margin must be in (0, 1], got {value}")
+        if name == "setpoint_drive_margin" and not 0.0 < value <= 1.0:
+            raise self.fail(f"setpoint_drive_margin must be in (0, 1], got {value}")
         if name == "setpoint_braking_time" and not value > 0.0:
             raise self.fail(f"setpoint_braking_time must be > 0 s, got {value}")
         return value
@@ -394,7 +402,8 @@ class TripleStepSlave(SampledControllerSlave):
         setpoint = dataclasses.replace(
             settings.setpoint, pole=self.setpoint_pole, jump_threshold=self.jump_threshold,
             planner=bool(self.setpoint_planner), duty_margin=self.setpoint_duty_margin,
-            braking_time=self.setpoint_braking_time,
+            braking_time=self.setpoint_braking_time, feedback=bool(self.setpoint_feedback),
+            drive_margin=self.setpoint_drive_margin,
         )
         battery = dataclasses.replace(
             settings.battery, measured=bool(self.battery_measured),

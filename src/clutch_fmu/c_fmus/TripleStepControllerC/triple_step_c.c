@@ -18,7 +18,9 @@
  *   planner_update()    planner.py (issue 19 item 5; setpoint_planner): in place of setpoint_update, a jump
  *                       followed along the model's saturated trajectory at duty +-setpoint_duty_margin (RK4
  *                       at Ts/20), then a septic braking blend (setpoint_braking_time, x1.25 until within
- *                       the margin, else a warning); Python's operations in Python's order (bit for bit)
+ *                       the margin, else a warning); planner_follow() with setpoint_feedback: the switch
+ *                       decided at every sample on the observer's state (drive at setpoint_drive_margin);
+ *                       Python's operations in Python's order (bit for bit)
  *   observer_correct()  observer.py: x_hat = x_prior + K (z - C x_prior), z = (q(x1), q(x3))
  *   observer_predict()  observer.py: `substeps` explicit substeps of the nonlinear model, current
  *                       linearly implicit, stick/slip at zero speed, d a random walk
@@ -110,14 +112,19 @@ typedef struct {
     long index;
 } Plan;
 
-typedef struct { /* planner.TrajectoryPlanner: the state of `update`, its parameters */
+typedef struct { /* planner.TrajectoryPlanner: the state of `update` and `follow`, its parameters */
     int on;                   /* setpoint_planner, default variant: jumps planned, not shaped */
+    int feedback;             /* setpoint_feedback (with on): the switch decided on the observer's state */
     double margin, braking;   /* setpoint_duty_margin m [1], setpoint_braking_time T_b [s] */
+    double drive;             /* drive_margin [1] of phase 1: setpoint_drive_margin with feedback, else m */
     double veps;              /* v_eps [m/s] of the model's regularized friction (plant.friction) */
     double ts, h, threshold;  /* Ts, the RK4 step Ts / PLANNER_SUBSTEPS [s], jump threshold [m] */
     double voltage;           /* vbat [V] the controller uses at this sample (set before update) */
     double r, s1, s2;         /* r_(k-1) [m], S'_(k-1), S''_(k-1) of the smooth part */
     long k;                   /* the running plan's sample due */
+    double planned_braking;   /* planned_braking_time [s]: the T_b the last plan_from chose */
+    int following;            /* follow's phase 1 runs towards `target` (its _target is not None) */
+    double target, follow_braking; /* follow's r1 [m] and the T_b [s] it switches on (_braking) */
     Plan plan;
 } Planner;
 
@@ -460,12 +467,12 @@ static int plan_phase(const Planner *p, const Plan *q, long k, double *t)
 }
 
 /* _plan_with: the plan from start to rest on target with the braking time tb [s] into q, and the
- * largest |mean duty| it asks of the law (peak). Returns 0, or 1 if the model does not reach the
- * switch within PLANNER_MAX_TIME (q->samples then 0). */
+ * largest mean duty it asks of the law against the motion (-s u, braking) and along it (s u, driving).
+ * Returns 0, or 1 if the model does not reach the switch within PLANNER_MAX_TIME (q->samples 0). */
 static int plan_with(const Planner *p, const Model *m, const double start[3], double target, double tb, Plan *q,
-                     double *peak)
+                     double *braking, double *driving)
 {
-    const double s = target > start[0] ? 1.0 : -1.0, um = s * p->margin, h = p->h, voltage = p->voltage;
+    const double s = target > start[0] ? 1.0 : -1.0, um = s * p->drive, h = p->h, voltage = p->voltage;
     double y[3] = {start[0], start[1], start[2]}, a, j, t;
     long states = 1, k = 0;
     memset(q, 0, sizeof *q);
@@ -485,36 +492,64 @@ static int plan_with(const Planner *p, const Model *m, const double start[3], do
     septic_coefficients(q->begin, target, tb, q->c);
     memcpy(q->y, start, sizeof q->y);
     q->index = 0;
-    *peak = 0.0;
+    *braking = *driving = 0.0;
     while (plan_phase(p, q, k, &t)) {
-        const double mean = fabs(plan_mean(p, m, q, t));
-        if (mean > *peak) *peak = mean;
+        const double mean = plan_mean(p, m, q, t);
+        if (-s * mean > *braking) *braking = -s * mean;
+        if (s * mean > *driving) *driving = s * mean;
         k++;
     }
     q->samples = k;
     return 0;
 }
 
+/* _within: the plan's duty within its bounds, against the motion duty_margin, along it drive_margin */
+static int plan_within(const Planner *p, double braking, double driving)
+{
+    return braking <= p->margin + 1e-9 && driving <= p->drive + 1e-9;
+}
+
+/* plan_with and the error of a target out of reach (t [s]: the sample's time, for the message) */
+static int plan_reached(CfmuInstance *inst, const Planner *p, const Model *m, const double start[3], double target,
+                        double tb, double t, Plan *q, double *braking, double *driving)
+{
+    if (!plan_with(p, m, start, target, tb, q, braking, driving)) return 0;
+    cfmu_error(inst, "%s: set-point planner at t = %.9g s: the model does not reach %g m within %g s at duty %g "
+               "of %g V", inst->name, t, target, PLANNER_MAX_TIME, p->margin, p->voltage);
+    return 1;
+}
+
 /* plan: the plan from start (x1 [m], x2 [m/s], x3 [A]) to rest on target [m] into q, the first braking
- * time T_b g^n within the margin (else the last, with a warning); none if at rest there (within
- * 1e-12 m). Returns 0, or 1 after cfmu_error (t [s]: the sample's time, for the messages). */
-static int plan_from(CfmuInstance *inst, const Planner *p, const Model *m, const double start[3], double target,
+ * time T_b g^n within the bounds (else the last, with a warning; planned_braking: the T_b chosen);
+ * none if at rest there (within 1e-12 m). Returns 0, or 1 after cfmu_error (t [s]: the sample's time). */
+static int plan_from(CfmuInstance *inst, Planner *p, const Model *m, const double start[3], double target,
                      double t, Plan *q)
 {
-    double tb = p->braking, peak = 0.0;
+    double tb = p->braking, braking = 0.0, driving = 0.0;
     memset(q, 0, sizeof *q);
     if (fabs(target - start[0]) <= 1e-12 && start[1] == 0.0) return 0;
     for (int n = 0; n < (int)PLANNER_BLEND_TRIES; n++) {
-        if (plan_with(p, m, start, target, tb, q, &peak)) {
-            cfmu_error(inst, "%s: set-point planner at t = %.9g s: the model does not reach %g m within %g s "
-                       "at duty %g of %g V", inst->name, t, target, PLANNER_MAX_TIME, p->margin, p->voltage);
-            return 1;
-        }
-        if (peak <= p->margin + 1e-9) return 0;
+        if (plan_reached(inst, p, m, start, target, tb, t, q, &braking, &driving)) return 1;
+        p->planned_braking = tb;
+        if (plan_within(p, braking, driving)) return 0;
         tb *= PLANNER_BLEND_GROWTH;
     }
     cfmu_warning(inst, "%s: set-point planner at t = %.9g s: braking to %g m needs duty %.3g > margin %g even "
-                 "over %.3g s", inst->name, t, target, peak, p->margin, tb / PLANNER_BLEND_GROWTH);
+                 "over %.3g s", inst->name, t, target, driving > braking ? driving : braking, p->margin,
+                 tb / PLANNER_BLEND_GROWTH);
+    return 0;
+}
+
+/* plan_braking: plan_with at the braking time tb [s] `follow` switched on, a warning when the braking
+ * needs more than the bounds (the feedback takes the rest). Returns 0, or 1 after cfmu_error. */
+static int plan_braking(CfmuInstance *inst, const Planner *p, const Model *m, const double start[3], double target,
+                        double tb, double t, Plan *q)
+{
+    double braking, driving;
+    if (plan_reached(inst, p, m, start, target, tb, t, q, &braking, &driving)) return 1;
+    if (!plan_within(p, braking, driving))
+        cfmu_warning(inst, "%s: set-point planner at t = %.9g s: braking to %g m needs duty %.3g > margin %g over "
+                     "%.3g s", inst->name, t, target, driving > braking ? driving : braking, p->margin, tb);
     return 0;
 }
 
@@ -580,6 +615,51 @@ static int planner_update(CfmuInstance *inst, Planner *p, const Model *m, double
     return 0;
 }
 
+/* follow: `update` with the switch decided in feedback on the observer's state (x1 [m], x2 [m/s],
+ * x3 [A]) and the model as it is at this sample (its voltage): after a jump, phase 1 gives the state
+ * itself driven at +-drive_margin (x1, x2, the model's acceleration, the jerk at that duty) while one
+ * sample's look-ahead (PLANNER_SUBSTEPS RK4 steps) does not reach the switch; then the braking is
+ * planned from the state at the T_b of the open-loop plan at the jump and tracked as `update` tracks
+ * a plan. Returns 0, or 1 after cfmu_error. */
+static int planner_follow(CfmuInstance *inst, Planner *p, const Model *m, double r, const double state[3],
+                          double t, double out[4])
+{
+    const double d = r - p->r;
+    double um, sign, z[3], a, j;
+    if (d > p->threshold || d < -p->threshold) {
+        Plan discarded; /* the open-loop plan from here: for the braking time this jump needs */
+        p->r = r;
+        p->s1 = p->s2 = 0.0;
+        p->plan.samples = 0;
+        p->k = 0;
+        p->following = 1;
+        p->target = r;
+        if (plan_from(inst, p, m, state, r, t, &discarded)) return 1;
+        p->follow_braking = p->planned_braking;
+    }
+    if (!p->following) return planner_update(inst, p, m, r, t, out);
+    p->target += r - p->r;
+    p->r = r;
+    um = p->target > state[0] ? p->drive : -p->drive;
+    sign = um > 0.0 ? 1.0 : -1.0;
+    memcpy(z, state, sizeof z);
+    for (int n = 0; n < (int)PLANNER_SUBSTEPS; n++) {
+        if (sign * (p->target - z[0]) <= sign * plan_blend_distance(p, m, p->voltage, z, um, p->follow_braking)) {
+            p->following = 0;
+            if (plan_braking(inst, p, m, state, p->target, p->follow_braking, t, &p->plan)) return 1;
+            p->k = 0;
+            return planner_update(inst, p, m, r, t, out);
+        }
+        plan_rk4(p, m, p->voltage, z, um, p->h, z);
+    }
+    plan_jerk(p, m, p->voltage, state, um, &a, &j);
+    out[0] = state[0];
+    out[1] = state[1];
+    out[2] = model_acceleration(m, state[0], state[1], state[2], 0.0);
+    out[3] = j;
+    return 0;
+}
+
 /* the planner's parameters (setpoint_*), checked as TrajectoryPlanner checks them, and its reset at
  * rest on the reference. Returns 0, or 1 after cfmu_error. */
 static int setup_planner(CfmuInstance *inst, Controller *c)
@@ -596,7 +676,15 @@ static int setup_planner(CfmuInstance *inst, Controller *c)
         cfmu_error(inst, "%s: setpoint_braking_time must be > 0 s, got %g", inst->name, p->braking);
         return 1;
     }
+    if (!(v[VR_setpoint_drive_margin] > 0.0 && v[VR_setpoint_drive_margin] <= 1.0)) {
+        cfmu_error(inst, "%s: setpoint_drive_margin must be in (0, 1], got %g", inst->name,
+                   v[VR_setpoint_drive_margin]);
+        return 1;
+    }
     p->on = c->variant == DEFAULT && v[VR_setpoint_planner] != 0.0;
+    p->feedback = p->on && v[VR_setpoint_feedback] != 0.0;
+    p->drive = p->feedback ? v[VR_setpoint_drive_margin] : p->margin; /* TripleStepController's choice */
+    p->planned_braking = p->follow_braking = p->braking;
     p->veps = v[VR_model_friction_velocity_scale];
     p->ts = c->ts;
     p->h = c->ts / PLANNER_SUBSTEPS;
@@ -990,7 +1078,9 @@ static int sample(CfmuInstance *inst, Controller *c, double t)
         observer_correct(c, z_pos, z_cur);
         if (c->planner.on) { /* planner.py (plannerc's part): it plans with the vbat the law uses */
             c->planner.voltage = vbat;
-            if (planner_update(inst, &c->planner, &c->model, v[VR_position_ref], t, ref)) return 1;
+            if (c->planner.feedback ? planner_follow(inst, &c->planner, &c->model, v[VR_position_ref], c->x, t, ref)
+                                    : planner_update(inst, &c->planner, &c->model, v[VR_position_ref], t, ref))
+                return 1;
         } else {
             setpoint_update(&c->setpoint, c->ts, v[VR_position_ref], ref);
         }
@@ -1116,22 +1206,26 @@ FMI2_Export int triple_step_c_observer_gain(const int *vrs, const double *values
 /* The set-point reference (y*, y*', y*'', y*''') [m, m/s^n] (row major, count x 4, into out) of this
  * binary's default variant for the start values with n parameters changed (vrs, values; the
  * planner with setpoint_planner true, else the shaping), fed the references r[k] [m] with the
- * controller's battery voltage vbat[k] [V]: exported for the tests (tests/c_fmus/
+ * controller's battery voltage vbat[k] [V] (and, with setpoint_feedback, the observer's states[k] =
+ * (x1, x2, x3) [m, m/s, A], row major count x 3, for `follow`): exported for the tests (tests/c_fmus/
  * test_triple_step_c_planner.py compares it with planner.TrajectoryPlanner bit for bit through
  * ctypes); no FMI function uses it (plannerc's part). Returns 0; 1 if the parameters are refused, 2 if
  * the planner refused a target (the reason is not delivered: no logger). */
 #define triple_step_c_setpoint CFMU_NAME(triple_step_c_setpoint)
 FMI2_Export int triple_step_c_setpoint(const int *vrs, const double *values, int n, const double *r,
-                                       const double *vbat, int64_t count, double *out);
+                                       const double *vbat, const double *states, int64_t count, double *out);
 FMI2_Export int triple_step_c_setpoint(const int *vrs, const double *values, int n, const double *r,
-                                       const double *vbat, int64_t count, double *out)
+                                       const double *vbat, const double *states, int64_t count, double *out)
 {
     Controller *c = hook_controller("setpoint", vrs, values, n, count > 0 ? r : NULL);
     if (c == NULL) return 1;
     for (int64_t k = 0; k < count; k++) {
         if (c->planner.on) {
             c->planner.voltage = vbat[k];
-            if (planner_update(&hook_instance, &c->planner, &c->model, r[k], k * c->ts, out + 4 * k)) return 2;
+            const int failed = c->planner.feedback
+                ? planner_follow(&hook_instance, &c->planner, &c->model, r[k], states + 3 * k, k * c->ts, out + 4 * k)
+                : planner_update(&hook_instance, &c->planner, &c->model, r[k], k * c->ts, out + 4 * k);
+            if (failed) return 2;
         } else {
             setpoint_update(&c->setpoint, c->ts, r[k], out + 4 * k);
         }
