@@ -6,13 +6,34 @@
 
 Friction here is the exact Coulomb-plus-viscous law (36)-(38): its partial derivatives are taken
 away from x2 = 0 (dFf/dx1 = load_slope sign(x2) beyond x0, dFf/dx2 = viscous), as the paper does.
-The battery voltage is an argument: the controller uses the measured one.
+The battery voltage is an argument: the controller uses the measured one. With the armature resistance
+estimated (`supply.py`), `va` is a `WindingEstimate`: the model's map plus (R_hat - R_m) x3, the shift
+set at each sample, so fs (10), the observer's prediction and the planner all see the estimate.
 """
 
 from __future__ import annotations
 
 from ..plant.dynamics import ActuatorDynamics
 from ..plant.parameters import ActuatorParameters
+from ..plant.voltage_map import VoltageMap
+
+
+class WindingEstimate:
+    """va(x3) [V] at an estimated armature resistance: the model's map `table` (at its resistance R_m)
+    plus `shift` x3, shift = R_hat - R_m [Ohm] (voltage_map.py: the resistance moves the ohmic part,
+    the brush drop stays). The interface of `VoltageMap` that the controller uses."""
+
+    def __init__(self, table: VoltageMap):
+        self.table = table
+        self.shift = 0.0
+
+    def __call__(self, i: float) -> tuple[float, float]:
+        """(va [V], dva/di [V/A]) at current i [A]: the table's plus (shift i, shift)."""
+        v, dv = self.table(i)
+        return v + self.shift * i, dv + self.shift
+
+    def value(self, i: float) -> float:
+        return self.table.value(i) + self.shift * i
 
 
 class ControllerModel:
@@ -27,7 +48,14 @@ class ControllerModel:
         self.inductance = p.inductance
         self.spring = p.spring
         self.friction = p.friction
-        self.va = p.va
+        self.va: VoltageMap | WindingEstimate = p.va
+        self.resistance = params.armature_resistance          # Ohm, R_m of the map
+
+    def estimate_resistance(self) -> WindingEstimate:
+        """From now on va is the model's map at an estimated resistance (shift 0 until it is set)."""
+        if not isinstance(self.va, WindingEstimate):
+            self.va = WindingEstimate(self.va)
+        return self.va
 
     def b3(self, vbat: float) -> float:
         """vbat / La [A/s per unit duty]."""

@@ -11,7 +11,9 @@ for the current (linearly implicit Euler: the winding's time constant is ~0.15 m
 current), and a velocity that stops at zero and sticks while the driving force stays within the
 Coulomb level. d is a random walk and pushes like the spring (towards smaller positions). Alongside
 the current it integrates the current's sensitivity to the drive voltage vbat u, s' = (1 - va'(x3) s)/La
-(the derivative of (5c), the same implicit substeps), for the battery estimator (battery.py).
+(the derivative of (5c), the same implicit substeps), for the battery estimator (battery.py); with
+the model's va a `model.WindingEstimate` (the resistance estimated, supply.py) the map is shifted by
+(R_hat - R_m) x3 and the sensitivity to R, s_R (supply.py, S2), is integrated too.
 
 K comes once from the discrete algebraic Riccati equation (the Riccati recursion iterated from Q to
 its fixed point, `small_matrix.kalman_prior`: the same bits in every process and as the C
@@ -29,7 +31,7 @@ from bisect import bisect_right
 import numpy as np
 
 from ..errors import ParameterError
-from .model import ControllerModel
+from .model import ControllerModel, WindingEstimate
 from .settings import ObserverSettings
 from .small_matrix import expm, kalman_gain, kalman_prior
 
@@ -81,6 +83,7 @@ class StateObserver:
         self._k = tuple(tuple(float(v) for v in row) for row in gain)
         self.state = (0.0, 0.0, 0.0, 0.0)
         self.sensitivity = 0.0  # d x3_prior / d(vbat u) [A/V] over the last prediction (battery.py)
+        self.resistance_sensitivity = 0.0  # d x3_prior / d R [A/Ohm] (supply.py, S2), R estimated only
 
     @property
     def error_eigenvalues(self) -> np.ndarray:
@@ -105,6 +108,8 @@ class StateObserver:
         x1, x2, x3, d = self.state
         model, plant = self.model, self.model.plant
         spring, friction, va = model.spring, model.friction, model.va
+        shifted = isinstance(va, WindingEstimate)  # the resistance estimated (supply.py)
+        shift, va = (va.shift, va.table) if shifted else (0.0, va)
         m, la, kt, kv = model.mass, model.inductance, plant.thrust_per_ampere, plant.emf_per_speed
         viscous = friction.viscous
         # Fs(x1) and Fc(x1) as spring.force and friction.level compute them, the data bound once
@@ -113,7 +118,7 @@ class StateObserver:
         knots, pieces, intervals = va.pieces
         dt = self.sample_time / self.substeps
         drive_voltage = vbat * duty
-        sensitivity = 0.0
+        sensitivity = resistance_sensitivity = 0.0
         copysign = math.copysign
         for _ in range(self.substeps):
             k = bisect_right(knots, x3) - 1
@@ -123,8 +128,12 @@ class StateObserver:
                 v, dv = y0 + t * (m0 + t * (p2 + t * p3)), (m0 + t * (d2 + t * d3)) / h
             else:
                 v, dv = va(x3)
+            if shifted:
+                v, dv = v + shift * x3, dv + shift                                  # va at R_hat (supply.py)
             x3_next = x3 + dt * (drive_voltage - kv * x2 - v) / (la + dt * dv)    # (5c), linearly implicit
             sensitivity += dt * (1.0 - dv * sensitivity) / (la + dt * dv)           # d x3 / d(vbat u) of (5c)
+            if shifted:                                                     # d x3 / d R, supply.py (S2)
+                resistance_sensitivity -= dt * (x3_next + dv * resistance_sensitivity) / (la + dt * dv)
             fs = 0.0 if x1 < xs else ((c3 * x1 + c2) * x1 + c1) * x1 + c0
             force = kt * x3 - fs - d                                                # (5b) without friction
             level = coulomb + slope * (x1 - xf) if x1 > xf else coulomb             # (36)-(37)
@@ -142,6 +151,7 @@ class StateObserver:
             x2, x3 = x2_next, x3_next
         self.state = (x1, x2, x3, d)
         self.sensitivity = sensitivity
+        self.resistance_sensitivity = resistance_sensitivity
 
     def shift_current(self, change: float) -> None:
         """x3_prior += change [A] (the battery estimator's correction of the prior, battery.py)."""

@@ -77,6 +77,16 @@ class BatterySettings:
     winding_error: float           # V rms, model error of the winding's voltage (its share of R)
     minimum: float                 # V, the estimate is clamped to [minimum, maximum]
     maximum: float                 # V
+    # the armature resistance estimated with vbat (control/supply.py), default variant only: off = as before
+    resistance_estimated: bool = False
+    resistance_prior_deviation: float = 0.05  # Ohm rms, of the model's armature_resistance (sqrt P0_R)
+    resistance_drift: float = 1e-4   # Ohm rms per sample, random walk of R (q_R)
+    resistance_minimum: float = 0.075  # Ohm, the estimate is clamped to [resistance_minimum, _maximum]
+    resistance_maximum: float = 0.3    # Ohm
+
+
+RESISTANCE_KEYS = ("resistance_estimated", "resistance_prior_deviation", "resistance_drift",
+                   "resistance_minimum", "resistance_maximum")
 
 
 @dataclass(frozen=True)
@@ -125,6 +135,16 @@ def check_law_gains(gains: LawGains, origin: str) -> LawGains:
         if not getattr(gains, name) > 0.0:
             raise ParameterError(f"{origin}: {name} must be > 0, got {getattr(gains, name)}")
     return gains
+
+
+def check_resistance_range(battery: BatterySettings, plant: ActuatorParameters, where: str) -> None:
+    """The clamp of the resistance estimate: maximum > minimum > 0, and va(x3) of the model shifted to
+    the minimum still rises (`VoltageMap.with_resistance` refuses it otherwise). ParameterError."""
+    low, high = battery.resistance_minimum, battery.resistance_maximum
+    if not high > low > 0.0:
+        raise ParameterError(f"{where}: resistance_maximum must be > resistance_minimum > 0 Ohm, got {high} "
+                             f"and {low}")
+    plant.voltage_map.with_resistance(low, f"{where} resistance_minimum")
 
 
 def load_controller(path: str | Path | None = None) -> ControllerSettings:
@@ -210,6 +230,14 @@ def load_controller(path: str | Path | None = None) -> ControllerSettings:
         minimum=entry(t, "minimum", "V", w, rule="positive"), maximum=entry(t, "maximum", "V", w))
     if not battery.maximum > battery.minimum:
         raise ParameterError(f"{w}: maximum must be > minimum, got {battery.maximum} <= {battery.minimum}")
+    if set(RESISTANCE_KEYS) & set(t):  # optional (the joint estimate of R, control/supply.py): all or none
+        battery = replace(
+            battery, resistance_estimated=entry(t, "resistance_estimated", "", w, bool),
+            resistance_prior_deviation=entry(t, "resistance_prior_deviation", "Ohm", w, rule="nonnegative"),
+            resistance_drift=entry(t, "resistance_drift", "Ohm", w, rule="nonnegative"),
+            resistance_minimum=entry(t, "resistance_minimum", "Ohm", w, rule="positive"),
+            resistance_maximum=entry(t, "resistance_maximum", "Ohm", w))
+    check_resistance_range(battery, plant, w)
 
     known = {"plant_parameters", "sampling", "adc", "sensor_noise", "variants", "setpoint", "observer", "pid",
              "battery"}

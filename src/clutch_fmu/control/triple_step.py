@@ -16,7 +16,10 @@ Every variant saturates u to [-1, 1] and uses back-calculation anti-windup (`law
 The battery voltage enters B and fs (and the observer's prediction): the measured one
 (`settings.battery.measured`, the default), else for `default` the online estimate of
 `battery.BatteryEstimator` (eq. 5c, from the current innovation), for the other variants the plant
-model's nominal battery_voltage; unmeasured, the `vbat` argument of `sample` is not read.
+model's nominal battery_voltage; unmeasured, the `vbat` argument of `sample` is not read. With
+`settings.battery.resistance_estimated` (default variant) `supply.SupplyEstimator` estimates the armature
+resistance with vbat (or with the measured vbat); the model's va is then shifted to the estimate at each
+sample (`model.WindingEstimate`): the observer's prediction, fs of the law and the planner use it.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from .sensors import SensorNoise, Sensors
 from .setpoint import SetpointGenerator
 from .settings import VARIANTS, ControllerSettings, LawGains, check_law_gains
 from .shaping import InputShapingFilter
+from .supply import SupplyEstimator
 
 
 class TripleStepController:
@@ -67,8 +71,14 @@ class TripleStepController:
         self.battery_measured = settings.battery.measured
         self.nominal_battery = settings.plant.battery_voltage   # V: what an unmeasured battery starts from
         self.battery: BatteryEstimator | None = None
-        if self.uses_observer and not self.battery_measured:
-            current_variance = settings.observer.current_noise ** 2 + self.current_adc.noise_variance
+        self.supply: SupplyEstimator | None = None   # (vbat, R) together (supply.py)
+        self.resistance = self.model.resistance  # armature resistance the model used at the last sample [Ohm]
+        current_variance = settings.observer.current_noise ** 2 + self.current_adc.noise_variance
+        if self.uses_observer and settings.battery.resistance_estimated:
+            self.supply = SupplyEstimator(settings.battery, self.nominal_battery, self.model.resistance,
+                                          current_variance, self.battery_measured)
+            self.winding = self.model.estimate_resistance()
+        elif self.uses_observer and not self.battery_measured:
             self.battery = BatteryEstimator(settings.battery, self.nominal_battery, current_variance)
         self.integral = 0.0         # chi [m s]
         self.unsaturated = 0.0      # u before saturation [1]
@@ -84,6 +94,9 @@ class TripleStepController:
             self.setpoint.reset(reference)
             if self.battery is not None:
                 self.battery.reset()
+            if self.supply is not None:
+                self.supply.reset()
+                self.winding.shift = 0.0
         else:
             self.reference_filter.reset(reference)
             self.position_filter.reset(z_pos)
@@ -91,16 +104,23 @@ class TripleStepController:
         self.unsaturated = 0.0
         self.speed = 0.0
         self.vbat = self.nominal_battery
+        self.resistance = self.model.resistance
         self.terms = None
 
     def sample(self, reference: float, position: float, current: float, vbat: float) -> float:
         """The duty [1], saturated to [-1, 1], from the reference [m], measured position [m] and
         current [A] and measured battery voltage [V] (not read when unmeasured) at this sample instant."""
         z_pos, z_cur = self.sensors.measure(position, current)
-        battery = self.battery
+        battery, supply = self.battery, self.supply
         if battery is not None:   # battery.py: vbat from the current innovation, then the prior moved with it
             self.observer.shift_current(battery.correct(z_cur - self.observer.state[2]))
             vbat = battery.state[0]
+        elif supply is not None:  # supply.py: (vbat, R) from the innovation; va shifted to R_hat
+            innovation = z_cur - self.observer.state[2]
+            self.observer.shift_current(supply.correct(innovation, vbat if self.battery_measured else None))
+            vbat = supply.state[0]
+            self.resistance = supply.state[1]
+            self.winding.shift = self.resistance - self.model.resistance
         elif not self.battery_measured:
             vbat = self.nominal_battery
         if self.uses_observer:
@@ -125,6 +145,9 @@ class TripleStepController:
             self.observer.predict(applied, vbat)
             if battery is not None:
                 battery.predict(applied, self.observer.sensitivity, self.observer.state[2] - x3)
+            elif supply is not None:
+                supply.predict(applied, self.observer.sensitivity, self.observer.resistance_sensitivity,
+                               self.observer.state[2] - x3)
         self.vbat = vbat
         self.unsaturated, self.terms, self.speed = u, terms, state[1]
         return applied
@@ -138,6 +161,8 @@ class TripleStepController:
             snap["setpoint"] = list(self.setpoint.snapshot())
             if self.battery is not None:
                 snap["battery"] = list(self.battery.snapshot())
+            if self.supply is not None:
+                snap["supply"] = list(self.supply.snapshot())
         else:
             snap["reference_filter"] = list(self.reference_filter.snapshot())
             snap["position_filter"] = list(self.position_filter.snapshot())
@@ -152,6 +177,9 @@ class TripleStepController:
             self.setpoint.restore(tuple(snap["setpoint"]))
             if self.battery is not None:
                 self.battery.restore(snap["battery"])
+            if self.supply is not None:
+                self.supply.restore(snap["supply"])
+                self.winding.shift = self.supply.state[1] - self.model.resistance
         else:
             self.reference_filter.restore(tuple(snap["reference_filter"]))
             self.position_filter.restore(tuple(snap["position_filter"]))
