@@ -76,7 +76,8 @@ class TripleStepController:
         current_variance = settings.observer.current_noise ** 2 + self.current_adc.noise_variance
         if self.uses_observer and settings.battery.resistance_estimated:
             self.supply = SupplyEstimator(settings.battery, self.nominal_battery, self.model.resistance,
-                                          current_variance, self.battery_measured)
+                                          current_variance, self.model.plant.emf_per_speed,
+                                          self.battery_measured)
             self.winding = self.model.estimate_resistance()
         elif self.uses_observer and not self.battery_measured:
             self.battery = BatteryEstimator(settings.battery, self.nominal_battery, current_variance)
@@ -147,7 +148,7 @@ class TripleStepController:
                 battery.predict(applied, self.observer.sensitivity, self.observer.state[2] - x3)
             elif supply is not None:
                 supply.predict(applied, self.observer.sensitivity, self.observer.resistance_sensitivity,
-                               self.observer.state[2] - x3)
+                               self.observer.state[2] - x3, self.observer.state[1])
         self.vbat = vbat
         self.unsaturated, self.terms, self.speed = u, terms, state[1]
         return applied

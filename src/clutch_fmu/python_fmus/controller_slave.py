@@ -26,7 +26,14 @@ from pathlib import Path
 
 from ..control.pid import PidController
 from ..control.sensors import SensorNoise
-from ..control.settings import GAIN_UNITS, VARIANTS, ControllerSettings, LawGains, load_controller
+from ..control.settings import (
+    GAIN_UNITS,
+    VARIANTS,
+    ControllerSettings,
+    LawGains,
+    check_resistance_range,
+    load_controller,
+)
 from ..control.triple_step import TripleStepController
 from ..datafile import models_dir
 from ..errors import ClutchFmuError
@@ -146,6 +153,24 @@ TRIPLE_STEP_ROWS: tuple[Row, ...] = (
     ("battery_voltage_estimate", "output", "V", None,
      "battery voltage the law used: the input (measured), the online estimate (default, unmeasured) or "
      "model_battery_voltage", SAMPLED),
+    # the armature resistance estimated with vbat (issue 19 item 5, control/supply.py)
+    ("resistance_estimated", "parameter", None, "battery.resistance_estimated",
+     "true: the default variant estimates the armature resistance online with vbat (or with the measured "
+     "vbat), from model_armature_resistance; the observer, fs and the planner use va at the estimate",
+     BOOLEAN),
+    ("resistance_prior_deviation", "parameter", "Ohm", "battery.resistance_prior_deviation",
+     "resistance estimator: rms deviation of model_armature_resistance from the true R", {"min": 0.0}),
+    ("resistance_drift", "parameter", "Ohm", "battery.resistance_drift",
+     "resistance estimator: random walk of R, rms per sample", {"min": 0.0}),
+    ("resistance_emf_error", "parameter", "1", "battery.emf_error",
+     "resistance estimator: relative error of the back-EMF of the speed estimate", {"min": 0.0}),
+    ("resistance_minimum", "parameter", "Ohm", "battery.resistance_minimum",
+     "resistance estimator: lower clamp of the estimate (va(x3) must still rise there)", {"min": 0.0}),
+    ("resistance_maximum", "parameter", "Ohm", "battery.resistance_maximum",
+     "resistance estimator: upper clamp of the estimate", {"min": 0.0}),
+    ("armature_resistance_estimate", "output", "Ohm", None,
+     "armature resistance the controller's model used: the online estimate (resistance_estimated, default "
+     "variant) or model_armature_resistance", SAMPLED),
 )
 
 PID_ROWS: tuple[Row, ...] = (
@@ -375,12 +400,18 @@ class TripleStepSlave(SampledControllerSlave):
             innovation_noise=self.battery_innovation_noise, inductance_error=self.battery_inductance_error,
             winding_error=self.battery_winding_error,
             minimum=self.battery_minimum, maximum=self.battery_maximum,
+            resistance_estimated=bool(self.resistance_estimated),
+            resistance_prior_deviation=self.resistance_prior_deviation,
+            resistance_drift=self.resistance_drift,
+            emf_error=self.resistance_emf_error, resistance_minimum=self.resistance_minimum,
+            resistance_maximum=self.resistance_maximum,
         )
         if not (battery.maximum > battery.minimum > 0.0):
             raise self.fail(f"battery_maximum must be > battery_minimum > 0 V, got {battery.maximum} and "
                             f"{battery.minimum}")
         settings = dataclasses.replace(settings, observer=observer, setpoint=setpoint, battery=battery)
         try:
+            check_resistance_range(battery, settings.plant, self.instance_name)
             return TripleStepController(settings, variant, gains, self.sensor_noise_model())
         except ClutchFmuError as exc:
             raise self.fail(str(exc)) from None
@@ -393,6 +424,7 @@ class TripleStepSlave(SampledControllerSlave):
             self.velocity_estimate = ctrl.speed
             self.force_estimate = 0.0
         self.battery_voltage_estimate = ctrl.vbat
+        self.armature_resistance_estimate = ctrl.resistance
 
 
 class PidSlave(SampledControllerSlave):

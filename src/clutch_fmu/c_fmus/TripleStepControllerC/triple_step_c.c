@@ -22,6 +22,9 @@
  *   battery_predict()   scalar Kalman filter (random walk, clamped); phi = d x3_prior / d vbat = u s with
  *                       s = d x3_prior / d(vbat u) from observer_predict; x3_prior moves by phi times the
  *                       estimate's change; R grows with the model's winding-voltage and inductance errors
+ *   supply_correct()    supply.py (part "supply"): vbat AND the armature resistance R together when
+ *   supply_predict()    resistance_estimated, a 2x2 Kalman filter on the same innovation, phi = (u s_V, s_R),
+ *                       s_R = d x3_prior / d R from observer_predict; va() then adds (R_hat - R_m) x3
  *   observer_gain()     observer.py: K of the linear model at linearization_position, discretized by
  *                       expm (scaling and squaring, Taylor), from the discrete Riccati equation solved
  *                       by the Riccati recursion iterated to its fixed point (change <= 1e-15 of the
@@ -81,6 +84,8 @@ typedef struct { /* the controller's plant model (model.py), from the model_* pa
     double load_slope;        /* [N/m] (37) */
     double viscous;           /* [N s/m] (38) */
     double va_voltage[N_KNOTS], va_slope[N_KNOTS]; /* va(x3) at model_armature_resistance (va_winding.h) */
+    int shifted;              /* supply: va at the estimated resistance, va(x3) + shift x3 */
+    double shift;             /* supply: R_hat - model_armature_resistance [Ohm] */
 } Model;
 
 typedef struct { double a00, a01, a10, a11, y, v; } Shaping; /* (34): transition, state (y [m], y' [m/s]) */
@@ -112,6 +117,15 @@ typedef struct { /* battery.py: vbat when nobody measures it, a scalar Kalman fi
     double v, p, phi, r;      /* estimate [V], its variance [V^2], d x3_prior / d vbat [A/V], R [A^2] */
 } Battery;
 
+typedef struct { /* supply.py (part "supply"): (vbat, R) together, a 2x2 Kalman filter on (5c) */
+    int estimating;           /* resistance_estimated and the default variant */
+    double r_model;           /* model_armature_resistance [Ohm]: the prior of R */
+    double p0v, p0r, qv, qr;  /* prior variances [V^2], [Ohm^2], drifts per sample [V^2], [Ohm^2] */
+    double n0, le, ve, ee;    /* R0 [A^2], inductance_error [1], winding_error [V], emf_error (2 pi/h) Kv [V s/m] */
+    double vlow, vhigh, rlow, rhigh; /* clamps [V], [Ohm] */
+    double v, r, pvv, pvr, prr, fv, fr, n; /* estimates, P, phi = (d x3/d vbat, d x3/d R), R [A^2] */
+} Supply;
+
 typedef struct { /* everything that determines the next samples, plus setup's derived data */
     Model model;
     Adc adc;
@@ -129,6 +143,8 @@ typedef struct { /* everything that determines the next samples, plus setup's de
     double duty;              /* the duty held since the last sample [1] */
     double vbat;              /* battery voltage the law used at the last sample [V] */
     Battery battery;          /* the online estimate of vbat (battery.py), unmeasured default only */
+    Supply supply;            /* supply: (vbat, R) estimated together (supply.py) */
+    double resistance;        /* supply: armature resistance the model used at the last sample [Ohm] */
 } Controller;
 
 struct CfmuModel {
@@ -159,8 +175,9 @@ static void measure(Controller *c, double position, double current, double z[2])
 }
 
 /* -- the controller's plant model (model.py, eq. 7-10) ---------------------------------------- */
-/* va(i) [V] and dva/di [V/A]: cubic Hermite between the knots, linear outside (voltage_map.py) */
-static double va(const Model *m, double i, double *dva)
+/* va(i) [V] and dva/di [V/A] of the model's table: cubic Hermite between the knots, linear outside
+ * (voltage_map.py) */
+static double va_table(const Model *m, double i, double *dva)
 {
     const double *x = VA_CURRENT, *v = m->va_voltage, *s = m->va_slope;
     int lo = 0, hi = N_KNOTS, k;
@@ -180,6 +197,18 @@ static double va(const Model *m, double i, double *dva)
     t = (i - x[k]) / h;
     *dva = (m0 + t * (2.0 * c2 + t * (3.0 * c3))) / h;
     return v[k] + t * (m0 + t * (c2 + t * c3));
+}
+
+/* va(i) [V] and dva/di [V/A] the controller uses: the table's, at the estimated resistance when the
+ * resistance is estimated (part "supply", model.WindingEstimate: + shift i, + shift) */
+static double va(const Model *m, double i, double *dva)
+{
+    double v = va_table(m, i, dva);
+    if (m->shifted) {
+        v = v + m->shift * i;
+        *dva = *dva + m->shift;
+    }
+    return v;
 }
 
 static double spring_force(const Model *m, double x) /* Fs(x1) [N] (Fig. 4) */
@@ -294,16 +323,18 @@ static void observer_correct(Controller *c, double position, double current)
     for (int i = 0; i < 4; i++) c->x[i] = c->x[i] + c->k[i][0] * ip + c->k[i][1] * ic;
 }
 
-/* returns d x3_prior / d(vbat u) [A/V]: s' = (1 - va'(x3) s)/La, the derivative of (5c), same substeps */
-static double observer_predict(Controller *c, double duty, double vbat)
+/* returns d x3_prior / d(vbat u) [A/V]: s' = (1 - va'(x3) s)/La, the derivative of (5c), same substeps;
+ * *resistance_sensitivity = d x3_prior / d R [A/Ohm] when the resistance is estimated (supply.py, S2) */
+static double observer_predict(Controller *c, double duty, double vbat, double *resistance_sensitivity)
 {
     const Model *m = &c->model;
-    double x1 = c->x[0], x2 = c->x[1], x3 = c->x[2], sensitivity = 0.0;
+    double x1 = c->x[0], x2 = c->x[1], x3 = c->x[2], sensitivity = 0.0, rs = 0.0;
     const double d = c->x[3], dt = c->ts / c->substeps, drive = vbat * duty;
     for (int s = 0; s < c->substeps; s++) {
         double dv, v = va(m, x3, &dv), x2_next;
         const double x3_next = x3 + dt * (drive - m->emf * x2 - v) / (m->inductance + dt * dv); /* (5c) */
         sensitivity += dt * (1.0 - dv * sensitivity) / (m->inductance + dt * dv);
+        if (m->shifted) rs = rs - dt * (x3_next + dv * rs) / (m->inductance + dt * dv); /* supply (S2) */
         const double fs = x1 < m->x0 ? 0.0 : ((m->c3 * x1 + m->c2) * x1 + m->c1) * x1 + m->c0;
         const double force = m->thrust * x3 - fs - d;                    /* (5b) without friction */
         const double level = friction_level(m, x1);                      /* (36)-(37) */
@@ -319,6 +350,7 @@ static double observer_predict(Controller *c, double duty, double vbat)
         x3 = x3_next;
     }
     c->x[0] = x1; c->x[1] = x2; c->x[2] = x3;
+    *resistance_sensitivity = rs;
     return sensitivity;
 }
 
@@ -343,6 +375,47 @@ static void battery_predict(Battery *b, double duty, double sensitivity, double 
     b->p = p > b->p0 ? b->p0 : p;
     b->phi = duty * sensitivity;
     b->r = b->r0 + voltage_error * voltage_error + change_error * change_error;
+}
+
+/* -- part "supply": (vbat, R) together (supply.py, K1-K4) ---------------------------------------- */
+/* a = P phi, S = phi' a + R, g = a / S; theta <- clamp(theta + g nu), P <- P - g a'; with the battery
+ * measured vbat is `voltage` (P_V = 0). Returns phi' (theta_new - theta_old), the shift of x3_prior. */
+static double supply_correct(Supply *e, double innovation, int measured, double voltage)
+{
+    const double v = measured ? voltage : e->v, r = e->r, pvv = e->pvv, pvr = e->pvr, prr = e->prr;
+    const double fv = e->fv, fr = e->fr;
+    const double a = pvv * fv + pvr * fr, b = pvr * fv + prr * fr;
+    const double s = fv * a + fr * b + e->n;
+    const double gv = a / s, gr = b / s;
+    double v_new = v + gv * innovation, r_new = r + gr * innovation;
+    v_new = v_new < e->vlow ? e->vlow : v_new > e->vhigh ? e->vhigh : v_new;
+    r_new = r_new < e->rlow ? e->rlow : r_new > e->rhigh ? e->rhigh : r_new;
+    e->v = v_new;
+    e->r = r_new;
+    e->pvv = pvv - gv * a;
+    e->pvr = pvr - gv * b;
+    e->prr = prr - gr * b;
+    return fv * (v_new - v) + fr * (r_new - r);
+}
+
+/* P + diag(q), each diagonal at most its P0 (the off-diagonal scaled by sqrt of the caps' ratios);
+ * phi = (u s_V, s_R); R = R0 + (e_V s_V)^2 + (e_E x2 s_V)^2 + (e_L (x3_prior - x3_hat))^2 (supply.py, R2) */
+static void supply_predict(Supply *e, double duty, double sensitivity, double resistance_sensitivity,
+                           double change, double speed)
+{
+    double pvv = e->pvv + e->qv, prr = e->prr + e->qr, ratio = 1.0;
+    if (pvv > e->p0v) { ratio = e->p0v / pvv; pvv = e->p0v; }
+    if (prr > e->p0r) { ratio = ratio * (e->p0r / prr); prr = e->p0r; }
+    if (ratio < 1.0) e->pvr = e->pvr * sqrt(ratio);
+    e->pvv = pvv;
+    e->prr = prr;
+    {
+        const double winding = e->ve * sensitivity, change_error = e->le * change;
+        const double emf = e->ee * speed * sensitivity;
+        e->fv = duty * sensitivity;
+        e->fr = resistance_sensitivity;
+        e->n = e->n0 + winding * winding + emf * emf + change_error * change_error;
+    }
 }
 
 /* -- small dense linear algebra for setup ---------------------------------------------------- */
@@ -511,6 +584,59 @@ static void setup_battery(CfmuInstance *inst, Battery *b, double current_varianc
     b->phi = 0.0;
 }
 
+/* Part "supply": the clamp of the resistance estimate, every variant (settings.check_resistance_range).
+ * Returns 0, or 1 after cfmu_error. */
+static int supply_parameters(CfmuInstance *inst, Supply *e)
+{
+    const double *v = inst->v;
+    double table_min = 0.0, y[N_KNOTS], sl[N_KNOTS];
+    e->rlow = v[VR_resistance_minimum];
+    e->rhigh = v[VR_resistance_maximum];
+    if (!(e->rhigh > e->rlow && e->rlow > 0.0)) {
+        cfmu_error(inst, "resistance_maximum must be > resistance_minimum > 0 Ohm, got %g and %g", e->rhigh, e->rlow);
+        return 1;
+    }
+    if (va_winding(VA_CURRENT, VA_VOLTAGE, VA_SLOPE, N_KNOTS, VA_RESISTANCE, e->rlow, y, sl, &table_min)) {
+        cfmu_error(inst, "%s: resistance_minimum %g Ohm makes va(x3) decrease (the table's own resistance is %g "
+                   "Ohm, its smallest slope %g V/A)", inst->name, e->rlow, VA_RESISTANCE, table_min);
+        return 1;
+    }
+    return 0;
+}
+
+/* Part "supply": the joint estimator of (vbat, R) (TripleStepController with resistance_estimated, the
+ * default variant), at its prior. */
+static void setup_supply(CfmuInstance *inst, Controller *c, double current_variance)
+{
+    const double *v = inst->v;
+    Supply *e = &c->supply;
+    const double deviation = v[VR_battery_prior_deviation], drift = v[VR_battery_drift];
+    const double noise = v[VR_battery_innovation_noise], rdev = v[VR_resistance_prior_deviation];
+    const double rdrift = v[VR_resistance_drift];
+    if (v[VR_resistance_estimated] == 0.0) return;
+    e->estimating = 1;
+    c->battery.estimating = 0; /* the joint filter estimates vbat too (or reads it, measured) */
+    e->r_model = v[VR_model_armature_resistance];
+    e->p0v = c->battery.measured ? 0.0 : deviation * deviation;
+    e->p0r = rdev * rdev;
+    e->qv = c->battery.measured ? 0.0 : drift * drift;
+    e->qr = rdrift * rdrift;
+    e->n0 = e->n = current_variance + noise * noise;
+    e->le = v[VR_battery_inductance_error];
+    e->ve = v[VR_battery_winding_error];
+    e->ee = v[VR_resistance_emf_error] * c->model.emf;
+    e->vlow = c->battery.low;
+    e->vhigh = c->battery.high;
+    e->v = c->battery.nominal;
+    e->r = e->r_model;
+    e->pvv = e->p0v;
+    e->pvr = 0.0;
+    e->prr = e->p0r;
+    e->fv = e->fr = 0.0;
+    c->model.shifted = 1; /* after the observer gain: it is the table's (model.estimate_resistance) */
+    c->model.shift = 0.0;
+}
+
 /* The spring contact point (spring.SpringLoad.from_coefficients, spring_root.h): the shipped
  * coefficients' x0 is the constant SPRING_X0 (numpy's), others are solved by spring_rising_root (as
  * ClutchActuatorC). */
@@ -616,7 +742,9 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
     }
     if (law_gains(inst, c)) return 1;
     if (battery_parameters(inst, &c->battery)) return 1;
+    if (supply_parameters(inst, &c->supply)) return 1;
     c->vbat = c->battery.nominal;
+    c->resistance = v[VR_model_armature_resistance];
     if (c->variant == DEFAULT) {
         static const double fourfold[4] = {1.0, 4.0, 6.0, 4.0}; /* (sigma + 1)^4 */
         for (int i = 0; i < 2; i++) { /* measurement noise: the sensor's plus the ADC's lsb^2/12 */
@@ -625,6 +753,7 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
         }
         if (observer_gain(inst, c, r_diag)) return 1;
         setup_battery(inst, &c->battery, r_diag[1]);
+        setup_supply(inst, c, r_diag[1]);
         if (!positive(inst, VR_setpoint_pole, "rad/s")) return 1;
         if (!(v[VR_jump_threshold] >= 0.0)) { cfmu_error(inst, "jump_threshold must be >= 0 m"); return 1; }
         companion_zoh(4, fourfold, v[VR_setpoint_pole], c->ts, c->setpoint.ad);
@@ -662,6 +791,11 @@ static double sample(const CfmuInstance *inst, Controller *c)
     if (c->battery.estimating) { /* battery.py: vbat from the current innovation, the prior moved with it */
         c->x[2] = c->x[2] + battery_correct(&c->battery, z_cur - c->x[2]);
         vbat = c->battery.v;
+    } else if (c->supply.estimating) { /* supply.py: (vbat, R) from the innovation; va shifted to R_hat */
+        c->x[2] = c->x[2] + supply_correct(&c->supply, z_cur - c->x[2], c->battery.measured, vbat);
+        vbat = c->supply.v;
+        c->resistance = c->supply.r;
+        c->model.shift = c->resistance - c->supply.r_model;
     } else if (!c->battery.measured) {
         vbat = c->battery.nominal;
     }
@@ -683,8 +817,11 @@ static double sample(const CfmuInstance *inst, Controller *c)
     applied = u < -1.0 ? -1.0 : u > 1.0 ? 1.0 : u;
     c->integral = back_calculation(c, e[0], u, applied, vbat);
     if (c->variant == DEFAULT) {
-        const double sensitivity = observer_predict(c, applied, vbat);
+        double resistance_sensitivity;
+        const double sensitivity = observer_predict(c, applied, vbat, &resistance_sensitivity);
         if (c->battery.estimating) battery_predict(&c->battery, applied, sensitivity, c->x[2] - x[2]);
+        else if (c->supply.estimating) /* part "supply" */
+            supply_predict(&c->supply, applied, sensitivity, resistance_sensitivity, c->x[2] - x[2], c->x[1]);
     }
     c->vbat = vbat;
     c->unsaturated = u;
@@ -699,6 +836,7 @@ static void set_outputs(CfmuInstance *inst, const Controller *c)
     inst->v[VR_velocity_estimate] = c->variant == DEFAULT ? c->x[1] : c->speed;
     inst->v[VR_force_estimate] = c->variant == DEFAULT ? c->x[3] : 0.0;
     inst->v[VR_battery_voltage_estimate] = c->vbat;
+    inst->v[VR_armature_resistance_estimate] = c->resistance;
 }
 
 int cfmu_model_outputs(CfmuInstance *inst)
