@@ -197,7 +197,8 @@ def verify_envelope(spec: Requirements, controller: str, fmu_dir: Path, *,
     finally:
         if supervisor is None:
             release()
-    nominal = Case("nominal", 0, {}, Mismatch(battery_measured=envelope.battery_measured))
+    nominal = Case("nominal", 0, {}, Mismatch(battery_measured=envelope.battery_measured,
+                                              resistance_estimated=envelope.resistance_estimated))
     result = EnvelopeResult(spec, controller, results, nominal_t_min=case_t_min(nominal, spec.scenarios),
                             seconds=time.perf_counter() - begin)
     result.requirements = [requirement_result(r, results) for r in spec.requirements]

@@ -3,6 +3,7 @@ parameters whose corners and a seeded Monte Carlo are the cases `clutch-fmu veri
 
     [envelope]
     battery = "unknown"      # the controller is not given the battery voltage ("measured": it is)
+    resistance = "unknown"   # the controller estimates the armature resistance ("model", default: its own)
     corners = true           # every corner of the box: 2^n cases for n parameters
     samples = 200            # Monte Carlo cases, uniform in the box (0: none)
     seed = 2019              # integer >= 0, required when samples > 0
@@ -22,7 +23,7 @@ leaves the others' draws as they were.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +32,7 @@ from ..errors import ParameterError
 from .mismatch import Mismatch
 from .sweep_spec import PARAMETERS, Distribution, SweepSpec, mismatch_of
 
-_KEYS = {"battery", "corners", "samples", "seed", "loop", "parameters"}
+_KEYS = {"battery", "resistance", "corners", "samples", "seed", "loop", "parameters"}
 _PARAMETER_KEYS = {"unit", "low", "high"}
 LOOPS = ("all-c", "python")
 CORNER, SAMPLE = "corner", "sample"
@@ -63,6 +64,7 @@ class Envelope:
     samples: int
     seed: int | None
     all_c: bool
+    resistance_estimated: bool = False  # `resistance = "unknown"`: the controller estimates R (supply.py)
 
     def _spec(self, kind: str) -> SweepSpec:
         grid = {p: b for p, b in self.bounds.items()} if kind == "grid" else {}
@@ -81,11 +83,13 @@ class Envelope:
 
     def cases(self) -> list[Case]:
         """The corners, then the samples."""
-        out = [Case(CORNER, i, p, mismatch_of(p, self.battery_measured))
-               for i, p in enumerate(self.corner_points())]
-        out += [Case(SAMPLE, i, p, mismatch_of(p, self.battery_measured))
-                for i, p in enumerate(self.sample_points())]
+        out = [Case(CORNER, i, p, self._mismatch(p)) for i, p in enumerate(self.corner_points())]
+        out += [Case(SAMPLE, i, p, self._mismatch(p)) for i, p in enumerate(self.sample_points())]
         return out
+
+    def _mismatch(self, point: dict[str, float]) -> Mismatch:
+        mismatch = mismatch_of(point, self.battery_measured)
+        return replace(mismatch, resistance_estimated=self.resistance_estimated)
 
     def describe(self) -> str:
         """`mass -20..20 %, ..., battery_voltage 9..16 V (unknown)`."""
@@ -108,6 +112,9 @@ def load_envelope(path: Path, table: Any) -> Envelope:
     battery = table.get("battery", "measured")
     if battery not in ("measured", "unknown"):
         raise ParameterError(f"{where} battery: must be 'measured' or 'unknown', got {battery!r}")
+    resistance = table.get("resistance", "model")
+    if resistance not in ("model", "unknown"):
+        raise ParameterError(f"{where} resistance: must be 'model' or 'unknown', got {resistance!r}")
     corners = table.get("corners", True)
     if not isinstance(corners, bool):
         raise ParameterError(f"{where} corners: must be true or false, got {corners!r}")
@@ -132,7 +139,8 @@ def load_envelope(path: Path, table: Any) -> Envelope:
     for name, item in parameters.items():
         bounds[name] = _bounds(path, name, item)
     ordered = {p: bounds[p] for p in PARAMETERS if p in bounds}
-    return Envelope(ordered, battery == "measured", corners, samples, seed, loop == "all-c")
+    return Envelope(ordered, battery == "measured", corners, samples, seed, loop == "all-c",
+                    resistance == "unknown")
 
 
 def _bounds(path: Path, name: str, item: Any) -> tuple[float, float]:

@@ -234,6 +234,8 @@ def run_scenario(
         controller_start["battery_voltage"] = plant.battery_voltage
     elif not mismatch.battery_measured and controller != "pid":
         controller_start["battery_measured"] = False  # the default variant estimates vbat (battery.py)
+    if mismatch.resistance_estimated and controller != "pid":
+        controller_start["resistance_estimated"] = True  # and R with it (control/supply.py)
     start_values = {"Plant": plant_start, "Controller": controller_start}
     if system is None:
         fmu_dir = ensure_built(fmu_dir, loop_fmus(controller, replace, all_c))

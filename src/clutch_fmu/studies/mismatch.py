@@ -72,6 +72,7 @@ class Mismatch:
     lead: float = 0.0  # relative, screw lead
     torque_constant: float = 0.0  # relative, Kt
     back_emf_constant: float = 0.0  # relative, Kv
+    resistance_estimated: bool = False  # the controller estimates R with vbat (control/supply.py)
 
     @classmethod
     def parse(cls, text: str | None, battery_measured: bool = True) -> Mismatch:
