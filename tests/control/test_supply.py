@@ -188,3 +188,21 @@ def test_the_step_requirements_hold_at_the_resistance_corners(resistance, vbat):
                                                          .armature_resistance))
     ideal = worst(mismatch, knowing, measured=True)[0]
     assert settling < max(0.15, 1.02 * ideal)
+
+
+def test_the_envelope_switches_it_on_for_every_case(tmp_path):
+    """robustness.toml's `[envelope] resistance = "unknown"`: every case (and so the FMUs' start values,
+    studies/experiment.py) has the resistance estimated; a value other than model/unknown is refused."""
+    from clutch_fmu.studies.requirements import load_requirements
+
+    envelope = load_requirements("robustness").envelope
+    assert envelope.resistance_estimated
+    assert all(c.mismatch.resistance_estimated for c in envelope.cases())
+    text = (models_dir() / "requirements" / "robustness.toml").read_text()
+    assert text.count('resistance = "unknown"') == 1
+    path = tmp_path / "envelope.toml"
+    path.write_text(text.replace('resistance = "unknown"', 'resistance = "guessed"'))
+    with pytest.raises(ParameterError, match=r"envelope.toml: \[envelope\] resistance: must be 'model' or"):
+        load_requirements(path)
+    path.write_text(text.replace('resistance = "unknown"', ""))
+    assert not load_requirements(path).envelope.resistance_estimated
