@@ -30,7 +30,8 @@ SPECS = all_specs()  # the Python FMUs and the C ones
 FMUS = list(SPECS)
 OUTPUTS = {
     "ClutchActuator": ["position", "velocity", "current", "spring_force", "friction_force", "stop_force"],
-    "TripleStepController": ["u", "velocity_estimate", "force_estimate", "battery_voltage_estimate"],
+    "TripleStepController": ["u", "velocity_estimate", "force_estimate", "battery_voltage_estimate",
+                             "armature_resistance_estimate"],
     "PIDController": ["u"],
     "VehicleDriveline": ["engine_speed", "vehicle_speed", "clutch_slip_speed", "clutch_torque",
                          "clutch_capacity", "release_force", "engine_work", "clutch_heat", "driveline_loss",
@@ -38,7 +39,8 @@ OUTPUTS = {
     "ClutchActuatorC": ["pos_mm", "speed_mm_s", "current_A", "spring_force_N", "friction_force_N",
                         "stop_force_N"],
     "PIDControllerC": ["duty_percent"],
-    "TripleStepControllerC": ["u", "velocity_estimate", "force_estimate", "battery_voltage_estimate"],
+    "TripleStepControllerC": ["u", "velocity_estimate", "force_estimate", "battery_voltage_estimate",
+                             "armature_resistance_estimate"],
 }
 INPUTS = {
     "ClutchActuator": ["u", "load_force"],
@@ -91,8 +93,14 @@ def test_artefacts_have_the_cross_check_names_and_headers(reference_dir, model):
     experiment = CASES[model].experiment
     assert reference["time"][0] == experiment.start_time
     assert reference["time"][-1] == pytest.approx(experiment.stop_time)
-    for name in OUTPUTS[model]:  # the inputs move every output (a launch that does not stall)
-        assert np.ptp(reference[name]) > 0 or name == "engine_stalled", name
+    # the inputs move every output (a launch that does not stall; the resistance estimate is off at
+    # the start values: its output is model_armature_resistance throughout)
+    for name in OUTPUTS[model]:
+        constant = {"engine_stalled": None, "armature_resistance_estimate": 0.15}
+        if name in constant:
+            assert constant[name] is None or np.all(reference[name] == constant[name]), name
+        else:
+            assert np.ptp(reference[name]) > 0, name
     duty = {"TripleStepController": ("u", 1.0), "TripleStepControllerC": ("u", 1.0),
             "PIDController": ("u", 1.0), "PIDControllerC": ("duty_percent", 100.0)}
     if model in duty:
@@ -133,7 +141,7 @@ def test_a_tampered_reference_column_fails_naming_fmu_and_column(fmu_dir, refere
     findings = reference_findings([fmu], tmp_path)
     assert {f.element: f.passed for f in findings} == {
         "output u": True, "output velocity_estimate": True, "output force_estimate": False,
-        "output battery_voltage_estimate": True}
+        "output battery_voltage_estimate": True, "output armature_resistance_estimate": True}
     failed = next(f for f in findings if not f.passed)
     assert failed.fmu == fmu and failed.rule == RULE
     assert "301 of 301 samples" in failed.message and str(files.ref_csv) in failed.message
