@@ -59,6 +59,8 @@ CLUTCH_CASES = {
     "run unknown scenario": (["run", "no-such"], 2, "unknown scenario 'no-such'; valid names: full-stroke"),
     "run unknown controller": (["run", "--controller", "bang-bang"], 2, "unknown controller 'bang-bang'"),
     "run bad --battery": (["run", "--battery", "maybe"], 2, "argument --battery: invalid choice: 'maybe'"),
+    "run bad --resistance": (["run", "--resistance", "hot"], 2,
+                             "argument --resistance: invalid choice: 'hot'"),
     "run --fmus missing": (["run", "--fmus", NOWHERE], 2, f"{NOWHERE}: FMU folder not found"),
     "run --fmus without the FMUs": (["run", "--fmus", "empty"], 2,
                                     "empty: no ClutchActuator.fmu, TripleStepController.fmu"),

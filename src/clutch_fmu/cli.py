@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -132,6 +133,9 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--battery", choices=("measured", "unknown"), default="measured",
                    help="whether the controller measures the battery voltage (default measured); "
                         "unknown: the default variant estimates it online, the others assume 12 V")
+    p.add_argument("--resistance", choices=("model", "unknown"), default="model",
+                   help="whether the controller takes the armature resistance from its model (default) "
+                        "or, unknown, the default variant estimates it online with the battery voltage")
     p.add_argument("--sensor-noise", action="store_true",
                    help="seeded sensor noise (2 um, 50 mA rms) before the controller's ADC")
     p.add_argument("--out", type=folder_flag, metavar="DIR",
@@ -161,6 +165,8 @@ def _run(args: argparse.Namespace) -> int:
     from .studies.scenarios import load_scenario
 
     mismatch = Mismatch.parse(args.mismatch, battery_measured=args.battery == "measured")
+    if args.resistance == "unknown":  # the joint estimate of vbat and R (control/supply.py)
+        mismatch = dataclasses.replace(mismatch, resistance_estimated=True)
     replace = replacements(args.swaps or [])
     load_scenario(args.scenario)  # an unknown name refused before anything is built
     suffix = "-c" if args.all_c else ""

@@ -132,6 +132,8 @@ class Mismatch:
             else:
                 text = _percent(value)[:-1] if folder else _percent(value)
             parts.append(knob.key + ("" if folder else " ") + text)
+        if self.resistance_estimated:  # the controller's, not the plant's: said last
+            parts.append("r-estimated" if folder else "R estimated")
         return parts
 
 
