@@ -3,7 +3,7 @@ plain-Python closed loop (ideal sensors, battery unmeasured) at resistance -35/0
 9/12/16 V and the envelope's corner 85, on the four step scenarios, with the shaping set-point and the
 planner, the resistance estimated or not (vbat alone, battery.py).
 
-    python -m clutch_fmu.studies.supply_study [--quick]
+    python -m clutch_fmu.studies.supply_study [--quick] [--feedback] [--estimated-only] [--set KEY=VALUE]
 
 Per run: the worst settling time [s] and its ratio to T_min (studies/fastest.py), overshoot and steady
 error [mm], the estimates' errors at the end of each step (the worst) and at the end of the run, and the
@@ -33,12 +33,12 @@ LARGE_STEP = 5e-3  # m: "the first large step"
 
 
 def settings_for(estimated: bool, planner: bool, settings: ControllerSettings | None = None,
-                 **battery: float) -> ControllerSettings:
+                 feedback: bool = False, **battery: float) -> ControllerSettings:
     """The shipped controller with the battery unmeasured, the resistance estimated or not, the planner on
-    or off, `battery`: other [battery] values."""
+    or off (`feedback`: its switch decided on the observer's state), `battery`: other [battery] values."""
     s = settings or load_controller()
     s = replace(s, battery=replace(s.battery, measured=False, resistance_estimated=estimated, **battery))
-    return replace(s, setpoint=replace(s.setpoint, planner=planner))
+    return replace(s, setpoint=replace(s.setpoint, planner=planner, feedback=planner and feedback))
 
 
 def run_estimating(scenario: Scenario, settings: ControllerSettings, plant_params: ActuatorParameters
@@ -77,10 +77,10 @@ class Outcome:
     final_resistance_error: float  # 1
 
 
-def measure(scenario_name: str, mismatch: Mismatch, estimated: bool, planner: bool, **battery: float
-            ) -> Outcome:
+def measure(scenario_name: str, mismatch: Mismatch, estimated: bool, planner: bool, feedback: bool = False,
+            **battery: float) -> Outcome:
     scenario = load_scenario(scenario_name)
-    settings = settings_for(estimated, planner, **battery)
+    settings = settings_for(estimated, planner, feedback=feedback, **battery)
     params = mismatch.apply(settings.plant)
     rec = run_estimating(scenario, settings, params)
     t = rec["time"]
@@ -123,6 +123,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="a [battery] value of controller.toml, SI (a tuning study)")
     parser.add_argument("--estimated-only", action="store_true", help="only the runs with R estimated")
+    parser.add_argument("--feedback", action="store_true",
+                        help="the planner's feedback switch ([setpoint] feedback = true) when it is on")
     args = parser.parse_args(argv)
     battery = {k: float(v) for k, v in (item.split("=", 1) for item in args.set)}
     print("| case | set-point | R estimated | settling [s] | /T_min | overshoot [mm] | steady [mm] | "
@@ -132,7 +134,8 @@ def main(argv: list[str] | None = None) -> None:
     for label, mismatch in cases(args.quick):
         for planner in (False, True):
             for estimated in (True,) if args.estimated_only else (False, True):
-                o = worst([measure(s, mismatch, estimated, planner, **battery) for s in STEP_SCENARIOS])
+                o = worst([measure(s, mismatch, estimated, planner, args.feedback, **battery)
+                           for s in STEP_SCENARIOS])
                 print(f"| {label} | {'planner' if planner else 'shaping'} | {'yes' if estimated else 'no'} | "
                       f"{o.settling:.3f} | {o.settling_ratio:.2f} | {o.overshoot * 1e3:.3f} | "
                       f"{o.steady_error * 1e3:.3f} | {o.voltage_error:.2f} | {o.resistance_error:.1%} | "
