@@ -51,7 +51,7 @@ def test_off_the_estimator_is_not_there_and_its_parameters_are_not_read():
     assert plain.supply is None and plain.battery is not None
     assert not isinstance(plain.model.va, WindingEstimate)
     other = estimating(False, resistance_drift=1.0, resistance_prior_deviation=0.0, emf_error=9.0,
-                       resistance_minimum=0.1, resistance_maximum=0.11)
+                       correction_error=0.0, resistance_minimum=0.1, resistance_maximum=0.11)
     plant = Mismatch(resistance=-0.35, battery_voltage=16.0).apply(SETTINGS.plant)
     runs = [run_closed_loop(load_scenario("step-1-11"), "default", plant_params=plant, settings=s,
                             measured_battery=False, stop_time=0.3)
@@ -93,10 +93,11 @@ def test_the_update_is_numpys_two_by_two_kalman_filter():
     est = SupplyEstimator(b, 12.0, 0.15, 0.0025, emf_per_speed=70.0)
     p = np.diag([b.prior_deviation ** 2, b.resistance_prior_deviation ** 2])
     assert est.correct(1.0) == 0.0 and est.state[:2] == (12.0, 0.15)  # phi = 0: nothing learnt
-    s_v, s_r, duty, change, speed = 0.004, -0.03, 0.7, 2.0, 0.05
-    est.predict(duty, s_v, s_r, change, speed)
+    s_v, s_r, duty, change, speed, lag = 0.004, -0.03, 0.7, 2.0, 0.05, -0.001
+    est.predict(duty, s_v, s_r, change, speed, lag)
     noise = (0.0025 + b.innovation_noise ** 2 + (b.winding_error * s_v) ** 2
-             + (b.emf_error * 70.0 * speed * s_v) ** 2 + (b.inductance_error * change) ** 2)
+             + (b.emf_error * 70.0 * speed * s_v) ** 2 + (b.correction_error * 70.0 * lag * s_v) ** 2
+             + (b.inductance_error * change) ** 2)
     assert est.state[7] == pytest.approx(noise, rel=1e-14)
     phi = np.array([duty * s_v, s_r])
     for nu in (0.8, -0.3):
@@ -109,17 +110,17 @@ def test_the_update_is_numpys_two_by_two_kalman_filter():
         np.testing.assert_allclose([est.state[2], est.state[3], est.state[3], est.state[4]], p_new.ravel(),
                                    rtol=1e-9, atol=1e-18)
         assert shift == pytest.approx(phi @ (gain * nu), rel=1e-12)
-        est.predict(duty, s_v, s_r, change, speed)
+        est.predict(duty, s_v, s_r, change, speed, lag)
     # the drift, capped at the prior with the correlation kept
     before = est.state
-    est.predict(duty, s_v, s_r, change, speed)
+    est.predict(duty, s_v, s_r, change, speed, lag)
     assert before[4] < b.resistance_prior_deviation ** 2 - b.resistance_drift ** 2  # learnt: below the cap
     assert est.state[4] == pytest.approx(before[4] + b.resistance_drift ** 2, rel=1e-14)
     grown_v = before[2] + b.drift ** 2  # above its cap: capped, the off-diagonal scaled with it
     assert est.state[2] == min(grown_v, 9.0)
     assert est.state[3] == pytest.approx(before[3] * np.sqrt(min(1.0, 9.0 / grown_v)), rel=1e-14)
     est.state = (12.0, 0.15, 9.0, 0.1, 0.0025, 0.0, 0.0, 0.01)  # at both caps: grown, capped, rho kept
-    est.predict(0.0, 0.0, 0.0, 0.0, 0.0)
+    est.predict(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     assert est.state[2] == 9.0 and est.state[4] == b.resistance_prior_deviation ** 2
     grown = (9.0 + b.drift ** 2) * (b.resistance_prior_deviation ** 2 + b.resistance_drift ** 2)
     rho = est.state[3] / np.sqrt(9.0 * b.resistance_prior_deviation ** 2)
@@ -128,7 +129,7 @@ def test_the_update_is_numpys_two_by_two_kalman_filter():
 
 def test_a_measured_battery_is_read_and_only_r_is_learnt():
     est = SupplyEstimator(SETTINGS.battery, 12.0, 0.15, 0.0025, emf_per_speed=70.0, voltage_measured=True)
-    est.predict(0.5, 0.004, -0.03, 0.0, 0.0)
+    est.predict(0.5, 0.004, -0.03, 0.0, 0.0, 0.0)
     est.correct(0.5, voltage=13.5)
     assert est.state[0] == 13.5 and est.state[1] < 0.15 and est.state[2] == est.state[3] == 0.0
 

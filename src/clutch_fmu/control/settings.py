@@ -84,12 +84,13 @@ class BatterySettings:
     resistance_prior_deviation: float = 0.05  # Ohm rms, of the model's armature_resistance (sqrt P0_R)
     resistance_drift: float = 1e-4   # Ohm rms per sample, random walk of R (q_R)
     emf_error: float = 0.2           # 1, relative error of the speed estimate's back-EMF (its share of R)
+    correction_error: float = 30.0   # 1, the speed error per observer correction of x2 (its share of R)
     resistance_minimum: float = 0.075  # Ohm, the estimate is clamped to [resistance_minimum, _maximum]
     resistance_maximum: float = 0.3    # Ohm
 
 
 RESISTANCE_KEYS = ("resistance_estimated", "resistance_prior_deviation", "resistance_drift", "emf_error",
-                   "resistance_minimum", "resistance_maximum")
+                   "correction_error", "resistance_minimum", "resistance_maximum")
 
 
 @dataclass(frozen=True)
@@ -245,6 +246,7 @@ def load_controller(path: str | Path | None = None) -> ControllerSettings:
             resistance_prior_deviation=entry(t, "resistance_prior_deviation", "Ohm", w, rule="nonnegative"),
             resistance_drift=entry(t, "resistance_drift", "Ohm", w, rule="nonnegative"),
             emf_error=entry(t, "emf_error", "1", w, rule="nonnegative"),
+            correction_error=entry(t, "correction_error", "1", w, rule="nonnegative"),
             resistance_minimum=entry(t, "resistance_minimum", "Ohm", w, rule="positive"),
             resistance_maximum=entry(t, "resistance_maximum", "Ohm", w))
     check_resistance_range(battery, plant, w)

@@ -30,7 +30,7 @@ Kalman filter on the current innovation nu = z3 - x3_prior:
     P_prior(k+1) = P + diag(q_V^2, q_R^2), each diagonal at most its P0, the off-diagonal scaled by
                    sqrt of the caps' ratios (the correlation kept: P stays positive semidefinite)   (K4)
     Rn = current noise^2 + innovation noise^2 + (e_V s_V)^2 + (e_E (2 pi/h) Kv x2 s_V)^2
-         + (e_L (x3_prior - x3_hat))^2                                                  (R2)
+         + (e_C (2 pi/h) Kv (x2_hat - x2_prior) s_V)^2 + (e_L (x3_prior - x3_hat))^2   (R2)
 
 Observability: holding at rest, u vbat = va(x3) is one equation for two unknowns: phi ~ s_V (u, -x3)
 (s_R -> -x3 s_V as x3 settles), and theta only moves along P phi. Only a transient (u and x3 changing
@@ -39,7 +39,11 @@ along the unobserved direction at the drift's pace and the estimate holds. The w
 errors in Rn keep a wrong back-EMF or inductance from passing for (vbat, R): e_E (`emf_error`) is the
 relative error of the back-EMF of the speed estimate, which lags when the model's mass is off (the
 reflected mass +20 % alone biased R by -11 % without it, measured); it makes the filter learn from the
-current's rise at low speed rather than from the fast part of a step.
+current's rise at low speed rather than from the fast part of a step. e_C (`correction_error`) scales
+the speed error the observer's own correction of x2 at the sample reveals (a fraction of the prior's
+error, the gain's share): when the model sticks while the plant creeps (friction -50 %) x2_hat is 0
+and the e_E term is blind. Without it corner 85 of the envelope slid along the holding line to R -19 %
+(at e_C = 30: -9 %, measured; the holding slide, below).
 
 With the battery measured (`voltage` given to `correct`), vbat is the input and P_V = 0: the filter is
 the scalar one of R alone. All scalar arithmetic in a fixed order: the C controller's twin
@@ -72,6 +76,7 @@ class SupplyEstimator:
         self.change_error = settings.inductance_error                        # 1, e_L
         self.winding_error = settings.winding_error                          # V rms, e_V
         self.emf_error = settings.emf_error * emf_per_speed                  # V s/m, e_E (2 pi/h) Kv
+        self.correction_error = settings.correction_error * emf_per_speed    # V s/m, e_C (2 pi/h) Kv
         self.voltage_range = (settings.minimum, settings.maximum)
         self.resistance_range = (settings.resistance_minimum, settings.resistance_maximum)
         self.reset()
@@ -108,10 +113,11 @@ class SupplyEstimator:
         return fv * (v_new - v) + fr * (r_new - r)
 
     def predict(self, duty: float, voltage_sensitivity: float, resistance_sensitivity: float,
-                change: float, speed: float) -> None:
+                change: float, speed: float, correction: float) -> None:
         """After the observer's prediction with the applied duty [1]: phi = (u s_V, s_R) from the
         sensitivities s_V [A/V] (S1) and s_R [A/Ohm] (S2), Rn from s_V and the predicted current change
-        x3_prior - x3_hat [A] and the predicted speed x2 [m/s] (R2); P grows by the drifts (K4)."""
+        x3_prior - x3_hat [A], the predicted speed x2 [m/s] and the observer's correction of the speed at
+        this sample x2_hat - x2_prior [m/s] (R2); P grows by the drifts (K4)."""
         v, r, pvv, pvr, prr = self.state[:5]
         pvv, prr = pvv + self.voltage_drift, prr + self.resistance_drift
         ratio = 1.0
@@ -125,8 +131,10 @@ class SupplyEstimator:
             pvr = pvr * math.sqrt(ratio)
         winding, change_error = self.winding_error * voltage_sensitivity, self.change_error * change
         emf = self.emf_error * speed * voltage_sensitivity
+        lag = self.correction_error * correction * voltage_sensitivity
         self.state = (v, r, pvv, pvr, prr, duty * voltage_sensitivity, resistance_sensitivity,
-                      self.noise_variance + winding * winding + emf * emf + change_error * change_error)
+                      self.noise_variance + winding * winding + emf * emf + lag * lag
+                      + change_error * change_error)
 
     def snapshot(self) -> SupplyState:
         return self.state

@@ -128,6 +128,7 @@ class TripleStepController:
         elif not self.battery_measured:
             vbat = self.nominal_battery
         if self.uses_observer:
+            x2_prior = self.observer.state[1]
             x1, x2, x3, d = self.observer.correct(z_pos, z_cur)
             if self.setpoint_planned:
                 self.setpoint.voltage = vbat
@@ -154,7 +155,7 @@ class TripleStepController:
                 battery.predict(applied, self.observer.sensitivity, self.observer.state[2] - x3)
             elif supply is not None:
                 supply.predict(applied, self.observer.sensitivity, self.observer.resistance_sensitivity,
-                               self.observer.state[2] - x3, self.observer.state[1])
+                               self.observer.state[2] - x3, self.observer.state[1], x2 - x2_prior)
         self.vbat = vbat
         self.unsaturated, self.terms, self.speed = u, terms, state[1]
         return applied

@@ -164,6 +164,8 @@ TRIPLE_STEP_ROWS: tuple[Row, ...] = (
      "resistance estimator: random walk of R, rms per sample", {"min": 0.0}),
     ("resistance_emf_error", "parameter", "1", "battery.emf_error",
      "resistance estimator: relative error of the back-EMF of the speed estimate", {"min": 0.0}),
+    ("resistance_correction_error", "parameter", "1", "battery.correction_error",
+     "resistance estimator: the speed error per observer correction of the speed", {"min": 0.0}),
     ("resistance_minimum", "parameter", "Ohm", "battery.resistance_minimum",
      "resistance estimator: lower clamp of the estimate (va(x3) must still rise there)", {"min": 0.0}),
     ("resistance_maximum", "parameter", "Ohm", "battery.resistance_maximum",
@@ -403,7 +405,8 @@ class TripleStepSlave(SampledControllerSlave):
             resistance_estimated=bool(self.resistance_estimated),
             resistance_prior_deviation=self.resistance_prior_deviation,
             resistance_drift=self.resistance_drift,
-            emf_error=self.resistance_emf_error, resistance_minimum=self.resistance_minimum,
+            emf_error=self.resistance_emf_error, correction_error=self.resistance_correction_error,
+            resistance_minimum=self.resistance_minimum,
             resistance_maximum=self.resistance_maximum,
         )
         if not (battery.maximum > battery.minimum > 0.0):

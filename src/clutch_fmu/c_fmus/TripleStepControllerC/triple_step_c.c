@@ -122,6 +122,7 @@ typedef struct { /* supply.py (part "supply"): (vbat, R) together, a 2x2 Kalman 
     double r_model;           /* model_armature_resistance [Ohm]: the prior of R */
     double p0v, p0r, qv, qr;  /* prior variances [V^2], [Ohm^2], drifts per sample [V^2], [Ohm^2] */
     double n0, le, ve, ee;    /* R0 [A^2], inductance_error [1], winding_error [V], emf_error (2 pi/h) Kv [V s/m] */
+    double ce;                /* correction_error (2 pi/h) Kv [V s/m] */
     double vlow, vhigh, rlow, rhigh; /* clamps [V], [Ohm] */
     double v, r, pvv, pvr, prr, fv, fr, n; /* estimates, P, phi = (d x3/d vbat, d x3/d R), R [A^2] */
 } Supply;
@@ -399,9 +400,10 @@ static double supply_correct(Supply *e, double innovation, int measured, double 
 }
 
 /* P + diag(q), each diagonal at most its P0 (the off-diagonal scaled by sqrt of the caps' ratios);
- * phi = (u s_V, s_R); R = R0 + (e_V s_V)^2 + (e_E x2 s_V)^2 + (e_L (x3_prior - x3_hat))^2 (supply.py, R2) */
+ * phi = (u s_V, s_R); R = R0 + (e_V s_V)^2 + (e_E x2 s_V)^2 + (e_C (x2_hat - x2_prior) s_V)^2
+ * + (e_L (x3_prior - x3_hat))^2 (supply.py, R2) */
 static void supply_predict(Supply *e, double duty, double sensitivity, double resistance_sensitivity,
-                           double change, double speed)
+                           double change, double speed, double correction)
 {
     double pvv = e->pvv + e->qv, prr = e->prr + e->qr, ratio = 1.0;
     if (pvv > e->p0v) { ratio = e->p0v / pvv; pvv = e->p0v; }
@@ -411,10 +413,10 @@ static void supply_predict(Supply *e, double duty, double sensitivity, double re
     e->prr = prr;
     {
         const double winding = e->ve * sensitivity, change_error = e->le * change;
-        const double emf = e->ee * speed * sensitivity;
+        const double emf = e->ee * speed * sensitivity, lag = e->ce * correction * sensitivity;
         e->fv = duty * sensitivity;
         e->fr = resistance_sensitivity;
-        e->n = e->n0 + winding * winding + emf * emf + change_error * change_error;
+        e->n = e->n0 + winding * winding + emf * emf + lag * lag + change_error * change_error;
     }
 }
 
@@ -625,6 +627,7 @@ static void setup_supply(CfmuInstance *inst, Controller *c, double current_varia
     e->le = v[VR_battery_inductance_error];
     e->ve = v[VR_battery_winding_error];
     e->ee = v[VR_resistance_emf_error] * c->model.emf;
+    e->ce = v[VR_resistance_correction_error] * c->model.emf;
     e->vlow = c->battery.low;
     e->vhigh = c->battery.high;
     e->v = c->battery.nominal;
@@ -784,7 +787,7 @@ static int setup_controller(CfmuInstance *inst, Controller *c)
 static double sample(const CfmuInstance *inst, Controller *c)
 {
     const double *v = inst->v;
-    double z[2], z_pos, z_cur, ref[4], x[3], e[3], u, applied, vbat = v[VR_battery_voltage];
+    double z[2], z_pos, z_cur, ref[4], x[3], e[3], u, applied, vbat = v[VR_battery_voltage], x2_prior = 0.0;
     measure(c, v[VR_position], v[VR_current], z);
     z_pos = z[0];
     z_cur = z[1];
@@ -800,6 +803,7 @@ static double sample(const CfmuInstance *inst, Controller *c)
         vbat = c->battery.nominal;
     }
     if (c->variant == DEFAULT) {
+        x2_prior = c->x[1]; /* part "supply": the speed correction */
         observer_correct(c, z_pos, z_cur);
         setpoint_update(&c->setpoint, c->ts, v[VR_position_ref], ref);
         e[0] = ref[0] - c->x[0];
@@ -821,7 +825,8 @@ static double sample(const CfmuInstance *inst, Controller *c)
         const double sensitivity = observer_predict(c, applied, vbat, &resistance_sensitivity);
         if (c->battery.estimating) battery_predict(&c->battery, applied, sensitivity, c->x[2] - x[2]);
         else if (c->supply.estimating) /* part "supply" */
-            supply_predict(&c->supply, applied, sensitivity, resistance_sensitivity, c->x[2] - x[2], c->x[1]);
+            supply_predict(&c->supply, applied, sensitivity, resistance_sensitivity, c->x[2] - x[2], c->x[1],
+                           x[1] - x2_prior);
     }
     c->vbat = vbat;
     c->unsaturated = u;
