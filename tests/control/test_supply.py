@@ -207,3 +207,12 @@ def test_the_envelope_switches_it_on_for_every_case(tmp_path):
         load_requirements(path)
     path.write_text(text.replace('resistance = "unknown"', ""))
     assert not load_requirements(path).envelope.resistance_estimated
+
+
+def test_at_corner_85_r_is_within_10_percent_after_the_first_large_step():
+    """The brief's target, on each scenario with a step of 5 mm or more (studies/supply_study.py)."""
+    from clutch_fmu.studies.supply_study import measure
+
+    errors = [measure(name, CORNER_85, True, False).first_resistance_error
+              for name in ("step-0-10-11-0", "step-1-11", "full-stroke")]
+    assert max(errors) < 0.1, errors
