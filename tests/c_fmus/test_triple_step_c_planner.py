@@ -180,28 +180,35 @@ def test_the_hook_refuses_a_margin_the_fmi_set_would(fmu):
 
 
 # -- u through the FMU on the Python closed loop's inputs ---------------------------------------------------
-CLOSED_LOOP_CASES = [(name, measured, feedback) for name in (*SCENARIOS, "jump-in-plan")
-                     for measured in (True, False) for feedback in (False, True)]
+# the plant: nominal (battery measured); resistance +35 % at 9 V, the battery unmeasured (vbat
+# estimated); the same with the joint (vbat, R) estimate (supply.py: the model's va shifts each sample)
+PLANTS = ("nominal", "R+35-9V", "R+35-9V-R-estimated")
+CLOSED_LOOP_CASES = [(name, plant, feedback) for name in (*SCENARIOS, "jump-in-plan") for plant in PLANTS
+                     for feedback in (False, True)]
 
 
-@pytest.mark.parametrize("name,measured,feedback", CLOSED_LOOP_CASES,
-                         ids=[f"{n}-{'nominal' if m else 'R+35-9V'}{'-feedback' if f else ''}"
-                              for n, m, f in CLOSED_LOOP_CASES])
-def test_u_is_the_python_controllers_bit_for_bit(fmu, name, measured, feedback):
+@pytest.mark.parametrize("name,plant_case,feedback", CLOSED_LOOP_CASES,
+                         ids=[f"{n}-{p}{'-feedback' if f else ''}" for n, p, f in CLOSED_LOOP_CASES])
+def test_u_is_the_python_controllers_bit_for_bit(fmu, name, plant_case, feedback):
     """setpoint_planner on, the open-loop plan or the switch in feedback (setpoint_feedback): the C u
     equals the Python u sample for sample, on the nominal plant with the battery measured, and on a
-    plant with resistance +35 % at 9 V that the controller does not measure (it estimates vbat and
-    plans with its estimate)."""
+    plant with resistance +35 % at 9 V that the controller does not measure (it plans with its
+    estimate of vbat, and with resistance_estimated with its estimate of R too)."""
     scenario = JUMP_IN_PLAN if name == "jump-in-plan" else load_scenario(name)
+    estimated = plant_case.endswith("R-estimated")
     settings = dataclasses.replace(PLANNED, setpoint=dataclasses.replace(PLANNED.setpoint, feedback=feedback))
-    if measured:
+    settings = dataclasses.replace(settings, battery=dataclasses.replace(settings.battery,
+                                                                         resistance_estimated=estimated))
+    if plant_case == "nominal":
         rec = run_closed_loop(scenario, "default", settings=settings)
         parameters = {"battery_voltage": SETTINGS.plant.battery_voltage}
     else:
         plant = Mismatch(resistance=0.35, battery_voltage=9.0).apply(SETTINGS.plant, "R+35%, 9 V")
-        rec = run_closed_loop(scenario, "default", settings=settings, plant_params=plant,
-                              measured_battery=False)
-        parameters = {"battery_measured": False, "battery_voltage": 99.0}  # not read
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a braking beyond the margin: the C FMU logs it
+            rec = run_closed_loop(scenario, "default", settings=settings, plant_params=plant,
+                                  measured_battery=False)
+        parameters = {"battery_measured": False, "battery_voltage": 99.0, "resistance_estimated": estimated}
     parameters["setpoint_feedback"] = feedback
     got = run_c(fmu, 0, rec, setpoint_planner=True, **parameters)
     difference = np.abs(got - rec["u"])
