@@ -40,7 +40,7 @@ from ..errors import ClutchFmuError
 from ..fmi_export import descriptions as text
 from ..fmi_export.variables import Variable, plant_parameter_variables
 from ..plant.parameters import PLANT_SCHEMA, check_value, from_values
-from .slave_base import INF, INITIALIZING, STEPPING, SlaveBase
+from .slave_base import INF, INITIALIZING, STEPPING, SlaveBase, _is_real
 
 GRID_TOLERANCE = 1e-6  # samples: a time within 1e-6 sample periods of an instant is on it
 INPUTS = ("position_ref", "position", "current", "battery_voltage")
@@ -121,6 +121,21 @@ TRIPLE_STEP_ROWS: tuple[Row, ...] = (
      "pole of the rest-to-rest set-point generator (default)", {"min": 0.0}),
     ("jump_threshold", "parameter", "m", "setpoint.jump_threshold",
      "reference change per sample treated as a set-point jump", {"min": 0.0, "display_unit": "mm"}),
+    # the saturation-aware set-point planner (issue 19 item 5, control/planner.py; plannerc's part)
+    ("setpoint_planner", "parameter", None, "setpoint.planner",
+     "default variant: plan set-point jumps along the model's trajectory at duty +-setpoint_duty_margin, "
+     "then a septic braking blend (false: the p^4/(s+p)^4 shaping of setpoint_pole)", BOOLEAN),
+    ("setpoint_duty_margin", "parameter", "1", "setpoint.duty_margin",
+     "set-point planner: |duty| of the planned saturated phase, in (0, 1]", {"min": 0.0, "max": 1.0}),
+    ("setpoint_braking_time", "parameter", "s", "setpoint.braking_time",
+     "set-point planner: first braking time of the septic blend (lengthened x1.25 until within the margin)",
+     {"min": 0.0}),
+    ("setpoint_feedback", "parameter", None, "setpoint.feedback",
+     "set-point planner: decide the switch to braking at every sample on the observer's state (false: the "
+     "open-loop plan at the jump)", BOOLEAN),
+    ("setpoint_drive_margin", "parameter", "1", "setpoint.drive_margin",
+     "set-point planner with setpoint_feedback: |duty| of the driving phase, in (0, 1]",
+     {"min": 0.0, "max": 1.0}),
     ("observer_substeps", "parameter", None, "observer.substeps",
      "explicit substeps of the observer's prediction", {"type": "Integer", "min": 1}),
     ("observer_linearization_position", "parameter", "m", "observer.linearization_position",
@@ -374,7 +389,25 @@ class TripleStepSlave(SampledControllerSlave):
             raise self.fail(f"variant must be 0..{len(VARIANTS) - 1} ({', '.join(VARIANTS)}), got {value}")
         if name == "observer_substeps" and not value >= 1:
             raise self.fail(f"observer_substeps must be >= 1, got {value}")
+        if name == "setpoint_duty_margin" and not 0.0 < value <= 1.0:
+            raise self.fail(f"setpoint_duty_margin must be in (0, 1], got {value}")
+        if name == "setpoint_drive_margin" and not 0.0 < value <= 1.0:
+            raise self.fail(f"setpoint_drive_margin must be in (0, 1], got {value}")
+        if name == "setpoint_braking_time" and not value > 0.0:
+            raise self.fail(f"setpoint_braking_time must be > 0 s, got {value}")
         return value
+
+    def check_snapshot(self, snap) -> None:
+        """As the base's, but the set-point planner's snapshot holds its plan: 4 + 5 n finite numbers
+        (planner.TrajectoryPlanner.snapshot), n the plan's samples, not the fresh instance's 0."""
+        controller = snap.get("controller") if isinstance(snap, dict) else None
+        if self.controller.setpoint_planned and isinstance(controller, dict) and "setpoint" in controller:
+            setpoint = controller["setpoint"]
+            if not (isinstance(setpoint, list) and len(setpoint) >= 4 and (len(setpoint) - 4) % 5 == 0
+                    and all(_is_real(x) for x in setpoint)):
+                raise ValueError("model.controller.setpoint: not a list of 4 + 5 n finite numbers")
+            snap = {**snap, "controller": {**controller, "setpoint": setpoint[:4]}}
+        super().check_snapshot(snap)
 
     def build_controller(self, settings: ControllerSettings) -> TripleStepController:
         variant = VARIANTS[self.variant]
@@ -394,7 +427,10 @@ class TripleStepSlave(SampledControllerSlave):
             current_noise=self.sensor_current_noise,
         )
         setpoint = dataclasses.replace(
-            settings.setpoint, pole=self.setpoint_pole, jump_threshold=self.jump_threshold
+            settings.setpoint, pole=self.setpoint_pole, jump_threshold=self.jump_threshold,
+            planner=bool(self.setpoint_planner), duty_margin=self.setpoint_duty_margin,
+            braking_time=self.setpoint_braking_time, feedback=bool(self.setpoint_feedback),
+            drive_margin=self.setpoint_drive_margin,
         )
         battery = dataclasses.replace(
             settings.battery, measured=bool(self.battery_measured),
