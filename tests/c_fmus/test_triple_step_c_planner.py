@@ -221,10 +221,9 @@ def test_u_is_the_python_controllers_bit_for_bit(fmu, name, plant_case, feedback
 
 # the Python FMU with feedback: TrajectoryPlanner.snapshot leaves out follow's _target, _braking and
 # planned_braking_time, so a state saved in the driving phase does not replay (planner.py: the lead's)
-PYTHON_FOLLOW_STATE = pytest.mark.xfail(strict=True, reason="TrajectoryPlanner.snapshot lacks follow's state")
 STATE_CASES = [("TripleStepController", False), ("TripleStepControllerC", False),
                ("TripleStepControllerC", True),
-               pytest.param("TripleStepController", True, marks=PYTHON_FOLLOW_STATE)]
+               ("TripleStepController", True)]
 
 
 @pytest.mark.parametrize("name,feedback", STATE_CASES,

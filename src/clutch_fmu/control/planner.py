@@ -40,6 +40,7 @@ from .model import ControllerModel
 ZOH_POINTS = 8  # midpoints of the mean planned duty over one sample
 BLEND_TRIES = 10  # braking times T_b, T_b g, T_b g^2, ...: the first whose duty stays within the margin
 BLEND_GROWTH = 1.25
+SNAPSHOT_HEAD = 7  # numbers of `snapshot` before the plan's samples (5 each)
 MAX_TIME = 1.0  # s: a plan whose phase 1 has not reached its switch by then is refused
 _REST = (0.0, 0.0, 0.0, 0.0)
 
@@ -157,15 +158,21 @@ class TrajectoryPlanner:
         return self._plan[self._k] if self._plan else (*_REST, 0.0)
 
     def snapshot(self) -> tuple:
-        """(r_(k-1), S'_(k-1), S''_(k-1), k, plan samples...); `restore` continues bit-identically."""
-        return (self._r, self._s1, self._s2, self._k, *(x for row in self._plan for x in row))
+        """(r_(k-1), S'_(k-1), S''_(k-1), k, 1 while `follow` drives to its target r1 else 0, r1, its
+        braking time, plan samples...): finite numbers; `restore` continues bit-identically."""
+        driving = self._target is not None
+        return (self._r, self._s1, self._s2, self._k, 1.0 if driving else 0.0,
+                self._target if driving else 0.0, self._braking, *(x for row in self._plan for x in row))
 
     def restore(self, snap: tuple) -> None:
-        if len(snap) < 4 or (len(snap) - 4) % 5:
-            raise ClutchFmuError(f"TrajectoryPlanner.restore: expected 4 + 5 n values, got {len(snap)}")
+        if len(snap) < SNAPSHOT_HEAD or (len(snap) - SNAPSHOT_HEAD) % 5:
+            raise ClutchFmuError(f"TrajectoryPlanner.restore: expected {SNAPSHOT_HEAD} + 5 n values, "
+                                 f"got {len(snap)}")
         v = [float(x) for x in snap]
         self._r, self._s1, self._s2, self._k = v[0], v[1], v[2], int(v[3])
-        self._plan = [tuple(v[i:i + 5]) for i in range(4, len(v), 5)]
+        self._target = v[5] if v[4] else None
+        self._braking = v[6]
+        self._plan = [tuple(v[i:i + 5]) for i in range(SNAPSHOT_HEAD, len(v), 5)]
 
     # -- the plan ---------------------------------------------------------------------------------
     def rhs(self, y: State, u: float) -> State:

@@ -25,6 +25,7 @@ import math
 from pathlib import Path
 
 from ..control.pid import PidController
+from ..control.planner import SNAPSHOT_HEAD
 from ..control.sensors import SensorNoise
 from ..control.settings import (
     GAIN_UNITS,
@@ -398,15 +399,16 @@ class TripleStepSlave(SampledControllerSlave):
         return value
 
     def check_snapshot(self, snap) -> None:
-        """As the base's, but the set-point planner's snapshot holds its plan: 4 + 5 n finite numbers
-        (planner.TrajectoryPlanner.snapshot), n the plan's samples, not the fresh instance's 0."""
+        """As the base's, but the set-point planner's snapshot holds its plan: h + 5 n finite numbers
+        (planner.TrajectoryPlanner.snapshot, h = SNAPSHOT_HEAD), n the plan's samples, not the fresh
+        instance's 0."""
         controller = snap.get("controller") if isinstance(snap, dict) else None
         if self.controller.setpoint_planned and isinstance(controller, dict) and "setpoint" in controller:
-            setpoint = controller["setpoint"]
-            if not (isinstance(setpoint, list) and len(setpoint) >= 4 and (len(setpoint) - 4) % 5 == 0
+            setpoint, head = controller["setpoint"], SNAPSHOT_HEAD
+            if not (isinstance(setpoint, list) and len(setpoint) >= head and (len(setpoint) - head) % 5 == 0
                     and all(_is_real(x) for x in setpoint)):
-                raise ValueError("model.controller.setpoint: not a list of 4 + 5 n finite numbers")
-            snap = {**snap, "controller": {**controller, "setpoint": setpoint[:4]}}
+                raise ValueError(f"model.controller.setpoint: not a list of {head} + 5 n finite numbers")
+            snap = {**snap, "controller": {**controller, "setpoint": setpoint[:head]}}
         super().check_snapshot(snap)
 
     def build_controller(self, settings: ControllerSettings) -> TripleStepController:
