@@ -156,15 +156,20 @@ def test_the_shipped_default_shapes_and_the_switch_selects_the_planner(settings,
     assert isinstance(TripleStepController(settings).setpoint, SetpointGenerator)
     on = replace(settings, setpoint=replace(settings.setpoint, planner=True))
     assert isinstance(TripleStepController(on).setpoint, TrajectoryPlanner)
+    path = edited_controller(tmp_path, 'duty_margin = { value = 0.9,', 'duty_margin = { value = 1.5,')
+    with pytest.raises(ParameterError, match=r"controller.toml: \[setpoint\] duty_margin"):
+        load_controller(path)
+
+
+def edited_controller(tmp_path, old: str, new: str):
+    """A copy of the shipped models/ data in tmp_path with `old` replaced by `new` in controller.toml."""
     from clutch_fmu.datafile import models_dir
     text = (models_dir() / "controller.toml").read_text()
-    bad = text.replace('duty_margin = { value = 0.9,', 'duty_margin = { value = 1.5,')
-    assert bad != text
-    (tmp_path / "controller.toml").write_text(bad)
+    assert old in text
+    (tmp_path / "controller.toml").write_text(text.replace(old, new))
     for name in ("actuator.toml", "va_map.csv"):
         (tmp_path / name).write_text((models_dir() / name).read_text())
-    with pytest.raises(ParameterError, match=r"controller.toml: \[setpoint\] duty_margin"):
-        load_controller(tmp_path / "controller.toml")
+    return tmp_path / "controller.toml"
 
 
 def test_closed_loop_with_the_planner_settles_within_1_25_t_min(settings):
@@ -237,13 +242,7 @@ def test_feedback_at_full_drive_settles_within_1_1_t_min_on_the_nominal_plant(se
 
 
 def test_a_drive_margin_above_one_is_refused_naming_it(settings, tmp_path):
-    from clutch_fmu.datafile import models_dir
-    text = (models_dir() / "controller.toml").read_text()
-    bad = text.replace('drive_margin = { value = 1.0,', 'drive_margin = { value = 1.2,')
-    assert bad != text
-    (tmp_path / "controller.toml").write_text(bad)
-    for name in ("actuator.toml", "va_map.csv"):
-        (tmp_path / name).write_text((models_dir() / name).read_text())
+    path = edited_controller(tmp_path, 'drive_margin = { value = 1.0,', 'drive_margin = { value = 1.2,')
     with pytest.raises(ParameterError, match=r"\[setpoint\] drive_margin: must be in \(0, 1\]"):
-        load_controller(tmp_path / "controller.toml")
+        load_controller(path)
     assert not settings.setpoint.feedback and settings.setpoint.drive_margin == 1.0
