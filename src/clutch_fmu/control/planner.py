@@ -273,7 +273,7 @@ class TrajectoryPlanner:
             else:
                 return out, braking, driving
             # ZOH: the jerk that makes the law's u the plan's mean duty over [t_k, t_k+1] (midpoint rule)
-            mean = sum(duty(t + (q + 0.5) * ts / ZOH_POINTS) for q in range(ZOH_POINTS)) / ZOH_POINTS
+            mean = _left_sum(duty(t + (q + 0.5) * ts / ZOH_POINTS) for q in range(ZOH_POINTS)) / ZOH_POINTS
             out.append((yk[0] - target, yk[1], a, j + gain * (mean - duty(t)), yk[2]))
             braking, driving = max(braking, -s * mean), max(driving, s * mean)
             k += 1
@@ -306,6 +306,15 @@ _SEPTIC = ((35.0, -15.0, 2.5, -1.0 / 6.0), (-84.0, 39.0, -7.0, 0.5), (70.0, -34.
            (-20.0, 10.0, -2.0, 1.0 / 6.0))
 
 
+def _left_sum(values) -> float:
+    """The floats added left to right, as C does (and `sum` up to Python 3.11; from 3.12 `sum` of
+    floats is compensated, which would part the C twin's bits from these)."""
+    total = 0.0
+    for value in values:
+        total += value
+    return total
+
+
 def septic_blend(begin: tuple[float, float, float, float], target: float, duration: float):
     """tau -> (p, dp, d2p, d3p) of the 7th-degree polynomial p on [0, T]: (p, dp, d2p, d3p) = `begin`
     at 0 and (target, 0, 0, 0) at T = `duration` [s] (rest on the target). Units m, m/s^n, s."""
@@ -313,7 +322,7 @@ def septic_blend(begin: tuple[float, float, float, float], target: float, durati
     t = duration
     e = (target - (x + v * t + a * t * t / 2.0 + j * t ** 3 / 6.0), -(v + a * t + j * t * t / 2.0) * t,
          -(a + j * t) * t * t, -j * t ** 3)
-    c = [sum(row[i] * e[i] for i in range(4)) / t ** (n + 4) for n, row in enumerate(_SEPTIC)]
+    c = [_left_sum(row[i] * e[i] for i in range(4)) / t ** (n + 4) for n, row in enumerate(_SEPTIC)]
 
     def at(tau: float) -> tuple[float, float, float, float]:
         p = x + v * tau + a * tau * tau / 2.0 + j * tau ** 3 / 6.0
