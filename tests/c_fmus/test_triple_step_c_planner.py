@@ -171,6 +171,24 @@ def test_a_blend_beyond_the_margin_warns_and_keeps_the_bits(fmu, capfd):
             f"margin 0.9 even over {duty[1]} s") in log, log
 
 
+@pytest.mark.parametrize("name", ["TripleStepControllerC", "TripleStepController"])
+def test_both_fmus_log_every_blend_beyond_the_margin(fmu_dir, name, capfd):
+    """Two jumps whose braking needs more than the margin: each FMU logs both, with their sample
+    instants, as fmi2Warning messages (Python's own warnings would show the second not at all)."""
+    host = Host(fmu_dir / f"{name}.fmu", "warn")
+    try:
+        host.initialize(setpoint_planner=True, setpoint_braking_time=2e-4)
+        for k in range(300):
+            host.set(position_ref=0.011 if 10 <= k < 150 else 0.0)
+            host.get("u")
+            host.slave.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
+    finally:
+        host.close()
+    lines = [line for line in capfd.readouterr().out.splitlines() if "set-point planner at t =" in line]
+    assert [line.split("t = ")[1].split(" s:")[0] for line in lines] == ["0.01", "0.15"], lines
+    assert all("[WARNING] warn: " in line and "> margin 0.9 even over" in line for line in lines), lines
+
+
 def test_the_hook_refuses_a_margin_the_fmi_set_would(fmu):
     """The setup's own check (fmi2Set refuses these first, by the declared min/max): status 1."""
     r, vbat = np.zeros(3), np.full(3, 12.0)

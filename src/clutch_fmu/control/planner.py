@@ -48,6 +48,10 @@ _REST = (0.0, 0.0, 0.0, 0.0)
 State = tuple[float, float, float]
 
 
+def _warn(message: str) -> None:
+    warnings.warn(f"TrajectoryPlanner: {message}", stacklevel=4)
+
+
 def _check(name: str, value: float, low: float, high: float = math.inf) -> float:
     value = float(value)
     if not (math.isfinite(value) and low < value <= high):
@@ -79,6 +83,7 @@ class TrajectoryPlanner:
         p = model.plant
         self._kt, self._kv, self._m, self._la = (p.thrust_per_ampere, p.emf_per_speed, p.equivalent_mass,
                                                  p.inductance)
+        self.warn = _warn  # message -> None: a Python warning; an FMU sets its log here (every time)
         self.drive_margin = self.duty_margin  # |u| [1] of phase 1 (the braking blend keeps duty_margin)
         self.reset(0.0)
 
@@ -213,8 +218,8 @@ class TrajectoryPlanner:
             if self._within(braking, driving):
                 return out
             tb *= BLEND_GROWTH
-        warnings.warn(f"TrajectoryPlanner: braking to {target:g} m needs duty {max(braking, driving):.3g} "
-                      f"> margin {self.duty_margin:g} even over {tb / BLEND_GROWTH:.3g} s", stacklevel=2)
+        self.warn(f"braking to {target:g} m needs duty {max(braking, driving):.3g} > margin "
+                  f"{self.duty_margin:g} even over {tb / BLEND_GROWTH:.3g} s")
         return out
 
     def plan_braking(self, start: State, target: float, tb: float
@@ -223,8 +228,8 @@ class TrajectoryPlanner:
         duty when the braking needs more than the margin (the feedback takes the rest)."""
         out, braking, driving = self._plan_with(start, target, tb)
         if not self._within(braking, driving):
-            warnings.warn(f"TrajectoryPlanner: braking to {target:g} m needs duty {max(braking, driving):.3g}"
-                          f" > margin {self.duty_margin:g} over {tb:.3g} s", stacklevel=3)
+            self.warn(f"braking to {target:g} m needs duty {max(braking, driving):.3g} > margin "
+                      f"{self.duty_margin:g} over {tb:.3g} s")
         return out
 
     def _within(self, braking: float, driving: float) -> bool:

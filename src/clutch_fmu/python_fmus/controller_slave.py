@@ -24,6 +24,8 @@ import dataclasses
 import math
 from pathlib import Path
 
+from pythonfmu.enums import Fmi2Status
+
 from ..control.pid import PidController
 from ..control.planner import SNAPSHOT_HEAD
 from ..control.sensors import SensorNoise
@@ -453,9 +455,18 @@ class TripleStepSlave(SampledControllerSlave):
         settings = dataclasses.replace(settings, observer=observer, setpoint=setpoint, battery=battery)
         try:
             check_resistance_range(battery, settings.plant, self.instance_name)
-            return TripleStepController(settings, variant, gains, self.sensor_noise_model())
+            controller = TripleStepController(settings, variant, gains, self.sensor_noise_model())
         except ClutchFmuError as exc:
             raise self.fail(str(exc)) from None
+        if controller.setpoint_planned:
+            controller.setpoint.warn = self.planner_warning
+        return controller
+
+    def planner_warning(self, message: str) -> None:
+        """The planner's warning as TripleStepControllerC logs it: an fmi2Warning message with the sample
+        instant, every time (Python's warnings would show it once per process)."""
+        self.log(f"{self.instance_name}: set-point planner at t = {self.model_time:.9g} s: {message}",
+                 Fmi2Status.warning)
 
     def after_sample(self) -> None:
         ctrl = self.controller
