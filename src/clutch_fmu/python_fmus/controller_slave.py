@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import weakref
 from pathlib import Path
 
 from pythonfmu.enums import Fmi2Status
@@ -458,8 +459,9 @@ class TripleStepSlave(SampledControllerSlave):
             controller = TripleStepController(settings, variant, gains, self.sensor_noise_model())
         except ClutchFmuError as exc:
             raise self.fail(str(exc)) from None
-        if controller.setpoint_planned:
-            controller.setpoint.warn = self.planner_warning
+        if controller.setpoint_planned:  # weakly: no cycle slave -> controller -> planner -> slave
+            log = weakref.WeakMethod(self.planner_warning)
+            controller.setpoint.warn = lambda message: log()(message)
         return controller
 
     def planner_warning(self, message: str) -> None:
