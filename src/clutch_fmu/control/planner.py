@@ -26,6 +26,12 @@ the plan's state is the plan's duty u(t_k) (the law inverts the same model), whi
 A jump during a plan replans from the plan's state at that sample. A target the model does not reach
 within MAX_TIME at duty m is an error (ClutchFmuError), never silently shortened.
 
+`follow` (`[setpoint] feedback = true`) decides the switch in feedback instead: phase 1 runs on the
+observer's state at +-drive_margin, one sample looked ahead at each sample, and the braking blend is
+planned from the state when the switch falls within that sample (bound: duty_margin against the
+motion, drive_margin along it). A braking beyond the margin goes to `warn` (a Python warning, or the
+FMU's log).
+
 Units: m, m/s^n, A, V, s.
 """
 
@@ -43,7 +49,6 @@ BLEND_GROWTH = 1.25
 SNAPSHOT_HEAD = 7  # numbers of `snapshot` before the plan's samples (5 each)
 MAX_TIME = 1.0  # s: a plan whose phase 1 has not reached its switch by then is refused
 _REST = (0.0, 0.0, 0.0, 0.0)
-
 
 State = tuple[float, float, float]
 
