@@ -10,6 +10,13 @@ that loads and then fails, crashes or disagrees is never skipped: the test runs 
 The same rule holds for the tools of the win64 tests, ``@pytest.mark.hosts("mingw", "wine")``: the
 mingw-w64 cross compiler, and wine able to start (tests/win64_tools.py); and for fmpy's source build,
 ``@pytest.mark.hosts("cmake")``: cmake, make and a C++ compiler (tests/fmpy_build.py).
+
+The master's two stepping loops (issue 20): every test in a folder of ``BOTH_KERNELS`` runs twice, once
+with ``COSIM_KERNEL=c`` and once with ``COSIM_KERNEL=python`` in the environment (the default kernel of
+``System.run``, also in the child processes a test starts: ``cosim run``, ``clutch-fmu run``, a
+supervised child), ids ``[c-kernel]`` and ``[python-kernel]``; a test that picks its kernel itself
+(``kernel=``) or checks the Python loop's own behaviour carries ``@pytest.mark.one_kernel`` and runs
+once, in the environment as it is.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import os
 import re
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -31,6 +39,10 @@ from win64_tools import mingw_problem, wine_problem
 from clutch_fmu.plant.parameters import load_actuator
 
 ROOT = Path(__file__).resolve().parents[1]
+KERNEL_VARIABLE = "COSIM_KERNEL"
+KERNELS = ("c", "python")
+# the folders (under tests/) whose tests run the master: each test once per kernel
+BOTH_KERNELS = ("cosim_master",)
 
 REQUIRE_HOSTS = "CLUTCH_FMU_REQUIRE_HOSTS"
 # host -> (pip package, the module whose import loads the host's native library)
@@ -95,6 +107,28 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
         problems = _host_problems(item)
         if problems:
             pytest.fail("; ".join(problems) + f" ({REQUIRE_HOSTS}=1: every host must load)", pytrace=False)
+
+
+def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
+    """A test in a folder of BOTH_KERNELS, not marked one_kernel: once per kernel."""
+    if "master_kernel" not in metafunc.fixturenames:
+        return
+    path = Path(metafunc.definition.path)
+    folder = path.parent.relative_to(ROOT / "tests").parts[:1] if path.is_relative_to(ROOT / "tests") else ()
+    if folder and folder[0] in BOTH_KERNELS and metafunc.definition.get_closest_marker("one_kernel") is None:
+        metafunc.parametrize("master_kernel", KERNELS, indirect=True, ids=[f"{k}-kernel" for k in KERNELS])
+
+
+@pytest.fixture(autouse=True)
+def master_kernel(request: pytest.FixtureRequest) -> Iterator[str | None]:
+    """The kernel this test's master runs with (COSIM_KERNEL set for the test), None: the environment's."""
+    kernel = getattr(request, "param", None)
+    if kernel is None:
+        yield None
+        return
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv(KERNEL_VARIABLE, kernel)
+        yield kernel
 
 
 @pytest.fixture(scope="session")
