@@ -164,6 +164,16 @@ class TableWriter:
         self._file.write(",".join([repr(float(v)) for v in values]) + "\n")
         self._count()
 
+    def write_rows(self, rows) -> None:
+        """Rows of numbers at once (a 2-D float array, a row per line, the text `write_numbers` gives);
+        flushed when they reach a multiple of FLUSH_ROWS rows, as row by row."""
+        if len(rows) and len(rows[0]) != len(self.columns):
+            raise ValueError(f"{self.path}: rows of {len(rows[0])} values for {len(self.columns)} columns")
+        self._file.write("".join(",".join([repr(v) for v in row]) + "\n" for row in rows.tolist()))
+        before, self.rows = self.rows, self.rows + len(rows)
+        if self.rows // FLUSH_ROWS > before // FLUSH_ROWS:
+            self._file.flush()
+
     def _count(self) -> None:
         self.rows += 1
         if self.rows % FLUSH_ROWS == 0:

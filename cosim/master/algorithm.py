@@ -47,6 +47,8 @@ from ..errors import CosimError, NonFiniteOutput, SimulationError
 from ..fmi.status import DISCARD, WARNING
 from . import progress
 from .fmu import FmuInstance
+from .kernel import KernelLoop
+from .kernel import load as load_kernel
 from .manipulators import Manipulator
 from .observers import Observer
 from .plan import NS_PER_S, ComponentPlan, Link, Plan
@@ -407,10 +409,12 @@ class Master:
             runtime.dirty = True
 
     # -- running ----------------------------------------------------------------------------------
-    def run(self, stop_ns: int) -> None:
+    def run(self, stop_ns: int, kernel: str = "python") -> None:
         """From the start (after `initialize`) to `stop_ns`: the exchange at every base-step time, each
         preceded by the manipulators' `step_commencing` and followed by the observers'
-        (`simulation_initialized` at the start, `step_complete` after each step)."""
+        (`simulation_initialized` at the start, `step_complete` after each step). `kernel` "c" runs the
+        steps after the first exchange in the C kernel (`cosim.master.kernel`: the same calls and values,
+        no Python between steps), "python" in the loop below (the reference)."""
         commencing = [m.step_commencing for m in self.manipulators]  # bound once: the loop is hot
         complete = [o.step_complete for o in self.observers]
         exchange, step = self.exchange, self.step
@@ -419,6 +423,9 @@ class Master:
         exchange()
         for observer in self.observers:
             observer.simulation_initialized(self)
+        if kernel == "c":
+            KernelLoop(self, load_kernel()).run(stop_ns)
+            return
         while self.time_ns < stop_ns:
             step(stop_ns)
             t_ns = self.time_ns
@@ -434,10 +441,14 @@ class Master:
         are at one too (value transfer only at common communication points), and for a component with
         Integer, Enumeration or Boolean outputs (else None) its calls and such feeds. Cached per phase
         of the schedule's period."""
-        phase = ((t_ns - self.plan.start_ns) // self.plan.base_ns) % self.period
+        steps = (t_ns - self.plan.start_ns) // self.plan.base_ns
+        phase = steps % self.period
         entries = self._patterns.get(phase)
         if entries is None:
-            active = [r for r in self.order if self._due(r, t_ns)]
+            # due at the base-step time of t_ns (a shorter last step ends off the grid: the units that
+            # stepped to it are those due at the grid time it started from)
+            grid_ns = self.plan.start_ns + steps * self.plan.base_ns
+            active = [r for r in self.order if self._due(r, grid_ns)]
             names = {r.name for r in active}
             entries = [
                 (
@@ -464,6 +475,14 @@ class Master:
             ]
             self._patterns[phase] = entries
         return entries
+
+    def pattern_at(self, t_ns: int) -> list[tuple[Runtime, list[tuple], tuple | None]]:
+        """The exchange pattern at t_ns (`_pattern`): what the C kernel is given for each phase."""
+        return self._pattern(t_ns)
+
+    def set_active(self) -> None:
+        """The components at a communication point now are those `step` steps next (after the C kernel)."""
+        self._active = self._pattern(self.time_ns)
 
     def exchange(self) -> None:
         """Make the values at the current time consistent (the communication point's exchange)."""

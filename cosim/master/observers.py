@@ -12,6 +12,8 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from .plan import NS_PER_S
 
 if TYPE_CHECKING:
@@ -37,11 +39,16 @@ class Observer:
 
 class TimeSeriesObserver(Observer):
     """Writes a row `write(time [s], values)` of `sources` at the start, every `interval_ns` after it and
-    at `stop_ns`: each value `scale * variable + offset` (the variable itself if the map is identity)."""
+    at `stop_ns`: each value `scale * variable + offset` (the variable itself if the map is identity).
+    The C kernel writes the same rows a block at a time through `write_rows` when given."""
 
     def __init__(self, write: Callable[[float, list[float]], None], sources: Sequence[Source],
-                 start_ns: int, interval_ns: int, stop_ns: int):
+                 start_ns: int, interval_ns: int, stop_ns: int,
+                 write_rows: Callable[[np.ndarray], None] | None = None, streamed: bool = False):
         self.write, self.sources = write, list(sources)
+        # the C kernel's way in (`cosim.master.kernel`): a block of rows (time, values...) at once;
+        # `streamed`: the rows go to a file, so blocks stay as short as the file's flushes
+        self.write_rows, self.streamed = write_rows, streamed
         self.start_ns, self.interval_ns, self.stop_ns = start_ns, interval_ns, stop_ns
         self._slots: list[tuple] = []
 

@@ -69,18 +69,34 @@ class Recorder:
         if self._table is not None:
             self._table.write_numbers(row)
 
+    def write_rows(self, rows: np.ndarray) -> None:
+        """A block of rows at once (float64, `width` a row: time, then the values), as `write` of each row
+        would (the C kernel's way in: `cosim.master.kernel`)."""
+        if not len(rows):
+            return
+        self.count += len(rows)
+        self.last_time = float(rows[-1, 0])
+        if self.keep:
+            self._store()
+            self._append(rows)
+        if self._table is not None:
+            self._table.write_rows(rows)
+
     def _store(self) -> None:
         """Move the pending rows into the buffer (grown by a quarter in place when full)."""
         if not self.pending:
             return
-        block = np.array(self.pending, dtype=float).reshape(len(self.pending), self.width)
+        self._append(np.array(self.pending, dtype=float).reshape(len(self.pending), self.width))
+        self.pending = []
+
+    def _append(self, block: np.ndarray) -> None:
+        """Copy rows into the buffer after the stored ones (grown by a quarter in place when full)."""
         end = self.stored + len(block)
         if end > len(self.buffer):  # no view of the buffer is alive here: resize may move it
             grown = max(end, len(self.buffer) + len(self.buffer) // 4 + CHUNK_ROWS)
             self.buffer.resize(grown, refcheck=False)
         self.buffer.view(np.float64).reshape(len(self.buffer), self.width)[self.stored : end] = block
         self.stored = end
-        self.pending = []
 
     def close(self, error: str | None = None) -> np.ndarray:
         """Close the CSV ("incomplete" with `error` if the run failed); the kept rows as a structured

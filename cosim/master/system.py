@@ -36,6 +36,7 @@ from ..ssp.ssd import SystemStructure, read_ssd, read_ssv
 from ..ssp.units import UnitError, conversion
 from .algorithm import Master
 from .fmu import FmuInstance, FmuModel
+from .kernel import choose as choose_kernel
 from .manipulators import Manipulator, SystemInputs
 from .observers import Observer, TimeSeriesObserver
 from .plan import NS_PER_S, Plan, _check_capabilities, _Collector, _lookup_unit, build_plan
@@ -64,6 +65,7 @@ class Result:
     steps: int
     rows: int = 0
     last_time: float = math.nan
+    kernel: str = "python"  # the loop that stepped: "c" (cosim.master.kernel) or "python"
 
 
 class System:
@@ -270,6 +272,7 @@ class System:
         manipulators: Iterable[Manipulator] = (),
         start_time: float | None = None,
         keep_data: bool = True,
+        kernel: str | None = None,
     ) -> Result:
         """Simulate from the start time to `stop_time` [s] (default: the DefaultExperiment's).
 
@@ -282,6 +285,10 @@ class System:
         (`cosim.master.observers`, `cosim.master.manipulators`); `start_time` [s]: in place of the
         system's (DefaultExperiment startTime); `keep_data=False`: the rows only go to `out` (needed),
         none stay in memory (`Result.data` empty, `Result.rows` and `last_time` say what was written).
+        `kernel`: "c" (the C stepping kernel, `cosim.master.kernel`; refused where it cannot run) or
+        "python" (the Python loop, the reference); None: $COSIM_KERNEL if set, else "c" where it loads
+        (a warning naming why not) and "python" for custom observers or manipulators. Both give the same
+        values, rows and calls, bit for bit; `Result.kernel` says which ran.
         """
         plan = self.plan if start_time is None else self._started_at(start_time)
         stop_ns, interval_ns = self._run_times(plan, stop_time, record_interval)
@@ -297,16 +304,18 @@ class System:
         recorder = Recorder(names, Path(out) if out is not None else None,
                             units=[c[:2] for c in columns] if columns else None,
                             descriptions=[c[2] for c in columns] if columns else None, keep=keep_data)
-        recording = TimeSeriesObserver(recorder.write, sources, plan.start_ns, interval_ns, stop_ns)
+        recording = TimeSeriesObserver(recorder.write, sources, plan.start_ns, interval_ns, stop_ns,
+                                       write_rows=recorder.write_rows, streamed=recorder.path is not None)
         completed, failed_component, error = False, None, None
         try:
             for name, component in plan.components.items():
                 instances[name] = self._instance(name, component.model, logging)
             master = Master(plan, instances, algorithm, observers=[recording, *observers],
                             manipulators=[system_inputs, *manipulators])
+            chosen = choose_kernel(kernel, master)
             master.initialize({k: dict(v) for k, v in (start_values or {}).items()})
             start = clock.perf_counter()
-            master.run(stop_ns)
+            master.run(stop_ns, chosen)
             wall = clock.perf_counter() - start
             completed = True
         except SimulationError as exc:
@@ -318,7 +327,7 @@ class System:
         finally:
             data = recorder.close(error)
             self._after_run(instances, completed, failed_component, logging)
-        return Result(data, recorder.path, wall, master.steps, recorder.count, recorder.last_time)
+        return Result(data, recorder.path, wall, master.steps, recorder.count, recorder.last_time, chosen)
 
     def _started_at(self, start_time: float) -> Plan:
         """The plan with another start time [s] (checked again: a shorter last step)."""

@@ -34,7 +34,7 @@ def loop_file(tmp_path, fmu_dir):
 def spied(monkeypatch):
     """Each Recorder's rows as the old recorder held them (a list of tuples), and the recorders."""
     seen: list[tuple[Recorder, list[tuple]]] = []
-    original_init, original_write = Recorder.__init__, Recorder.write
+    original_init, original_write, original_rows = Recorder.__init__, Recorder.write, Recorder.write_rows
 
     def init(self, *args, **kwargs):
         original_init(self, *args, **kwargs)
@@ -44,8 +44,13 @@ def spied(monkeypatch):
         next(rows for r, rows in seen if r is self).append((time, *values))
         original_write(self, time, values)
 
+    def write_rows(self, block):  # the C kernel's blocks, row by row
+        next(rows for r, rows in seen if r is self).extend(tuple(row) for row in block.tolist())
+        original_rows(self, block)
+
     monkeypatch.setattr(Recorder, "__init__", init)
     monkeypatch.setattr(Recorder, "write", write)
+    monkeypatch.setattr(Recorder, "write_rows", write_rows)
     return seen
 
 
