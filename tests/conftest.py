@@ -42,7 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 KERNEL_VARIABLE = "COSIM_KERNEL"
 KERNELS = ("c", "python")
 # the folders (under tests/) whose tests run the master: each test once per kernel
-BOTH_KERNELS = ("cosim_master",)
+BOTH_KERNELS = ("cosim_master", "cosim_ssp", "ssp_corpus", "fault_corpus")
 
 REQUIRE_HOSTS = "CLUTCH_FMU_REQUIRE_HOSTS"
 # host -> (pip package, the module whose import loads the host's native library)

@@ -31,7 +31,8 @@ TRACE_VARIABLE = "CFMU_TRACE"  # the traced FMU appends each call to the file th
 # -- a run under each kernel ----------------------------------------------------------------------------
 @dataclass
 class Run:
-    """What one run left: its Result (None if it failed), its error, the CSV text and the sidecar."""
+    """What one run left: its Result (None if it failed), its error, the CSV text and the sidecar (without
+    its "table", the CSV's name)."""
 
     kernel: str
     result: Result | None
@@ -49,6 +50,7 @@ def run_under(kernel: str, path: Path, out: Path, load: dict | None = None, **ru
         except CosimError as exc:
             error = exc
     sidecar = json.loads(sidecar_path(out).read_text(encoding="utf-8")) if sidecar_path(out).exists() else {}
+    sidecar.pop("table", None)  # the CSV's own name
     return Run(kernel, result, error, out.read_text(encoding="utf-8") if out.exists() else "", sidecar)
 
 
@@ -70,7 +72,8 @@ def assert_same(runs: dict[str, Run]) -> Result:
     assert (c.result.steps, c.result.rows, c.result.last_time) == \
         (python.result.steps, python.result.rows, python.result.last_time)
     assert c.csv == python.csv and c.csv.count("\n") == c.result.rows + 1
-    assert c.sidecar == python.sidecar and c.sidecar["status"] == "complete"
+    assert c.sidecar == python.sidecar
+    assert c.sidecar["status"] == "complete"
     return c.result
 
 

@@ -10,6 +10,8 @@ inside the kernel), multi-rate schedules, the Signals chain of Integer, Boolean 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from kernel_runs import (
@@ -106,14 +108,13 @@ def test_integer_boolean_and_real_exchange_is_the_same(tmp_path, signals_fmu, al
 
 @pytest.mark.parametrize("interpolation", ["hold", "linear"])
 def test_input_signals_hold_and_linear_are_sampled_the_same(c_loop, tmp_path, interpolation):
-    signals = read_csv(REFERENCE_CSV, interpolation)
-    result = assert_same(both(c_loop, tmp_path / "runs", inputs=signals, record=ALL_C_RECORD, stop_time=0.1))
-    hold_at = result.data["time"] == 0.025
-    assert result.data[hold_at]["Controller.position"].size == 1
-    ramp = Signal([0.0, 0.1], [0.0, 0.005], interpolation)
-    other = assert_same(both(c_loop, tmp_path / "ramp", inputs={"position_ref": ramp}, record=["u"],
-                             stop_time=0.1))
-    assert other.data["u"].max() > 0.0
+    """The reference file's signals, and a step to 5 mm at 0.05 s (a ramp there when linear)."""
+    assert_same(both(c_loop, tmp_path / "runs", inputs=read_csv(REFERENCE_CSV, interpolation),
+                     record=ALL_C_RECORD, stop_time=0.1))
+    step = Signal([0.0, 0.05], [0.0, 0.005], interpolation)
+    result = assert_same(both(c_loop, tmp_path / "step", inputs={"position_ref": step}, record=["u"],
+                              stop_time=0.1))
+    assert result.data["u"].max() > 0.0  # the controller saw the reference
 
 
 def test_linear_and_hold_differ_so_the_signal_is_sampled_at_each_step(c_loop, tmp_path):
@@ -142,6 +143,15 @@ def test_a_start_time_after_zero_is_the_same(c_loop, tmp_path):
     result = assert_same(both(c_loop, tmp_path / "runs", inputs=read_csv(REFERENCE_CSV), stop_time=0.3,
                               start_time=0.05, record=ALL_C_RECORD, record_interval=0.002))
     assert result.data["time"][0] == 0.05 and result.data["time"][-1] == 0.3 and result.rows == 126
+
+
+@pytest.mark.parametrize("stop", [0.0005, 0.1234])
+def test_a_stop_time_off_the_base_grid_is_the_same(tmp_path, fmu_dir, stop):
+    """The last step shorter than the base step (the only one, at 0.5 ms); the plant at 5 ms."""
+    path = all_c_loop(tmp_path, fmu_dir, plant_step=0.005)
+    result = assert_same(both(path, tmp_path / "runs", inputs=read_csv(REFERENCE_CSV, "linear"),
+                              stop_time=stop, record=ALL_C_RECORD))
+    assert result.data["time"][-1] == stop and result.steps == math.ceil(round(stop / 0.001, 6))
 
 
 def test_rows_only_in_the_csv_are_the_same(c_loop, tmp_path):

@@ -10,6 +10,8 @@ from cosim.master.step_calls import FmiCallError, StepCalls
 
 from fmi_host import Host
 
+pytestmark = pytest.mark.one_kernel  # StepCalls alone (the Python loop's calls): no master runs here
+
 OUTPUTS = ("position", "velocity", "current", "spring_force", "friction_force")
 
 

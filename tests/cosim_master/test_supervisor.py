@@ -17,6 +17,8 @@ from child_process import as_from_a_terminal
 from cosim.errors import SimulationError, SystemFileError
 from cosim.supervisor import ChildFailed, Supervisor, supervised
 
+pytestmark = pytest.mark.one_kernel  # the supervisor alone: no master runs here
+
 
 def test_a_call_returns_its_value_from_a_child_that_lives_for_many_calls():
     with Supervisor() as supervisor:

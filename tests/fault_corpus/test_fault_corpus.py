@@ -159,6 +159,7 @@ def cosim_run(tmp_path: Path, fault_corpus, controller: Path, fault: str, *extra
 
 
 # -- the corpus itself ---------------------------------------------------------------------------------------
+@pytest.mark.one_kernel  # no master run
 def test_every_fault_fmu_has_the_plant_interface_and_a_fault_time(fault_corpus):
     from cosim.fmi.description import model_description
 
@@ -199,6 +200,7 @@ print("not reached", flush=True)
 """
 
 
+@pytest.mark.one_kernel  # no master run
 def test_the_fatal_fmu_aborts_on_any_call_after_fmi2fatal(fault_corpus, tmp_path):
     """So a master that calls it again after fmi2Fatal crashes instead of passing (the tools' tests)."""
     import signal
@@ -480,6 +482,7 @@ def test_a_nan_output_in_initialization_mode_stops_the_run_before_the_first_row(
     assert side["status"] == "incomplete" and side["error"] == str(info.value)
 
 
+@pytest.mark.one_kernel  # no master run
 def test_the_finiteness_check_looks_at_each_value_only_when_the_sum_is_not_finite():
     from ctypes import c_double
     from types import SimpleNamespace
