@@ -11,6 +11,9 @@ inside the kernel), multi-rate schedules, the Signals chain of Integer, Boolean 
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -145,6 +148,18 @@ def test_a_start_time_after_zero_is_the_same(c_loop, tmp_path):
     assert result.data["time"][0] == 0.05 and result.data["time"][-1] == 0.3 and result.rows == 126
 
 
+@pytest.mark.xfail(strict=True, reason="kernel bug (reported to the lead): kernel.c computes t = "
+                   "(double)t_ns / 1e9, two roundings once t_ns > 2**53 (104 days); Python's t_ns / 10**9 "
+                   "rounds once")
+def test_times_past_2_to_the_53_nanoseconds_are_the_same(tmp_path, signals_fmu):
+    """From 2e7 s (231 days: t_ns > 2**53, not every nanosecond a double) in steps of 1001 ns: the
+    recorded times (and each fmi2DoStep's t) the same both ways."""
+    path = typed_chain(tmp_path, signals_fmu, (1.001e-6,) * 3)
+    result = assert_same(both(path, tmp_path / "runs", start_time=2e7, stop_time=2e7 + 2e-4,
+                              inputs={"b": 0.0, "k": 1, "x": lambda t: t - 2e7}, record=["C.x_out"]))
+    assert result.rows == 201
+
+
 @pytest.mark.parametrize("stop", [0.0005, 0.1234])
 def test_a_stop_time_off_the_base_grid_is_the_same(tmp_path, fmu_dir, stop):
     """The last step shorter than the base step (the only one, at 0.5 ms); the plant at 5 ms."""
@@ -152,6 +167,24 @@ def test_a_stop_time_off_the_base_grid_is_the_same(tmp_path, fmu_dir, stop):
     result = assert_same(both(path, tmp_path / "runs", inputs=read_csv(REFERENCE_CSV, "linear"),
                               stop_time=stop, record=ALL_C_RECORD))
     assert result.data["time"][-1] == stop and result.steps == math.ceil(round(stop / 0.001, 6))
+
+
+@pytest.mark.parametrize(("out", "interval"), [(False, None), (False, 0.003), (True, 0.007)],
+                         ids=["kept", "kept-every-3-ms", "streamed-every-7-ms"])
+def test_a_run_of_many_blocks_is_the_same(c_loop, tmp_path, out, interval):
+    """10 000 steps: several of the kernel's blocks (rows kept: 4096 steps a block; streamed: as many
+    as fill 50 rows), the record interval across their ends."""
+    runs = {}
+    for kernel in KERNELS:
+        csv = tmp_path / f"{kernel}.csv" if out else None
+        with System.load(c_loop) as system:
+            result = system.run(10.0, inputs=read_csv(REFERENCE_CSV, "linear"), record=ALL_C_RECORD,
+                                record_interval=interval, out=csv, kernel=kernel)
+        runs[kernel] = (result.data.tobytes(), result.rows, result.steps,
+                        csv.read_text(encoding="utf-8") if out else None)
+    assert runs["c"] == runs["python"]
+    assert runs["c"][2] == 10_000 and runs["c"][1] == (10_001 if interval is None else
+                                                      1 + math.ceil(10.0 / interval - 1e-9))
 
 
 def test_rows_only_in_the_csv_are_the_same(c_loop, tmp_path):
@@ -268,3 +301,41 @@ def test_an_unknown_cosim_kernel_variable_is_refused_naming_it(c_loop, monkeypat
     with System.load(c_loop) as system, pytest.raises(CosimError) as info:
         system.run(0.01, inputs={"position_ref": 0.0})
     assert "COSIM_KERNEL" in str(info.value) and "'fortran'" in str(info.value), str(info.value)
+
+
+NO_COMPILER = """
+import sys, warnings
+from cosim.errors import CosimError
+from cosim.master import kernel
+from cosim.master.system import System
+
+print(kernel.available())
+with System.load(sys.argv[1]) as system, warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    print(system.run(0.01, inputs={"position_ref": 0.001}).kernel, *[str(w.message) for w in caught])
+    for how in ("argument", "environment"):
+        try:
+            if how == "argument":
+                system.run(0.01, inputs={"position_ref": 0.001}, kernel="c")
+            else:
+                import os
+                os.environ["COSIM_KERNEL"] = "c"
+                system.run(0.01, inputs={"position_ref": 0.001})
+        except CosimError as exc:
+            print(how, type(exc).__name__, exc)
+"""
+
+
+def test_without_a_compiler_the_default_warns_and_runs_python_and_c_is_refused(c_loop, tmp_path):
+    """A process with no gcc or cc on PATH and an empty kernel cache: available() says why; the default
+    runs the Python loop with a warning saying so; kernel="c" and COSIM_KERNEL=c are refused with it."""
+    env = {k: v for k, v in os.environ.items() if k != "COSIM_KERNEL"}
+    env.update(PATH=str(tmp_path / "empty"), COSIM_CACHE=str(tmp_path / "cache"))
+    done = subprocess.run([sys.executable, "-c", NO_COMPILER, str(c_loop)], capture_output=True, text=True,
+                          env=env, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr
+    reason, default, *refusals = done.stdout.splitlines()
+    assert "no C compiler" in reason and "gcc" in reason, reason
+    assert default == f"python the C stepping kernel is not available, the Python loop runs: {reason}"
+    assert refusals == [f"argument KernelUnavailable {reason}", f"environment KernelUnavailable {reason}"]
+    assert not (tmp_path / "cache").exists() or not list((tmp_path / "cache").glob("*.so"))
