@@ -78,6 +78,24 @@ def test_an_input_the_fmu_refuses_is_the_same_error_and_the_same_rows(tmp_path, 
     assert csv_times(runs["c"].csv) == pytest.approx([k * STEP for k in range(100)], abs=1e-12)
 
 
+def test_after_a_failed_run_reused_instances_run_as_fresh_ones(tmp_path, fmu_dir):
+    """reuse_instances: the run that fails at 0.1 s (the controller refuses NaN) frees the controller and
+    keeps the plant; the next run (reset plant, new controller) gives a fresh run's values, both ways."""
+    path = all_c_loop(tmp_path, fmu_dir)
+    reference = read_csv(REFERENCE_CSV)
+    broken = {"position_ref": lambda t: math.nan if t >= 0.0995 else reference["position_ref"](t)}
+    datas = {}
+    for kernel in KERNELS:
+        with System.load(path, reuse_instances=True) as loop:
+            with pytest.raises(SimulationError, match="unit 'Controller': fmi2SetReal returned fmi2Error"):
+                loop.run(0.3, inputs=broken, kernel=kernel)
+            assert set(loop._kept) == {"Plant"}
+            datas[kernel] = loop.run(0.3, inputs=reference, kernel=kernel).data.tobytes()
+    with System.load(path) as loop:
+        fresh = loop.run(0.3, inputs=reference, kernel="python").data.tobytes()
+    assert datas["c"] == datas["python"] == fresh
+
+
 def lag_system(folder: Path, lag: Path) -> Path:
     """System input u -> Lag.u (steps of 10 ms); Lag.y the system output y."""
     body = system("LagAlone", [connector("u", "input", "1"), connector("y", "output", "1")],
