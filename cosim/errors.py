@@ -34,7 +34,7 @@ class SimulationError(CosimError):
 
 
 class NonFiniteOutput(SimulationError):
-    """An FMU gave a Real output that is NaN or infinite (`cosim.master.algorithm.check_finite`): the
+    """An FMU gave a Real output that is NaN or infinite (`cosim.master.step_calls.check_finite`): the
     unit, the variable, its value and the time, as `unit 'U': fmi2GetReal at t = T s: REASON`."""
 
     def __init__(self, unit: str, variable: str, value: float, time: float):

@@ -43,7 +43,7 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-from ..errors import CosimError, NonFiniteOutput, SimulationError
+from ..errors import CosimError, SimulationError
 from ..fmi.status import DISCARD, WARNING
 from . import progress
 from .fmu import FmuInstance
@@ -52,7 +52,7 @@ from .kernel import load as load_kernel
 from .manipulators import Manipulator
 from .observers import Observer
 from .plan import NS_PER_S, ComponentPlan, Link, Plan
-from .step_calls import FmiCallError, StepCalls, TypedCalls
+from .step_calls import FmiCallError, StepCalls, TypedCalls, check_finite
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 MAX_INIT_ITERATIONS = 20
@@ -106,14 +106,6 @@ class Runtime:
     @property
     def name(self) -> str:
         return self.plan.name
-
-
-def check_finite(runtime: Runtime, t: float) -> None:
-    """NonFiniteOutput for the first of the component's Real outputs (as last got) that is NaN or
-    infinite; nothing if all are finite (a sum of finite values that overflowed included)."""
-    for name, value in zip(runtime.outputs, runtime.calls.output_values, strict=True):
-        if not math.isfinite(value):
-            raise NonFiniteOutput(runtime.name, name, value, t)
 
 
 def feedthrough_order(plan: Plan) -> list[str]:

@@ -43,7 +43,7 @@ from .manipulators import SystemInputs
 from .observers import TimeSeriesObserver
 from .plan import NS_PER_S
 from .signals import Signal
-from .step_calls import FmiCallError
+from .step_calls import FmiCallError, check_finite
 
 if TYPE_CHECKING:
     from .algorithm import Master
@@ -386,7 +386,6 @@ class KernelLoop:
         runtime = self.master.order[failure.unit]
         t = failure.time_ns / NS_PER_S
         if failure.kind == K_NON_FINITE:
-            from .algorithm import check_finite  # noqa: PLC0415 (algorithm imports this module)
             check_finite(runtime, t)
             raise NonFiniteOutput(runtime.name, "?", math.nan, t)  # not reached: check_finite names it
         if failure.kind == K_DISCARD:

@@ -10,12 +10,14 @@ FMU; this class only takes over setReal/doStep/getReal between those calls.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from ctypes import c_double, c_int, c_size_t, c_uint, c_void_p
 from functools import partial
 
 from fmpy.fmi2 import FMU2Slave
 
+from ..errors import NonFiniteOutput
 from ..fmi.status import DISCARD, WARNING, status_name
 
 
@@ -25,6 +27,15 @@ class FmiCallError(RuntimeError):
     def __init__(self, instance: str, function: str, status: int):
         super().__init__(f"{instance}: {function} returned {status_name(status)}")
         self.instance, self.function, self.status = instance, function, status
+
+
+def check_finite(runtime, t: float) -> None:
+    """NonFiniteOutput for the first of a `Runtime`'s Real outputs (as last got into its StepCalls) that
+    is NaN or infinite; nothing if all are finite (a sum of finite values that overflowed included).
+    Both loops call it: `algorithm.Master.exchange` and the C kernel's failure (`kernel.KernelLoop`)."""
+    for name, value in zip(runtime.outputs, runtime.calls.output_values, strict=True):
+        if not math.isfinite(value):
+            raise NonFiniteOutput(runtime.name, name, value, t)
 
 
 def _fresh_function(slave: FMU2Slave, name: str):
