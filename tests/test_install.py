@@ -82,6 +82,7 @@ def test_the_wheel_carries_the_data_and_both_commands(installed):
     shipped = {n.removeprefix("clutch_fmu/models/") for n in names if n.startswith("clutch_fmu/models/")}
     assert shipped == {p.relative_to(ROOT / "models").as_posix() for p in (ROOT / "models").rglob("*")
                        if p.is_file()}
+    assert "cosim/master/kernel.c" in names  # the C stepping kernel's source, compiled on first use
     for command in ("clutch-fmu", "cosim"):
         result = sh([venv / "bin" / command, "--version"], venv)
         assert (result.returncode, result.stdout) == (0, f"{command} {__version__}\n"), result.stderr
@@ -106,6 +107,7 @@ def test_the_installed_package_builds_and_runs_from_an_empty_folder(installed, t
     run = sh([bin_ / "clutch-fmu", "run"], work, env)
     assert run.returncode == 0, run.stderr
     assert run.stderr == ""  # built already: no progress, no warning
+    assert len(list((cache / "cosim").glob("kernel-*.so"))) == 1  # the run compiled the C kernel there
     out = work / "out" / "step-0-10-11-0-default"
     assert sorted(p.name for p in out.iterdir()) == ["figure.png", "metrics.json", "results.csv",
                                                               "results.json"]

@@ -236,7 +236,6 @@ class KernelLoop:
         self.master, self.library = master, library
         order = master.order
         index = {r.name: i for i, r in enumerate(order)}
-        self._keep = []  # every ctypes object the plan points into
         units = []
         for r in order:
             calls = r.calls
