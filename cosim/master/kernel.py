@@ -42,7 +42,6 @@ from ..results import FLUSH_ROWS
 from .manipulators import SystemInputs
 from .observers import TimeSeriesObserver
 from .plan import NS_PER_S
-from .signals import Signal
 from .step_calls import FmiCallError, check_finite
 
 if TYPE_CHECKING:
@@ -394,22 +393,12 @@ class KernelLoop:
 
 
 def sampled(signal, times: list[float]) -> np.ndarray:
-    """signal(t) at each of `times` [s] as float64: a `Signal` vectorized (the same operations in the same
-    order as `Signal.__call__`, so the same bits), any other callable called at each time."""
-    if type(signal) is not Signal:
-        return np.array([float(signal(t)) for t in times])
-    t = np.array(times)
-    knots = np.array(signal.times)
-    values = np.array(signal.values, dtype=float)
-    k = np.searchsorted(knots, t + 1e-12, side="right") - 1
-    held = values[np.clip(k, 0, len(values) - 1)]
-    if signal.interpolation == "hold" or len(knots) < 2:
-        return held
-    inner = (k >= 0) & (k < len(knots) - 1)
-    j = np.clip(k, 0, len(knots) - 2)
-    t0, t1 = knots[j], knots[j + 1]
-    linear = values[j] + (values[j + 1] - values[j]) * (t - t0) / (t1 - t0)
-    return np.where(inner, linear, held)
+    """signal(t) at each of `times` [s] as float64: its `values_at` when it has one (a `Signal`: the same
+    bits as calling it), else the callable called at each time."""
+    values_at = getattr(signal, "values_at", None)
+    if values_at is not None:
+        return np.asarray(values_at(np.array(times)), dtype=float)
+    return np.array([float(signal(t)) for t in times])
 
 
 def choose(kernel: str | None, master: Master) -> str:

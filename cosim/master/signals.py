@@ -9,6 +9,8 @@ from bisect import bisect_right
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import SystemFileError
 
 INTERPOLATIONS = ("hold", "linear")
@@ -41,6 +43,22 @@ class Signal:
             return self.values[k]
         t0, t1 = times[k], times[k + 1]
         return self.values[k] + (self.values[k + 1] - self.values[k]) * (t - t0) / (t1 - t0)
+
+
+    def values_at(self, times: np.ndarray) -> np.ndarray:
+        """value(t) at each of `times` [s] at once, bit for bit what calling it at each time gives (the same
+        operations in the same order, elementwise; the C kernel samples its inputs so, a block at a time)."""
+        t = np.asarray(times, dtype=float)
+        knots = np.array(self.times, dtype=float)
+        values = np.array(self.values, dtype=float)
+        k = np.searchsorted(knots, t + 1e-12, side="right") - 1
+        held = values[np.clip(k, 0, len(values) - 1)]
+        if self.interpolation == "hold" or len(knots) < 2:
+            return held
+        j = np.clip(k, 0, len(knots) - 2)
+        t0, t1 = knots[j], knots[j + 1]
+        linear = values[j] + (values[j + 1] - values[j]) * (t - t0) / (t1 - t0)
+        return np.where((k >= 0) & (k < len(knots) - 1), linear, held)
 
 
 def read_csv(path: str | Path, interpolation: str = "hold") -> dict[str, Signal]:

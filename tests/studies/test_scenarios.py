@@ -60,6 +60,20 @@ def test_reference_array_matches_reference_on_a_sampled_grid():
     assert r[50] == pytest.approx(0.011) and r[449] == pytest.approx(0.011) and r[450] == pytest.approx(0.001)
 
 
+@pytest.mark.parametrize("name", scenario_names())
+def test_input_signal_is_the_reference_bit_for_bit(name):
+    """What the master is given (a held Signal for steps, sampled a block at a time by the C kernel)
+    equals `reference` at every 1 ms step, on each jump and 1e-12 s before it."""
+    scenario = load_scenario(name)
+    t = np.concatenate([np.arange(0.0, scenario.stop_time + 1e-3, 1e-3), np.array(scenario.times),
+                        np.array(scenario.times) - 1e-12, np.array(scenario.times) - 2e-12])
+    expected = np.array([scenario.reference(x) for x in t])
+    signal = scenario.input_signal
+    assert np.array([signal(x) for x in t]).tobytes() == expected.tobytes()
+    if scenario.kind == "steps":
+        assert signal.values_at(t).tobytes() == expected.tobytes()
+
+
 def test_segments_of_step_0_10_11_0():
     segs = load_scenario("step-0-10-11-0").segments()
     expected = [(0.05, 0.45, 0.010, 0.0), (0.45, 0.85, 0.011, 0.010), (0.85, 1.25, 0.0, 0.011)]

@@ -304,7 +304,7 @@ def _swapped_start_values(system: System, start_values: dict[str, dict[str, obje
 
 def _run_loop(system: System, scenario: Scenario, start_values: dict[str, dict[str, object]],
               record: dict[str, str], out: Path | None = None) -> Result:
-    return system.run(scenario.stop_time, inputs={"position_ref": scenario.reference}, record=record,
+    return system.run(scenario.stop_time, inputs={"position_ref": scenario.input_signal}, record=record,
                       start_values=start_values, out=out)
 
 

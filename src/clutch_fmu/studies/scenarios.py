@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from cosim.master.signals import Signal
 
 from ..datafile import models_dir, named_files, read_toml, reject_unknown, resolve_named
 from ..errors import ParameterError
@@ -80,6 +83,15 @@ class Scenario:
             return np.asarray(self.values)[np.maximum(i, 0)]
         wave = self.offset + self.amplitude * np.sin(self.angular_frequency * (t - self.start))
         return np.where(t >= self.start - TIME_TOLERANCE, wave, self.offset)
+
+    @property
+    def input_signal(self) -> Callable[[float], float]:
+        """The reference as a master's input signal: a step scenario as a held `cosim` Signal (the same
+        values as `reference`, bit for bit, and sampled a block at a time by the C kernel), a sine as
+        `reference` itself."""
+        if self.kind == "steps":
+            return Signal(list(self.times), list(self.values), "hold", self.name)
+        return self.reference
 
     @property
     def initial_position(self) -> float:
