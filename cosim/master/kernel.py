@@ -324,17 +324,17 @@ class KernelLoop:
         """Step from the master's time to `stop_ns`, as `Master.run`'s Python loop does."""
         master, plan, state = self.master, self.plan, self.state
         plan.stop_ns = stop_ns
-        if self.recorder is not None and self.recorder.stop_ns != stop_ns:
-            plan.rec_stop_ns = self.recorder.stop_ns
         base = master.plan.base_ns
-        interval_steps = (self.recorder.interval_ns // base) if self.recorder else BLOCK_STEPS
-        block = max(1, min(BLOCK_STEPS, self.max_rows * max(1, interval_steps)))
+        interval_steps = max(1, self.recorder.interval_ns // base) if self.recorder else BLOCK_STEPS
+        # rows never fill before the block's steps are done (the stop's row included), so each input is
+        # sampled once per step, as the Python loop samples it
+        block = max(1, min(BLOCK_STEPS, (self.max_rows - 1) * interval_steps))
         run = self.library.cosim_kernel_run
         rows_address = self.rows.ctypes.data
         write_rows = getattr(self.recorder, "write_rows", None) if self.recorder else None
         while state.time_ns < stop_ns:
             steps = min(block, -(-(stop_ns - state.time_ns) // base))  # no more than are left
-            reals, integers = self._sample(state.time_ns, steps, stop_ns)
+            reals, integers, steps, error = self._sample(state.time_ns, steps, stop_ns)
             failed = run(ctypes.byref(plan), ctypes.byref(state), steps, stop_ns,
                          reals.ctypes.data if reals is not None else None,
                          ctypes.addressof(integers) if integers is not None else None,
@@ -349,6 +349,9 @@ class KernelLoop:
                         self.recorder.write(row[0], row[1:])
             if failed:
                 self._raise(state.failure)
+            if error is not None:  # an input signal raised at the next step: the Python loop has stepped
+                master.step(stop_ns)  # its units to that time when its manipulator raises
+                raise error
 
     def _sync(self) -> None:
         """The master's time, step count and dirty flags as the kernel left them."""
@@ -359,25 +362,38 @@ class KernelLoop:
         master.set_active()
 
     def _sample(self, time_ns: int, block: int, stop_ns: int):
-        """The system inputs of the block's steps: (float64 array, C int array), None where there are none;
-        each value as `SystemInputs.step_commencing` computes it at the step's new time."""
+        """The system inputs of the block's steps, each value as `SystemInputs.step_commencing` computes it
+        at the step's new time: (float64 array, C int array; None where there are none, the steps sampled,
+        the exception an input signal raised at the step after them or None). A signal with `values_at`
+        is sampled for all steps at once; any other callable step by step, the inputs in their order
+        within a step (the calls the Python loop makes, up to the one that raises)."""
         if not self.n_inputs:
-            return None, None
+            return None, None, block, None
         base = self.master.plan.base_ns
         times = [min(time_ns + k * base, stop_ns) / NS_PER_S for k in range(1, block + 1)]
         n = self.n_inputs
         reals = np.zeros((block, n))
+        called = []
         for j, (signal, _, _, _, scale, offset) in enumerate(self.real_inputs):
-            reals[:, j] = scale * sampled(signal, times) + offset
-        integers = None
-        if self.typed_inputs:
-            integers = (c_int * (block * n))()
-            start = len(self.real_inputs)
+            if hasattr(signal, "values_at"):
+                reals[:, j] = scale * np.asarray(signal.values_at(np.array(times)), dtype=float) + offset
+            else:
+                called.append((j, signal, scale, offset))
+        integers = (c_int * (block * n))() if self.typed_inputs else None
+        if not called and not self.typed_inputs:
+            return reals, integers, block, None
+        start = len(self.real_inputs)
+        k = 0
+        try:
             for k, t in enumerate(times):
+                for j, signal, scale, offset in called:
+                    reals[k, j] = scale * signal(t) + offset
                 for j, (signal, _, _, _, boolean) in enumerate(self.typed_inputs):
                     value = signal(t)
                     integers[k * n + start + j] = int(value != 0) if boolean else round(value)
-        return reals, integers
+        except Exception as exc:  # noqa: BLE001 - raised again once the steps before it are done
+            return reals, integers, k, exc
+        return reals, integers, block, None
 
     def _raise(self, failure: KFailure) -> None:
         """The error the Python loop raises for this failure."""
@@ -390,15 +406,6 @@ class KernelLoop:
             raise SimulationError(runtime.name, "fmi2DoStep", "fmi2Discard", t, runtime.instance.last_log())
         error = FmiCallError(runtime.calls.instance, FUNCTIONS[failure.function], failure.status)
         raise runtime.instance.failed(error, t) from None
-
-
-def sampled(signal, times: list[float]) -> np.ndarray:
-    """signal(t) at each of `times` [s] as float64: its `values_at` when it has one (a `Signal`: the same
-    bits as calling it), else the callable called at each time."""
-    values_at = getattr(signal, "values_at", None)
-    if values_at is not None:
-        return np.asarray(values_at(np.array(times)), dtype=float)
-    return np.array([float(signal(t)) for t in times])
 
 
 def choose(kernel: str | None, master: Master) -> str:
