@@ -370,13 +370,14 @@ class KernelLoop:
         if not self.n_inputs:
             return None, None, block, None
         base = self.master.plan.base_ns
-        times = [min(time_ns + k * base, stop_ns) / NS_PER_S for k in range(1, block + 1)]
+        # each step's new time [s], as t_ns / NS_PER_S gives it (int64 exact in float64, one division)
+        times = np.minimum(time_ns + base * np.arange(1, block + 1, dtype=np.int64), stop_ns) / NS_PER_S
         n = self.n_inputs
         reals = np.zeros((block, n))
         called = []
         for j, (signal, _, _, _, scale, offset) in enumerate(self.real_inputs):
             if hasattr(signal, "values_at"):
-                reals[:, j] = scale * np.asarray(signal.values_at(np.array(times)), dtype=float) + offset
+                reals[:, j] = scale * np.asarray(signal.values_at(times), dtype=float) + offset
             else:
                 called.append((j, signal, scale, offset))
         integers = (c_int * (block * n))() if self.typed_inputs else None
@@ -385,7 +386,7 @@ class KernelLoop:
         start = len(self.real_inputs)
         k = 0
         try:
-            for k, t in enumerate(times):
+            for k, t in enumerate(times.tolist()):
                 for j, signal, scale, offset in called:
                     reals[k, j] = scale * signal(t) + offset
                 for j, (signal, _, _, _, boolean) in enumerate(self.typed_inputs):

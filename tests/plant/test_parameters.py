@@ -113,3 +113,23 @@ def test_a_spring_that_pulls_inside_the_stroke_is_refused(model_copy):
     with pytest.raises(ParameterError, match=message) as info:
         load_actuator(model_copy)
     assert str(model_copy) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_the_same_file_loads_once_and_an_edit_of_either_file_is_seen(model_copy):
+    """A sweep loads actuator.toml for every run: the same bytes give the same (frozen) object, an edit
+    of the same size at once (no mtime to tell) or of the voltage map gives the new values."""
+    first = load_actuator(model_copy)
+    assert load_actuator(model_copy) is first
+    text = model_copy.read_text()
+    mass = f"value = {first.mass!r}"
+    assert mass in text and len(repr(first.mass)) == 3  # "1.0": the edit below keeps the size
+    _edit(model_copy, mass, "value = 2.0")
+    edited = load_actuator(model_copy)
+    assert (edited.mass, first.mass) == (2.0, 1.0)
+    table = model_copy.parent / "va_map.csv"
+    rows = table.read_text().splitlines()
+    rows[-1] = ",".join(rows[-1].split(",")[:1] + [str(float(rows[-1].split(",")[1]) + 1.0)])
+    table.write_text("\n".join(rows) + "\n")
+    with pytest.warns(UserWarning, match="differs from the resistance of va_map.csv"):  # its end slope moved
+        remapped = load_actuator(model_copy)
+    assert remapped.voltage_map != edited.voltage_map and remapped.mass == 2.0

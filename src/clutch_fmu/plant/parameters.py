@@ -12,6 +12,7 @@ Both are 1:1 at their shipped values, so the nominal plant is the table's and th
 
 from __future__ import annotations
 
+import hashlib
 import math
 import warnings
 from collections.abc import Mapping
@@ -102,7 +103,7 @@ class ActuatorParameters:
 
     def values(self) -> dict[str, float]:
         """The scalar parameters by key (the voltage map left out)."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "voltage_map"}
+        return {name: getattr(self, name) for name in _SCALARS}
 
     def replace(self, origin: str = "parameters", **changes: float) -> ActuatorParameters:
         """A validated copy with some scalar values changed."""
@@ -112,6 +113,9 @@ class ActuatorParameters:
             raise ParameterError(f"{origin}: unknown parameter(s) {', '.join(unknown)}")
         values.update(changes)
         return from_values(values, self.voltage_map, origin)
+
+
+_SCALARS = tuple(f.name for f in fields(ActuatorParameters) if f.name != "voltage_map")  # `values`' keys
 
 
 def check_value(key: str, value: object, origin: str) -> float:
@@ -145,9 +149,36 @@ def from_values(values: Mapping[str, float], voltage_map: VoltageMap, origin: st
     return params
 
 
+def _file_key(path: Path) -> tuple | None:
+    """What identifies a file and its content: (resolved path, SHA-256 of its bytes); None if unreadable.
+    (Reading and hashing the two small files costs about 20 us; parsing them and building the map 5 ms.)"""
+    try:
+        return (str(path.resolve()), hashlib.sha256(path.read_bytes()).digest())
+    except OSError:
+        return None
+
+
+# loaded parameter sets by their file's key, with their voltage map's path and key: a sweep loads the same
+# file for every run (a third of a run's set-up); both files' bytes unchanged, the same (frozen) object
+_LOADED: dict[tuple, tuple[ActuatorParameters, Path, tuple | None]] = {}
+
+
 def load_actuator(path: str | Path | None = None) -> ActuatorParameters:
-    """Load and validate a plant parameter file (default: the shipped `actuator.toml`)."""
+    """Load and validate a plant parameter file (default: the shipped `actuator.toml`); the same file
+    again, its bytes and its voltage map's unchanged: the object loaded before."""
     path = Path(path) if path is not None else models_dir() / "actuator.toml"
+    key = _file_key(path)
+    hit = _LOADED.get(key) if key is not None else None
+    if hit is not None and _file_key(hit[1]) == hit[2]:
+        return hit[0]
+    params, map_path = _load_actuator(path)
+    if key is not None:
+        _LOADED[key] = (params, map_path, _file_key(map_path))
+    return params
+
+
+def _load_actuator(path: Path) -> tuple[ActuatorParameters, Path]:
+    """The parameter set of `path` and the path of its voltage map."""
     data = read_toml(path)
     values: dict[str, float] = {}
     for key in PLANT_KEYS:
@@ -164,13 +195,14 @@ def load_actuator(path: str | Path | None = None) -> ActuatorParameters:
     map_name = data.get("voltage_map")
     if not isinstance(map_name, str):
         raise ParameterError(f"{path}: 'voltage_map' must name the va(x3) table file")
-    voltage_map = load_voltage_map(path.parent / map_name)
+    map_path = path.parent / map_name
+    voltage_map = load_voltage_map(map_path)
     table = voltage_map.resistance
     if abs(values["armature_resistance"] - table) > 0.01 * table:
         warnings.warn(f"{path}: [armature_resistance] {values['armature_resistance']:g} Ohm differs from the "
                       f"resistance of {map_name} ({table:g} Ohm, its end slopes) by more than 1 %: the "
-                      "table is shifted by the difference", stacklevel=2)
-    return from_values(values, voltage_map, str(path))
+                      "table is shifted by the difference", stacklevel=3)
+    return from_values(values, voltage_map, str(path)), map_path
 
 
 def _check_stops(params: ActuatorParameters, origin: str) -> None:

@@ -330,18 +330,41 @@ def run_dask(client: Client, jobs: Sequence[SweepJob], progress: Callable[[], No
     worker down more often than Dask's allowed failures (`KilledWorker`) is an error row."""
     from distributed import as_completed
 
-    futures = client.map(execute, list(jobs), pure=False, supervised=supervised, timeout=timeout)
-    index_of = {future.key: job.index for future, job in zip(futures, jobs, strict=True)}
+    # supervised, several runs share a task (a Dask task costs 10-20 ms, a run of the C units 5): a crash
+    # stays the one run's error row (the worker's supervised child dies, not the worker); in-process, one
+    # run a task, so a run that kills its worker is retried, and failed, alone
+    size = batch_size(len(jobs), max(1, len(client.nthreads()))) if supervised else 1
+    batches = [list(jobs[i:i + size]) for i in range(0, len(jobs), size)]
+    futures = client.map(execute_batch, batches, pure=False, supervised=supervised, timeout=timeout)
+    batch_of = {future.key: batch for future, batch in zip(futures, batches, strict=True)}
     outcomes: dict[int, dict[str, Any]] = {}
     for future in as_completed(futures):
+        batch = batch_of[future.key]
         try:
-            outcomes[index_of[future.key]] = future.result()
-        except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: the run is a failure, the sweep goes on
-            outcomes[index_of[future.key]] = {"status": "error", "error": task_failure(exc)}
+            results = future.result()
+        except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: its runs fail, the sweep goes on
+            results = [{"status": "error", "error": task_failure(exc)}] * len(batch)
+        for job, outcome in zip(batch, results, strict=True):
+            outcomes[job.index] = outcome
+            if progress:
+                progress()
         future.release()
-        if progress:
-            progress()
     return outcomes
+
+
+BATCH_RUNS = 16  # at most this many runs a Dask task
+
+
+def batch_size(runs: int, workers: int) -> int:
+    """Runs per Dask task: about 2 tasks per worker (runs take about as long as each other, so the load
+    stays balanced), at most BATCH_RUNS."""
+    return max(1, min(BATCH_RUNS, runs // (2 * workers)))
+
+
+def execute_batch(jobs: Sequence[SweepJob], *, supervised: bool = True,
+                  timeout: float | None = RUN_TIMEOUT) -> list[dict[str, Any]]:
+    """`execute` of each job in turn, in one Dask task: their outcomes in the same order."""
+    return [execute(job, supervised=supervised, timeout=timeout) for job in jobs]
 
 
 class ClusterError(ClutchFmuError, RuntimeError):
