@@ -11,6 +11,7 @@ NaN input. Each test runs both kernels itself (the conftest's kernel fixture doe
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from pathlib import Path
@@ -154,9 +155,6 @@ def test_after_fmi2fatal_no_call_follows(tmp_path, fmu_dir, fault_corpus):
     assert texts["c"] == texts["python"]
 
 
-@pytest.mark.xfail(strict=True, reason="kernel bug (reported to the lead): the C kernel calls an input "
-                   "callable for a whole block of steps before it steps them, so an exception at 0.05 s "
-                   "loses the rows of that block the Python loop computes and keeps")
 def test_an_input_signal_that_raises_is_the_same_error_and_the_same_rows(c_loop_file, tmp_path):
     """A Python exception from the reference at 0.05 s: the run stops there both ways, the rows before
     it kept."""
@@ -171,12 +169,13 @@ def test_an_input_signal_that_raises_is_the_same_error_and_the_same_rows(c_loop_
         out = tmp_path / f"{kernel}.csv"
         with System.load(c_loop_file) as loop, pytest.raises(ValueError) as info:
             loop.run(0.3, inputs={"position_ref": reference}, out=out, kernel=kernel)
-        runs[kernel] = (str(info.value), out.read_text(encoding="utf-8"),
-                        sidecar_path(out).read_text(encoding="utf-8"))
+        sidecar = json.loads(sidecar_path(out).read_text(encoding="utf-8"))
+        sidecar.pop("table")  # the CSV's own name
+        runs[kernel] = (str(info.value), out.read_text(encoding="utf-8"), sidecar)
     assert runs["c"] == runs["python"]
     assert runs["c"][0] == "no reference after 0.05 s (asked for t = 0.050 s)"
     assert csv_times(runs["c"][1]) == pytest.approx([k * STEP for k in range(50)], abs=1e-12)
-    assert '"status": "incomplete"' in runs["c"][2]
+    assert runs["c"][2]["status"] == "incomplete" and runs["c"][2]["error"] == runs["c"][0]
 
 
 @pytest.fixture
