@@ -205,8 +205,14 @@ def available() -> str | None:
     return None
 
 
-def unsupported(master: Master) -> str | None:
-    """Why the C kernel cannot run this master's hooks or schedule (None: it can)."""
+EXACT_NS = 2**53  # |t_ns| up to this is exact as a double: t_ns / 1e9 rounds once, as Python's int / int
+
+
+def unsupported(master: Master, stop_ns: int | None = None) -> str | None:
+    """Why the C kernel cannot run this master's hooks, schedule or times up to `stop_ns` (None: it can)."""
+    if max(abs(master.plan.start_ns), abs(stop_ns if stop_ns is not None else 0)) > EXACT_NS:
+        return ("times beyond 2**53 ns (104 days), where the C kernel's t_ns / 1e9 would round twice and "
+                "Python's once")
     extra = [type(o).__name__ for o in master.observers if type(o) is not TimeSeriesObserver]
     extra += [type(m).__name__ for m in master.manipulators if type(m) is not SystemInputs]
     if extra:
@@ -409,7 +415,7 @@ class KernelLoop:
         raise runtime.instance.failed(error, t) from None
 
 
-def choose(kernel: str | None, master: Master) -> str:
+def choose(kernel: str | None, master: Master, stop_ns: int | None = None) -> str:
     """The loop `System.run` runs (its `kernel` argument; the module docstring of `System.run`): an explicit
     "c" that cannot run here is an error naming why; $COSIM_KERNEL=c prefers the C kernel (an error if it
     does not load, the Python loop for custom hooks); the default warns when the kernel does not load."""
@@ -422,7 +428,7 @@ def choose(kernel: str | None, master: Master) -> str:
         raise CosimError(f"${ENVIRONMENT}='{preferred}': choose one of {', '.join(KERNELS)}")
     if preferred == "python":
         return preferred
-    reason = unsupported(master)
+    reason = unsupported(master, stop_ns)
     if reason is not None:
         if kernel == "c":
             raise CosimError(f"kernel 'c' cannot run this system: {reason} (use kernel 'python')")

@@ -312,7 +312,7 @@ class System:
                 instances[name] = self._instance(name, component.model, logging)
             master = Master(plan, instances, algorithm, observers=[recording, *observers],
                             manipulators=[system_inputs, *manipulators])
-            chosen = choose_kernel(kernel, master)
+            chosen = choose_kernel(kernel, master, stop_ns)
             master.initialize({k: dict(v) for k, v in (start_values or {}).items()})
             start = clock.perf_counter()
             master.run(stop_ns, chosen)
