@@ -4,7 +4,7 @@
         [--parameters FILE.ssv] [--start UNIT.VARIABLE=VALUE ...]
         [--record VAR ...] [--record-interval DT] [--algorithm gauss-seidel|jacobi]
         [--replace NAME=FMU [--map INNER=OUTER ...] [--drop CONNECTOR ...]] ... --out results.csv
-        [--timeout S] [--in-process] [--wait]
+        [--timeout S] [--in-process] [--wait] [--kernel c|python]
     cosim inspect SYSTEM [--step H] [--parameters FILE.ssv] [--start UNIT.VARIABLE=VALUE ...]
         [--replace NAME=FMU [--map INNER=OUTER ...] [--drop CONNECTOR ...]] ...
     cosim pack SYSTEM.ssd OUT.ssp
@@ -79,6 +79,18 @@ def add_supervision_arguments(parser: argparse.ArgumentParser, default: float | 
                              "crashing FMU then takes the command with it)")
 
 
+KERNELS = ("c", "python")  # `System.run(kernel=...)`: the C stepping kernel, the Python loop
+
+
+def add_kernel_argument(parser: argparse.ArgumentParser) -> None:
+    """--kernel c|python on `parser` (`args.kernel`, None when not given: the System's default)."""
+    parser.add_argument("--kernel", choices=KERNELS, default=None,
+                        help="the stepping loop: c (the compiled kernel, cosim/master/kernel.c) or python "
+                             "(the reference loop); the results are the same bit for bit (default: "
+                             "$COSIM_KERNEL if set, else c where it builds and loads, a warning naming why "
+                             "not)")
+
+
 def supervisor_of(args: argparse.Namespace):
     """The `Supervisor` the options ask for, or None with --in-process."""
     from .supervisor import Supervisor
@@ -132,6 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--wait", action="store_true",
                      help="if another run writes the same CSV, wait for it (default: fail at once)")
     add_supervision_arguments(run)
+    add_kernel_argument(run)
     run.set_defaults(handler=run_command)
     inspect = sub.add_parser("inspect", help="print the flattened system a run would simulate",
                              description="print the flattened system (components, links with their unit "
@@ -198,6 +211,8 @@ def run_command(args: argparse.Namespace) -> int:
     options = {"stop_time": args.stop_time, "inputs": inputs, "record": args.record,
                "record_interval": args.record_interval, "out": args.out, "algorithm": args.algorithm,
                "start_time": args.start_time}
+    if args.kernel is not None:
+        options["kernel"] = args.kernel
     supervisor = supervisor_of(args)
     with output_lock(args.out, wait=args.wait, file=True), supervisor or contextlib.nullcontext():
         steps, end, rows, wall = call_in(supervisor, simulate, args.system, replace, args.step,

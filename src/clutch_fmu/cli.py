@@ -18,7 +18,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cosim import exits
-from cosim.cli import add_supervision_arguments, add_swap_arguments, replacements, supervisor_of
+from cosim.cli import (
+    add_kernel_argument,
+    add_supervision_arguments,
+    add_swap_arguments,
+    replacements,
+    supervisor_of,
+)
 from cosim.errors import CosimError
 from cosim.numbers import number_flag, seconds_flag
 from cosim.paths import folder_flag
@@ -150,6 +156,7 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
                         "(out/LAUNCH-c)")
     add_swap_arguments(p, "swap a unit of the clutch loop (Plant, Controller) for this FMU")
     add_supervision_arguments(p)
+    add_kernel_argument(p)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -176,7 +183,8 @@ def _run(args: argparse.Namespace) -> int:
     with output_lock(out, wait=args.wait), supervisor or contextlib.nullcontext():
         result, notes = call_in(supervisor, run_scenario_noted, args.scenario, args.controller, mismatch,
                                 fmu_dir, args.sensor_noise, replace=replace or None,
-                                out=out / "results.csv", all_c=args.all_c, outputs=[out / "results.csv"])
+                                out=out / "results.csv", all_c=args.all_c, kernel=args.kernel,
+                                outputs=[out / "results.csv"])
         for note in notes:
             print(f"note: {note}", file=sys.stderr)
         write_run(result, out)
@@ -202,7 +210,7 @@ def _run_launch(args: argparse.Namespace) -> int:
     supervisor = supervisor_of(args)
     with output_lock(out, wait=args.wait), supervisor or contextlib.nullcontext():
         result = call_in(supervisor, run_launch, args.scenario, args.fmus, out=out / "results.csv",
-                         all_c=args.all_c, outputs=[out / "results.csv"])
+                         all_c=args.all_c, kernel=args.kernel, outputs=[out / "results.csv"])
         write_launch(result, out)
     print(launch_table(result))
     print(_wrote(out, "results.csv", "results.json", "metrics.json", "figure.png"))
@@ -216,6 +224,7 @@ def _report_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
                    help="only step-0-10-11-0 with default and pid and one mismatch (seconds)")
     add_supervision_arguments(p)
+    add_kernel_argument(p)
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -225,7 +234,7 @@ def _report(args: argparse.Namespace) -> int:
 
     supervisor = supervisor_of(args)
     with output_lock(args.out), supervisor or contextlib.nullcontext():
-        path = write_report(args.out, args.fmus, quick=args.quick, supervisor=supervisor)
+        path = write_report(args.out, args.fmus, quick=args.quick, supervisor=supervisor, kernel=args.kernel)
     print(f"wrote {path}")
     return exits.OK
 
@@ -314,7 +323,8 @@ COMMANDS = (
             _check_arguments, _check),
     Command("bench", "wall time per simulated second of the clutch loop: our master, libcosimpy, a plain "
             "fmpy loop, plain Python, the C plant; the all-C loop in our master, libcosimpy and a C host; "
-            "ratios, peak memory and where the master's time goes", _bench_arguments, _bench),
+            "the master's Python loop and its C kernel; ratios against the aims, peak memory and where the "
+            "master's time goes", _bench_arguments, _bench),
     Command("sweep", "a grid or Monte Carlo of plant mismatches, controllers and scenarios on Dask: one "
             "results table and a summary figure (exit 0 even when variants fail)", _sweep_arguments, _sweep),
     Command("verify", "check a requirements file (default paper-spec) through the FMUs and the master",

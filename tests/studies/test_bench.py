@@ -94,10 +94,10 @@ def test_the_command_prints_the_ratios_of_the_times_it_writes_and_reports_a_fail
     # the failing way: its error, once, in the table and the JSON; the others ran (above)
     error = ways["c-plant"]["error"]
     assert error and "ClutchActuatorC.fmu" in error and ways["c-plant"]["walls"] == []
-    assert f"e c-plant    not measured: {error}" in printed
+    assert f"e c-plant      not measured: {error}" in printed
     assert record["ratios"]["a/e"] is None and printed_row(printed, "a/e c-plant") == ["-"]
     assert record["ratios"]["a/b"] is None and ways["libcosim"]["error"] == "not asked for (--ways)"
-    assert "b libcosim   not measured: not asked for (--ways)" in printed
+    assert "b libcosim     not measured: not asked for (--ways)" in printed
     assert record["ratios"]["f/h"] is None and printed_row(printed, "f/h c-host") == ["-"]
     assert record["split"] is None and "where f's" not in printed  # f not asked for
     assert cli.main(["bench", "--repeat", "0"]) == 2

@@ -1,18 +1,21 @@
-"""`clutch-fmu bench`: wall seconds per simulated second of the step-0-10-11-0 clutch loop, eight ways,
+"""`clutch-fmu bench`: wall seconds per simulated second of the step-0-10-11-0 clutch loop, ten ways,
 in one run on one machine.
 
     a  master     our cosim master, the Python plant and triple-step controller FMUs (models/systems/
-                  clutch_loop.ssd), Gauss-Seidel at 1 ms: the stepping, not the instantiation
+                  clutch_loop.ssd), Gauss-Seidel at 1 ms, its Python loop (`kernel="python"`): the
+                  stepping, not the instantiation
     b  libcosim   the same FMUs and connections in libcosimpy (fixed-step, Jacobi): initialization
                   and stepping, not the loading
     c  fmpy       a hand-written loop of fmpy FMU2Slave getReal/setReal/doStep on the same FMUs
     d  plain      the monolithic plain-Python closed loop of the same model code, no FMI
-    e  c-plant    the master with the C plant ClutchActuatorC swapped in (--replace/--map)
+    e  c-plant    the master with the C plant ClutchActuatorC swapped in (--replace/--map), its Python loop
     f  c-master   the all-C loop (models/systems/clutch_loop_c.ssd: TripleStepControllerC + ClutchActuatorC)
-                  through our master
+                  through our master, its Python loop
     g  c-libcosim the same two C FMUs in libcosimpy, the unit factors as libcosim linear transformations
     h  c-host     the same two C FMUs in the plain C host tests/chost/fmu_host.c (no Python), gcc-built
                   into a temporary folder, timing its own stepping (f, g, h: `clutch_fmu.studies.bench_c`)
+    i  master-kc  a through the master's C stepping kernel (`kernel="c"`, cosim/master/kernel.c)
+    j  c-master-kc  f through the C kernel
 
 Each way runs in its own child process (a crash or a leak cannot touch the others, and its peak
 resident memory is its own); the children set up first (and run one warm-up repetition), then take
@@ -20,12 +23,15 @@ their `repeat` repetitions in turn, a b c ... h a b c ..., so a slow spell of th
 on every way alike instead of on one. The table shows the median, min and max, the ratios
 a/b, a/c, a/d, a/e against the aims and a/f, the plant's solver work per simulated second and each
 child's peak memory; then f/g and f/h, and where f's time per step goes (`bench_c.measure_split`: the
-FMUs' calls and the master's own work, in us, in a child of its own after the ways). `--scaling` adds
+FMUs' calls and the master's own work, in us, in a child of its own after the ways); then the two
+kernels side by side (a/i, f/j) and issue 20's aims: i at least 25x faster than real time with i/d at
+most 1.3, j at least 300x with j/h at most 2, PASS or MISSED. `--scaling` adds
 the sweep's runs per second on 1 and 2 Dask workers, with each run in the worker's supervised child (as
 `clutch-fmu sweep` runs them) and in-process (`--in-process`), the share of the in-process rate
 supervision keeps (aim: at least 80 %), and the runs/s of models/sweeps/robustness.toml's 27 runs of
 the default controller, supervised, with the Python FMUs and with the C units swapped in (as
-`clutch-fmu sweep --replace`; its pid half would need PIDControllerC). `--recording [S]`
+`clutch-fmu sweep --replace`; its pid half would need PIDControllerC), the C units with each kernel
+(aim: at least 200 runs/s on 2 workers with the C kernel). `--recording [S]`
 adds the peak memory of one long recorded run (S simulated seconds, default 500, of the clutch loop with
 the C plant and the C PID at 1 ms, six values a row streamed to CSV), each in its own child: with
 `keep_data=False`, kept in memory (8 bytes a value), and with every row a tuple as the recorder held
@@ -51,16 +57,27 @@ from pathlib import Path
 
 from . import bench_c
 from .bench_c import C_PLANT_MAP
+from .bench_kernel import measure_kernel_split
 
 SCENARIO = "step-0-10-11-0"
 PYTHON_WAYS = ("master", "libcosim", "fmpy", "plain", "c-plant")  # a..e: a/x against the aims
 C_WAYS = ("c-master", "c-libcosim", "c-host")  # f..h: the all-C loop, f/x
-WAYS = PYTHON_WAYS + C_WAYS
+KERNEL_WAYS = ("master-kc", "c-master-kc")  # i, j: a and f through the C kernel
+WAYS = PYTHON_WAYS + C_WAYS + KERNEL_WAYS
 BENCH_FMUS = ("ClutchActuator", "TripleStepController", "ClutchActuatorC", "TripleStepControllerC")
-LETTER = dict(zip(WAYS, "abcdefgh", strict=True))
+LETTER = dict(zip(WAYS, "abcdefghij", strict=True))
 AIMS = {"libcosim": 1.0, "fmpy": 1.1, "plain": 1.5}  # a/x at most
 SUPERVISED_SWEEP_AIM = 0.8  # a sweep's runs/s with each run supervised, over in-process: at least
 REAL_TIME_FACTOR_AIM = 20.0  # the closed loop through the master at least this much faster than real time
+# issue 20's aims for the C kernel: (way, over, at most) ratios, (way, at least) times faster than real time
+KERNEL_RATIO_AIMS = (("master-kc", "plain", 1.3), ("c-master-kc", "c-host", 2.0))
+KERNEL_REAL_TIME_AIMS = (("master-kc", 25.0), ("c-master-kc", 300.0))
+KERNEL_SPLITS = (("c", "c-master-kc", "c-host"), ("python", "master-kc", "plain"))  # loop, way, reference
+ROBUSTNESS_C_AIM = 200.0  # the robustness sweep's runs/s on 2 workers, C units, C kernel: at least
+
+
+def verdict(met: bool) -> str:
+    return "PASS" if met else "MISSED"
 
 
 @dataclass
@@ -85,6 +102,7 @@ class BenchResult:
     repeat: int
     ways: dict[str, Way]
     split: object = None  # bench_c.Split: where f's time goes (None: f not asked for)
+    kernel_splits: dict = field(default_factory=dict)  # "c"/"python": bench_kernel.KernelSplit of j / i
 
     def ratio(self, way: str, over: str = "master") -> float | None:
         """a/x (or `over`/x): the master's median over way x's median."""
@@ -123,14 +141,14 @@ def _reference_points(scenario) -> list[tuple[float, float]]:
 Repetitions = Iterator[tuple[float, dict]]
 
 
-def way_master(fmu_dir: Path, plant: str = "python") -> Repetitions:
+def way_master(fmu_dir: Path, plant: str = "python", kernel: str = "python") -> Repetitions:
     from .scenarios import load_scenario
 
     scenario = load_scenario(SCENARIO)
     with _loop(fmu_dir, plant) as system:
         while True:
             result = system.run(scenario.stop_time, inputs={"position_ref": scenario.reference},
-                                record=["position"])
+                                record=["position"], kernel=kernel)
             final = float(result.data["position"][-1])
             yield result.wall_time / scenario.stop_time, {"final_position": final}
 
@@ -338,7 +356,9 @@ def recording_lines(recordings: dict[str, Recording], stop_time: float) -> list[
 
 RUNNERS = {"master": way_master, "libcosim": way_libcosim, "fmpy": way_fmpy, "plain": way_plain,
            "c-plant": lambda d: way_master(d, plant="c"), "c-master": bench_c.way_c_master,
-           "c-libcosim": bench_c.way_c_libcosim, "c-host": bench_c.way_c_host}
+           "c-libcosim": bench_c.way_c_libcosim, "c-host": bench_c.way_c_host,
+           "master-kc": lambda d: way_master(d, kernel="c"),
+           "c-master-kc": lambda d: bench_c.way_c_master(d, kernel="c")}
 
 
 def _child(way: str, fmu_dir: str) -> None:
@@ -444,27 +464,29 @@ def run_bench(fmu_dir: Path | None = None, repeat: int = 5, ways: tuple[str, ...
     split = None
     if "c-master" in ways:
         split = bench_c.measure_split(fmu_dir, max(repeat, 10), results["c-host"].median)
-    return BenchResult(SCENARIO, load_scenario(SCENARIO).stop_time, repeat, results, split)
+    kernel_splits = {loop: measure_kernel_split(loop, fmu_dir, max(repeat, 10), results[reference].median)
+                     for loop, way, reference in KERNEL_SPLITS if way in ways}
+    return BenchResult(SCENARIO, load_scenario(SCENARIO).stop_time, repeat, results, split, kernel_splits)
 
 
 def bench_table(result: BenchResult) -> str:
     lines = [f"clutch loop {result.scenario} ({result.stop_time:g} s simulated, 1 ms), {result.repeat} "
              f"repetitions per way; wall seconds per simulated second",
-             f"  {'way':12} {'median':>8} {'min':>8} {'max':>8} {'peak MiB':>9}"]
+             f"  {'way':14} {'median':>8} {'min':>8} {'max':>8} {'peak MiB':>9}"]
     for way in WAYS:
         w = result.ways[way]
         label = f"{LETTER[way]} {way}"
         if w.error:
-            lines.append(f"  {label:12} not measured: {w.error}")
+            lines.append(f"  {label:14} not measured: {w.error}")
             continue
         peak = f"{w.peak_mib:9.0f}" if w.peak_mib is not None else " " * 9
-        lines.append(f"  {label:12} {w.median:8.4f} {min(w.walls):8.4f} {max(w.walls):8.4f} {peak}")
+        lines.append(f"  {label:14} {w.median:8.4f} {min(w.walls):8.4f} {max(w.walls):8.4f} {peak}")
     lines.append("  ratios (a/x: below 1 the master is faster)")
     for way in PYTHON_WAYS[1:] + ("c-master",):
         r = result.ratio(way)
         aim = AIMS.get(way)
-        verdict = "" if r is None or aim is None else f"  aim <= {aim:g}: {'met' if r <= aim else 'MISSED'}"
-        lines.append(f"    a/{LETTER[way]} {way:9} " + ("-" if r is None else f"{r:.3f}") + verdict)
+        shown = "" if r is None or aim is None else f"  aim <= {aim:g}: {verdict(r <= aim)}"
+        lines.append(f"    a/{LETTER[way]} {way:9} " + ("-" if r is None else f"{r:.3f}") + shown)
     fastest = [(way, result.fastest_ratio(way)) for way in PYTHON_WAYS[1:]]
     if any(r is not None for _, r in fastest):
         walls = result.ways["master"].walls
@@ -474,8 +496,9 @@ def bench_table(result: BenchResult) -> str:
     rtf = result.real_time_factor
     if rtf is not None:
         lines.append(f"  the master's closed loop runs {rtf:.1f}x faster than real time (aim >= "
-                     f"{REAL_TIME_FACTOR_AIM:g}: {'met' if rtf >= REAL_TIME_FACTOR_AIM else 'MISSED'})")
+                     f"{REAL_TIME_FACTOR_AIM:g}: {verdict(rtf >= REAL_TIME_FACTOR_AIM)})")
     lines += c_lines(result)
+    lines += kernel_lines(result)
     work = result.ways["plain"].extra
     if "solver_steps_per_s" in work:
         lines.append(f"  plant solver per simulated second: {work['solver_steps_per_s']:.0f} accepted and "
@@ -507,13 +530,48 @@ def c_lines(result: BenchResult) -> list[str]:
     return lines
 
 
+def _per_step(result: BenchResult, way: str) -> str:
+    """`i 38.10 / 37.20 us 26x`: us per 1 ms step (median / fastest), times faster than real time."""
+    w = result.ways[way]
+    if w.error:
+        return f"{LETTER[way]} -"
+    return f"{LETTER[way]} {w.median * 1e3:.2f} / {min(w.walls) * 1e3:.2f} us {result.real_time(way):.0f}x"
+
+
+def kernel_lines(result: BenchResult) -> list[str]:
+    """The two kernels side by side (a and i, f and j: us per 1 ms step, median / fastest, and times faster
+    than real time), a/i and f/j, and issue 20's aims on the medians (of the fastest repetitions in
+    brackets)."""
+    lines = ["  the master's two stepping loops, us per 1 ms step (median / fastest), times faster than real "
+             "time (median)"]
+    pairs = (("Python FMUs", "master", "master-kc"), ("all-C loop", "c-master", "c-master-kc"))
+    for loop, python, c in pairs:
+        cells = [_per_step(result, way) for way in (python, c)]
+        r = result.ratio(c, over=python)
+        lines.append(f"    {loop:11}  kernel python {cells[0]:30} kernel c {cells[1]:30} "
+                     f"{LETTER[python]}/{LETTER[c]} " + ("-" if r is None else f"{r:.2f}"))
+    lines.append("  issue 20's aims for the C kernel (medians; the fastest repetitions in brackets)")
+    for way, aim in KERNEL_REAL_TIME_AIMS:
+        rtf, walls = result.real_time(way), result.ways[way].walls
+        lines.append(f"    {LETTER[way]} {way:12} >= {aim:g}x real time: " + (
+            "not measured" if rtf is None else f"{rtf:.1f}x ({1.0 / min(walls):.1f}x) {verdict(rtf >= aim)}"))
+    for way, over, aim in KERNEL_RATIO_AIMS:  # way / over
+        r, fastest = result.ratio(over, over=way), result.fastest_ratio(over, over=way)
+        lines.append(f"    {LETTER[way]}/{LETTER[over]} {way + '/' + over:19} <= {aim:g}: " + (
+            "not measured" if r is None else f"{r:.3f} ({fastest:.3f}) {verdict(r <= aim)}"))
+    for split in result.kernel_splits.values():
+        lines += ["  " + line for line in split.lines()]
+    return lines
+
+
 ROBUSTNESS_SPEC = "models/sweeps/robustness.toml"
 
 
 def measure_robustness(fmu_dir: Path | None = None, repeats: int = 3):
     """The robustness sweep's runs of the default controller (27: mass x friction x battery) on 1 and 2
-    workers, supervised, the best of `repeats` batches: (with the Python FMUs, with the C units swapped
-    in as `sweep --replace` does)."""
+    workers, supervised, the best of `repeats` batches: (with the Python FMUs and the master's default
+    loop, with the C units swapped in as `sweep --replace` does and the C kernel, the C units with the
+    Python loop)."""
     from ..build import ensure_built
     from ..datafile import models_dir
     from .sweep import measure_spec_scaling
@@ -521,9 +579,11 @@ def measure_robustness(fmu_dir: Path | None = None, repeats: int = 3):
     spec = models_dir() / "sweeps" / "robustness.toml"
     folder = ensure_built(fmu_dir, BENCH_FMUS).resolve()
     python = measure_spec_scaling(spec, folder, ["default"], repeats=repeats)
-    c_units = measure_spec_scaling(spec, folder, ["default"], bench_c.c_loop_replace(folder), "C units",
-                                   repeats=repeats)
-    return python, c_units
+    replace = bench_c.c_loop_replace(folder)
+    c_units = measure_spec_scaling(spec, folder, ["default"], replace, "C units, C kernel", repeats, "c")
+    c_python = measure_spec_scaling(spec, folder, ["default"], replace, "C units, Python loop", repeats,
+                                    "python")
+    return python, c_units, c_python
 
 
 def scaling_json(scaling) -> dict | None:
@@ -580,7 +640,7 @@ def run_bench_command(args: argparse.Namespace) -> int:
     except (ClutchFmuError, RuntimeError, OSError) as exc:
         return exits.fail("clutch-fmu", exc)
     print(bench_table(result))
-    scaling = in_process = robustness = robustness_c = None
+    scaling = in_process = robustness = robustness_c = robustness_c_python = None
     if args.scaling:
         from .sweep import measure_supervised_scaling
 
@@ -589,14 +649,21 @@ def run_bench_command(args: argparse.Namespace) -> int:
         print(f"  {in_process.line()}")
         print(f"  supervision keeps {scaling_share(scaling, in_process)} of the in-process runs/s "
               f"(aim: at least {SUPERVISED_SWEEP_AIM:.0%})")
-        robustness, robustness_c = measure_robustness(fmu_dir, args.scaling_repeats)
+        robustness, robustness_c, robustness_c_python = measure_robustness(fmu_dir, args.scaling_repeats)
         print(f"  {ROBUSTNESS_SPEC}, the default controller's runs, with the Python FMUs and with the C "
               "units (as `sweep --replace Controller=TripleStepControllerC.fmu --replace "
               "Plant=ClutchActuatorC.fmu --map ...`):")
         print(f"  {robustness.line()}")
         print(f"  {robustness_c.line()}")
+        print(f"  {robustness_c_python.line()}")
         print(f"  the C units run it {robustness_c.runs_per_second_1 / robustness.runs_per_second_1:.2f}x as "
-              f"fast on 1 worker, {robustness_c.runs_per_second_2 / robustness.runs_per_second_2:.2f}x on 2")
+              f"fast on 1 worker, {robustness_c.runs_per_second_2 / robustness.runs_per_second_2:.2f}x on 2; "
+              f"the C kernel {robustness_c.runs_per_second_1 / robustness_c_python.runs_per_second_1:.2f}x "
+              f"as fast as the Python loop on 1, "
+              f"{robustness_c.runs_per_second_2 / robustness_c_python.runs_per_second_2:.2f}x on 2")
+        rate = robustness_c.runs_per_second_2
+        print(f"  issue 20's aim: the C units with the C kernel >= {ROBUSTNESS_C_AIM:g} runs/s on 2 workers: "
+              f"{rate:.1f} {verdict(rate >= ROBUSTNESS_C_AIM)}")
     supervision = None
     if args.supervision:
         from ..build import ensure_built
@@ -614,15 +681,22 @@ def run_bench_command(args: argparse.Namespace) -> int:
             "ways": {w.name: {"walls": w.walls, "median": w.median, "peak_mib": w.peak_mib, "error": w.error,
                               **w.extra} for w in result.ways.values()},
             "ratios": {**{f"a/{LETTER[w]}": result.ratio(w) for w in WAYS[1:]},
-                       **{f"f/{LETTER[w]}": result.ratio(w, over="c-master") for w in C_WAYS[1:]}},
+                       **{f"f/{LETTER[w]}": result.ratio(w, over="c-master")
+                          for w in (*C_WAYS[1:], "c-master-kc")},
+                       **{f"{LETTER[w]}/{LETTER[o]}": result.ratio(o, over=w)
+                          for w, o, _ in KERNEL_RATIO_AIMS}},
             "ratios_fastest": {**{f"a/{LETTER[w]}": result.fastest_ratio(w) for w in PYTHON_WAYS[1:]},
                                **{f"f/{LETTER[w]}": result.fastest_ratio(w, over="c-master")
-                                  for w in C_WAYS[1:]}},
+                                  for w in C_WAYS[1:]},
+                               **{f"{LETTER[w]}/{LETTER[o]}": result.fastest_ratio(o, over=w)
+                                  for w, o, _ in KERNEL_RATIO_AIMS}},
             "real_time_factor": result.real_time_factor,
             "real_time": {w: result.real_time(w) for w in WAYS},
             "split": None if result.split is None else dataclasses.asdict(result.split),
+            "kernel_splits": {loop: dataclasses.asdict(s) for loop, s in result.kernel_splits.items()},
             "scaling": scaling_json(scaling), "scaling_in_process": scaling_json(in_process),
             "robustness": scaling_json(robustness), "robustness_c": scaling_json(robustness_c),
+            "robustness_c_python": scaling_json(robustness_c_python),
             "supervision": None if supervision is None else {
                 "supervised": supervision.supervised, "in_process": supervision.in_process,
                 "overhead": supervision.overhead},

@@ -63,13 +63,15 @@ def load_c_loop(fmu_dir: Path):
     return load_loop("default", Path(fmu_dir), all_c=True)
 
 
-def run_master(system, record: Sequence[tuple[str, str]] = RECORD, algorithm: str = "gauss-seidel"):
-    """One run of step-0-10-11-0 through our master: (wall seconds of the stepping, {name: array})."""
+def run_master(system, record: Sequence[tuple[str, str]] = RECORD, algorithm: str = "gauss-seidel",
+               kernel: str | None = None):
+    """One run of step-0-10-11-0 through our master (`kernel`: its stepping loop, `System.run`'s): (wall
+    seconds of the stepping, {name: array})."""
     from .scenarios import load_scenario
 
     scenario = load_scenario(SCENARIO)
     result = system.run(scenario.stop_time, inputs={"position_ref": scenario.reference},
-                        record=[f"{c}.{v}" for c, v in record], algorithm=algorithm)
+                        record=[f"{c}.{v}" for c, v in record], algorithm=algorithm, kernel=kernel)
     return result.wall_time, {name: np.asarray(result.data[name]) for name in result.data.dtype.names}
 
 
@@ -146,13 +148,13 @@ def run_host(exe: Path, plan, scenario, record: Sequence[tuple[str, str]] = RECO
 Repetitions = Iterator[tuple[float, dict]]
 
 
-def way_c_master(fmu_dir: Path) -> Repetitions:
+def way_c_master(fmu_dir: Path, kernel: str = "python") -> Repetitions:
     from .scenarios import load_scenario
 
     stop = load_scenario(SCENARIO).stop_time
     with load_c_loop(fmu_dir) as system:
         while True:
-            wall, data = run_master(system, record=[("Plant", "pos_mm")])
+            wall, data = run_master(system, record=[("Plant", "pos_mm")], kernel=kernel)
             yield wall / stop, {"final_position": float(data["Plant.pos_mm"][-1]) * 1e-3}
 
 
@@ -292,14 +294,14 @@ def _split_child(fmu_dir: str, repeat: int) -> None:
         totals: list[float] = []
         runs: list[dict[str, float]] = []  # us per step in each call of each instrumented run
         with load_c_loop(Path(fmu_dir)) as system:
-            run_master(system)  # warm-up
+            run_master(system, kernel="python")  # warm-up
             for _ in range(repeat):
                 instrument[0] = False
-                totals.append(run_master(system, record=[("Plant", "pos_mm")])[0])
+                totals.append(run_master(system, record=[("Plant", "pos_mm")], kernel="python")[0])
                 instrument[0] = True
                 inside.clear()
                 counts.clear()
-                run_master(system, record=[("Plant", "pos_mm")])
+                run_master(system, record=[("Plant", "pos_mm")], kernel="python")
                 runs.append({k: (ns - cost * counts[k]) / 1e3 / steps for k, ns in inside.items()})
         per_step = {k: statistics.median(run[k] for run in runs) for k in runs[0]}
         record = {"steps": steps, "total_us": statistics.median(totals) / steps * 1e6, "inside_us": per_step,

@@ -149,7 +149,7 @@ def case_t_min(case: Case, scenarios: Sequence[str]) -> dict[str, list[float]]:
 
 
 def run_case(case: Case, scenarios: Sequence[str], controller: str, fmu_dir: str,
-             all_c: bool) -> dict[str, list[SegmentMetrics] | str]:
+             all_c: bool, kernel: str | None = None) -> dict[str, list[SegmentMetrics] | str]:
     """Every scenario with the case's plant on this process's cached loop: its step metrics, or the
     run's one-line error (what a supervised child returns)."""
     from .experiment import run_scenario
@@ -159,7 +159,7 @@ def run_case(case: Case, scenarios: Sequence[str], controller: str, fmu_dir: str
     out: dict[str, list[SegmentMetrics] | str] = {}
     for name in scenarios:
         try:
-            run = run_scenario(name, controller, case.mismatch, system=system, all_c=all_c)
+            run = run_scenario(name, controller, case.mismatch, system=system, all_c=all_c, kernel=kernel)
             out[name] = list(run.metrics)  # step scenarios only (requirements.py)
         except Exception as exc:  # noqa: BLE001 - a failed run fails the case's checks, the rest go on
             out[name] = one_line(exc)
@@ -168,9 +168,11 @@ def run_case(case: Case, scenarios: Sequence[str], controller: str, fmu_dir: str
 
 def verify_envelope(spec: Requirements, controller: str, fmu_dir: Path, *,
                     supervisor: Supervisor | None = None, all_c: bool | None = None,
-                    cases: Sequence[Case] | None = None, progress=None) -> EnvelopeResult:
+                    cases: Sequence[Case] | None = None, progress=None,
+                    kernel: str | None = None) -> EnvelopeResult:
     """Run every case (default the envelope's) and check the requirements; `all_c` overrides the file's
-    loop; `supervisor`: the runs in its child (a crashing FMU fails that case's runs only)."""
+    loop; `supervisor`: the runs in its child (a crashing FMU fails that case's runs only); `kernel`: the
+    master's stepping loop (`System.run`'s)."""
     from cosim.errors import SimulationError
     from cosim.supervisor import call_in
 
@@ -187,7 +189,7 @@ def verify_envelope(spec: Requirements, controller: str, fmu_dir: Path, *,
             start = time.perf_counter()
             try:
                 metrics = call_in(supervisor, run_case, case, spec.scenarios, controller, str(fmu_dir),
-                                  loop_c)
+                                  loop_c, kernel)
             except SimulationError as exc:
                 metrics = {name: " ".join(str(exc).split()) for name in spec.scenarios}
             results.append(CaseResult(case, metrics, case_t_min(case, spec.scenarios),

@@ -199,6 +199,7 @@ def run_scenario(
     notes: list[str] | None = None,
     out: Path | None = None,
     all_c: bool = False,
+    kernel: str | None = None,
 ) -> Run:
     """Simulate a scenario with a controller through the FMUs and the master at 1 ms; with
     `sensor_noise` the controller's sensors add seeded noise (2 um, 50 mA rms) before its ADC
@@ -214,7 +215,9 @@ def run_scenario(
     kept if the run fails, its JSON then "incomplete"; `write_run` writes the whole table after).
 
     `all_c`: the all-C loop, clutch_loop_c.ssd (pid: the C PID in the Controller's place, through its
-    map; `system`, if given, must be that loop)."""
+    map; `system`, if given, must be that loop).
+
+    `kernel`: the master's stepping loop, "c" or "python" (`System.run`'s; None: its default)."""
     check_controller(controller)
     files = loop_files(all_c)
     scenario = load_scenario(name)
@@ -240,7 +243,7 @@ def run_scenario(
     if system is None:
         fmu_dir = ensure_built(fmu_dir, loop_fmus(controller, replace, all_c))
         with load_loop(controller, fmu_dir, replace=replace, all_c=all_c) as loop:
-            result = _run_swapped(loop, scenario, start_values, files.recorded, replace, notes, out)
+            result = _run_swapped(loop, scenario, start_values, files.recorded, replace, notes, out, kernel)
     else:
         ours = loop_replacements(controller, Path(), all_c)
         expected = {unit: _fmu_file(r).name for unit, r in ours.items() if unit not in (replace or {})}
@@ -249,7 +252,7 @@ def run_scenario(
         if loaded != expected:
             raise ParameterError(f"run_scenario: the system given runs {loaded}, controller '{controller}' "
                                  f"needs {expected}")
-        result = _run_swapped(system, scenario, start_values, files.recorded, replace, notes, out)
+        result = _run_swapped(system, scenario, start_values, files.recorded, replace, notes, out, kernel)
     raw = result.data
     data = np.full(len(raw), np.nan, dtype=[(c, float) for c in RESULT_COLUMNS])
     data["time"] = raw["time"]
@@ -262,7 +265,7 @@ def run_scenario(
 
 def _run_swapped(system: System, scenario: Scenario, start_values: dict[str, dict[str, object]],
                  recorded: Mapping[str, str], replace: Mapping[str, Replacement] | None,
-                 notes: list[str] | None, out: Path | None) -> Result:
+                 notes: list[str] | None, out: Path | None, kernel: str | None = None) -> Result:
     """`_run_loop` with the start values and recorded columns (`recorded`: column -> variable) of the
     swapped units (`replace`)."""
     record = dict(recorded)
@@ -270,7 +273,7 @@ def _run_swapped(system: System, scenario: Scenario, start_values: dict[str, dic
         start_values = _swapped_start_values(system, start_values, replace, notes)
         recordable = set(system.recordable())
         record = {column: name for column, name in record.items() if name in recordable}
-    return _run_loop(system, scenario, start_values, record, out)
+    return _run_loop(system, scenario, start_values, record, out, kernel)
 
 
 def run_scenario_noted(*args, **kwargs) -> tuple[Run, list[str]]:
@@ -303,9 +306,9 @@ def _swapped_start_values(system: System, start_values: dict[str, dict[str, obje
 
 
 def _run_loop(system: System, scenario: Scenario, start_values: dict[str, dict[str, object]],
-              record: dict[str, str], out: Path | None = None) -> Result:
+              record: dict[str, str], out: Path | None = None, kernel: str | None = None) -> Result:
     return system.run(scenario.stop_time, inputs={"position_ref": scenario.reference}, record=record,
-                      start_values=start_values, out=out)
+                      start_values=start_values, out=out, kernel=kernel)
 
 
 def write_run(run: Run, out_dir: Path) -> None:

@@ -187,10 +187,10 @@ def launch_system(all_c: bool = False) -> tuple[Path, tuple[tuple[str, str], ...
 
 
 def run_launch(name: str, fmu_dir: Path | None = None, controller_start: dict | None = None,
-               out: Path | None = None, all_c: bool = False) -> LaunchRun:
+               out: Path | None = None, all_c: bool = False, kernel: str | None = None) -> LaunchRun:
     """Simulate a launch through the FMUs and the master at 1 ms (the FMUs built first if stale);
     `out`: a CSV the master streams the result columns into while it runs (kept if the run fails);
-    `all_c`: through launch_c.ssd, the C FMUs only."""
+    `all_c`: through launch_c.ssd, the C FMUs only; `kernel`: the master's stepping loop (`System.run`'s)."""
     from cosim.master.system import System
 
     from ..c_fmus.driveline import driveline_variables
@@ -212,6 +212,7 @@ def run_launch(name: str, fmu_dir: Path | None = None, controller_start: dict | 
             start_values={"Plant": plant_start, "Controller": dict(controller_start or {}),
                           "Driveline": {"gear": launch.gear}},
             out=out,
+            kernel=kernel,
         )
     data = result.data
     return LaunchRun(launch, data, launch_metrics(data, stall_speed), stall_speed)

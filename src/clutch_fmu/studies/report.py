@@ -257,12 +257,13 @@ class Results:
 
 
 def write_report(out_dir: Path, fmu_dir: Path | None = None, quick: bool = False,
-                 supervisor: Supervisor | None = None) -> Path:
+                 supervisor: Supervisor | None = None, kernel: str | None = None) -> Path:
     """Run the report's scenarios through the FMUs, write every run and DIR/report.md; returns its path.
 
     One progress line per run goes to stderr. `quick`: step-0-10-11-0 with default and pid and one
     mismatch (mass +20 %, friction -50 %), for tests. `supervisor`: each run in its child (else
     here); a run that fails ends the report with its error, its results.csv kept as far as it got.
+    `kernel`: the master's stepping loop of every run (`System.run`'s; None: its default).
     """
     from cosim.supervisor import call_in
 
@@ -282,7 +283,7 @@ def write_report(out_dir: Path, fmu_dir: Path | None = None, quick: bool = False
         t0 = time.perf_counter()
         table = out_dir / job.folder / "results.csv"
         run = call_in(supervisor, run_scenario, job.scenario, job.controller, job.mismatch, fmu_dir,
-                      job.sensor_noise, out=table, outputs=[table])
+                      job.sensor_noise, out=table, kernel=kernel, outputs=[table])
         write_run(run, out_dir / job.folder)
         results.add(job, run)
         sys.stderr.write(f"{time.perf_counter() - t0:.1f} s\n")

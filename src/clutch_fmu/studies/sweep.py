@@ -97,6 +97,7 @@ class SweepJob:
     # units swapped for other FMUs, as `run_scenario(replace=...)` takes them: ((unit, Replacement), ...)
     replace: tuple[tuple[str, Replacement], ...] = field(default=(), hash=False)
     all_c: bool = False  # through the all-C loop, clutch_loop_c.ssd (`run_scenario(all_c=...)`)
+    kernel: str | None = None  # the master's stepping loop, c or python (None: `System.run`'s default)
 
 
 def noise_seed(seed: int, index: int) -> int:
@@ -105,9 +106,10 @@ def noise_seed(seed: int, index: int) -> int:
 
 
 def plan_jobs(spec: SweepSpec, fmu_dir: Path, replace: Mapping[str, Replacement] | None = None,
-              all_c: bool = False) -> list[SweepJob]:
+              all_c: bool = False, kernel: str | None = None) -> list[SweepJob]:
     """The sweep's runs in run-index order: plant point, then scenario, then controller; `replace`:
-    units of the loop swapped for other FMUs in every run (as `run_scenario`); `all_c`: the all-C loop."""
+    units of the loop swapped for other FMUs in every run (as `run_scenario`); `all_c`: the all-C loop;
+    `kernel`: the master's stepping loop of every run."""
     nominal = nominal_point(load_actuator().battery_voltage)
     jobs: list[SweepJob] = []
     for point in spec.points():
@@ -120,7 +122,7 @@ def plan_jobs(spec: SweepSpec, fmu_dir: Path, replace: Mapping[str, Replacement]
                 jobs.append(SweepJob(index, scenario, controller, mismatch, values,
                                      str(Path(fmu_dir).resolve()), spec.sensor_noise, seed,
                                      tuple(sorted((replace or {}).items(), key=lambda item: item[0])),
-                                     all_c))
+                                     all_c, kernel))
     return jobs
 
 
@@ -252,7 +254,8 @@ def execute_here(job: SweepJob) -> dict[str, Any]:
             replace = dict(job.replace) or None
             system = cached_loop(job.controller, Path(job.fmu_dir), replace, job.all_c)
             run = run_scenario(job.scenario, job.controller, job.mismatch, sensor_noise=job.sensor_noise,
-                               system=system, noise_seed=job.noise_seed, replace=replace, all_c=job.all_c)
+                               system=system, noise_seed=job.noise_seed, replace=replace, all_c=job.all_c,
+                               kernel=job.kernel)
             metrics = run_metrics(run)
         except Exception as exc:  # noqa: BLE001 - a failed variant is a row, never the end of the sweep
             return {"status": "error", "error": one_line(exc)}
@@ -487,6 +490,9 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
                                "(start values it has no variable for are not set)")
     parser.add_argument("--all-c", action="store_true",
                         help="every run through the loop of C FMUs only, models/systems/clutch_loop_c.ssd")
+    from cosim.cli import add_kernel_argument
+
+    add_kernel_argument(parser)
 
 
 @dataclass(frozen=True)
@@ -506,16 +512,18 @@ class SweepResult:
 def sweep(spec: SweepSpec, fmu_dir: Path, *, serial: bool = False, workers: int | None = None,
           scheduler: str | None = None, progress: bool = True, cluster: Cluster | None = None,
           replace: Mapping[str, Replacement] | None = None, supervised: bool = True,
-          timeout: float | None = RUN_TIMEOUT, max_runs: int = MAX_RUNS, all_c: bool = False) -> SweepResult:
+          timeout: float | None = RUN_TIMEOUT, max_runs: int = MAX_RUNS, all_c: bool = False,
+          kernel: str | None = None) -> SweepResult:
     """Run every job of `spec` (serially, on `cluster`, or on a cluster started for it and closed),
     each in a supervised child of the process that runs it unless not `supervised` (`execute`;
     `timeout` [s] per run); `replace`: units of the loop swapped for other FMUs (as `run_scenario`;
-    the Python API only); `all_c`: every run through the all-C loop. A ParameterError before planning if
+    the Python API only); `all_c`: every run through the all-C loop; `kernel`: the master's stepping loop
+    of every run (`System.run`'s). A ParameterError before planning if
     it has more than `max_runs` runs (`sweep_spec.check_size`)."""
     from tqdm import tqdm
 
     check_size(spec, max_runs)
-    jobs = plan_jobs(spec, fmu_dir, replace, all_c=all_c)
+    jobs = plan_jobs(spec, fmu_dir, replace, all_c=all_c, kernel=kernel)
     tqdm.monitor_interval = 0  # no monitor thread: a --serial sweep's supervised child is then forked (fast)
     bar = tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="run", file=sys.stderr, disable=not progress,
                dynamic_ncols=True)
@@ -573,7 +581,7 @@ def run_sweep(args: argparse.Namespace) -> int:
             result = sweep(spec, fmu_dir, serial=args.serial, workers=args.workers, scheduler=args.scheduler,
                            progress=not args.no_progress, supervised=not args.in_process,
                            timeout=args.timeout, max_runs=args.max_runs, replace=replace or None,
-                           all_c=args.all_c)
+                           all_c=args.all_c, kernel=args.kernel)
             out.mkdir(parents=True, exist_ok=True)
             table = out / f"results.{args.format}"
             if args.format == "parquet":
@@ -641,10 +649,11 @@ def measure_supervised_scaling(fmu_dir: Path | None = None, runs: int = 16, scen
 def measure_spec_scaling(spec: str | Path, fmu_dir: Path | None = None,
                          controllers: Sequence[str] | None = None,
                          replace: Mapping[str, Replacement] | None = None, units: str = "",
-                         repeats: int = 3) -> Scaling:
+                         repeats: int = 3, kernel: str | None = None) -> Scaling:
     """Runs/s of a sweep file's runs (those of `controllers`, default all) on 1, then 2 workers,
     supervised, as `measure_scaling` measures them; `replace`: units swapped for other FMUs in every
-    run (as `clutch-fmu sweep --replace`), named `units` in the line."""
+    run (as `clutch-fmu sweep --replace`), named `units` in the line; `kernel`: the master's stepping loop
+    of every run."""
     from ..build import ensure_built
 
     loaded = load_spec(spec)
@@ -652,7 +661,7 @@ def measure_spec_scaling(spec: str | Path, fmu_dir: Path | None = None,
     swapped = [Path(r[0] if isinstance(r, tuple) else r).stem for r in (replace or {}).values()]
     ours = sorted({n for c in chosen for n in loop_fmus(c, replace)} | set(swapped))
     fmu_dir = ensure_built(fmu_dir, ours)
-    jobs = [job for job in plan_jobs(loaded, fmu_dir, replace) if job.controller in chosen]
+    jobs = [job for job in plan_jobs(loaded, fmu_dir, replace, kernel=kernel) if job.controller in chosen]
     rates = _rates(jobs, (True,), repeats)[True]
     return Scaling(len(jobs), rates[0], rates[1], True, units, f"{loaded.name} sweep")
 

@@ -38,7 +38,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from cosim import exits
-from cosim.cli import add_supervision_arguments, add_swap_arguments, replacements, supervisor_of
+from cosim.cli import (
+    add_kernel_argument,
+    add_supervision_arguments,
+    add_swap_arguments,
+    replacements,
+    supervisor_of,
+)
 from cosim.errors import SimulationError
 
 from ..build import FMUS_HELP
@@ -111,7 +117,7 @@ class Outcome:
 def verify(requirements_path: str | Path | None = None, controller: str | None = None,
            fmu_dir: Path | None = None, replace: Mapping[str, Replacement] | None = None, *,
            notes: list[str] | None = None, supervisor: Supervisor | None = None,
-           all_c: bool = False) -> list[Outcome]:
+           all_c: bool = False, kernel: str | None = None) -> list[Outcome]:
     """Run the file's scenarios with `controller` (default the file's) and check every requirement on
     every step segment: the outcomes in the order requirement, scenario, segment.
 
@@ -120,7 +126,8 @@ def verify(requirements_path: str | Path | None = None, controller: str | None =
     (`experiment.run_scenario`'s `replace`); start values the swapped FMU lacks are skipped and
     described in `notes` (if given). `supervisor`: runs each scenario in its child (else here); a run
     that fails (`SimulationError`, a crash or hang in the child included) fails the scenario's checks.
-    `all_c`: through the all-C loop, models/systems/clutch_loop_c.ssd.
+    `all_c`: through the all-C loop, models/systems/clutch_loop_c.ssd. `kernel`: the master's stepping
+    loop (`System.run`'s; None: its default).
     """
     spec = load_requirements(requirements_path)
     controller = spec.controller if controller is None else controller
@@ -132,7 +139,7 @@ def verify(requirements_path: str | Path | None = None, controller: str | None =
     for name in spec.scenarios:
         start = time.perf_counter()
         try:
-            metrics = _run(name, controller, fmu_dir, dict(replace or {}), notes, supervisor, all_c)
+            metrics = _run(name, controller, fmu_dir, dict(replace or {}), notes, supervisor, all_c, kernel)
         except SimulationError as exc:
             metrics = " ".join(str(exc).split())  # the run failed: its error stands for its metrics
         measured[name] = (metrics, time.perf_counter() - start)
@@ -167,13 +174,13 @@ def _passes(value: float | None, bound: float) -> bool:
 
 def _run(name: str, controller: str, fmu_dir: Path | None, replace: dict[str, Replacement],
          notes: list[str], supervisor: Supervisor | None,
-         all_c: bool = False) -> list[SegmentMetrics] | SineMetrics:
+         all_c: bool = False, kernel: str | None = None) -> list[SegmentMetrics] | SineMetrics:
     from cosim.supervisor import call_in
 
     from .experiment import run_scenario_noted
 
     run, said = call_in(supervisor, run_scenario_noted, name, controller, fmu_dir=fmu_dir,
-                        replace=replace or None, all_c=all_c)
+                        replace=replace or None, all_c=all_c, kernel=kernel)
     notes.extend(note for note in said if note not in notes)
     return run.metrics
 
@@ -235,6 +242,7 @@ def add_verify_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
                         help="through the loop of C FMUs only, models/systems/clutch_loop_c.ssd")
     add_swap_arguments(parser, "swap a unit of the clutch loop (Plant, Controller) for this FMU")
     add_supervision_arguments(parser, default=DEFAULT_TIMEOUT)
+    add_kernel_argument(parser)
     parser.add_argument("--junit", default=None, metavar="FILE",
                         help="write a JUnit XML report: a test case per requirement, scenario and step")
     parser.add_argument("--fmus", default=None, metavar="DIR", help=FMUS_HELP)
@@ -259,7 +267,7 @@ def run_verify(args: argparse.Namespace) -> int:
         supervisor = supervisor_of(args)
         with supervisor or contextlib.nullcontext():
             outcomes = verify(spec.path, controller, fmu_dir, replace, notes=notes, supervisor=supervisor,
-                              all_c=args.all_c)
+                              all_c=args.all_c, kernel=args.kernel)
         for note in notes:
             print(f"note: {note}", file=sys.stderr)
         for o in {o.scenario: o for o in outcomes if o.error}.values():
@@ -288,7 +296,8 @@ def _run_envelope(args: argparse.Namespace, spec, controller: str, replace) -> i
     fmu_dir = ensure_built(Path(args.fmus) if args.fmus else None, loop_fmus(controller, None, all_c))
     supervisor = supervisor_of(args)
     with supervisor or contextlib.nullcontext():
-        result = verify_envelope(spec, controller, fmu_dir, supervisor=supervisor, all_c=all_c)
+        result = verify_envelope(spec, controller, fmu_dir, supervisor=supervisor, all_c=all_c,
+                                 kernel=args.kernel)
     loop = "all-C loop" if all_c else "Python FMUs"
     print(envelope_table(result, f"verify {spec.name} ({spec.path}): controller {controller}, {loop}"))
     if args.junit:
