@@ -215,16 +215,18 @@ def run_command(args: argparse.Namespace) -> int:
         options["kernel"] = args.kernel
     supervisor = supervisor_of(args)
     with output_lock(args.out, wait=args.wait, file=True), supervisor or contextlib.nullcontext():
-        steps, end, rows, wall = call_in(supervisor, simulate, args.system, replace, args.step,
-                                         args.parameters, given, options, outputs=[args.out])
-    print(f"{args.system}: {steps} steps to t = {end:g} s in {wall:.3f} s; {rows} rows -> {args.out}")
+        steps, end, rows, wall, kernel = call_in(supervisor, simulate, args.system, replace, args.step,
+                                                 args.parameters, given, options, outputs=[args.out])
+    print(f"{args.system}: {steps} steps to t = {end:g} s in {wall:.3f} s (kernel {kernel}); {rows} rows -> "
+          f"{args.out}")
     return exits.OK
 
 
 def simulate(path: Path, replace: dict, step: float | None, parameters: Path | None,
-             given: dict[str, str], options: dict) -> tuple[int, float, int, float]:
+             given: dict[str, str], options: dict) -> tuple[int, float, int, float, str]:
     """Load the system, apply the parameter file then the --start values, run it with `options`
-    (`System.run`'s): (steps, last recorded time [s], rows, wall seconds of the stepping). The notes
+    (`System.run`'s): (steps, last recorded time [s], rows, wall seconds of the stepping, the kernel that
+    stepped: c or python). The notes
     of dropped connectors go to stderr once the system is loaded."""
     from .supervisor import tell
 
@@ -236,7 +238,7 @@ def simulate(path: Path, replace: dict, step: float | None, parameters: Path | N
         for unit, values in system.start_values(given).items():
             start_values.setdefault(unit, {}).update(values)
         result = system.run(**options, start_values=start_values, keep_data=False)
-    return result.steps, result.last_time, result.rows, result.wall_time
+    return result.steps, result.last_time, result.rows, result.wall_time, result.kernel
 
 
 def main(argv: list[str] | None = None) -> int:
