@@ -36,6 +36,9 @@ def test_every_way_is_measured_and_printed(bench):
         assert f"f/{LETTER[way]} {way}" in table
     assert "faster than real time" in table and "Rodas3 steps" in table
     assert bench.split.error is None and "where f's" in table
+    for loop, way in (("c", "j"), ("python", "i")):  # the C kernel's ways: their aims and their split
+        assert bench.kernel_splits[loop].error is None and f"where {way}'s" in table
+    assert "i master-kc    >= 25x real time: " in table and "j/h c-master-kc/c-host  <= 2: " in table
 
 
 @pytest.mark.slow
@@ -49,6 +52,8 @@ def test_the_ways_compute_the_same_closed_loop(bench):
     for way in ("master", "fmpy", "c-plant", "c-master", "c-host"):
         assert abs(bench.ways[way].extra["final_position"] - plain) < 1e-9, way
     assert bench.ways["c-host"].extra["final_position"] == bench.ways["c-master"].extra["final_position"]
+    for python, c in (("master", "master-kc"), ("c-master", "c-master-kc")):  # the two kernels: bit for bit
+        assert bench.ways[c].extra["final_position"] == bench.ways[python].extra["final_position"]
     work = bench.ways["plain"].extra
     assert work["solver_steps_per_s"] > 1000
     assert work["rhs_evaluations_per_s"] > 3 * work["solver_steps_per_s"]
@@ -147,15 +152,20 @@ def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path
     assert "of the in-process runs/s" in printed and f"{share:.0%} on 2" in printed
     # the robustness sweep's 27 runs of the default controller, Python FMUs and C units (`sweep --replace`)
     record = json.loads(out.read_text())
-    py, c = record["robustness"], record["robustness_c"]
-    for r in (py, c):
+    py, c, c_python = record["robustness"], record["robustness_c"], record["robustness_c_python"]
+    for r in (py, c, c_python):
         assert r["runs"] == 27 and r["runs_per_second_1"] > 0 and r["runs_per_second_2"] > 0
     assert (f"robustness sweep scaling (27 runs, supervised): {py['runs_per_second_1']:.2f} runs/s on 1 "
             f"worker, {py['runs_per_second_2']:.2f} on 2") in printed
-    assert (f"robustness sweep scaling (27 runs, supervised, C units): {c['runs_per_second_1']:.2f} "
+    assert (f"robustness sweep scaling (27 runs, supervised, C units, C kernel): {c['runs_per_second_1']:.2f} "
             f"runs/s on 1 worker, {c['runs_per_second_2']:.2f} on 2") in printed
+    assert (f"robustness sweep scaling (27 runs, supervised, C units, Python loop): "
+            f"{c_python['runs_per_second_1']:.2f} runs/s on 1 worker") in printed
     assert (f"the C units run it {c['runs_per_second_1'] / py['runs_per_second_1']:.2f}x as fast on 1 "
             f"worker, {c['runs_per_second_2'] / py['runs_per_second_2']:.2f}x on 2") in printed
+    verdict = "PASS" if c["runs_per_second_2"] >= 200 else "MISSED"
+    assert (f"the C units with the C kernel >= 200 runs/s on 2 workers: {c['runs_per_second_2']:.1f} "
+            f"{verdict}") in printed
 
 
 @pytest.mark.slow

@@ -72,7 +72,7 @@ REAL_TIME_FACTOR_AIM = 20.0  # the closed loop through the master at least this 
 # issue 20's aims for the C kernel: (way, over, at most) ratios, (way, at least) times faster than real time
 KERNEL_RATIO_AIMS = (("master-kc", "plain", 1.3), ("c-master-kc", "c-host", 2.0))
 KERNEL_REAL_TIME_AIMS = (("master-kc", 25.0), ("c-master-kc", 300.0))
-KERNEL_SPLITS = (("c", "c-master-kc", "c-host"), ("python", "master-kc", "plain"))  # loop, way, reference
+KERNEL_SPLITS = (("c", "c-master-kc"), ("python", "master-kc"))  # bench_kernel's loop, its way
 ROBUSTNESS_C_AIM = 200.0  # the robustness sweep's runs/s on 2 workers, C units, C kernel: at least
 
 
@@ -283,6 +283,10 @@ def _record_child(mode: str, fmu_dir: str, stop_time: float) -> None:
             self.tuples.append((time, *values))
             super().write(time, values)
 
+        def write_rows(self, rows: np.ndarray) -> None:  # the C kernel's blocks
+            self.tuples.extend(map(tuple, rows.tolist()))
+            super().write_rows(rows)
+
         def close(self, error: str | None = None) -> np.ndarray:
             super().close(error)
             return np.array(self.tuples, dtype=self.dtype)
@@ -464,8 +468,8 @@ def run_bench(fmu_dir: Path | None = None, repeat: int = 5, ways: tuple[str, ...
     split = None
     if "c-master" in ways:
         split = bench_c.measure_split(fmu_dir, max(repeat, 10), results["c-host"].median)
-    kernel_splits = {loop: measure_kernel_split(loop, fmu_dir, max(repeat, 10), results[reference].median)
-                     for loop, way, reference in KERNEL_SPLITS if way in ways}
+    kernel_splits = {loop: measure_kernel_split(loop, fmu_dir, max(repeat, 10))
+                     for loop, way in KERNEL_SPLITS if way in ways}
     return BenchResult(SCENARIO, load_scenario(SCENARIO).stop_time, repeat, results, split, kernel_splits)
 
 
