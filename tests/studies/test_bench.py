@@ -157,8 +157,8 @@ def test_scaling_prints_the_runs_per_second_and_the_efficiency(fmu_dir, tmp_path
         assert r["runs"] == 27 and r["runs_per_second_1"] > 0 and r["runs_per_second_2"] > 0
     assert (f"robustness sweep scaling (27 runs, supervised): {py['runs_per_second_1']:.2f} runs/s on 1 "
             f"worker, {py['runs_per_second_2']:.2f} on 2") in printed
-    assert (f"robustness sweep scaling (27 runs, supervised, C units, C kernel): {c['runs_per_second_1']:.2f} "
-            f"runs/s on 1 worker, {c['runs_per_second_2']:.2f} on 2") in printed
+    assert (f"robustness sweep scaling (27 runs, supervised, C units, C kernel): "
+            f"{c['runs_per_second_1']:.2f} runs/s on 1 worker, {c['runs_per_second_2']:.2f} on 2") in printed
     assert (f"robustness sweep scaling (27 runs, supervised, C units, Python loop): "
             f"{c_python['runs_per_second_1']:.2f} runs/s on 1 worker") in printed
     assert (f"the C units run it {c['runs_per_second_1'] / py['runs_per_second_1']:.2f}x as fast on 1 "
