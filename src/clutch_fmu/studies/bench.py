@@ -25,7 +25,8 @@ a/b, a/c, a/d, a/e against the aims and a/f, the plant's solver work per simulat
 child's peak memory; then f/g and f/h, and where f's time per step goes (`bench_c.measure_split`: the
 FMUs' calls and the master's own work, in us, in a child of its own after the ways); then the two
 kernels side by side (a/i, f/j) and issue 20's aims: i at least 25x faster than real time with i/d at
-most 1.3, j at least 300x with j/h at most 2, PASS or MISSED. `--scaling` adds
+most 1.3, j at least 300x with j/h at most 2, PASS or MISSED; and where i's and j's time goes (in the C
+kernel, the FMUs' own share, Python between blocks: `bench_kernel.measure_kernel_split`, a child each). `--scaling` adds
 the sweep's runs per second on 1 and 2 Dask workers, with each run in the worker's supervised child (as
 `clutch-fmu sweep` runs them) and in-process (`--in-process`), the share of the in-process rate
 supervision keeps (aim: at least 80 %), and the runs/s of models/sweeps/robustness.toml's 27 runs of
