@@ -15,7 +15,7 @@ in one run on one machine.
     h  c-host     the same two C FMUs in the plain C host tests/chost/fmu_host.c (no Python), gcc-built
                   into a temporary folder, timing its own stepping (f, g, h: `clutch_fmu.studies.bench_c`)
     i  master-kc  a through the master's C stepping kernel (`kernel="c"`, cosim/master/kernel.c)
-    j  c-master-kc  f through the C kernel
+    j  c-master-kc  f through the C kernel (f and j: each repetition the median of 10 runs, h's of 50)
 
 Each way runs in its own child process (a crash or a leak cannot touch the others, and its peak
 resident memory is its own); the children set up first (and run one warm-up repetition), then take
@@ -26,17 +26,17 @@ child's peak memory; then f/g and f/h, and where f's time per step goes (`bench_
 FMUs' calls and the master's own work, in us, in a child of its own after the ways); then the two
 kernels side by side (a/i, f/j) and issue 20's aims: i at least 25x faster than real time with i/d at
 most 1.3, j at least 300x with j/h at most 2, PASS or MISSED; and where i's and j's time goes (in the C
-kernel, the FMUs' own share, Python between blocks: `bench_kernel.measure_kernel_split`, a child each). `--scaling` adds
-the sweep's runs per second on 1 and 2 Dask workers, with each run in the worker's supervised child (as
-`clutch-fmu sweep` runs them) and in-process (`--in-process`), the share of the in-process rate
-supervision keeps (aim: at least 80 %), and the runs/s of models/sweeps/robustness.toml's 27 runs of
-the default controller, supervised, with the Python FMUs and with the C units swapped in (as
-`clutch-fmu sweep --replace`; its pid half would need PIDControllerC), the C units with each kernel
-(aim: at least 200 runs/s on 2 workers with the C kernel). `--recording [S]`
-adds the peak memory of one long recorded run (S simulated seconds, default 500, of the clutch loop with
-the C plant and the C PID at 1 ms, six values a row streamed to CSV), each in its own child: with
-`keep_data=False`, kept in memory (8 bytes a value), and with every row a tuple as the recorder held
-them before issue 17. Nothing is asserted: the numbers are printed, and returned by `run_bench`.
+kernel, the FMUs' own share, Python between blocks: `bench_kernel.measure_kernel_split`, a child each).
+`--scaling` adds the sweep's runs per second on 1 and 2 Dask workers, with each run in the worker's
+supervised child (as `clutch-fmu sweep` runs them) and in-process (`--in-process`), the share of the
+in-process rate supervision keeps (aim: at least 80 %), and the runs/s of models/sweeps/robustness.toml's 27
+runs of the default controller, supervised, with the Python FMUs and with the C units swapped in (as
+`clutch-fmu sweep --replace`; its pid half would need PIDControllerC), the C units with each kernel (aim:
+at least 200 runs/s on 2 workers with the C kernel). `--recording [S]` adds the peak memory of one long
+recorded run (S simulated seconds, default 500, of the clutch loop with the C plant and the C PID at 1
+ms, six values a row streamed to CSV), each in its own child: with `keep_data=False`, kept in memory (8
+bytes a value), and with every row a tuple as the recorder held them before issue 17. Nothing is
+asserted: the numbers are printed, and returned by `run_bench`.
 """
 
 from __future__ import annotations

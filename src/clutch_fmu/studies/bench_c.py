@@ -2,7 +2,8 @@
 step-0-10-11-0 loop at 1 ms, three ways, and where our master's time goes.
 
     f  c-master   our master (Gauss-Seidel, its default: the plant, then the controller, whose u feeds
-                  through from its inputs), the stepping timed as in (a)
+                  through from its inputs), its Python loop, the stepping timed as in (a), the median of
+                  10 runs a repetition (`MASTER_RUNS`; j, the C kernel, alike)
     g  c-libcosim libcosimpy on the same FMUs and links (libcosim's fixed-step algorithm, Jacobi: its only
                   fixed-step ordering), initialization and stepping timed as in (b); the unit factors
                   (0.001 m/mm on the position, 100 %/1 on the duty) are `ssc:LinearTransformation`s of
@@ -43,6 +44,8 @@ SCENARIO = "step-0-10-11-0"
 C_LOOP_FMUS = ("TripleStepControllerC", "ClutchActuatorC")
 HOST_SOURCE = Path(__file__).resolve().parents[3] / "tests" / "chost" / "fmu_host.c"
 HOST_RUNS = 50  # runs of the C host per repetition (the median is the repetition's time)
+MASTER_RUNS = 10  # runs of f and j per repetition, the median (a run lasts 2 to 15 ms: one hiccup of a
+# busy machine would be the repetition)
 RECORD = [("Plant", "pos_mm"), ("Controller", "u")]  # what the trajectory tests compare
 C_PLANT_MAP = {"duty_percent": "u", "pos_mm": "position", "current_A": "current"}  # ClutchActuatorC's names
 
@@ -154,8 +157,12 @@ def way_c_master(fmu_dir: Path, kernel: str = "python") -> Repetitions:
     stop = load_scenario(SCENARIO).stop_time
     with load_c_loop(fmu_dir) as system:
         while True:
-            wall, data = run_master(system, record=[("Plant", "pos_mm")], kernel=kernel)
-            yield wall / stop, {"final_position": float(data["Plant.pos_mm"][-1]) * 1e-3}
+            walls = []
+            for _ in range(MASTER_RUNS):
+                wall, data = run_master(system, record=[("Plant", "pos_mm")], kernel=kernel)
+                walls.append(wall)
+            yield statistics.median(walls) / stop, {"final_position": float(data["Plant.pos_mm"][-1]) * 1e-3,
+                                                    "runs": MASTER_RUNS, "min": min(walls) / stop}
 
 
 def run_libcosim(system, record: Sequence[tuple[str, str]] = ()):
