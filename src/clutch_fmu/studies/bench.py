@@ -148,7 +148,7 @@ def way_master(fmu_dir: Path, plant: str = "python", kernel: str = "python") -> 
     scenario = load_scenario(SCENARIO)
     with _loop(fmu_dir, plant) as system:
         while True:
-            result = system.run(scenario.stop_time, inputs={"position_ref": scenario.reference},
+            result = system.run(scenario.stop_time, inputs={"position_ref": scenario.input_signal},
                                 record=["position"], kernel=kernel)
             final = float(result.data["position"][-1])
             yield result.wall_time / scenario.stop_time, {"final_position": final}

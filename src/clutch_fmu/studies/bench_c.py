@@ -73,7 +73,7 @@ def run_master(system, record: Sequence[tuple[str, str]] = RECORD, algorithm: st
     from .scenarios import load_scenario
 
     scenario = load_scenario(SCENARIO)
-    result = system.run(scenario.stop_time, inputs={"position_ref": scenario.reference},
+    result = system.run(scenario.stop_time, inputs={"position_ref": scenario.input_signal},
                         record=[f"{c}.{v}" for c, v in record], algorithm=algorithm, kernel=kernel)
     return result.wall_time, {name: np.asarray(result.data[name]) for name in result.data.dtype.names}
 

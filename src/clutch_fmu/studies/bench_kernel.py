@@ -3,8 +3,8 @@ master with `kernel="c"`, in a child process, with the parts of a run timed by t
 around them (each happens once or a few times a run, so the timing adds nothing measurable):
 
     plan      building the kernel's plan (`cosim.master.kernel.KernelLoop`)
-    inputs    sampling the system inputs of each block (`KernelLoop._sample`: the reference, a Python
-              callable, called at every step of the block)
+    inputs    sampling the system inputs of each block (`KernelLoop._sample`: the scenario's reference,
+              a held Signal, `Signal.values_at` for the block's times)
     kernel    the C loop (`cosim_kernel_run`, a block of base steps each call): the FMUs' own work and
               the kernel's exchange, factors, finite checks and recorded rows
     rows      each block's rows to the recorder (`Recorder.write_rows`)
@@ -32,7 +32,7 @@ REFERENCE = {"c": ("h", "the FMUs' own work (the C host's time per step)", "the 
              "python": ("d", "the model code (the plain-Python loop's time per step)",
                         "the FMI path (pythonfmu, shim, GIL) and the kernel's loop")}
 PARTS = ("plan", "inputs", "kernel", "rows")  # and "rest", each run's total less these
-WHAT = {"plan": "building the kernel's plan", "inputs": "sampling the inputs (the reference callable)",
+WHAT = {"plan": "building the kernel's plan", "inputs": "sampling the inputs (the held reference)",
         "rows": "the blocks' rows to the recorder", "rest": "the first exchange, the master between blocks"}
 
 
@@ -113,7 +113,7 @@ def _child(loop: str, fmu_dir: str, repeat: int) -> None:
         with loaded as system:
             for k in range(repeat + 1):
                 spent.update(dict.fromkeys(spent, 0))
-                result = system.run(scenario.stop_time, inputs={"position_ref": scenario.reference},
+                result = system.run(scenario.stop_time, inputs={"position_ref": scenario.input_signal},
                                     record=["position"], kernel="c")
                 if result.kernel != "c" or not spent["calls"]:
                     raise RuntimeError(f"the run did not call cosim_kernel_run (kernel {result.kernel})")
