@@ -19,7 +19,7 @@ in one run on one machine.
 
 Each way runs in its own child process (a crash or a leak cannot touch the others, and its peak
 resident memory is its own); the children set up first (and run one warm-up repetition), then take
-their `repeat` repetitions in turn, a b c ... h a b c ..., so a slow spell of this shared machine falls
+their `repeat` repetitions in turn, a b c ... j a b c ..., so a slow spell of this shared machine falls
 on every way alike instead of on one. The table shows the median, min and max, the ratios
 a/b, a/c, a/d, a/e against the aims and a/f, the plant's solver work per simulated second and each
 child's peak memory; then f/g and f/h, and where f's time per step goes (`bench_c.measure_split`: the
@@ -78,6 +78,7 @@ ROBUSTNESS_C_AIM = 200.0  # the robustness sweep's runs/s on 2 workers, C units,
 
 
 def verdict(met: bool) -> str:
+    """An aim's word in the table."""
     return "PASS" if met else "MISSED"
 
 
