@@ -103,7 +103,7 @@ def test_max_runs_refuses_above_and_accepts_at_the_limit(tmp_path, capsys, monke
 
     planned: list[int] = []
 
-    def plan(spec, fmu_dir, replace=None, all_c=False):  # the command reached planning: stop there
+    def plan(spec, fmu_dir, replace=None, all_c=False, kernel=None):  # reached planning: stop there
         planned.append(spec.run_count())
         raise ClutchFmuError("stopped at planning")
 

@@ -217,24 +217,9 @@ def way_fmpy(fmu_dir: Path) -> Repetitions:
 
 
 def way_plain(_fmu_dir: Path) -> Repetitions:
-    from ..control.settings import load_controller
-    from ..plant.actuator import DEFAULT_TOLERANCES, REGULARIZED, ActuatorPlant
-    from .closed_loop import run_closed_loop
-    from .scenarios import load_scenario
+    from .closed_loop import timed_repetitions
 
-    scenario = load_scenario(SCENARIO)
-    settings = load_controller()
-    while True:
-        plant = ActuatorPlant(settings.plant, REGULARIZED, DEFAULT_TOLERANCES)
-        timing: dict = {}
-        data = run_closed_loop(scenario, "default", settings=settings, plant=plant, timing=timing)
-        wall = timing["stepping"] / scenario.stop_time  # the stepping, as (a): not the controller's setup
-        s = plant.stats
-        yield wall, {"solver_steps_per_s": s.steps / scenario.stop_time,
-                     "rejected_steps_per_s": s.rejected / scenario.stop_time,
-                     "rhs_evaluations_per_s": s.rhs_evaluations / scenario.stop_time,
-                     "jacobian_evaluations_per_s": s.jacobian_evaluations / scenario.stop_time,
-                     "final_position": float(data["position"][-1])}
+    return timed_repetitions(SCENARIO)
 
 
 # -- the memory of a long recorded run (`--recording`: python -m clutch_fmu.studies.bench --record ...) -----

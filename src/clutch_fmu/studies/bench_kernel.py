@@ -99,17 +99,19 @@ def _timers() -> dict[str, int]:
 def _child(loop: str, fmu_dir: str, repeat: int) -> None:
     """`repeat` runs of the loop with the C kernel after a warm-up, each part timed, taking turns with
     the reference way's repetitions; one JSON line."""
-    from . import bench, bench_c
+    from . import bench_c
+    from .closed_loop import timed_repetitions
+    from .experiment import load_loop
     from .scenarios import load_scenario
 
     try:
         spent = _timers()
-        scenario = load_scenario(bench.SCENARIO)
+        scenario = load_scenario(bench_c.SCENARIO)
         steps = round(scenario.stop_time / 1e-3)
         folder = Path(fmu_dir)
-        reference = bench_c.way_c_host(folder) if loop == "c" else bench.way_plain(folder)
+        reference = bench_c.way_c_host(folder) if loop == "c" else timed_repetitions(bench_c.SCENARIO)
         totals, parts, references = [], {part: [] for part in (*PARTS, "rest")}, []
-        loaded = bench_c.load_c_loop(folder) if loop == "c" else bench._loop(folder, "python")
+        loaded = bench_c.load_c_loop(folder) if loop == "c" else load_loop("default", folder)
         with loaded as system:
             for k in range(repeat + 1):
                 spent.update(dict.fromkeys(spent, 0))

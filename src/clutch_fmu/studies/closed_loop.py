@@ -92,3 +92,24 @@ def run_closed_loop(
     if timing is not None:
         timing["stepping"] = time.perf_counter() - begin
     return out
+
+
+def timed_repetitions(name: str):
+    """The plain loop of scenario `name` with the default controller again and again (`clutch-fmu bench`'s
+    d): each time (wall seconds of the sample loop per simulated second, the plant's solver work and the
+    final position); the controller's setup (its Kalman gain) not timed, as the master's is not."""
+    from .scenarios import load_scenario
+
+    scenario = load_scenario(name)
+    settings = load_controller()
+    while True:
+        plant = ActuatorPlant(settings.plant, REGULARIZED, DEFAULT_TOLERANCES)
+        timing: dict = {}
+        data = run_closed_loop(scenario, "default", settings=settings, plant=plant, timing=timing)
+        s = plant.stats
+        yield timing["stepping"] / scenario.stop_time, {
+            "solver_steps_per_s": s.steps / scenario.stop_time,
+            "rejected_steps_per_s": s.rejected / scenario.stop_time,
+            "rhs_evaluations_per_s": s.rhs_evaluations / scenario.stop_time,
+            "jacobian_evaluations_per_s": s.jacobian_evaluations / scenario.stop_time,
+            "final_position": float(data["position"][-1])}
