@@ -148,16 +148,21 @@ def test_a_start_time_after_zero_is_the_same(c_loop, tmp_path):
     assert result.data["time"][0] == 0.05 and result.data["time"][-1] == 0.3 and result.rows == 126
 
 
-@pytest.mark.xfail(strict=True, reason="kernel bug (reported to the lead): kernel.c computes t = "
-                   "(double)t_ns / 1e9, two roundings once t_ns > 2**53 (104 days); Python's t_ns / 10**9 "
-                   "rounds once")
-def test_times_past_2_to_the_53_nanoseconds_are_the_same(tmp_path, signals_fmu):
-    """From 2e7 s (231 days: t_ns > 2**53, not every nanosecond a double) in steps of 1001 ns: the
-    recorded times (and each fmi2DoStep's t) the same both ways."""
+def test_times_past_2_to_the_53_nanoseconds_run_the_python_loop(tmp_path, signals_fmu, monkeypatch):
+    """From 2e7 s (231 days: t_ns > 2**53, not every nanosecond a double) in steps of 1001 ns, the C
+    kernel's (double)t_ns / 1e9 would round twice where Python's t_ns / 10**9 rounds once (55 of 201
+    recorded times differed): the default runs the Python loop there, an explicit kernel c is refused
+    naming why, and a run that ends before 2**53 ns still takes the kernel."""
+    monkeypatch.delenv("COSIM_KERNEL", raising=False)
     path = typed_chain(tmp_path, signals_fmu, (1.001e-6,) * 3)
-    result = assert_same(both(path, tmp_path / "runs", start_time=2e7, stop_time=2e7 + 2e-4,
-                              inputs={"b": 0.0, "k": 1, "x": lambda t: t - 2e7}, record=["C.x_out"]))
-    assert result.rows == 201
+    run = {"inputs": {"b": 0.0, "k": 1, "x": lambda t: t - 2e7}, "record": ["C.x_out"]}
+    with System.load(path) as system:
+        late = system.run(start_time=2e7, stop_time=2e7 + 2e-4, **run)
+        with pytest.raises(CosimError) as info:
+            system.run(start_time=2e7, stop_time=2e7 + 2e-4, kernel="c", **run)
+        early = system.run(start_time=0.0, stop_time=2e-4, **run)
+    assert (late.kernel, late.rows, early.kernel) == ("python", 201, "c")
+    assert "2**53" in str(info.value) and "kernel 'python'" in str(info.value), str(info.value)
 
 
 @pytest.mark.parametrize("stop", [0.0005, 0.1234])
