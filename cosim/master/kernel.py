@@ -16,8 +16,10 @@ cannot load (no compiler, a compile error, a struct layout that differs from thi
 Buffer layout: rows are float64, `1 + len(slots)` a row (time [s], then each recorded value as
 `TimeSeriesObserver` computes it); input samples are float64 (Real inputs) and C int (Integer,
 Enumeration, Boolean inputs), `len(inputs)` a step, step k of the block at [k * len(inputs)].
-A block ends after `BLOCK_STEPS` steps, or when its rows are full (`ROWS_STREAMED` rows when a CSV is
-streamed, as often as the Python loop flushes it, else `ROWS_KEPT`), or at the first failure.
+A block is at most `BLOCK_STEPS` steps, and no more than fill its rows (`ROWS_STREAMED` rows when a CSV
+is streamed, as often as the Python loop flushes it, else `ROWS_KEPT`), so each input is sampled once
+per step; it ends early at the first failure, or before the step whose input callable raised. Times
+beyond 2**53 ns, custom observers or manipulators and huge schedules run the Python loop (`unsupported`).
 """
 
 from __future__ import annotations
